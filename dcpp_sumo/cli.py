@@ -1,0 +1,268 @@
+"""The ``dcpp-sumo`` command line: argv, logging set-up, errors → exit codes; nothing else.
+
+Exit codes: 0 ok, 2 bad input (one line on stderr, no traceback), 1 internal error.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+from dcpp_sumo import __version__
+from dcpp_sumo.errors import DcppError, InputError
+
+log = logging.getLogger("dcpp_sumo")
+
+REPO_ROOT = Path(__file__).resolve().parents[1]
+BUNDLED_NETWORKS = REPO_ROOT / "networks"
+DEMO_NETWORK = "urban_street"
+
+
+def _bbox(text: str) -> tuple[float, float, float, float]:
+    try:
+        x0, y0, x1, y1 = (float(v) for v in text.split(","))
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(f"expected x0,y0,x1,y1 in metres, got {text!r}") from exc
+    if x1 <= x0 or y1 <= y0:
+        raise argparse.ArgumentTypeError(f"empty box {text!r} (need x0 < x1 and y0 < y1)")
+    return x0, y0, x1, y1
+
+
+def _add_net_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("net", type=Path, help="SUMO network (.net.xml or .net.xml.gz)")
+    p.add_argument(
+        "--additional",
+        "-a",
+        type=Path,
+        nargs="+",
+        default=[],
+        metavar="FILE",
+        help="additional files with parkingArea, busStop and poly elements",
+    )
+    p.add_argument(
+        "--off-road-width",
+        type=float,
+        default=2.0,
+        metavar="M",
+        help="width of the off-road strips along roads [m] (0: none; default 2)",
+    )
+
+
+def _load(args: argparse.Namespace):
+    from dcpp_sumo.network.segments import load_segment_map
+
+    if args.off_road_width < 0:
+        raise InputError(f"--off-road-width: must be >= 0, got {args.off_road_width:g}")
+    return load_segment_map(args.net, args.additional, off_road_width=args.off_road_width)
+
+
+def network_info(segment_map) -> dict:
+    """The summary printed by ``network info --json`` (documented in docs/network.md)."""
+    return {
+        "net": segment_map.source,
+        "segments": len(segment_map),
+        "by_kind": segment_map.count_by_kind(),
+        "by_attribute": segment_map.count_by_attribute(),
+        "solid_line_sides": segment_map.solid_line_sides,
+        "opposite_lanes": len(segment_map.opposite),
+        "skipped": len(segment_map.skipped),
+        "projected": segment_map.projection is not None,
+        "bounds": [round(v, 2) for v in segment_map.bounds],
+    }
+
+
+def cmd_info(args: argparse.Namespace) -> int:
+    info = network_info(_load(args))
+    if args.json:
+        print(json.dumps(info, indent=2))
+    else:
+        print(f"{info['net']}: {info['segments']} segments, {info['skipped']} skipped")
+        for key in ("by_kind", "by_attribute"):
+            print("  " + ", ".join(f"{k} {v}" for k, v in info[key].items() if v))
+        print(
+            f"  solid line sides {info['solid_line_sides']}, "
+            f"opposite lanes {info['opposite_lanes']}, projected {info['projected']}"
+        )
+    return 0
+
+
+def convert(segment_map, out_dir: Path, lanelet2: bool, force: bool) -> list[Path]:
+    """Write segments.geojson, info.json (and lanelet2.osm) into ``out_dir``."""
+    from dcpp_sumo.fileio import check_writable, write_json
+    from dcpp_sumo.network.geojson import write_geojson
+
+    names = ["segments.geojson", "info.json"] + (["lanelet2.osm"] if lanelet2 else [])
+    for name in names:
+        check_writable(out_dir / name, force)
+    written = [write_geojson(segment_map, out_dir / "segments.geojson")]
+    written.append(write_json(out_dir / "info.json", network_info(segment_map)))
+    if lanelet2:
+        from dcpp_sumo.network.lanelet2_export import export_lanelet2
+
+        written.append(Path(export_lanelet2(segment_map, out_dir / "lanelet2.osm").path))
+    return written
+
+
+def cmd_convert(args: argparse.Namespace) -> int:
+    for path in convert(_load(args), args.output, args.lanelet2, args.force):
+        print(path)
+    return 0
+
+
+def odd_classes(segment_map, profile_path: Path | None) -> dict[str, str]:
+    """Segment id → nominal/extended/outside under a profile (the nominal ODD when None)."""
+    from dcpp_sumo import odd
+
+    profile = odd.load_profile(profile_path) if profile_path else odd.NOMINAL
+    return odd.classify(segment_map, profile)
+
+
+def cmd_plot(args: argparse.Namespace) -> int:
+    from dcpp_sumo.fileio import check_writable
+    from dcpp_sumo.plotting import plot_odd_map
+
+    check_writable(args.out, args.force)
+    segment_map = _load(args)
+    classes = odd_classes(segment_map, args.odd)
+    title = f"{args.net.name}" + (
+        f" — ODD profile {args.odd.stem}" if args.odd else " — nominal ODD"
+    )
+    print(plot_odd_map(segment_map, classes, args.out, bbox=args.bbox, title=title))
+    return 0
+
+
+def cmd_prepare(args: argparse.Namespace) -> int:
+    from dcpp_sumo.fileio import check_writable
+    from dcpp_sumo.network.prepare import prepare_net
+
+    check_writable(args.output, args.force)
+    print(prepare_net(args.net, args.output))
+    return 0
+
+
+def cmd_demo(args: argparse.Namespace) -> int:
+    from dcpp_sumo.fileio import atomic_dir, write_json
+    from dcpp_sumo.network.segments import load_segment_map
+    from dcpp_sumo.plotting import plot_odd_map
+
+    folder = BUNDLED_NETWORKS / DEMO_NETWORK
+    net = folder / "net.net.xml"
+    if not net.exists():
+        raise InputError(
+            f"{net}: bundled network not found (run the demo from a clone of the repository)"
+        )
+    out: Path = args.out
+    if out.exists() and not (out / "demo.json").exists():
+        raise InputError(f"{out}: exists and is not a demo folder (choose another --out)")
+    segment_map = load_segment_map(net, sorted(folder.glob("*.add.xml")))
+    with atomic_dir(out, replace=True) as tmp:
+        convert(segment_map, tmp, lanelet2=True, force=False)
+        plot_odd_map(
+            segment_map,
+            odd_classes(segment_map, None),
+            tmp / "nominal_odd.png",
+            title=f"{DEMO_NETWORK} — nominal ODD",
+        )
+        write_json(
+            tmp / "demo.json", {"command": "demo", "network": DEMO_NETWORK, "version": __version__}
+        )
+    info = network_info(segment_map)
+    print(
+        f"demo: {DEMO_NETWORK}: {info['segments']} segments "
+        f"({info['by_attribute']['sidewalk']} sidewalk, "
+        f"{info['by_attribute']['bus_lane']} bus lane, "
+        f"{info['by_attribute']['parking']} parking), {info['solid_line_sides']} solid line sides"
+    )
+    print(f"demo: wrote {out}/ (segments.geojson, lanelet2.osm, info.json, nominal_odd.png)")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser with every sub-command."""
+    parser = argparse.ArgumentParser(
+        prog="dcpp-sumo",
+        description="Dynamic Collaborative Path Planning for remote assistance, in SUMO.",
+    )
+    parser.add_argument("--version", action="version", version=f"dcpp-sumo {__version__}")
+    parser.add_argument("-v", "--verbose", action="count", default=0, help="more log output")
+    parser.add_argument("--debug", action="store_true", help="show tracebacks of internal errors")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    demo = sub.add_parser("demo", help="convert and plot the bundled urban_street network")
+    demo.add_argument(
+        "--out", type=Path, default=Path("runs/demo"), help="output folder (default runs/demo)"
+    )
+    demo.set_defaults(func=cmd_demo)
+
+    network = sub.add_parser(
+        "network", help="SUMO network → segment map: info, convert, plot, prepare"
+    )
+    nsub = network.add_subparsers(dest="network_command", required=True, metavar="ACTION")
+
+    info = nsub.add_parser("info", help="count segments by kind and attribute")
+    _add_net_args(info)
+    info.add_argument("--json", action="store_true", help="print a JSON object")
+    info.set_defaults(func=cmd_info)
+
+    conv = nsub.add_parser("convert", help="write segments.geojson (and a Lanelet2 .osm map)")
+    _add_net_args(conv)
+    conv.add_argument(
+        "-o", "--output", type=Path, required=True, metavar="DIR", help="output folder"
+    )
+    conv.add_argument("--lanelet2", action="store_true", help="also write lanelet2.osm")
+    conv.add_argument("--force", action="store_true", help="replace existing output files")
+    conv.set_defaults(func=cmd_convert)
+
+    plot = nsub.add_parser("plot", help="picture of the nominal (and extended) ODD")
+    _add_net_args(plot)
+    plot.add_argument(
+        "--odd", type=Path, metavar="PROFILE", help="ODD profile (TOML): show O+ in yellow"
+    )
+    plot.add_argument("--out", type=Path, required=True, help="PNG file to write")
+    plot.add_argument("--bbox", type=_bbox, metavar="x0,y0,x1,y1", help="view in net XY [m]")
+    plot.add_argument("--force", action="store_true", help="replace an existing file")
+    plot.set_defaults(func=cmd_plot)
+
+    prep = nsub.add_parser(
+        "prepare", help="add opposite-lane relations (netconvert --opposites.guess)"
+    )
+    prep.add_argument("net", type=Path, help="SUMO network")
+    prep.add_argument("-o", "--output", type=Path, required=True, help="prepared .net.xml to write")
+    prep.add_argument("--force", action="store_true", help="replace an existing file")
+    prep.set_defaults(func=cmd_prepare)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``dcpp-sumo`` console script."""
+    args = build_parser().parse_args(argv)
+    level = logging.WARNING - 10 * min(args.verbose, 2)
+    logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s")
+    try:
+        return args.func(args)
+    except InputError as exc:
+        print(f"dcpp-sumo: error: {exc}", file=sys.stderr)
+        return 2
+    except DcppError as exc:
+        print(f"dcpp-sumo: {exc}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print("dcpp-sumo: interrupted", file=sys.stderr)
+        return 130
+    except Exception as exc:
+        if args.debug:
+            raise
+        print(
+            f"dcpp-sumo: internal error: {type(exc).__name__}: {exc} (run with --debug for "
+            "the traceback)",
+            file=sys.stderr,
+        )
+        return 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,59 @@
+"""Pure numpy polyline geometry in net coordinates [m]."""
+
+from __future__ import annotations
+
+import numpy as np
+
+MITER_LIMIT = 3.0
+"""Largest miter scale at a sharp vertex (as a multiple of the offset distance)."""
+
+
+def dedupe(points: np.ndarray, tol: float = 1e-6) -> np.ndarray:
+    """Drop consecutive duplicate points of an (N, 2) polyline."""
+    if len(points) < 2:
+        return points
+    keep = np.ones(len(points), dtype=bool)
+    keep[1:] = np.any(np.abs(np.diff(points, axis=0)) > tol, axis=1)
+    return points[keep]
+
+
+def offset_polyline(points: np.ndarray, distance: float) -> np.ndarray:
+    """Offset a polyline sideways by ``distance`` [m], positive to the left.
+
+    Miter joins (SUMO draws lane borders the same way), capped by :data:`MITER_LIMIT`;
+    the result has as many points as the input, so two bounds pair up point by point.
+    """
+    seg = np.diff(points, axis=0)
+    norm = np.linalg.norm(seg, axis=1, keepdims=True)
+    norm[norm == 0] = 1.0
+    unit = seg / norm
+    left = np.column_stack([-unit[:, 1], unit[:, 0]])  # per segment
+    vertex_normal = np.empty_like(points)
+    vertex_normal[0] = left[0]
+    vertex_normal[-1] = left[-1]
+    if len(points) > 2:
+        mid = left[:-1] + left[1:]
+        mid_norm = np.linalg.norm(mid, axis=1, keepdims=True)
+        reversal = mid_norm[:, 0] < 1e-9  # a U-turn: keep the next segment's normal
+        mid[reversal] = left[1:][reversal]
+        mid_norm[reversal] = 1.0
+        mid = mid / mid_norm
+        cos_half = np.clip(np.sum(mid * left[1:], axis=1, keepdims=True), 1.0 / MITER_LIMIT, 1.0)
+        vertex_normal[1:-1] = mid / cos_half
+    return points + distance * vertex_normal
+
+
+def cumulative_length(points: np.ndarray) -> np.ndarray:
+    """Distance along the polyline at each point [m], starting at 0."""
+    return np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(points, axis=0), axis=1))])
+
+
+def substring(points: np.ndarray, start: float, end: float) -> np.ndarray:
+    """The piece of a polyline between distances ``start`` and ``end`` [m] along it."""
+    s = cumulative_length(points)
+    start, end = np.clip([start, end], 0.0, s[-1])
+    inner = points[(s > start) & (s < end)]
+    ends = np.column_stack(
+        [np.interp([start, end], s, points[:, 0]), np.interp([start, end], s, points[:, 1])]
+    )
+    return np.vstack([ends[0], inner, ends[1]])

@@ -1,0 +1,361 @@
+"""Reading SUMO ``.net.xml[.gz]`` and additional files into plain records.
+
+The only module that parses network XML. It resolves lane permissions with sumolib's
+vehicle-class table and reads what sumolib does not (``changeLeft``/``changeRight``,
+``<neigh>``, lane ``type``). Everything it returns is a frozen record; building segments
+from them is pure (``segments.build_segment_map``).
+"""
+
+from __future__ import annotations
+
+import gzip
+import io
+import xml.etree.ElementTree as ET
+import zlib
+from collections.abc import Iterable, Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from sumolib.net.lane import SUMO_VEHICLE_CLASSES, get_allowed
+
+from dcpp_sumo.errors import NetworkFileError, located
+
+ALL_CLASSES = frozenset(SUMO_VEHICLE_CLASSES)
+DEFAULT_LANE_WIDTH = 3.2
+"""SUMO's default lane width [m] (netconvert omits ``width`` when it is the default)."""
+DEFAULT_PARKING_WIDTH = 3.2
+"""SUMO's default ``parkingArea`` width [m]."""
+
+
+@dataclass(frozen=True, eq=False)
+class LaneRecord:
+    """One ``<lane>`` as written in the net; ``shape`` is an (N, 2) array [m]."""
+
+    id: str
+    edge: str
+    index: int
+    function: str  # normal | internal | crossing | walkingarea
+    shape: np.ndarray
+    length: float  # [m], SUMO's length (may differ from the shape's)
+    width: float  # [m]
+    speed: float  # [m/s]
+    allowed: frozenset[str]
+    change_left: frozenset[str] | None  # classes that may change left; None = all
+    change_right: frozenset[str] | None
+    lane_type: str | None  # OpenDRIVE-style type (lane ``type`` or edge ``type`` split by '|')
+    opposite: str | None  # lane id from <neigh>
+    outline: np.ndarray | None  # crossing/walkingarea outline [m]
+
+
+@dataclass(frozen=True)
+class EdgeRecord:
+    """One ``<edge>``: its junctions, function and lane ids (index order)."""
+
+    id: str
+    from_node: str | None
+    to_node: str | None
+    function: str
+    type: str | None
+    lanes: tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class ConnectionRecord:
+    """One ``<connection>`` between lanes (``via`` the internal lane, if any)."""
+
+    from_lane: str
+    to_lane: str
+    via: str | None
+
+
+@dataclass(frozen=True)
+class Location:
+    """The net's ``<location>``: offset added to projected coordinates, and the projection."""
+
+    net_offset: tuple[float, float] = (0.0, 0.0)
+    conv_boundary: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
+    proj: str | None = None  # PROJ string; None when the net is not projected
+
+
+@dataclass(frozen=True, eq=False)
+class JunctionRecord:
+    """One ``<junction>`` with its outline [m] (may be empty)."""
+
+    id: str
+    type: str
+    shape: np.ndarray
+
+
+@dataclass(frozen=True, eq=False)
+class NetRecord:
+    """Everything read from one ``.net.xml``."""
+
+    path: str
+    location: Location
+    edges: dict[str, EdgeRecord]
+    lanes: dict[str, LaneRecord]
+    connections: tuple[ConnectionRecord, ...]
+    junctions: dict[str, JunctionRecord]
+
+
+@dataclass(frozen=True, eq=False)
+class ParkingSpace:
+    """An explicit ``<space>`` of a parkingArea: centre of its front [m], size [m], angle [deg]."""
+
+    x: float
+    y: float
+    width: float
+    length: float
+    angle: float
+
+
+@dataclass(frozen=True, eq=False)
+class StoppingPlaceRecord:
+    """A ``parkingArea`` or ``busStop`` on a lane, from ``start`` to ``end`` [m along the lane]."""
+
+    kind: str  # parkingArea | busStop
+    id: str
+    lane: str
+    start: float
+    end: float
+    width: float | None  # [m]; None = SUMO default
+    on_road: bool
+    spaces: tuple[ParkingSpace, ...] = ()
+    file: str = ""
+
+
+@dataclass(frozen=True, eq=False)
+class PolygonRecord:
+    """A ``<poly>`` from an additional file; ``shape`` in net XY [m] or lon/lat if ``geo``."""
+
+    id: str
+    type: str
+    shape: np.ndarray
+    geo: bool
+    file: str = ""
+
+
+@dataclass(frozen=True, eq=False)
+class AdditionalRecord:
+    """The parts of additional files that matter for the segment map."""
+
+    stopping_places: tuple[StoppingPlaceRecord, ...] = ()
+    polygons: tuple[PolygonRecord, ...] = field(default_factory=tuple)
+
+
+def _open_xml(path: Path) -> bytes:
+    """Read an XML file (plain or gzip) into bytes, raising NetworkFileError."""
+    if not path.exists():
+        raise NetworkFileError(located(path, None, "file not found"))
+    if path.is_dir():
+        raise NetworkFileError(located(path, None, "is a folder, not a file"))
+    try:
+        raw = path.read_bytes()
+        if raw[:2] == b"\x1f\x8b":
+            raw = gzip.decompress(raw)
+    except (OSError, EOFError, zlib.error) as exc:
+        raise NetworkFileError(located(path, None, f"cannot read: {exc}")) from exc
+    return raw
+
+
+def _parse(path: Path, root_tag: str) -> ET.Element:
+    raw = _open_xml(path)
+    try:
+        root = ET.parse(io.BytesIO(raw)).getroot()
+    except ET.ParseError as exc:
+        raise NetworkFileError(located(path, None, f"malformed XML ({exc})")) from exc
+    if root.tag != root_tag:
+        raise NetworkFileError(
+            located(path, None, f"not a SUMO {root_tag} file (root element <{root.tag}>)")
+        )
+    return root
+
+
+def parse_shape(text: str | None) -> np.ndarray:
+    """SUMO shape ``"x,y x,y ..."`` (z ignored) to an (N, 2) float array [m]."""
+    if not text:
+        return np.empty((0, 2))
+    points = text.split()
+    dims = points[0].count(",") + 1
+    values = np.array(text.replace(",", " ").split(), dtype=float)
+    if values.size == dims * len(points):
+        return values.reshape(-1, dims)[:, :2]
+    # points with and without z mixed
+    return np.array([[float(v) for v in p.split(",")[:2]] for p in points], dtype=float)
+
+
+def _classes(text: str | None) -> frozenset[str] | None:
+    """Lane-change permission attribute (vehicle classes) to a set; None when absent."""
+    if text is None:
+        return None
+    tokens = text.split()
+    if tokens == ["all"]:
+        return ALL_CLASSES
+    return frozenset(tokens)
+
+
+def _float(elem: ET.Element, key: str, default: float | None, path: Path) -> float:
+    value = elem.get(key)
+    if value is None:
+        if default is None:
+            raise NetworkFileError(
+                located(path, f"{elem.tag} {elem.get('id', '')}".strip(), f"missing '{key}'")
+            )
+        return default
+    try:
+        return float(value)
+    except ValueError as exc:
+        where = f"{elem.tag} {elem.get('id', '')} {key}".strip()
+        raise NetworkFileError(located(path, where, f"not a number: {value!r}")) from exc
+
+
+def _lane(elem: ET.Element, edge: ET.Element, edge_types: list[str], path: Path) -> LaneRecord:
+    index = int(elem.get("index", "0"))
+    neigh = elem.find("neigh")
+    lane_type = elem.get("type")
+    if lane_type is None and len(edge_types) > index:
+        lane_type = edge_types[index] or None
+    outline = elem.get("outlineShape")
+    return LaneRecord(
+        id=elem.get("id", ""),
+        edge=edge.get("id", ""),
+        index=index,
+        function=edge.get("function", "normal"),
+        shape=parse_shape(elem.get("shape")),
+        length=_float(elem, "length", None, path),
+        width=_float(elem, "width", DEFAULT_LANE_WIDTH, path),
+        speed=_float(elem, "speed", 13.89, path),
+        allowed=frozenset(get_allowed(elem.get("allow"), elem.get("disallow"))),
+        change_left=_classes(elem.get("changeLeft")),
+        change_right=_classes(elem.get("changeRight")),
+        lane_type=lane_type,
+        opposite=neigh.get("lane") if neigh is not None else None,
+        outline=parse_shape(outline) if outline else None,
+    )
+
+
+def _location(root: ET.Element) -> Location:
+    loc = root.find("location")
+    if loc is None:
+        return Location()
+    off = tuple(float(v) for v in loc.get("netOffset", "0,0").split(","))
+    conv = tuple(float(v) for v in loc.get("convBoundary", "0,0,0,0").split(","))
+    proj = loc.get("projParameter", "!")
+    return Location(net_offset=off, conv_boundary=conv, proj=None if proj == "!" else proj)  # type: ignore[arg-type]
+
+
+def read_net(path: str | Path) -> NetRecord:
+    """Read a SUMO network (``.net.xml`` or ``.net.xml.gz``) into a :class:`NetRecord`.
+
+    Raises
+    ------
+    NetworkFileError
+        Missing, unreadable, malformed or not a SUMO net.
+    """
+    path = Path(path)
+    root = _parse(path, "net")
+    edges: dict[str, EdgeRecord] = {}
+    lanes: dict[str, LaneRecord] = {}
+    for edge in root.iter("edge"):
+        types = (edge.get("type") or "").split("|")
+        records = [_lane(lane, edge, types, path) for lane in edge.iter("lane")]
+        lanes.update((r.id, r) for r in records)
+        edges[edge.get("id", "")] = EdgeRecord(
+            id=edge.get("id", ""),
+            from_node=edge.get("from"),
+            to_node=edge.get("to"),
+            function=edge.get("function", "normal"),
+            type=edge.get("type"),
+            lanes=tuple(r.id for r in sorted(records, key=lambda r: r.index)),
+        )
+    if not lanes:
+        raise NetworkFileError(located(path, None, "the net has no lanes"))
+    connections = tuple(_connections(root.iter("connection")))
+    junctions = {
+        j.get("id", ""): JunctionRecord(
+            j.get("id", ""), j.get("type", ""), parse_shape(j.get("shape"))
+        )
+        for j in root.iter("junction")
+    }
+    return NetRecord(str(path), _location(root), edges, lanes, connections, junctions)
+
+
+def _connections(elems: Iterable[ET.Element]) -> Iterator[ConnectionRecord]:
+    for c in elems:
+        src = f"{c.get('from')}_{c.get('fromLane')}"
+        dst = f"{c.get('to')}_{c.get('toLane')}"
+        yield ConnectionRecord(src, dst, c.get("via"))
+
+
+def read_additional(paths: Iterable[str | Path], net: NetRecord) -> AdditionalRecord:
+    """Read parkingAreas, busStops and polygons from additional files.
+
+    Raises
+    ------
+    NetworkFileError
+        A missing or malformed file, or an element on a lane the net does not have.
+    """
+    places: list[StoppingPlaceRecord] = []
+    polygons: list[PolygonRecord] = []
+    for p in paths:
+        path = Path(p)
+        root = _parse(path, "additional")
+        for elem in root:
+            if elem.tag in ("parkingArea", "busStop"):
+                places.append(_stopping_place(elem, net, path))
+            elif elem.tag == "poly":
+                polygons.append(_polygon(elem, path))
+    return AdditionalRecord(tuple(places), tuple(polygons))
+
+
+def _stopping_place(elem: ET.Element, net: NetRecord, path: Path) -> StoppingPlaceRecord:
+    key = f"{elem.tag} {elem.get('id', '?')}"
+    lane_id = elem.get("lane")
+    if lane_id is None or lane_id not in net.lanes:
+        raise NetworkFileError(located(path, key, f"lane {lane_id!r} is not in {net.path}"))
+    lane = net.lanes[lane_id]
+    start = _float(elem, "startPos", 0.0, path)
+    end = _float(elem, "endPos", lane.length, path)
+    start, end = (lane.length + v if v < 0 else v for v in (start, end))
+    if not (0.0 <= start < end <= lane.length + 0.1):
+        raise NetworkFileError(
+            located(
+                path,
+                key,
+                f"positions {start:g}..{end:g} m are outside lane {lane_id} "
+                f"(length {lane.length:g} m)",
+            )
+        )
+    width = elem.get("width")
+    spaces = tuple(
+        ParkingSpace(
+            _float(s, "x", None, path),
+            _float(s, "y", None, path),
+            _float(s, "width", DEFAULT_PARKING_WIDTH, path),
+            _float(s, "length", 5.0, path),
+            _float(s, "angle", 0.0, path),
+        )
+        for s in elem.iter("space")
+    )
+    return StoppingPlaceRecord(
+        kind=elem.tag,
+        id=elem.get("id", ""),
+        lane=lane_id,
+        start=start,
+        end=min(end, lane.length),
+        width=float(width) if width else None,
+        on_road=elem.get("onRoad", "false").lower() in ("1", "true", "yes"),
+        spaces=spaces,
+        file=str(path),
+    )
+
+
+def _polygon(elem: ET.Element, path: Path) -> PolygonRecord:
+    shape = parse_shape(elem.get("shape"))
+    if len(shape) < 3:
+        raise NetworkFileError(
+            located(path, f"poly {elem.get('id', '?')}", "needs 3 or more points")
+        )
+    geo = elem.get("geo", "false").lower() in ("1", "true", "yes")
+    return PolygonRecord(elem.get("id", ""), elem.get("type", ""), shape, geo, str(path))

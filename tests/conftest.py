@@ -1,0 +1,32 @@
+"""Shared paths and fixtures."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+DATA = ROOT / "tests" / "data"
+NETWORKS = ROOT / "networks"
+SHARED_NETWORKS = ROOT.parent / "shared" / "networks"
+
+
+@pytest.fixture
+def tiny_net() -> Path:
+    return DATA / "tiny.net.xml"
+
+
+@pytest.fixture
+def tiny_add() -> Path:
+    return DATA / "tiny.add.xml"
+
+
+def shared_network(relative: str) -> Path:
+    """A real network from ../shared/networks, or skip the test with the reason."""
+    path = SHARED_NETWORKS / relative
+    if not path.exists():
+        pytest.skip(
+            f"real network {relative} not found: {SHARED_NETWORKS} is absent on this checkout"
+        )
+    return path

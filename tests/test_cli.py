@@ -1,0 +1,158 @@
+"""The command line: outputs, exit codes, and bad input that never gives a traceback."""
+
+from __future__ import annotations
+
+import json
+import re
+import shutil
+import subprocess
+import sys
+
+import pytest
+
+from dcpp_sumo.cli import build_parser, main
+from dcpp_sumo.network.segments import load_segment_map
+
+
+def run(capsys, *argv):
+    code = main([str(a) for a in argv])
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def test_info_json(capsys, tiny_net, tiny_add):
+    code, out, _ = run(capsys, "network", "info", tiny_net, "--additional", tiny_add, "--json")
+    assert code == 0
+    info = json.loads(out)
+    assert info["segments"] == len(load_segment_map(tiny_net, [tiny_add]))
+    assert info["by_attribute"]["sidewalk"] == 1 and info["by_attribute"]["bus_lane"] == 1
+    assert info["solid_line_sides"] == 1 and info["skipped"] == 1
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["network", "info", "{tmp}/missing.net.xml"], "missing.net.xml: file not found"),
+        (["network", "info", "{data}/tiny.add.xml"], "tiny.add.xml: not a SUMO net file"),
+        (["network", "info", "{tmp}/cut.net.xml"], "cut.net.xml: malformed XML"),
+        (
+            ["network", "info", "{data}/tiny.net.xml", "-a", "{data}/bad_lane.add.xml"],
+            "bad_lane.add.xml: busStop bsX: lane 'NOPE_0' is not in",
+        ),
+        (["network", "info", "{data}/tiny.net.xml", "--off-road-width", "-1"], "--off-road-width"),
+        (
+            [
+                "network",
+                "plot",
+                "{data}/tiny.net.xml",
+                "--odd",
+                "{tmp}/none.toml",
+                "--out",
+                "{tmp}/a.png",
+            ],
+            "none.toml: file not found",
+        ),
+    ],
+)
+def test_bad_input_exits_2_with_one_line(capsys, tmp_path, tiny_net, argv, message):
+    (tmp_path / "cut.net.xml").write_text(tiny_net.read_text()[:700])
+    argv = [a.format(tmp=tmp_path, data=tiny_net.parent) for a in argv]
+    code, _, err = run(capsys, *argv)
+    assert code == 2
+    assert message in err
+    assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
+
+
+def test_console_script_bad_input_no_traceback(tmp_path):
+    proc = subprocess.run(
+        [sys.executable, "-m", "dcpp_sumo.cli", "network", "info", str(tmp_path / "x.net.xml")],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    assert proc.returncode == 2
+    assert proc.stderr.strip() == f"dcpp-sumo: error: {tmp_path / 'x.net.xml'}: file not found"
+
+
+def test_every_command_has_help(capsys):
+    parser = build_parser()
+    commands = [
+        ["demo"],
+        ["network"],
+        *(["network", a] for a in ("info", "convert", "plot", "prepare")),
+    ]
+    for command in [[], *commands]:
+        with pytest.raises(SystemExit) as info:
+            parser.parse_args([*command, "--help"])
+        assert info.value.code == 0
+    assert "usage: dcpp-sumo" in capsys.readouterr().out
+
+
+def test_bad_bbox_is_a_usage_error(capsys, tiny_net, tmp_path):
+    with pytest.raises(SystemExit) as info:
+        main(["network", "plot", str(tiny_net), "--out", str(tmp_path / "a.png"), "--bbox=5,0,1,1"])
+    assert info.value.code == 2
+    assert "empty box" in capsys.readouterr().err
+
+
+def test_convert_writes_geojson_and_never_overwrites(capsys, tmp_path, tiny_net, tiny_add):
+    out = tmp_path / "out"
+    code, stdout, _ = run(capsys, "network", "convert", tiny_net, "-a", tiny_add, "-o", out)
+    assert code == 0 and "segments.geojson" in stdout
+    data = json.loads((out / "segments.geojson").read_text())
+    assert data["type"] == "FeatureCollection" and data["dcpp_sumo"]["coordinates"] == "net_xy"
+    props = {f["properties"]["id"]: f["properties"] for f in data["features"]}
+    assert len(props) == len(load_segment_map(tiny_net, [tiny_add]))
+    assert props["E0_1"]["left"] == "E0_2" and props["E0_1"]["left_can_change"] is False
+    assert props["E0_2"]["opposite"] == "-E0_0" and props["E0_2"]["successors"] == ["E1_1"]
+    assert data["features"][0]["geometry"]["type"] in ("Polygon", "MultiPolygon")
+    (out / "segments.geojson").write_text("mine")
+    code, _, err = run(capsys, "network", "convert", tiny_net, "-o", out)
+    assert code == 2 and "exists already" in err
+    assert (out / "segments.geojson").read_text() == "mine"
+    assert run(capsys, "network", "convert", tiny_net, "-o", out, "--force")[0] == 0
+    assert (out / "segments.geojson").read_text() != "mine"
+
+
+def test_plot_writes_a_png(capsys, tmp_path, tiny_net, tiny_add):
+    import matplotlib.image
+
+    png = tmp_path / "map.png"
+    code, _, _ = run(
+        capsys, "network", "plot", tiny_net, "-a", tiny_add, "--out", png, "--bbox=0,-12,200,12"
+    )
+    assert code == 0
+    image = matplotlib.image.imread(png)
+    assert image.shape[0] > 200 and image.shape[1] > 800
+    # the nominal green and the beyond-ODD red are both drawn
+    rgb = (image[..., :3] * 255).round().reshape(-1, 3)
+    assert (abs(rgb - [60, 180, 75]).sum(axis=1) < 40).any()
+    assert (abs(rgb - [230, 25, 75]).sum(axis=1) < 40).any()
+
+
+def test_prepare_adds_opposite_lanes(capsys, tmp_path):
+    from tests.conftest import NETWORKS
+
+    source = NETWORKS / "two_way_single" / "net.net.xml"
+    stripped = tmp_path / "plain.net.xml"
+    stripped.write_text(re.sub(r"\s*<neigh [^>]*/>", "", source.read_text()))
+    out = tmp_path / "prepared.net.xml"
+    code, _, _ = run(capsys, "network", "prepare", stripped, "-o", out)
+    assert code == 0
+    assert "<neigh" not in stripped.read_text()
+    assert 'lane="-E0_1"' in out.read_text() and "<neigh" in out.read_text()
+    assert load_segment_map(out).opposite["E0_1"] == "-E0_1"
+    assert run(capsys, "network", "prepare", stripped, "-o", out)[0] == 2  # exists
+
+
+def test_prepared_net_is_cached_by_content(tmp_path):
+    from dcpp_sumo.network.prepare import prepared_net
+    from tests.conftest import NETWORKS
+
+    net = tmp_path / "n.net.xml"
+    shutil.copy(NETWORKS / "two_way_single" / "net.net.xml", net)
+    first = prepared_net(net, tmp_path / "cache")
+    stamp = first.stat().st_mtime_ns
+    assert prepared_net(net, tmp_path / "cache") == first and first.stat().st_mtime_ns == stamp
+    net.write_text(net.read_text().replace('speed="13.89"', 'speed="13.80"', 1))
+    assert prepared_net(net, tmp_path / "cache") != first
