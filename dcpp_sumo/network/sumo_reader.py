@@ -159,13 +159,13 @@ def _open_xml(path: Path) -> bytes:
     return raw
 
 
-def _parse(path: Path, root_tag: str) -> ET.Element:
+def _parse(path: Path, root_tag: str, aliases: tuple[str, ...] = ()) -> ET.Element:
     raw = _open_xml(path)
     try:
         root = ET.parse(io.BytesIO(raw)).getroot()
     except ET.ParseError as exc:
         raise NetworkFileError(located(path, None, f"malformed XML ({exc})")) from exc
-    if root.tag != root_tag:
+    if root.tag != root_tag and root.tag not in aliases:
         raise NetworkFileError(
             located(path, None, f"not a SUMO {root_tag} file (root element <{root.tag}>)")
         )
@@ -245,6 +245,17 @@ def _location(root: ET.Element) -> Location:
     return Location(net_offset=off, conv_boundary=conv, proj=None if proj == "!" else proj)  # type: ignore[arg-type]
 
 
+def _lane_types(edge_type: str | None) -> list[str]:
+    """Per-lane OpenDRIVE types from an edge ``type`` like ``sidewalk|shoulder|driving``.
+
+    OSM types (``highway.primary``, joined with ``|`` when netconvert merges edges) are not
+    lane types and give an empty list.
+    """
+    if not edge_type or "." in edge_type:
+        return []
+    return edge_type.split("|")
+
+
 def read_net(path: str | Path) -> NetRecord:
     """Read a SUMO network (``.net.xml`` or ``.net.xml.gz``) into a :class:`NetRecord`.
 
@@ -258,7 +269,7 @@ def read_net(path: str | Path) -> NetRecord:
     edges: dict[str, EdgeRecord] = {}
     lanes: dict[str, LaneRecord] = {}
     for edge in root.iter("edge"):
-        types = (edge.get("type") or "").split("|")
+        types = _lane_types(edge.get("type"))
         records = [_lane(lane, edge, types, path) for lane in edge.iter("lane")]
         lanes.update((r.id, r) for r in records)
         edges[edge.get("id", "")] = EdgeRecord(
@@ -300,7 +311,7 @@ def read_additional(paths: Iterable[str | Path], net: NetRecord) -> AdditionalRe
     polygons: list[PolygonRecord] = []
     for p in paths:
         path = Path(p)
-        root = _parse(path, "additional")
+        root = _parse(path, "additional", aliases=("add",))  # <add>: older SUMO files
         for elem in root:
             if elem.tag in ("parkingArea", "busStop"):
                 places.append(_stopping_place(elem, net, path))
