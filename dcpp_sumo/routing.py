@@ -1,0 +1,403 @@
+"""Phase I: the cost graph over the drivable area and the k best loopless routes.
+
+Nodes are the usable segments of a :class:`~dcpp_sumo.drivable.DrivableArea`; a segment the
+overlay blocks over ``(s0, s1)`` becomes two nodes, ``<id>#before`` (``[0, s0]``) and
+``<id>#after`` (``[s1, length]``). Directed edges:
+
+- successor moves (SUMO connections): ``d(i, j)`` = length of node i [m];
+- lateral moves to a same-edge neighbour and between an area segment (parking, bus stop,
+  off-road) and its host lane, where the two nodes overlap along the road: ``d(i, j)`` = the
+  lateral gap between their centre lines [m] (as lanelet2's distance cost treats lane
+  changes). A move across a line a passenger car may not cross is a ``solid_line``
+  transition: it adds ``w2 / p_solid_line`` and counts one crossing. No lane changes inside
+  junctions.
+- the oncoming lane: where O+ has ``opposite_lane``, each opposite lane b of a lane a is also
+  a node ``<b>~opposite`` (b driven against its direction), on which ``opposite_lane`` is
+  present: ``p = p_opposite_lane`` (plus b's own area parameters), reached from and left to
+  a sideways like a neighbour.
+
+Edge cost, the paper's formula: ``c(i, j) = w1 d(i, j) + w2 / p(i)`` with
+``p(i) = Σ_k h_k(i) p_k(i)`` from the drivable area (nominal segments: the nominal
+preference). A route's cost is the sum over its edges plus ``w1`` times the distance into
+the target node; distances out of the start node count from the start position.
+"""
+
+from __future__ import annotations
+
+import itertools
+import logging
+import time
+from collections import defaultdict
+from collections.abc import Iterator
+from dataclasses import dataclass
+
+import networkx as nx
+from shapely.geometry import MultiPoint
+
+from dcpp_sumo.drivable import DrivableArea
+from dcpp_sumo.errors import InputError, Unfeasible
+
+log = logging.getLogger(__name__)
+
+MIN_PIECE = 1.0
+"""Pieces of a blocked segment shorter than this [m] are dropped."""
+DEFAULT_SHARE = 0.8
+"""Routes with the same O+ parameters sharing more than this share of segments are one option."""
+MAX_EXAMINED = 60
+"""Yen routes examined at most while looking for k distinct ones."""
+
+
+class NoRoute(Unfeasible):
+    """Zero candidates found: no route from start to target in the drivable area."""
+
+
+@dataclass(frozen=True)
+class Location:
+    """A position ``pos`` [m] along segment ``segment``."""
+
+    segment: str
+    pos: float
+
+
+@dataclass(frozen=True)
+class OddModification:
+    """An O+ parameter a route uses: metres on it and crossings (transitions)."""
+
+    parameter: str
+    length_m: float
+    count: int
+
+
+@dataclass(frozen=True)
+class Route:
+    """One Phase I route: node ids, the segments in order, cost and its parts."""
+
+    nodes: tuple[str, ...]
+    segments: tuple[str, ...]
+    cost: float
+    distance_cost: float
+    preference_cost: float
+    distance_m: float
+    odd_modifications: tuple[OddModification, ...]
+    rank: int = 0
+
+    @property
+    def parameters(self) -> frozenset[str]:
+        """The O+ parameters the route uses."""
+        return frozenset(m.parameter for m in self.odd_modifications)
+
+
+@dataclass(frozen=True, eq=False)
+class CostGraph:
+    """The directed cost graph; node attributes ``segment``, ``s0``, ``s1`` [m]."""
+
+    graph: nx.DiGraph
+    area: DrivableArea
+    pieces: dict[str, tuple[str, ...]]  # segment id → its node ids
+
+    def node_at(self, loc: Location) -> str:
+        """The node containing ``loc``; InputError when not in the drivable area."""
+        nodes = self.pieces.get(loc.segment)
+        if not nodes:
+            raise InputError(
+                f"location {loc.segment}:{loc.pos:g}: not a usable segment of the window"
+            )
+        for node in nodes:
+            data = self.graph.nodes[node]
+            if data["s0"] - 1e-6 <= loc.pos <= data["s1"] + 1e-6:
+                return node
+        raise InputError(
+            f"location {loc.segment}:{loc.pos:g}: inside the blocked part of the segment"
+        )
+
+
+def _pieces(area: DrivableArea, segment_ids) -> Iterator[tuple[str, str, float, float]]:
+    """(node, segment, s0, s1) for every usable segment, split around blocked intervals."""
+    blocked = area.overlay.blocked
+    for sid in segment_ids:
+        length = area.segment_map[sid].length
+        if sid not in blocked:
+            yield sid, sid, 0.0, length
+            continue
+        b0, b1 = blocked[sid]
+        if b0 >= MIN_PIECE:
+            yield f"{sid}#before", sid, 0.0, b0
+        if length - b1 >= MIN_PIECE:
+            yield f"{sid}#after", sid, b1, length
+
+
+def _lateral_pairs(
+    area: DrivableArea, usable: set[str]
+) -> Iterator[tuple[str, str, str | None, str]]:
+    """(a, b, transition, frame) for every lateral move between usable segments."""
+    m = area.segment_map
+
+    def on_road(sid: str) -> bool:  # SUMO changes no lanes inside junctions
+        return sid in usable and "junction" not in m[sid].attributes
+
+    for side in (m.left, m.right):
+        for a, nb in side.items():
+            if on_road(a) and on_road(nb.segment):
+                yield a, nb.segment, None if nb.can_change else "solid_line", "same"
+    for sid in usable:
+        host = m[sid].host_lane
+        if host in usable:
+            yield sid, host, None, "to_host"
+            yield host, sid, None, "from_host"
+
+
+def _to_frame(area: DrivableArea, a: str, b: str, frame: str, s: float) -> float:
+    """Position ``s`` along segment a, expressed along segment b [m]."""
+    m = area.segment_map
+    la, lb = m[a].length, m[b].length
+    if frame == "same":
+        return s * lb / la if la > 0 else s
+    if frame == "reverse":
+        return lb - s * lb / la if la > 0 else lb - s
+    if frame == "to_host":
+        h0, h1 = m[a].host_range
+        return h0 + s * (h1 - h0) / la if la > 0 else h0
+    h0, h1 = m[b].host_range  # from_host
+    return (s - h0) * lb / (h1 - h0) if h1 > h0 else 0.0
+
+
+def build_cost_graph(area: DrivableArea, window=None) -> CostGraph:
+    """The Phase I graph over D, restricted to segments meeting ``window`` (a shapely geometry)."""
+    m, profile = area.segment_map, area.profile
+    ids = [s.id for s in m.query(window)] if window is not None else list(m.segments)
+    usable = {sid for sid in ids if area.usable(sid)}
+    g = nx.DiGraph()
+    pieces: dict[str, list[str]] = defaultdict(list)
+    for node, sid, s0, s1 in _pieces(area, sorted(usable)):
+        g.add_node(
+            node, segment=sid, s0=s0, s1=s1, params=area.params[sid], pref=area.preference[sid]
+        )
+        pieces[sid].append(node)
+    w1, w2 = profile.w1, profile.w2
+    for sid in usable:
+        last = pieces.get(sid, [])
+        if not last or g.nodes[last[-1]]["s1"] < m[sid].length - 1e-6:
+            continue
+        u = last[-1]
+        for nxt in m.successors.get(sid, ()):
+            first = pieces.get(nxt)
+            if first and g.nodes[first[0]]["s0"] <= 1e-6:
+                d = g.nodes[u]["s1"] - g.nodes[u]["s0"]
+                g.add_edge(
+                    u,
+                    first[0],
+                    weight=w1 * d + w2 / area.preference[sid],
+                    d=d,
+                    move="successor",
+                    transition=None,
+                )
+    lateral = list(_lateral_pairs(area, usable))
+    if profile.allows("opposite_lane"):
+        lateral += _opposite_nodes(g, area, usable, pieces)
+    for a, b, transition, frame in lateral:
+        if transition and not profile.allows(transition):
+            continue
+        sa, sb = a.removesuffix(OPPOSITE), b.removesuffix(OPPOSITE)
+        gap = (m[sa].width + m[sb].width) / 2.0
+        extra = w2 / profile.preference(transition) if transition == "solid_line" else 0.0
+        for u, v in itertools.product(pieces.get(a, ()), pieces.get(b, ())):
+            du, dv = g.nodes[u], g.nodes[v]
+            lo, hi = sorted(_to_frame(area, sa, sb, frame, s) for s in (du["s0"], du["s1"]))
+            if min(hi, dv["s1"]) - max(lo, dv["s0"]) > 0.0:
+                g.add_edge(
+                    u,
+                    v,
+                    weight=w1 * gap + w2 / du["pref"] + extra,
+                    d=gap,
+                    move="lateral",
+                    transition=transition if extra or v.endswith(OPPOSITE) else None,
+                    frame=frame,
+                )
+    return CostGraph(g, area, {k: tuple(v) for k, v in pieces.items()})
+
+
+OPPOSITE = "~opposite"
+
+
+def _opposite_nodes(
+    g: nx.DiGraph, area: DrivableArea, usable: set[str], pieces: dict[str, list[str]]
+) -> list[tuple[str, str, str, str]]:
+    """Add ``<b>~opposite`` nodes for the oncoming lanes; return their lateral pairs."""
+    m, profile = area.segment_map, area.profile
+    pairs = []
+    for a, b in m.opposite.items():
+        if not (a in usable and b in usable and b not in area.overlay.blocked):
+            continue
+        if "junction" in m[a].attributes or "junction" in m[b].attributes:
+            continue
+        node = b + OPPOSITE
+        if node not in g:
+            pref = profile.preference("opposite_lane") + sum(
+                profile.preference(p) for p in area.params[b] if profile.allows(p)
+            )
+            g.add_node(
+                node,
+                segment=b,
+                s0=0.0,
+                s1=m[b].length,
+                params=area.params[b] | {"opposite_lane"},
+                pref=pref,
+            )
+            pieces[node] = [node]
+        pairs += [(a, node, "opposite_lane", "reverse"), (node, a, "opposite_lane", "reverse")]
+    return pairs
+
+
+def window_around(area: DrivableArea, start: Location, target: Location, margin: float = 150.0):
+    """A window polygon around start, target and the obstacles, grown by ``margin`` [m]."""
+    m = area.segment_map
+    points = [
+        m[loc.segment].centerline.interpolate(min(loc.pos, m[loc.segment].length))
+        for loc in (start, target)
+    ]
+    points += [o.polygon.centroid for o in area.overlay.obstacles]
+    return MultiPoint(points).convex_hull.buffer(margin)
+
+
+def _route(cg: CostGraph, nodes: list[str], start: Location, target: Location) -> Route:
+    g, area = cg.graph, cg.area
+    w1 = area.profile.w1
+    dist_cost = pref_cost = 0.0
+    used: dict[str, list[float]] = defaultdict(lambda: [0.0, 0])
+    metres = 0.0
+    for i, (u, v) in enumerate(itertools.pairwise(nodes)):
+        e = g.edges[u, v]
+        d = e["d"]
+        if i == 0 and e["move"] == "successor":
+            d = g.nodes[u]["s1"] - start.pos
+        dist_cost += w1 * d
+        pref_cost += e["weight"] - w1 * e["d"]
+        if e["transition"]:
+            used[e["transition"]][1] += 1
+        metres += _metres_on(cg, nodes, i, start)
+    tail = target.pos - (g.nodes[nodes[-1]]["s0"] if len(nodes) > 1 else start.pos)
+    dist_cost += w1 * max(tail, 0.0)
+    metres += max(tail, 0.0)
+    for i, node in enumerate(nodes):
+        on = _metres_on(cg, nodes, i, start) if i < len(nodes) - 1 else max(tail, 0.0)
+        for param in g.nodes[node]["params"]:
+            used[param][0] += on
+    mods = tuple(OddModification(p, round(v[0], 2), int(v[1])) for p, v in sorted(used.items()))
+    segments = tuple(dict.fromkeys(g.nodes[n]["segment"] for n in nodes))
+    return Route(
+        tuple(nodes), segments, dist_cost + pref_cost, dist_cost, pref_cost, round(metres, 2), mods
+    )
+
+
+def _metres_on(cg: CostGraph, nodes: list[str], i: int, start: Location) -> float:
+    """Metres driven along node i before leaving it for node i + 1."""
+    g = cg.graph
+    node = g.nodes[nodes[i]]
+    entry = start.pos if i == 0 else _entry(cg, nodes[i - 1], nodes[i])
+    if g.edges[nodes[i], nodes[i + 1]]["move"] == "successor":
+        return max(node["s1"] - entry, 0.0)
+    exit_ = _exit(cg, nodes[i], nodes[i + 1])
+    return max(exit_ - entry, 0.0)
+
+
+def _entry(cg: CostGraph, prev: str, node: str) -> float:
+    """Where node is entered from prev, along node [m]: its start, or where prev ends beside it."""
+    e = cg.graph.edges[prev, node]
+    data = cg.graph.nodes[node]
+    if e["move"] == "successor":
+        return data["s0"]
+    a, b = cg.graph.nodes[prev]["segment"], data["segment"]
+    ends = [
+        _to_frame(cg.area, a, b, e["frame"], s)
+        for s in (cg.graph.nodes[prev]["s0"], cg.graph.nodes[prev]["s1"])
+    ]
+    return min(max(max(ends) if e["frame"] != "reverse" else min(ends), data["s0"]), data["s1"])
+
+
+def _exit(cg: CostGraph, node: str, nxt: str) -> float:
+    """Where node is left for the lateral neighbour nxt, along node [m]: where nxt begins."""
+    e = cg.graph.edges[node, nxt]
+    data = cg.graph.nodes[node]
+    reverse = {"same": "same", "reverse": "reverse", "to_host": "from_host", "from_host": "to_host"}
+    a, b = cg.graph.nodes[nxt]["segment"], data["segment"]
+    begins = [
+        _to_frame(cg.area, a, b, reverse[e["frame"]], s)
+        for s in (cg.graph.nodes[nxt]["s0"], cg.graph.nodes[nxt]["s1"])
+    ]
+    return min(max(min(begins), data["s0"]), data["s1"])
+
+
+def _distinct(route: Route, accepted: list[Route], share: float) -> bool:
+    seg = set(route.segments)
+    for other in accepted:
+        if route.parameters != other.parameters:
+            continue
+        common = len(seg & set(other.segments)) / max(min(len(seg), len(other.segments)), 1)
+        if common > share:
+            return False
+    return True
+
+
+def find_routes(
+    area: DrivableArea,
+    start: Location,
+    target: Location,
+    k: int | None = None,
+    distinct: bool = True,
+    share: float = DEFAULT_SHARE,
+    window_margin: float | None = 150.0,
+) -> list[Route]:
+    """The k best loopless routes from ``start`` to ``target`` (Yen's algorithm), by cost.
+
+    With ``distinct``, routes that an operator would not see as different (same O+
+    parameters, more than ``share`` of their segments in common) are skipped in favour of the
+    next one; ``distinct=False`` gives the pure Yen result.
+
+    Raises
+    ------
+    InputError
+        Start or target not in the drivable area, or inside a blocked interval.
+    NoRoute
+        No route exists ("Zero candidates found").
+    """
+    k = k or area.profile.k
+    if k < 1:
+        raise InputError(f"k: must be >= 1, got {k}")
+    window = window_around(area, start, target, window_margin) if window_margin else None
+    cg = build_cost_graph(area, window)
+    source, sink = cg.node_at(start), cg.node_at(target)
+    if source == sink:
+        if target.pos < start.pos:
+            raise NoRoute(f"target {target.segment}:{target.pos:g} lies behind the start")
+        return [_route(cg, [source], start, target)]
+    routes: list[Route] = []
+    try:
+        paths = nx.shortest_simple_paths(cg.graph, source, sink, weight="weight")
+        for examined, path in enumerate(paths):
+            route = _route(cg, path, start, target)
+            if not distinct or _distinct(route, routes, share):
+                routes.append(route)
+            if len(routes) == k or examined + 1 >= MAX_EXAMINED:
+                break
+    except nx.NetworkXNoPath:
+        pass
+    if not routes:
+        raise NoRoute(
+            f"Zero candidates found: no route from {start.segment}:{start.pos:g} to "
+            f"{target.segment}:{target.pos:g} under profile {area.profile.name}"
+        )
+    routes.sort(key=lambda r: r.cost)
+    return [_with_rank(r, i + 1) for i, r in enumerate(routes)]
+
+
+def _with_rank(route: Route, rank: int) -> Route:
+    from dataclasses import replace
+
+    return replace(route, rank=rank)
+
+
+def timed_find_routes(*args, **kwargs) -> tuple[list[Route], float]:
+    """:func:`find_routes` and its wall time [ms]."""
+    t0 = time.perf_counter()
+    routes = find_routes(*args, **kwargs)
+    return routes, (time.perf_counter() - t0) * 1000.0
