@@ -156,3 +156,20 @@ def test_prepared_net_is_cached_by_content(tmp_path):
     assert prepared_net(net, tmp_path / "cache") == first and first.stat().st_mtime_ns == stamp
     net.write_text(net.read_text().replace('speed="13.89"', 'speed="13.80"', 1))
     assert prepared_net(net, tmp_path / "cache") != first
+
+
+def test_demo_writes_its_folder_and_refuses_a_foreign_one(capsys, tmp_path):
+    out = tmp_path / "demo"
+    code, stdout, _ = run(capsys, "demo", "--out", out)
+    assert code == 0 and "urban_street" in stdout
+    for name in ("segments.geojson", "lanelet2.osm", "info.json", "nominal_odd.png", "demo.json"):
+        assert (out / name).stat().st_size > 0, name
+    info = json.loads((out / "info.json").read_text())
+    assert info["by_attribute"]["bus_lane"] >= 1 and info["solid_line_sides"] >= 2
+    assert run(capsys, "demo", "--out", out)[0] == 0  # its own folder: replaced
+    foreign = tmp_path / "mine"
+    foreign.mkdir()
+    (foreign / "notes.txt").write_text("keep")
+    code, _, err = run(capsys, "demo", "--out", foreign)
+    assert code == 2 and "not a demo folder" in err
+    assert (foreign / "notes.txt").read_text() == "keep"
