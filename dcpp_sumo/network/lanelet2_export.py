@@ -13,9 +13,10 @@ Topology
 --------
 - Lateral neighbours on one edge (``segment_map.left``) share one line string: the left bound
   of lane *i* is the right bound of lane *i + 1* (lanelet2's condition for a lane change),
-  placed at the mean of the two facing bounds. Facing bounds farther apart than
-  :data:`SHARE_TOLERANCE` (staggered lane stubs of OpenDRIVE imports) keep two lines; the
-  pair is listed in :attr:`Lanelet2Export.unshared`.
+  placed at the mean of the two facing bounds. Facing bounds that lie apart (sideways more
+  than :data:`SHARE_TOLERANCE`: junction lanes that diverge; lengthways more than a quarter of
+  the lane: staggered lane stubs of OpenDRIVE imports) keep a line each, with the same tags,
+  and lanelet2 sees no neighbours there (:attr:`Lanelet2Export.unshared`).
 - Successors share points: the end points of a lanelet's bounds are the start points of its
   successors' bounds. End points linked by ``segment_map.successors`` are merged, best-aligned
   links first, when both pairs (left–left, right–right) lie within :data:`SNAP_TOLERANCE`; the
@@ -27,8 +28,12 @@ Topology
 - lanelet2's loader re-orients a bound when the middle point of the other bound lies on its
   wrong side (``geometry::align``), which breaks the topology. The inner bound of a tight
   junction turn loops back and triggers this; such junction bounds lose their interior points
-  or, when shorter than :data:`COLLAPSE_LENGTH`, shrink to a single point. Lanelets that still
-  fail are listed in :attr:`Lanelet2Export.misaligned`.
+  or, when shorter than :data:`COLLAPSE_LENGTH`, shrink to a single point (which moves the
+  two normal-lane end points it joins by up to half that length). Lanelets that still fail
+  are listed in :attr:`Lanelet2Export.misaligned`.
+- Normal-lane points therefore stay where the net has them, except on shared lines (mean of
+  the two bounds), at direct normal-to-normal links (mean of both end points) and at shrunk
+  inner corners.
 
 Tags
 ----
