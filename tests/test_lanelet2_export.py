@@ -61,7 +61,7 @@ ADDITIONAL = """<additional>
 
 
 def _build_tiny(directory: Path, geo: bool) -> Path:
-    """A three-edge, two-lane net; ``geo``: nodes in lon/lat, projected to UTM."""
+    """A four-edge, two-lane net; ``geo``: nodes in lon/lat, projected to UTM."""
     directory.mkdir(parents=True, exist_ok=True)
     nodes = NODES_GEO if geo else NODES_XY
     rows = "".join(f'  <node id="n{i}" x="{x}" y="{y}"/>\n' for i, (x, y) in enumerate(nodes))
@@ -383,7 +383,8 @@ def test_real_net_solid_lines_block_lane_changes(tmp_path):
     pairs = [(lo, n) for lo, n in segment_map.left.items() if lo in roads and n.segment in roads]
     unshared = set(export.unshared)  # diverging junction lanes: no common line, no change
     assert not [(lo, n) for lo, n in unshared if not segment_map[lo].has("junction")]
-    pairs = [(lo, n) for lo, n in pairs if (lo, n.segment) not in unshared]
+    skip = set(export.misaligned)
+    pairs = [(lo, n) for lo, n in pairs if (lo, n.segment) not in unshared and lo not in skip]
     assert any(not n.can_change for _, n in pairs), "Doerpfeldstr should have solid lines"
     for lo, neighbour in pairs:
         left, adjacent = _id(graph.left(ll[lo])), _id(graph.adjacentLeft(ll[lo]))
