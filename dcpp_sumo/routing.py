@@ -26,10 +26,9 @@ from __future__ import annotations
 
 import itertools
 import logging
-import time
 from collections import defaultdict
 from collections.abc import Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import networkx as nx
 from shapely.geometry import MultiPoint
@@ -387,17 +386,4 @@ def find_routes(
             f"{target.segment}:{target.pos:g} under profile {area.profile.name}"
         )
     routes.sort(key=lambda r: r.cost)
-    return [_with_rank(r, i + 1) for i, r in enumerate(routes)]
-
-
-def _with_rank(route: Route, rank: int) -> Route:
-    from dataclasses import replace
-
-    return replace(route, rank=rank)
-
-
-def timed_find_routes(*args, **kwargs) -> tuple[list[Route], float]:
-    """:func:`find_routes` and its wall time [ms]."""
-    t0 = time.perf_counter()
-    routes = find_routes(*args, **kwargs)
-    return routes, (time.perf_counter() - t0) * 1000.0
+    return [replace(r, rank=i + 1) for i, r in enumerate(routes)]
