@@ -36,6 +36,7 @@ import shapely
 from shapely.geometry import LineString, MultiPolygon, Polygon
 from shapely.geometry.base import BaseGeometry
 
+from dcpp_sumo.errors import NetworkFileError, located
 from dcpp_sumo.network import geometry as geom
 from dcpp_sumo.network.geo import NetProjection, projection_of
 from dcpp_sumo.network.sumo_reader import (
@@ -44,6 +45,7 @@ from dcpp_sumo.network.sumo_reader import (
     LaneRecord,
     Location,
     NetRecord,
+    ParkingSpace,
     StoppingPlaceRecord,
     read_additional,
     read_net,
@@ -450,7 +452,7 @@ def _place_segment(place: StoppingPlaceRecord, host: Segment) -> Segment:
     )
 
 
-def _space_box(space) -> Polygon:
+def _space_box(space: ParkingSpace) -> Polygon:
     """Box of an explicit parking space; SUMO's angle is degrees clockwise from north."""
     heading = math.radians(90.0 - space.angle)
     d = np.array([math.cos(heading), math.sin(heading)])
@@ -533,8 +535,6 @@ def _polygon_geometries(
     additional: AdditionalRecord, projection: NetProjection | None, source: str
 ) -> tuple[list[Polygon], list[tuple[str, Polygon]]]:
     """Buildings (to cut from off-road strips) and parking polygons from additional files."""
-    from dcpp_sumo.errors import NetworkFileError, located
-
     buildings, parking = [], []
     for poly in additional.polygons:
         shape = poly.shape
