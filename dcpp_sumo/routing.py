@@ -33,6 +33,7 @@ from dataclasses import dataclass, replace
 import networkx as nx
 from shapely.geometry import MultiPoint
 
+from dcpp_sumo import ksp
 from dcpp_sumo.drivable import DrivableArea
 from dcpp_sumo.errors import InputError, Unfeasible
 
@@ -43,7 +44,7 @@ MIN_PIECE = 1.0
 DEFAULT_SHARE = 0.8
 """Routes with the same O+ parameters sharing more than this share of segments are one option."""
 MAX_EXAMINED = 60
-"""Yen routes examined at most while looking for k distinct ones."""
+"""Loopless routes examined at most while looking for k distinct ones."""
 
 
 class NoRoute(Unfeasible):
@@ -130,19 +131,16 @@ def _lateral_pairs(
 ) -> Iterator[tuple[str, str, str | None, str]]:
     """(a, b, transition, frame) for every lateral move between usable segments."""
     m = area.segment_map
-
-    def on_road(sid: str) -> bool:  # SUMO changes no lanes inside junctions
-        return sid in usable and "junction" not in m[sid].attributes
-
-    for side in (m.left, m.right):
-        for a, nb in side.items():
-            if on_road(a) and on_road(nb.segment):
+    on_road = {sid for sid in usable if "junction" not in m[sid].attributes}  # no lane changes
+    for a in on_road:  # inside junctions, as in SUMO
+        for side in (m.left, m.right):
+            nb = side.get(a)
+            if nb is not None and nb.segment in on_road:
                 yield a, nb.segment, None if nb.can_change else "solid_line", "same"
-    for sid in usable:
-        host = m[sid].host_lane
+        host = m[a].host_lane
         if host in usable:
-            yield sid, host, None, "to_host"
-            yield host, sid, None, "from_host"
+            yield a, host, None, "to_host"
+            yield host, a, None, "from_host"
 
 
 def _to_frame(area: DrivableArea, a: str, b: str, frame: str, s: float) -> float:
@@ -165,61 +163,71 @@ def build_cost_graph(area: DrivableArea, window=None) -> CostGraph:
     m, profile = area.segment_map, area.profile
     ids = [s.id for s in m.query(window)] if window is not None else list(m.segments)
     usable = {sid for sid in ids if area.usable(sid)}
-    g = nx.DiGraph()
+    nodes: dict[str, dict] = {}
     pieces: dict[str, list[str]] = defaultdict(list)
     for node, sid, s0, s1 in _pieces(area, sorted(usable)):
-        g.add_node(
-            node, segment=sid, s0=s0, s1=s1, params=area.params[sid], pref=area.preference[sid]
-        )
+        pref = area.preference[sid]
+        nodes[node] = {"segment": sid, "s0": s0, "s1": s1, "params": area.params[sid], "pref": pref}
         pieces[sid].append(node)
-    w1, w2 = profile.w1, profile.w2
-    for sid in usable:
-        last = pieces.get(sid, [])
-        if not last or g.nodes[last[-1]]["s1"] < m[sid].length - 1e-6:
-            continue
-        u = last[-1]
-        for nxt in m.successors.get(sid, ()):
-            first = pieces.get(nxt)
-            if first and g.nodes[first[0]]["s0"] <= 1e-6:
-                d = g.nodes[u]["s1"] - g.nodes[u]["s0"]
-                g.add_edge(
-                    u,
-                    first[0],
-                    weight=w1 * d + w2 / area.preference[sid],
-                    d=d,
-                    move="successor",
-                    transition=None,
-                )
     lateral = list(_lateral_pairs(area, usable))
     if profile.allows("opposite_lane"):
-        lateral += _opposite_nodes(g, area, usable, pieces)
+        lateral += _opposite_nodes(nodes, area, usable, pieces)
+    g = nx.DiGraph()
+    g.add_nodes_from(nodes.items())
+    g.add_edges_from(_successor_edges(area, usable, nodes, pieces))
+    g.add_edges_from(_lateral_edges(area, lateral, nodes, pieces))
+    return CostGraph(g, area, {k: tuple(v) for k, v in pieces.items()})
+
+
+def _successor_edges(area: DrivableArea, usable: set[str], nodes: dict, pieces: dict) -> Iterator:
+    """(u, v, data) for the moves along SUMO connections, end of one node to start of next."""
+    m, w1, w2 = area.segment_map, area.profile.w1, area.profile.w2
+    for sid in usable:
+        own = pieces.get(sid)
+        if not own or nodes[own[-1]]["s1"] < m[sid].length - 1e-6:
+            continue
+        u = nodes[own[-1]]
+        d = u["s1"] - u["s0"]
+        data = {"weight": w1 * d + w2 / u["pref"], "d": d, "move": "successor", "transition": None}
+        for nxt in m.successors.get(sid, ()):
+            first = pieces.get(nxt)
+            if first and nodes[first[0]]["s0"] <= 1e-6:
+                yield own[-1], first[0], dict(data)
+
+
+def _lateral_edges(area: DrivableArea, lateral: list, nodes: dict, pieces: dict) -> Iterator:
+    """(u, v, data) for the sideways moves between pieces that lie beside each other."""
+    m, profile, w1, w2 = area.segment_map, area.profile, area.profile.w1, area.profile.w2
     for a, b, transition, frame in lateral:
         if transition and not profile.allows(transition):
             continue
         sa, sb = a.removesuffix(OPPOSITE), b.removesuffix(OPPOSITE)
         gap = (m[sa].width + m[sb].width) / 2.0
         extra = w2 / profile.preference(transition) if transition == "solid_line" else 0.0
+        counted = transition if extra or b.endswith(OPPOSITE) else None
         for u, v in itertools.product(pieces.get(a, ()), pieces.get(b, ())):
-            du, dv = g.nodes[u], g.nodes[v]
+            du, dv = nodes[u], nodes[v]
             lo, hi = sorted(_to_frame(area, sa, sb, frame, s) for s in (du["s0"], du["s1"]))
             if min(hi, dv["s1"]) - max(lo, dv["s0"]) > 0.0:
-                g.add_edge(
+                weight = w1 * gap + w2 / du["pref"] + extra
+                yield (
                     u,
                     v,
-                    weight=w1 * gap + w2 / du["pref"] + extra,
-                    d=gap,
-                    move="lateral",
-                    transition=transition if extra or v.endswith(OPPOSITE) else None,
-                    frame=frame,
+                    {
+                        "weight": weight,
+                        "d": gap,
+                        "move": "lateral",
+                        "transition": counted,
+                        "frame": frame,
+                    },
                 )
-    return CostGraph(g, area, {k: tuple(v) for k, v in pieces.items()})
 
 
 OPPOSITE = "~opposite"
 
 
 def _opposite_nodes(
-    g: nx.DiGraph, area: DrivableArea, usable: set[str], pieces: dict[str, list[str]]
+    nodes: dict, area: DrivableArea, usable: set[str], pieces: dict[str, list[str]]
 ) -> list[tuple[str, str, str, str]]:
     """Add ``<b>~opposite`` nodes for the oncoming lanes; return their lateral pairs."""
     m, profile = area.segment_map, area.profile
@@ -230,18 +238,18 @@ def _opposite_nodes(
         if "junction" in m[a].attributes or "junction" in m[b].attributes:
             continue
         node = b + OPPOSITE
-        if node not in g:
+        if node not in nodes:
             pref = profile.preference("opposite_lane") + sum(
                 profile.preference(p) for p in area.params[b] if profile.allows(p)
             )
-            g.add_node(
-                node,
-                segment=b,
-                s0=0.0,
-                s1=m[b].length,
-                params=area.params[b] | {"opposite_lane"},
-                pref=pref,
-            )
+            params = area.params[b] | {"opposite_lane"}
+            nodes[node] = {
+                "segment": b,
+                "s0": 0.0,
+                "s1": m[b].length,
+                "params": params,
+                "pref": pref,
+            }
             pieces[node] = [node]
         pairs += [(a, node, "opposite_lane", "reverse"), (node, a, "opposite_lane", "reverse")]
     return pairs
@@ -259,41 +267,45 @@ def window_around(area: DrivableArea, start: Location, target: Location, margin:
 
 
 def _route(cg: CostGraph, nodes: list[str], start: Location, target: Location) -> Route:
-    g, area = cg.graph, cg.area
-    w1 = area.profile.w1
-    dist_cost = pref_cost = 0.0
+    """The Route along ``nodes``: costs from the edge data, metres and ODD modifications.
+
+    These helpers read networkx's adjacency dicts (``_node``, ``_succ``) directly: the views
+    cost more than the work here.
+    """
+    g, w1 = cg.graph, cg.area.profile.w1
+    edges = [g._succ[u][v] for u, v in itertools.pairwise(nodes)]
+    tail = max(target.pos - (g._node[nodes[-1]]["s0"] if len(nodes) > 1 else start.pos), 0.0)
+    on = [_metres_on(cg, nodes, i, start) for i in range(len(nodes) - 1)] + [tail]
+    dist_cost = w1 * (sum(e["d"] for e in edges) + tail)
+    pref_cost = sum(e["weight"] - w1 * e["d"] for e in edges)
     used: dict[str, list[float]] = defaultdict(lambda: [0.0, 0])
-    metres = 0.0
-    for i, (u, v) in enumerate(itertools.pairwise(nodes)):
-        e = g.edges[u, v]
-        d = e["d"]
-        if i == 0 and e["move"] == "successor":
-            d = g.nodes[u]["s1"] - start.pos
-        dist_cost += w1 * d
-        pref_cost += e["weight"] - w1 * e["d"]
+    for e in edges:
         if e["transition"]:
             used[e["transition"]][1] += 1
-        metres += _metres_on(cg, nodes, i, start)
-    tail = target.pos - (g.nodes[nodes[-1]]["s0"] if len(nodes) > 1 else start.pos)
-    dist_cost += w1 * max(tail, 0.0)
-    metres += max(tail, 0.0)
-    for i, node in enumerate(nodes):
-        on = _metres_on(cg, nodes, i, start) if i < len(nodes) - 1 else max(tail, 0.0)
-        for param in g.nodes[node]["params"]:
-            used[param][0] += on
+    for node, metres in zip(nodes, on, strict=True):
+        for param in g._node[node]["params"]:
+            used[param][0] += metres
     mods = tuple(OddModification(p, round(v[0], 2), int(v[1])) for p, v in sorted(used.items()))
-    segments = tuple(dict.fromkeys(g.nodes[n]["segment"] for n in nodes))
+    segments = tuple(dict.fromkeys(g._node[n]["segment"] for n in nodes))
     return Route(
-        tuple(nodes), segments, dist_cost + pref_cost, dist_cost, pref_cost, round(metres, 2), mods
+        tuple(nodes), segments, dist_cost + pref_cost, dist_cost, pref_cost, round(sum(on), 2), mods
     )
+
+
+def _signature(cg: CostGraph, nodes: list[str]) -> tuple[frozenset[str], frozenset[str]]:
+    """Segments and O+ parameters of a path: what an operator tells options apart by."""
+    g = cg.graph
+    params = {p for n in nodes for p in g._node[n]["params"]}
+    params |= {g._succ[u][v]["transition"] for u, v in itertools.pairwise(nodes)} - {None}
+    return frozenset(g._node[n]["segment"] for n in nodes), frozenset(params)
 
 
 def _metres_on(cg: CostGraph, nodes: list[str], i: int, start: Location) -> float:
     """Metres driven along node i before leaving it for node i + 1."""
     g = cg.graph
-    node = g.nodes[nodes[i]]
+    node = g._node[nodes[i]]
     entry = start.pos if i == 0 else _entry(cg, nodes[i - 1], nodes[i])
-    if g.edges[nodes[i], nodes[i + 1]]["move"] == "successor":
+    if g._succ[nodes[i]][nodes[i + 1]]["move"] == "successor":
         return max(node["s1"] - entry, 0.0)
     exit_ = _exit(cg, nodes[i], nodes[i + 1])
     return max(exit_ - entry, 0.0)
@@ -301,39 +313,54 @@ def _metres_on(cg: CostGraph, nodes: list[str], i: int, start: Location) -> floa
 
 def _entry(cg: CostGraph, prev: str, node: str) -> float:
     """Where node is entered from prev, along node [m]: its start, or where prev ends beside it."""
-    e = cg.graph.edges[prev, node]
-    data = cg.graph.nodes[node]
+    e = cg.graph._succ[prev][node]
+    data = cg.graph._node[node]
     if e["move"] == "successor":
         return data["s0"]
-    a, b = cg.graph.nodes[prev]["segment"], data["segment"]
+    a, b = cg.graph._node[prev]["segment"], data["segment"]
     ends = [
         _to_frame(cg.area, a, b, e["frame"], s)
-        for s in (cg.graph.nodes[prev]["s0"], cg.graph.nodes[prev]["s1"])
+        for s in (cg.graph._node[prev]["s0"], cg.graph._node[prev]["s1"])
     ]
     return min(max(max(ends) if e["frame"] != "reverse" else min(ends), data["s0"]), data["s1"])
 
 
 def _exit(cg: CostGraph, node: str, nxt: str) -> float:
     """Where node is left for the lateral neighbour nxt, along node [m]: where nxt begins."""
-    e = cg.graph.edges[node, nxt]
-    data = cg.graph.nodes[node]
+    e = cg.graph._succ[node][nxt]
+    data = cg.graph._node[node]
     reverse = {"same": "same", "reverse": "reverse", "to_host": "from_host", "from_host": "to_host"}
-    a, b = cg.graph.nodes[nxt]["segment"], data["segment"]
+    a, b = cg.graph._node[nxt]["segment"], data["segment"]
     begins = [
         _to_frame(cg.area, a, b, reverse[e["frame"]], s)
-        for s in (cg.graph.nodes[nxt]["s0"], cg.graph.nodes[nxt]["s1"])
+        for s in (cg.graph._node[nxt]["s0"], cg.graph._node[nxt]["s1"])
     ]
     return min(max(min(begins), data["s0"]), data["s1"])
 
 
-def _distinct(route: Route, accepted: list[Route], share: float) -> bool:
-    seg = set(route.segments)
-    for other in accepted:
-        if route.parameters != other.parameters:
-            continue
-        common = len(seg & set(other.segments)) / max(min(len(seg), len(other.segments)), 1)
-        if common > share:
-            return False
+def _start_at(cg: CostGraph, source: str, start: Location) -> None:
+    """Let the successor moves out of the start node count only the distance from ``start``."""
+    profile, node = cg.area.profile, cg.graph._node[source]
+    for data in cg.graph.succ[source].values():
+        if data["move"] == "successor":
+            data["d"] = node["s1"] - start.pos
+            data["weight"] = profile.w1 * data["d"] + profile.w2 / node["pref"]
+
+
+def _distinct(
+    signature: tuple[frozenset[str], frozenset[str]],
+    accepted: list[tuple[frozenset[str], frozenset[str]]],
+    share: float,
+) -> bool:
+    """False when an accepted path has the same parameters and shares > ``share`` of segments."""
+    segments, params = signature
+    for other_segments, other_params in accepted:
+        if params == other_params:
+            common = len(segments & other_segments) / max(
+                min(len(segments), len(other_segments)), 1
+            )
+            if common > share:
+                return False
     return True
 
 
@@ -346,11 +373,14 @@ def find_routes(
     share: float = DEFAULT_SHARE,
     window_margin: float | None = 150.0,
 ) -> list[Route]:
-    """The k best loopless routes from ``start`` to ``target`` (Yen's algorithm), by cost.
+    """The k best loopless routes from ``start`` to ``target``, by cost.
+
+    The routes come from :func:`dcpp_sumo.ksp.shortest_simple_paths`: the same sequence as
+    Yen's algorithm, for about the price of one Dijkstra.
 
     With ``distinct``, routes that an operator would not see as different (same O+
     parameters, more than ``share`` of their segments in common) are skipped in favour of the
-    next one; ``distinct=False`` gives the pure Yen result.
+    next one; ``distinct=False`` gives the pure k-shortest (Yen) result.
 
     Raises
     ------
@@ -359,23 +389,41 @@ def find_routes(
     NoRoute
         No route exists ("Zero candidates found").
     """
+    window = window_around(area, start, target, window_margin) if window_margin else None
+    return search_routes(build_cost_graph(area, window), start, target, k, distinct, share)
+
+
+def search_routes(
+    cg: CostGraph,
+    start: Location,
+    target: Location,
+    k: int | None = None,
+    distinct: bool = True,
+    share: float = DEFAULT_SHARE,
+) -> list[Route]:
+    """:func:`find_routes` on a cost graph built already.
+
+    The successor moves out of the start node are re-weighted for ``start`` in place.
+    """
+    area = cg.area
     k = k or area.profile.k
     if k < 1:
         raise InputError(f"k: must be >= 1, got {k}")
-    window = window_around(area, start, target, window_margin) if window_margin else None
-    cg = build_cost_graph(area, window)
     source, sink = cg.node_at(start), cg.node_at(target)
     if source == sink:
         if target.pos < start.pos:
             raise NoRoute(f"target {target.segment}:{target.pos:g} lies behind the start")
         return [_route(cg, [source], start, target)]
+    _start_at(cg, source, start)
     routes: list[Route] = []
+    accepted: list[tuple[frozenset[str], frozenset[str]]] = []
     try:
-        paths = nx.shortest_simple_paths(cg.graph, source, sink, weight="weight")
-        for examined, path in enumerate(paths):
-            route = _route(cg, path, start, target)
-            if not distinct or _distinct(route, routes, share):
-                routes.append(route)
+        paths = ksp.shortest_simple_paths(cg.graph, source, sink, weight="weight")
+        for examined, (_, path) in enumerate(paths):
+            signature = _signature(cg, path)
+            if not distinct or _distinct(signature, accepted, share):
+                accepted.append(signature)
+                routes.append(_route(cg, path, start, target))
             if len(routes) == k or examined + 1 >= MAX_EXAMINED:
                 break
     except nx.NetworkXNoPath:
