@@ -8,6 +8,7 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import re
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -135,6 +136,103 @@ def cmd_plot(args: argparse.Namespace) -> int:
     return 0
 
 
+_NUMBER = re.compile(r"^-?\d+(\.\d*)?$")  # float() would take "12_0", a lane id
+
+
+def _split_numbers(text: str, most: int) -> tuple[str, list[float]]:
+    """Split up to ``most`` trailing ``:NUMBER`` parts off ``text`` (lane ids may hold ':')."""
+    parts = text.split(":")
+    numbers: list[float] = []
+    while len(parts) > 1 and len(numbers) < most and _NUMBER.match(parts[-1]):
+        numbers.insert(0, float(parts.pop()))
+    return ":".join(parts), numbers
+
+
+def _obstacle_spec(text: str) -> tuple[str, float, float]:
+    """``LANE:POS[:LENGTH]`` → (lane, front position [m], length [m], default 5)."""
+    lane, numbers = _split_numbers(text, 2)
+    if not numbers:
+        raise InputError(f"--obstacle {text!r}: expected LANE:POS[:LENGTH]")
+    return lane, numbers[0], numbers[1] if len(numbers) == 2 else 5.0
+
+
+def cmd_routes(args: argparse.Namespace) -> int:
+    import time
+
+    from dcpp_sumo import drivable, odd, routing
+
+    t0 = time.perf_counter()
+    segment_map = _load(args)
+    profile = odd.load_profile(args.odd)
+    timing: dict[str, float] = {}
+
+    def lap(name: str, since: float) -> float:
+        now = time.perf_counter()
+        timing[name] = round((now - since) * 1000.0, 3)
+        return now
+
+    t1 = lap("load", t0)
+    obstacles = []
+    for spec in args.obstacle:
+        lane, pos, length = _obstacle_spec(spec)
+        obstacles.append(drivable.lane_obstacle(segment_map, lane, pos, length))
+    overlay = drivable.update_map(segment_map, obstacles)
+    t2 = lap("map_update", t1)
+    area = drivable.calculate_drivable_area(segment_map, overlay, profile)
+    t3 = lap("drivable_area", t2)
+    start = _resolve(segment_map, args.from_, "--from", 0.0)
+    if args.to:
+        target = _resolve(segment_map, args.to, "--to", None)
+    elif args.obstacle:
+        lane, pos, _ = _obstacle_spec(args.obstacle[0])
+        ahead = routing.straight_ahead(segment_map, lane, pos + profile.target_distance + 1.0)
+        target = routing.target_past(segment_map, ahead, lane, pos, profile.target_distance)
+    else:
+        raise InputError("--to: required without --obstacle")
+    routes = routing.find_routes(area, start, target, k=args.k)
+    lap("phase1", t3)
+    timing["total"] = round((time.perf_counter() - t1) * 1000.0, 3)
+    result = {
+        "net": str(args.net),
+        "profile": profile.name,
+        "start": {"segment": start.segment, "pos": start.pos},
+        "target": {"segment": target.segment, "pos": target.pos},
+        "obstacles": [
+            {"polygon": [[round(x, 3), round(y, 3)] for x, y in o.polygon.exterior.coords]}
+            for o in obstacles
+        ],
+        "routes": routing.routes_to_json(routes),
+        "timing_ms": timing,
+    }
+    if args.json:
+        print(json.dumps(result, indent=2))
+    else:
+        for r in result["routes"]:
+            mods = ", ".join(
+                f"{m['parameter']} {m['length_m']:g} m" + (f" ×{m['count']}" if m["count"] else "")
+                for m in r["odd_modifications"]
+            )
+            print(
+                f"{r['rank']}. cost {r['cost']:.1f}  {r['distance_m']:.0f} m  "
+                f"{' → '.join(r['segments'])}  [{mods or 'nominal'}]"
+            )
+    return 0
+
+
+def _resolve(segment_map, text: str, option: str, default_pos: float | None):
+    from dcpp_sumo.routing import Location
+
+    lane, numbers = _split_numbers(text, 1)
+    pos = numbers[0] if numbers else None
+    if lane not in segment_map.segments:
+        raise InputError(f"{option} {text!r}: {lane!r} is not a segment of {segment_map.source}")
+    length = segment_map[lane].length
+    pos = (length if default_pos is None else default_pos) if pos is None else pos
+    if not 0.0 <= pos <= length + 1e-6:
+        raise InputError(f"{option} {text!r}: position {pos:g} m outside 0..{length:g} m")
+    return Location(lane, pos)
+
+
 def cmd_prepare(args: argparse.Namespace) -> int:
     from dcpp_sumo.fileio import check_writable
     from dcpp_sumo.network.prepare import prepare_net
@@ -226,6 +324,51 @@ def build_parser() -> argparse.ArgumentParser:
     plot.add_argument("--bbox", type=_bbox, metavar="x0,y0,x1,y1", help="view in net XY [m]")
     plot.add_argument("--force", action="store_true", help="replace an existing file")
     plot.set_defaults(func=cmd_plot)
+
+    routes = sub.add_parser("routes", help="Phase I: the k best routes through the extended ODD")
+    routes.add_argument("--net", type=Path, required=True, help="SUMO network")
+    routes.add_argument(
+        "--additional",
+        "-a",
+        type=Path,
+        nargs="+",
+        default=[],
+        metavar="FILE",
+        help="additional files (parkingArea, busStop, poly)",
+    )
+    routes.add_argument(
+        "--off-road-width",
+        type=float,
+        default=2.0,
+        metavar="M",
+        help="width of the off-road strips [m] (default 2)",
+    )
+    routes.add_argument(
+        "--odd", type=Path, required=True, metavar="PROFILE", help="ODD profile (TOML)"
+    )
+    routes.add_argument(
+        "--from",
+        dest="from_",
+        required=True,
+        metavar="LANE[:POS]",
+        help="start lane and position [m] (default 0)",
+    )
+    routes.add_argument(
+        "--to",
+        metavar="LANE[:POS]",
+        help="target (default: the profile's "
+        "target distance past the first obstacle, straight ahead)",
+    )
+    routes.add_argument(
+        "--obstacle",
+        action="append",
+        default=[],
+        metavar="LANE:POS[:LENGTH]",
+        help="a box whose front is at POS [m] on LANE, LENGTH m long (default 5)",
+    )
+    routes.add_argument("--k", type=int, help="number of routes (default: the profile's k)")
+    routes.add_argument("--json", action="store_true", help="print a JSON object")
+    routes.set_defaults(func=cmd_routes)
 
     prep = nsub.add_parser(
         "prepare", help="add opposite-lane relations (netconvert --opposites.guess)"

@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import itertools
 import logging
+import math
 from collections import defaultdict
 from collections.abc import Iterator
 from dataclasses import dataclass, replace
@@ -435,3 +436,71 @@ def search_routes(
         )
     routes.sort(key=lambda r: r.cost)
     return [replace(r, rank=i + 1) for i, r in enumerate(routes)]
+
+
+def target_past(segment_map, lanes: list[str], lane: str, pos: float, distance: float) -> Location:
+    """The point ``distance`` [m] past ``pos`` on ``lane`` along the lane sequence ``lanes``.
+
+    ``lanes`` is the ego's planned route as consecutive segments (internal lanes included);
+    it must contain ``lane``. Past the end of the sequence the target is its last point.
+    """
+    if lane not in lanes:
+        raise InputError(f"lane {lane!r} is not on the planned route")
+    remaining = distance
+    for i, sid in enumerate(lanes[lanes.index(lane) :]):
+        length = segment_map[sid].length
+        here = pos if i == 0 else 0.0
+        if here + remaining <= length:
+            return Location(sid, here + remaining)
+        remaining -= length - here
+    return Location(lanes[-1], segment_map[lanes[-1]].length)
+
+
+def straight_ahead(segment_map, lane: str, distance: float) -> list[str]:
+    """Lanes from ``lane`` on for ``distance`` [m], taking the successor that turns least."""
+    lanes = [lane]
+    covered = segment_map[lane].length
+    while covered < distance:
+        options = [s for s in segment_map.successors.get(lanes[-1], ()) if s not in lanes]
+        if not options:
+            break
+        heading = _end_heading(segment_map[lanes[-1]])
+        lanes.append(
+            min(options, key=lambda s: abs(_turn(heading, _start_heading(segment_map[s]))))
+        )
+        covered += segment_map[lanes[-1]].length
+    return lanes
+
+
+def _end_heading(seg) -> float:
+    (x0, y0), (x1, y1) = seg.centerline.coords[-2], seg.centerline.coords[-1]
+    return math.atan2(y1 - y0, x1 - x0)
+
+
+def _start_heading(seg) -> float:
+    (x0, y0), (x1, y1) = seg.centerline.coords[0], seg.centerline.coords[1]
+    return math.atan2(y1 - y0, x1 - x0)
+
+
+def _turn(a: float, b: float) -> float:
+    return (b - a + math.pi) % (2 * math.pi) - math.pi
+
+
+def routes_to_json(routes: list[Route]) -> list[dict]:
+    """Routes as documented in docs/routing.md."""
+    return [
+        {
+            "rank": r.rank,
+            "cost": round(r.cost, 4),
+            "distance_m": r.distance_m,
+            "distance_cost": round(r.distance_cost, 4),
+            "preference_cost": round(r.preference_cost, 4),
+            "segments": list(r.segments),
+            "nodes": list(r.nodes),
+            "odd_modifications": [
+                {"parameter": m.parameter, "length_m": m.length_m, "count": m.count}
+                for m in r.odd_modifications
+            ],
+        }
+        for r in routes
+    ]
