@@ -208,10 +208,11 @@ def _zone(i: int, table: Any, source: str) -> Zone:
     if crs not in ("lonlat", "net_xy"):
         raise _fail(source, f"{key}.crs", f"expected 'lonlat' or 'net_xy', got {crs!r}")
     try:
-        polygon = Polygon([(float(x), float(y)) for x, y in table.get("polygon", [])])
+        points = [(float(x), float(y)) for x, y in table.get("polygon", [])]
     except (TypeError, ValueError) as exc:
         raise _fail(source, f"{key}.polygon", "expected a list of [x, y] pairs") from exc
-    if len(polygon.exterior.coords) < 4 or not polygon.is_valid or polygon.area <= 0:
+    polygon = Polygon(points) if len(points) >= 3 else Polygon()
+    if polygon.is_empty or not polygon.is_valid or polygon.area <= 0:
         raise _fail(
             source, f"{key}.polygon", "not a valid polygon (3+ points, no self-intersection)"
         )

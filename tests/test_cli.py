@@ -173,3 +173,75 @@ def test_demo_writes_its_folder_and_refuses_a_foreign_one(capsys, tmp_path):
     code, _, err = run(capsys, "demo", "--out", foreign)
     assert code == 2 and "not a demo folder" in err
     assert (foreign / "notes.txt").read_text() == "keep"
+
+
+def _routes_args(net="urban_street", profile="paper", *extra):
+    from tests.conftest import NETWORKS, ROOT
+
+    folder = NETWORKS / net
+    add = ["-a", str(folder / f"{net}.add.xml")]
+    return [
+        "routes",
+        "--net",
+        str(folder / "net.net.xml"),
+        *add,
+        "--odd",
+        str(ROOT / "odd_profiles" / f"{profile}.toml"),
+        *extra,
+    ]
+
+
+def test_routes_json(capsys):
+    code, out, _ = run(
+        capsys,
+        *_routes_args(
+            "urban_street", "paper", "--from", "E2_1:40", "--obstacle", "E2_1:60", "--json"
+        ),
+    )
+    assert code == 0
+    result = json.loads(out)
+    assert result["target"] == {"segment": "E2_1", "pos": 90.0}  # 30 m past the obstacle
+    routes = result["routes"]
+    assert [r["rank"] for r in routes] == [1, 2, 3]
+    assert routes[1]["segments"] == ["E2_1", "parkingArea:pa_E2"]
+    assert routes[1]["odd_modifications"] == [{"parameter": "parking", "length_m": 9.0, "count": 0}]
+    assert set(routes[0]) >= {
+        "rank",
+        "cost",
+        "distance_m",
+        "preference_cost",
+        "segments",
+        "odd_modifications",
+    }
+    assert set(result["timing_ms"]) >= {"map_update", "drivable_area", "phase1", "total"}
+    assert len(result["obstacles"][0]["polygon"]) == 5
+
+
+def test_routes_zero_candidates_and_bad_input(capsys):
+    code, _, err = run(
+        capsys,
+        *_routes_args("two_way_single", "nominal", "--from", "E0_1:80", "--obstacle", "E0_1:100"),
+    )
+    assert code == 1 and "Zero candidates found" in err
+    code, _, err = run(
+        capsys, *_routes_args("two_way_single", "nominal", "--from", "NOPE_1:3", "--to", "E0_1")
+    )
+    assert code == 2 and "'NOPE_1' is not a segment" in err
+    code, _, err = run(
+        capsys, *_routes_args("two_way_single", "nominal", "--from", "E0_1:9999", "--to", "E0_1")
+    )
+    assert code == 2 and "position 9999 m outside" in err
+    code, _, err = run(
+        capsys,
+        *_routes_args("two_way_single", "nominal", "--from", "E0_1", "--obstacle", "E0_1:abc"),
+    )
+    assert code == 2 and "expected LANE:POS[:LENGTH]" in err
+
+
+def test_location_parsing_keeps_lane_ids_whole():
+    from dcpp_sumo.cli import _obstacle_spec, _split_numbers
+
+    assert _split_numbers(":J1_0_0:3.5", 1) == (":J1_0_0", [3.5])
+    assert _split_numbers("123_0", 1) == ("123_0", [])  # float("123_0") would be 1230
+    assert _obstacle_spec("E0_1:80") == ("E0_1", 80.0, 5.0)
+    assert _obstacle_spec("-E0_1:80:7") == ("-E0_1", 80.0, 7.0)
