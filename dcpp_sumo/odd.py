@@ -14,6 +14,8 @@ A profile file (documented in ``docs/odd_profiles.md``)::
     w2 = 100.0                          # weight of 1/preference
     k = 3
     target_distance = 30.0              # [m] past the obstacle
+    distinct_share = 0.8                # routes with the same O+ parameters sharing more
+                                        # than this share of segments are one option
     [parameters.bus_lane]
     category = "physical_infrastructure"
     preference = 5.0
@@ -68,7 +70,7 @@ _TOP_KEYS = {
     "zones",
 }
 _NOMINAL_KEYS = {"vehicle_class", "attributes", "preference"}
-_ROUTING_KEYS = {"w1", "w2", "k", "target_distance"}
+_ROUTING_KEYS = {"w1", "w2", "k", "target_distance", "distinct_share"}
 _PARAM_KEYS = {"category", "preference", "max_speed", "lateral_clearance"}
 _ZONE_KEYS = {"name", "crs", "polygon", "forbidden", "preference", "max_speed"}
 
@@ -110,6 +112,7 @@ class OddProfile:
     w2: float = 100.0
     k: int = 3
     target_distance: float = 30.0
+    distinct_share: float = 0.8
     parameters: Mapping[str, OddParameter] = field(default_factory=lambda: MappingProxyType({}))
     zones: tuple[Zone, ...] = ()
 
@@ -299,6 +302,11 @@ def _apply(base: OddProfile, data: Mapping[str, Any], source: str) -> OddProfile
     for key in ("w1", "w2", "target_distance"):
         if key in routing:
             changes[key] = _number(routing[key], source, f"routing.{key}")
+    if "distinct_share" in routing:
+        share = _number(routing["distinct_share"], source, "routing.distinct_share")
+        if share > 1.0:
+            raise _fail(source, "routing.distinct_share", f"must be within 0..1, got {share:g}")
+        changes["distinct_share"] = share
     if "k" in routing:
         k = routing["k"]
         if isinstance(k, bool) or not isinstance(k, int) or k < 1:

@@ -42,8 +42,6 @@ log = logging.getLogger(__name__)
 
 MIN_PIECE = 1.0
 """Pieces of a blocked segment shorter than this [m] are dropped."""
-DEFAULT_SHARE = 0.8
-"""Routes with the same O+ parameters sharing more than this share of segments are one option."""
 MAX_EXAMINED = 60
 """Loopless routes examined at most while looking for k distinct ones."""
 
@@ -371,7 +369,7 @@ def find_routes(
     target: Location,
     k: int | None = None,
     distinct: bool = True,
-    share: float = DEFAULT_SHARE,
+    share: float | None = None,
     window_margin: float | None = 150.0,
 ) -> list[Route]:
     """The k best loopless routes from ``start`` to ``target``, by cost.
@@ -380,7 +378,8 @@ def find_routes(
     Yen's algorithm, for about the price of one Dijkstra.
 
     With ``distinct``, routes that an operator would not see as different (same O+
-    parameters, more than ``share`` of their segments in common) are skipped in favour of the
+    parameters, more than ``share`` of their segments in common; default: the profile's
+    ``distinct_share``) are skipped in favour of the
     next one; ``distinct=False`` gives the pure k-shortest (Yen) result.
 
     Raises
@@ -400,7 +399,7 @@ def search_routes(
     target: Location,
     k: int | None = None,
     distinct: bool = True,
-    share: float = DEFAULT_SHARE,
+    share: float | None = None,
 ) -> list[Route]:
     """:func:`find_routes` on a cost graph built already.
 
@@ -408,6 +407,7 @@ def search_routes(
     """
     area = cg.area
     k = k or area.profile.k
+    share = area.profile.distinct_share if share is None else share
     if k < 1:
         raise InputError(f"k: must be >= 1, got {k}")
     source, sink = cg.node_at(start), cg.node_at(target)
