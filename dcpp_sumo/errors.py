@@ -27,6 +27,10 @@ class Unfeasible(DcppError):
     """A well-posed request that has no solution (like ``networkx.NetworkXUnfeasible``)."""
 
 
+class NoCandidates(Unfeasible):
+    """Zero candidates found: no path through the extended ODD (the paper's error)."""
+
+
 def located(path: object, key: str | None, reason: str) -> str:
     """Format ``"<path>: <key>: <reason>"`` for error messages (key optional)."""
     return f"{path}: {key}: {reason}" if key else f"{path}: {reason}"

@@ -36,7 +36,7 @@ from shapely.geometry import MultiPoint
 
 from dcpp_sumo import ksp
 from dcpp_sumo.drivable import DrivableArea
-from dcpp_sumo.errors import InputError, Unfeasible
+from dcpp_sumo.errors import InputError, NoCandidates
 
 log = logging.getLogger(__name__)
 
@@ -46,7 +46,7 @@ MAX_EXAMINED = 60
 """Loopless routes examined at most while looking for k distinct ones."""
 
 
-class NoRoute(Unfeasible):
+class NoRoute(NoCandidates):
     """Zero candidates found: no route from start to target in the drivable area."""
 
 
@@ -78,6 +78,7 @@ class Route:
     preference_cost: float
     distance_m: float
     odd_modifications: tuple[OddModification, ...]
+    intervals: tuple[tuple[float, float], ...] = ()  # per node: entry and exit [m along it]
     rank: int = 0
 
     @property
@@ -273,8 +274,12 @@ def _route(cg: CostGraph, nodes: list[str], start: Location, target: Location) -
     """
     g, w1 = cg.graph, cg.area.profile.w1
     edges = [g._succ[u][v] for u, v in itertools.pairwise(nodes)]
-    tail = max(target.pos - (g._node[nodes[-1]]["s0"] if len(nodes) > 1 else start.pos), 0.0)
-    on = [_metres_on(cg, nodes, i, start) for i in range(len(nodes) - 1)] + [tail]
+    intervals = _intervals(cg, nodes, start, target)
+    on = [
+        abs(b - a) if n.endswith(OPPOSITE) else max(b - a, 0.0)
+        for n, (a, b) in zip(nodes, intervals, strict=True)
+    ]
+    tail = on[-1]
     dist_cost = w1 * (sum(e["d"] for e in edges) + tail)
     pref_cost = sum(e["weight"] - w1 * e["d"] for e in edges)
     used: dict[str, list[float]] = defaultdict(lambda: [0.0, 0])
@@ -287,7 +292,14 @@ def _route(cg: CostGraph, nodes: list[str], start: Location, target: Location) -
     mods = tuple(OddModification(p, round(v[0], 2), int(v[1])) for p, v in sorted(used.items()))
     segments = tuple(dict.fromkeys(g._node[n]["segment"] for n in nodes))
     return Route(
-        tuple(nodes), segments, dist_cost + pref_cost, dist_cost, pref_cost, round(sum(on), 2), mods
+        tuple(nodes),
+        segments,
+        dist_cost + pref_cost,
+        dist_cost,
+        pref_cost,
+        round(sum(on), 2),
+        mods,
+        tuple((round(a, 3), round(b, 3)) for a, b in intervals),
     )
 
 
@@ -299,42 +311,48 @@ def _signature(cg: CostGraph, nodes: list[str]) -> tuple[frozenset[str], frozens
     return frozenset(g._node[n]["segment"] for n in nodes), frozenset(params)
 
 
-def _metres_on(cg: CostGraph, nodes: list[str], i: int, start: Location) -> float:
-    """Metres driven along node i before leaving it for node i + 1."""
+def _intervals(cg: CostGraph, nodes: list[str], start: Location, target: Location) -> list:
+    """Where each node is entered and left [m along its segment], in driving order.
+
+    A successor move leaves a node at its end and enters the next at its start. A sideways
+    move happens where both nodes lie side by side: as early as possible into a node that is
+    at least as preferred (back to the lane after a bypass, or a plain lane change), as late
+    as possible into a less preferred one (stay in the lane until the obstacle), so the O+
+    metres are the ones the bypass needs.
+    """
     g = cg.graph
-    node = g._node[nodes[i]]
-    entry = start.pos if i == 0 else _entry(cg, nodes[i - 1], nodes[i])
-    if g._succ[nodes[i]][nodes[i + 1]]["move"] == "successor":
-        return max(node["s1"] - entry, 0.0)
-    exit_ = _exit(cg, nodes[i], nodes[i + 1])
-    return max(exit_ - entry, 0.0)
-
-
-def _entry(cg: CostGraph, prev: str, node: str) -> float:
-    """Where node is entered from prev, along node [m]: its start, or where prev ends beside it."""
-    e = cg.graph._succ[prev][node]
-    data = cg.graph._node[node]
-    if e["move"] == "successor":
-        return data["s0"]
-    a, b = cg.graph._node[prev]["segment"], data["segment"]
-    ends = [
-        _to_frame(cg.area, a, b, e["frame"], s)
-        for s in (cg.graph._node[prev]["s0"], cg.graph._node[prev]["s1"])
-    ]
-    return min(max(max(ends) if e["frame"] != "reverse" else min(ends), data["s0"]), data["s1"])
-
-
-def _exit(cg: CostGraph, node: str, nxt: str) -> float:
-    """Where node is left for the lateral neighbour nxt, along node [m]: where nxt begins."""
-    e = cg.graph._succ[node][nxt]
-    data = cg.graph._node[node]
-    reverse = {"same": "same", "reverse": "reverse", "to_host": "from_host", "from_host": "to_host"}
-    a, b = cg.graph._node[nxt]["segment"], data["segment"]
-    begins = [
-        _to_frame(cg.area, a, b, reverse[e["frame"]], s)
-        for s in (cg.graph._node[nxt]["s0"], cg.graph._node[nxt]["s1"])
-    ]
-    return min(max(min(begins), data["s0"]), data["s1"])
+    entry = start.pos
+    out = []
+    for u, v in itertools.pairwise(nodes):
+        du, dv, e = g._node[u], g._node[v], g._succ[u][v]
+        if e["move"] == "successor":
+            out.append((entry, du["s1"]))
+            entry = dv["s0"]
+            continue
+        su, sv = du["segment"], dv["segment"]
+        back = {
+            "same": "same",
+            "reverse": "reverse",
+            "to_host": "from_host",
+            "from_host": "to_host",
+        }
+        ends = sorted(_to_frame(cg.area, sv, su, back[e["frame"]], s) for s in (dv["s0"], dv["s1"]))
+        lo, hi = max(ends[0], du["s0"]), min(ends[1], du["s1"])
+        forward = not u.endswith(OPPOSITE)
+        early = dv["pref"] >= du["pref"]
+        if forward:
+            leave = max(lo, min(entry, hi)) if early else hi
+            leave = max(leave, entry) if entry <= hi else hi
+        else:
+            leave = min(hi, max(entry, lo)) if early else lo
+            leave = min(leave, entry) if entry >= lo else lo
+        out.append((entry, leave))
+        entry = _to_frame(cg.area, su, sv, e["frame"], leave)
+    last = g._node[nodes[-1]]["s0"] if len(nodes) > 1 else start.pos
+    out.append(
+        (entry if len(nodes) > 1 else last, max(target.pos, entry if len(nodes) > 1 else last))
+    )
+    return out
 
 
 def _start_at(cg: CostGraph, source: str, start: Location) -> None:

@@ -1,0 +1,415 @@
+"""FindPathCandidates (the paper's Algorithm 1): map update → drivable area → Phase I → Phase II.
+
+Every Phase I route becomes a corridor (the union of its segments) on the occupancy grid and a
+chain of waypoints (the middle of each segment the route passes beside the obstacle); RRT*
+plans through them. The ODD modifications are then recomputed along the real path, from the
+footprint at every pose, and each candidate is scored:
+
+``cost = w1 * length + Σ_i w2 / p(i) + w_modifications * n_modifications
++ w_clearance * max(0, clearance_ref - min_clearance) + w_direction * direction_changes``
+
+where the first two terms are the paper's formula along the segments the path's centre passes
+(``p`` from the drivable area; ``p_opposite_lane`` where it drives against a lane's direction).
+The cheapest candidate is recommended; ranks follow cost. The JSON is documented in
+``docs/candidates.md``.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from collections.abc import Iterable
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+import shapely
+from shapely.geometry import LineString, Polygon, box
+from shapely.geometry.base import BaseGeometry
+
+from dcpp_sumo import planning, routing
+from dcpp_sumo.drivable import (
+    DrivableArea,
+    Obstacle,
+    calculate_drivable_area,
+    update_map,
+)
+from dcpp_sumo.errors import NoCandidates
+from dcpp_sumo.network.segments import SegmentMap
+from dcpp_sumo.occupancy import DEFAULT_RESOLUTION, OccupancyGrid, build_occupancy
+from dcpp_sumo.odd import AREA_PARAMETERS, OddProfile
+from dcpp_sumo.planning import PlannedPath, PlannerSettings, Pose, Vehicle
+from dcpp_sumo.routing import OPPOSITE, Location, Route
+
+log = logging.getLogger(__name__)
+
+SCHEMA = 1
+SCENE_MARGIN = 15.0
+"""The local grid covers start, target and obstacles plus this margin [m]."""
+TOUCH_AREA = 0.01
+"""A footprint overlapping an area by more than this [m²] uses it."""
+
+
+@dataclass(frozen=True)
+class Scoring:
+    """Weights of the candidate cost terms (see the module docstring)."""
+
+    w_modifications: float = 20.0
+    w_clearance: float = 50.0
+    clearance_ref: float = 1.0  # [m]
+    w_direction: float = 10.0
+
+
+@dataclass(frozen=True, eq=False)
+class Candidate:
+    """A path with the ODD modifications it needs and its cost."""
+
+    route: Route
+    path: PlannedPath
+    odd_modifications: tuple[routing.OddModification, ...]
+    cost_terms: dict[str, float]
+    cost: float
+    min_clearance: float
+    rank: int = 0
+    recommended: bool = False
+
+
+@dataclass(frozen=True, eq=False)
+class CandidateSet:
+    """The candidates of one assistance request, best first, and the timings [ms]."""
+
+    vehicle: Vehicle
+    obstacles: tuple[Obstacle, ...]
+    candidates: tuple[Candidate, ...]
+    timing_ms: dict[str, float] = field(default_factory=dict)
+    seed: int = 0
+
+    @property
+    def recommended(self) -> Candidate:
+        """The cheapest candidate."""
+        return self.candidates[0]
+
+
+def pose_at(segment_map: SegmentMap, loc: Location, vehicle: Vehicle) -> Pose:
+    """The centre pose of a vehicle whose front bumper is at ``loc`` (SUMO's position)."""
+    return _pose_on(segment_map, loc.segment, loc.pos - vehicle.length / 2.0, reverse=False)
+
+
+def _pose_on(segment_map: SegmentMap, segment: str, s: float, reverse: bool) -> Pose:
+    seg = segment_map[segment]
+    line = seg.centerline
+    scale = line.length / seg.length if seg.length > 0 else 1.0
+    d = min(max(s * scale, 0.0), line.length)
+    a = line.interpolate(max(d - 0.5, 0.0))
+    b = line.interpolate(min(d + 0.5, line.length))
+    p = line.interpolate(d)
+    yaw = math.atan2(b.y - a.y, b.x - a.x) + (math.pi if reverse else 0.0)
+    return Pose(p.x, p.y, math.atan2(math.sin(yaw), math.cos(yaw)))
+
+
+def footprints(poses: np.ndarray, vehicle: Vehicle) -> np.ndarray:
+    """Footprint rectangles (shapely polygons) at poses (N, ≥3)."""
+    hl, hw = vehicle.length / 2.0, vehicle.width / 2.0
+    body = np.array([[hl, hw], [-hl, hw], [-hl, -hw], [hl, -hw]])
+    c, s = np.cos(poses[:, 2])[:, None], np.sin(poses[:, 2])[:, None]
+    x = poses[:, 0:1] + c * body[:, 0] - s * body[:, 1]
+    y = poses[:, 1:2] + s * body[:, 0] + c * body[:, 1]
+    return shapely.polygons(np.stack([x, y], axis=-1))
+
+
+def find_path_candidates(
+    segment_map: SegmentMap,
+    obstacles: Iterable[Obstacle],
+    profile: OddProfile,
+    ego: Location,
+    target: Location,
+    vehicle: Vehicle | None = None,
+    road_users: Iterable[BaseGeometry] = (),
+    settings: PlannerSettings | None = None,
+    scoring: Scoring | None = None,
+    k: int | None = None,
+    seed: int = 0,
+    resolution: float = DEFAULT_RESOLUTION,
+) -> CandidateSet:
+    """The paper's FindPathCandidates for the ego whose front is at ``ego``.
+
+    Raises
+    ------
+    NoCandidates
+        "Zero candidates found": no route, or no route RRT* could plan.
+    InputError
+        Ego or target not in the drivable area.
+    """
+    vehicle, settings = vehicle or Vehicle(), settings or PlannerSettings()
+    scoring = scoring or Scoring()
+    planning.seed(seed)
+    road_users = tuple(road_users)
+    t0 = time.perf_counter()
+    overlay = update_map(segment_map, obstacles)
+    area = calculate_drivable_area(segment_map, overlay, profile)
+    t1 = time.perf_counter()
+    routes = routing.find_routes(area, ego, target, k=k)
+    t2 = time.perf_counter()
+    start, goal = pose_at(segment_map, ego, vehicle), pose_at(segment_map, target, vehicle)
+    occupancy = build_occupancy(
+        area, _scene(start, goal, overlay.obstacles), resolution, road_users
+    )
+    found = []
+    for route in routes:
+        path = _plan(area, occupancy, route, start, goal, vehicle, settings)
+        if path is not None:
+            found.append(_candidate(area, route, path, vehicle, road_users, scoring))
+    t3 = time.perf_counter()
+    if not found:
+        raise NoCandidates(
+            f"Zero candidates found: none of {len(routes)} routes from {ego.segment}:{ego.pos:g} "
+            f"could be planned under profile {profile.name}"
+        )
+    found.sort(key=lambda c: c.cost)
+    ranked = tuple(replace(c, rank=i + 1, recommended=i == 0) for i, c in enumerate(found))
+    timing = {"map_update": t1 - t0, "phase1": t2 - t1, "phase2": t3 - t2, "total": t3 - t0}
+    return CandidateSet(
+        vehicle, overlay.obstacles, ranked, {k: round(v * 1000, 3) for k, v in timing.items()}, seed
+    )
+
+
+def _scene(start: Pose, goal: Pose, obstacles: Iterable[Obstacle]) -> Polygon:
+    points = [(start.x, start.y), (goal.x, goal.y)]
+    for o in obstacles:
+        points += list(o.polygon.exterior.coords)
+    xs, ys = zip(*points, strict=True)
+    return box(min(xs), min(ys), max(xs), max(ys)).buffer(SCENE_MARGIN, join_style="mitre")
+
+
+def _plan(
+    area: DrivableArea,
+    occupancy: OccupancyGrid,
+    route: Route,
+    start: Pose,
+    goal: Pose,
+    vehicle: Vehicle,
+    settings: PlannerSettings,
+) -> PlannedPath | None:
+    """RRT* through the route's corridor and waypoints; None when it cannot be planned."""
+    m = area.segment_map
+    corridor = shapely.union_all([m[s].polygon for s in route.segments]).buffer(0.05)
+    allowed = occupancy.frame.rasterize([corridor])
+    here = footprints(np.array([[start.x, start.y, start.yaw]]), vehicle)[0]
+    clearance = occupancy.clearance(
+        allowed, [here.buffer(settings.margin + 2 * occupancy.frame.resolution)]
+    )
+    checker = planning._Checker(clearance, occupancy.frame, vehicle, settings.margin)
+    waypoints = _waypoints(m, route, checker)
+    if waypoints is None:
+        log.info(
+            "route %s: the vehicle does not fit beside the obstacle", " → ".join(route.segments)
+        )
+        return None
+    try:
+        return planning.plan_through(
+            clearance, occupancy.frame, [start, *waypoints, goal], vehicle, settings
+        )
+    except planning.PlanningFailed as exc:
+        log.info("route %s: %s", " → ".join(route.segments), exc)
+        return None
+
+
+def _waypoints(m: SegmentMap, route: Route, checker) -> list[Pose] | None:
+    """Where the route enters and leaves each segment between its start and target nodes.
+
+    On a bypass these are the poses beside the two ends of the blocked stretch: the lane
+    change happens before the obstacle and the return after it. Each is moved sideways to the
+    nearest valid pose; None when the vehicle fits nowhere beside one of them (the route is
+    too narrow for it: no RRT* budget is spent on it).
+    """
+    out = []
+    for node, (a, b) in zip(route.nodes[1:-1], route.intervals[1:-1], strict=True):
+        segment = node.removesuffix(OPPOSITE).split("#")[0]
+        for s in (a, b) if abs(b - a) > 1.0 else ((a + b) / 2.0,):
+            pose = _pose_on(m, segment, s, reverse=node.endswith(OPPOSITE))
+            valid = _nearest_valid(pose, checker)
+            if valid is None:
+                return None
+            out.append(valid)
+    return out
+
+
+def _nearest_valid(pose: Pose, checker, reach: float = 1.5, step: float = 0.1) -> Pose | None:
+    """``pose`` or the nearest valid pose shifted sideways by up to ``reach`` [m]."""
+    nx, ny = -math.sin(pose.yaw), math.cos(pose.yaw)
+    for k in range(int(reach / step) + 1):
+        for sign in (1, -1) if k else (1,):
+            shifted = Pose(pose.x + sign * k * step * nx, pose.y + sign * k * step * ny, pose.yaw)
+            if checker.all_valid(np.array([[shifted.x, shifted.y, shifted.yaw]])):
+                return shifted
+    return None
+
+
+def _candidate(
+    area: DrivableArea,
+    route: Route,
+    path: PlannedPath,
+    vehicle: Vehicle,
+    road_users: tuple[BaseGeometry, ...],
+    scoring: Scoring,
+) -> Candidate:
+    poses = path.poses
+    prints = footprints(poses, vehicle)
+    ds = np.linalg.norm(np.diff(poses[:, :2], axis=0), axis=1)
+    ds = np.append(ds, 0.0)
+    mods = _modifications(area, route, poses, prints, ds)
+    obstacles = [o.polygon for o in area.overlay.obstacles] + list(road_users)
+    clearance = (
+        float(shapely.distance(prints, shapely.union_all(obstacles)).min())
+        if obstacles
+        else math.inf
+    )
+    pref = _preference_cost(area, route, poses)
+    length = float(ds.sum())
+    terms = {
+        "length": round(length, 3),
+        "distance": round(area.profile.w1 * length, 3),
+        "preference": round(pref, 3),
+        "modifications": len(mods),
+        "clearance_penalty": round(max(0.0, scoring.clearance_ref - clearance), 3),
+        "direction_changes": path.direction_changes,
+    }
+    cost = (
+        area.profile.w1 * length
+        + pref
+        + scoring.w_modifications * len(mods)
+        + scoring.w_clearance * terms["clearance_penalty"]
+        + scoring.w_direction * path.direction_changes
+    )
+    return Candidate(route, path, mods, terms, round(cost, 4), round(clearance, 3))
+
+
+def _modifications(
+    area: DrivableArea, route: Route, poses: np.ndarray, prints: np.ndarray, ds: np.ndarray
+) -> tuple[routing.OddModification, ...]:
+    """O+ parameters the footprint really uses: metres on each area, crossings of lines."""
+    m = area.segment_map
+    window = shapely.union_all(prints).envelope
+    near = [s for s in m.query(window) if area.usable(s.id)]
+    own = [m[s] for s in route.segments]
+    own_union = shapely.union_all([s.polygon for s in own])
+    out = []
+    names = [p for p in AREA_PARAMETERS if area.profile.allows(p)]
+    names += sorted({p for s in near for p in area.params[s.id] if p.startswith("zone:")})
+    for name in names:
+        # where the route's own segments overlap another area, the space counts as theirs
+        mine = [s.polygon for s in own if name in area.params.get(s.id, ())]
+        others = [s.polygon for s in near if name in area.params[s.id]]
+        region = shapely.union_all(
+            [*mine, shapely.difference(shapely.union_all(others), own_union)]
+        )
+        if region.is_empty:
+            continue
+        touched = shapely.area(shapely.intersection(prints, region)) > TOUCH_AREA
+        if touched.any():
+            out.append(routing.OddModification(name, round(float(ds[touched].sum()), 2), 0))
+    centre = LineString(poses[:, :2])
+    crossings = sum(
+        len(getattr(centre.intersection(m[a].left), "geoms", [None]))
+        for a, nb in m.left.items()
+        if not nb.can_change and a in {s.id for s in near} and centre.intersects(m[a].left)
+    )
+    if crossings:
+        out.append(routing.OddModification("solid_line", 0.0, crossings))
+    oncoming = _oncoming(area, poses, near)
+    if oncoming.any():
+        entries = int(np.count_nonzero(oncoming[1:] & ~oncoming[:-1]) + oncoming[0])
+        out.append(
+            routing.OddModification("opposite_lane", round(float(ds[oncoming].sum()), 2), entries)
+        )
+    return tuple(sorted(out, key=lambda mod: mod.parameter))
+
+
+def _oncoming(area: DrivableArea, poses: np.ndarray, near) -> np.ndarray:
+    """Poses whose centre is on a driving lane that runs against the vehicle's heading."""
+    lanes = [
+        s
+        for s in near
+        if s.kind == "lane" and "driving" in s.attributes and "junction" not in s.attributes
+    ]
+    result = np.zeros(len(poses), dtype=bool)
+    if not lanes:
+        return result
+    points = shapely.points(poses[:, :2])
+    heading = np.column_stack([np.cos(poses[:, 2]), np.sin(poses[:, 2])])
+    for lane in lanes:
+        inside = shapely.contains(lane.polygon, points)
+        if not inside.any():
+            continue
+        (x0, y0), (x1, y1) = lane.centerline.coords[0], lane.centerline.coords[-1]
+        direction = np.array([x1 - x0, y1 - y0]) / max(math.hypot(x1 - x0, y1 - y0), 1e-9)
+        result |= inside & (heading @ direction < -0.5)
+    return result
+
+
+def _preference_cost(area: DrivableArea, route: Route, poses: np.ndarray) -> float:
+    """Σ w2 / p(i) over the route segments the path's centre passes through, in order."""
+    m, w2 = area.segment_map, area.profile.w2
+    points = shapely.points(poses[:, :2])
+    sequence: list[str] = []
+    for point in points:
+        for node in route.nodes:
+            segment = node.removesuffix(OPPOSITE).split("#")[0]
+            if m[segment].polygon.covers(point):
+                key = node if node.endswith(OPPOSITE) else segment
+                if not sequence or sequence[-1] != key:
+                    sequence.append(key)
+                break
+    p_opposite = (
+        area.profile.preference("opposite_lane") if area.profile.allows("opposite_lane") else None
+    )
+    total = 0.0
+    for key in sequence[:-1]:
+        p = (
+            p_opposite
+            if key.endswith(OPPOSITE) and p_opposite
+            else area.preference[key.removesuffix(OPPOSITE)]
+        )
+        total += w2 / p
+    return total
+
+
+def to_json(result: CandidateSet, timings: bool = True) -> dict:
+    """The candidates JSON (``"schema": 1``, docs/candidates.md); net XY in metres."""
+    v = result.vehicle
+    data = {
+        "schema": SCHEMA,
+        "seed": result.seed,
+        "vehicle": {
+            "length": v.length,
+            "width": v.width,
+            "min_turning_radius": v.min_turning_radius,
+        },
+        "obstacles": [
+            {"polygon": [[round(x, 3), round(y, 3)] for x, y in o.polygon.exterior.coords]}
+            for o in result.obstacles
+        ],
+        "candidates": [_candidate_json(c) for c in result.candidates],
+    }
+    if timings:
+        data["timing_ms"] = result.timing_ms
+    return data
+
+
+def _candidate_json(c: Candidate) -> dict:
+    return {
+        "rank": c.rank,
+        "recommended": c.recommended,
+        "cost": c.cost,
+        "cost_terms": c.cost_terms,
+        "length_m": c.cost_terms["length"],
+        "min_clearance_m": c.min_clearance,
+        "route_segments": list(c.route.segments),
+        "odd_modifications": [
+            {"parameter": m.parameter, "length_m": m.length_m, "count": m.count}
+            for m in c.odd_modifications
+        ],
+        "path": [
+            [round(x, 3), round(y, 3), round(yaw, 4), int(d)] for x, y, yaw, d in c.path.poses
+        ],
+    }

@@ -1,0 +1,362 @@
+"""Phase II: RRT* in a Reeds-Shepp state space (OMPL) on the occupancy grid.
+
+The only module that imports ``ompl``. A path is planned for the vehicle's geometric centre
+from the start pose to the goal pose inside the cells a Phase I route allows. The validity
+check reads the grid's clearance map (distance to the nearest cell that is not allowed): the
+centre alone decides most states, the covering circles most others, and the exact rectangle
+(its perimeter points) the rest, so the Python callback stays a few microseconds on average.
+
+Determinism: OMPL's global RNG is seeded once per process (:func:`seed`) before anything is
+sampled, and every solve stops on an iteration count, so a seed gives the same paths in every
+process. A wall-clock cap is only a safety net (a capped solve is logged as not reproducible).
+"""
+
+from __future__ import annotations
+
+import itertools
+import logging
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from dcpp_sumo.errors import Unfeasible
+from dcpp_sumo.occupancy import GridFrame
+
+log = logging.getLogger(__name__)
+
+FOOTPRINT_CIRCLES = 4
+PERIMETER_SPACING = 0.2
+"""Spacing of the exact footprint check's points around the rectangle [m]."""
+SAMPLE_SPACING = 0.4
+"""Spacing of the output poses [m] (≤ 0.5 m)."""
+BACK_OFF = (2.0, 4.0, 6.0)
+"""Straight reversing distances tried before RRT* when leaving a tight spot [m]."""
+MOTION_CHECK_STEP = 0.1
+"""Distance between validity checks along a motion [m]."""
+
+_seeded: int | None = None
+
+
+class PlanningFailed(Unfeasible):
+    """RRT* found no path within its iteration budget."""
+
+
+@dataclass(frozen=True)
+class Vehicle:
+    """Footprint [m] and minimum turning radius [m] of the ego."""
+
+    length: float = 4.6
+    width: float = 1.9
+    min_turning_radius: float = 5.0
+
+
+@dataclass(frozen=True)
+class Pose:
+    """Geometric centre [m] and yaw [rad, CCW from +x]."""
+
+    x: float
+    y: float
+    yaw: float
+
+
+@dataclass(frozen=True)
+class PlannerSettings:
+    """RRT* budget: ``iterations`` once a solution exists, at most ``max_iterations``."""
+
+    iterations: int = 60
+    max_iterations: int = 2500
+    time_cap_s: float = 1.0
+    margin: float = 0.3  # safety margin around the footprint [m]
+    goal_tolerance: float = 0.5  # Reeds-Shepp distance to the goal pose
+    range: float = 2.0  # longest RRT* extension [m]
+    goal_bias: float = 0.05
+    box_margin: float = 8.0  # sampling box around the two poses of a piece [m]
+    simplify: bool = True
+
+
+@dataclass(frozen=True, eq=False)
+class PlannedPath:
+    """Poses every ≤ 0.5 m: columns x [m], y [m], yaw [rad], direction (+1 forward, -1 reverse)."""
+
+    poses: np.ndarray
+    length: float
+    iterations: int
+    solve_ms: float
+
+    @property
+    def direction_changes(self) -> int:
+        """Number of switches between forward and reverse."""
+        d = self.poses[:, 3]
+        return int(np.count_nonzero(d[1:] != d[:-1]))
+
+
+def seed(value: int) -> None:
+    """Seed OMPL's RNG; only the first seed of a process takes effect (OMPL's rule)."""
+    global _seeded
+    if _seeded is None:
+        from ompl import util as ou
+
+        ou.RNG.setSeed(int(value))
+        ou.setLogLevel(ou.LOG_WARN)
+        _seeded = int(value)
+    elif _seeded != int(value):
+        log.warning("OMPL was seeded with %d in this process; seed %d ignored", _seeded, value)
+
+
+def footprint_offsets(vehicle: Vehicle, count: int = FOOTPRINT_CIRCLES) -> tuple[np.ndarray, float]:
+    """Circle centres along the axis [m from the centre] and their radius [m]."""
+    half = vehicle.length / (2 * count)
+    offsets = -vehicle.length / 2 + half * (2 * np.arange(count) + 1)
+    return offsets, math.hypot(half, vehicle.width / 2)
+
+
+def perimeter_points(vehicle: Vehicle, spacing: float = PERIMETER_SPACING) -> np.ndarray:
+    """Points around the footprint rectangle, at most ``spacing`` apart, in the body frame [m]."""
+    hl, hw = vehicle.length / 2, vehicle.width / 2
+    corners = np.array([[hl, hw], [-hl, hw], [-hl, -hw], [hl, -hw], [hl, hw]])
+    points = []
+    for a, b in itertools.pairwise(corners):
+        n = max(1, math.ceil(np.linalg.norm(b - a) / spacing))
+        points.append(a + (b - a) * (np.arange(n) / n)[:, None])
+    return np.vstack(points)
+
+
+class _Checker:
+    """Footprint validity on a clearance map, from cheap to exact.
+
+    1. the centre's clearance beyond half the diagonal (plus margin): valid; within half the
+       width: invalid (the inscribed disc touches a forbidden cell);
+    2. the covering circles all clear: valid;
+    3. otherwise the rectangle's perimeter points, each clear by the margin plus half their
+       spacing (clearance is 1-Lipschitz, so nothing slips between two points).
+    """
+
+    def __init__(self, clearance: np.ndarray, frame: GridFrame, vehicle: Vehicle, margin: float):
+        self.clearance = clearance
+        self.frame = frame
+        self.offsets, radius = footprint_offsets(vehicle)
+        self.circle_need = radius + margin
+        self.outer = math.hypot(vehicle.length, vehicle.width) / 2 + margin
+        self.inner = vehicle.width / 2 + margin
+        self.perimeter = perimeter_points(vehicle)
+        self.perimeter_need = margin + PERIMETER_SPACING / 2
+        self.rows, self.cols = clearance.shape
+        self.inv = 1.0 / frame.resolution
+
+    def _at(self, x: float, y: float) -> float:
+        col = int((x - self.frame.x0) * self.inv)
+        row = int((y - self.frame.y0) * self.inv)
+        if 0 <= row < self.rows and 0 <= col < self.cols:
+            return self.clearance[row, col]
+        return 0.0
+
+    def __call__(self, state) -> bool:
+        x, y, yaw = state.getX(), state.getY(), state.getYaw()
+        centre = self._at(x, y)
+        if centre > self.outer:
+            return True
+        if centre <= self.inner:
+            return False
+        c, s = math.cos(yaw), math.sin(yaw)
+        if all(self._at(x + o * c, y + o * s) > self.circle_need for o in self.offsets):
+            return True
+        return self.all_valid(np.array([[x, y, yaw]]))
+
+    def all_valid(self, poses: np.ndarray) -> bool:
+        """Exact-rectangle (perimeter) check of many poses (N, ≥3) at once."""
+        c, s = np.cos(poses[:, 2:3]), np.sin(poses[:, 2:3])
+        px, py = self.perimeter[:, 0], self.perimeter[:, 1]
+        x = poses[:, 0:1] + c * px - s * py
+        y = poses[:, 1:2] + s * px + c * py
+        row, col = self.frame.cells(x, y)
+        inside = (row >= 0) & (row < self.rows) & (col >= 0) & (col < self.cols)
+        if not inside.all():
+            return False
+        return bool((self.clearance[row, col] > self.perimeter_need).all())
+
+
+def plan_path(
+    clearance: np.ndarray,
+    frame: GridFrame,
+    start: Pose,
+    goal: Pose,
+    vehicle: Vehicle,
+    settings: PlannerSettings = PlannerSettings(),
+) -> PlannedPath:
+    """Plan with RRT* (Reeds-Shepp) from ``start`` to ``goal`` inside the allowed cells.
+
+    Raises
+    ------
+    PlanningFailed
+        Start or goal invalid, or no solution within ``settings.max_iterations``.
+    """
+    from ompl import base as ob
+    from ompl import geometric as og
+
+    checker = _Checker(clearance, frame, vehicle, settings.margin)
+    for name, pose in (("start", start), ("goal", goal)):
+        if not checker.all_valid(np.array([[pose.x, pose.y, pose.yaw]])):
+            raise PlanningFailed(
+                f"{name} pose ({pose.x:.1f}, {pose.y:.1f}) is not clear of obstacles"
+            )
+    space = ob.ReedsSheppStateSpace(vehicle.min_turning_radius)
+    space.setBounds(_bounds(ob, frame, start, goal, settings.box_margin))
+    t0 = time.perf_counter()
+    direct = _direct(space, start, goal, checker)
+    if direct is not None:
+        return PlannedPath(direct, _length(direct), 0, (time.perf_counter() - t0) * 1000.0)
+    si = ob.SpaceInformation(space)
+    si.setStateValidityChecker(checker)
+    si.setStateValidityCheckingResolution(MOTION_CHECK_STEP / space.getMaximumExtent())
+    si.setup()
+    pdef = ob.ProblemDefinition(si)
+    pdef.setStartAndGoalStates(_state(space, start), _state(space, goal), settings.goal_tolerance)
+    pdef.setOptimizationObjective(ob.PathLengthOptimizationObjective(si))
+    planner = og.RRTstar(si)
+    planner.setRange(settings.range)
+    planner.setGoalBias(settings.goal_bias)
+    planner.setProblemDefinition(pdef)
+    planner.setup()
+    solved_at: list[int] = []
+
+    def done() -> bool:
+        n = planner.numIterations()
+        if not solved_at and math.isfinite(planner.bestCost().value()):  # pdef: only at the end
+            solved_at.append(n)
+        if (solved_at and n >= solved_at[0] + settings.iterations) or n >= settings.max_iterations:
+            return True
+        if time.perf_counter() - t0 > settings.time_cap_s:
+            log.warning(
+                "RRT* hit its %.1f s cap: this path is not reproducible", settings.time_cap_s
+            )
+            return True
+        return False
+
+    planner.solve(ob.PlannerTerminationCondition(done))
+    if not pdef.hasExactSolution():
+        raise PlanningFailed(f"no path within {planner.numIterations()} RRT* iterations")
+    path = pdef.getSolutionPath()
+    if settings.simplify:
+        path = _simplified(si, path, checker)
+    poses = _poses(path)
+    return PlannedPath(
+        poses, float(path.length()), planner.numIterations(), (time.perf_counter() - t0) * 1000.0
+    )
+
+
+def plan_through(
+    clearance: np.ndarray,
+    frame: GridFrame,
+    poses: list[Pose],
+    vehicle: Vehicle,
+    settings: PlannerSettings = PlannerSettings(),
+) -> PlannedPath:
+    """Plan start → waypoints → goal piece by piece and join the pieces.
+
+    A vehicle stopped close behind an obstacle first tries to back off straight
+    (:data:`BACK_OFF` metres) when no direct curve leaves its position.
+    """
+    poses = list(poses)
+    if len(poses) > 1 and not _connects(frame, clearance, poses[0], poses[1], vehicle, settings):
+        for distance in BACK_OFF:
+            back = Pose(
+                poses[0].x - distance * math.cos(poses[0].yaw),
+                poses[0].y - distance * math.sin(poses[0].yaw),
+                poses[0].yaw,
+            )
+            if _connects(frame, clearance, poses[0], back, vehicle, settings) and _connects(
+                frame, clearance, back, poses[1], vehicle, settings
+            ):
+                poses.insert(1, back)
+                break
+    pieces = [
+        plan_path(clearance, frame, a, b, vehicle, settings) for a, b in itertools.pairwise(poses)
+    ]
+    joined = np.vstack([pieces[0].poses, *(p.poses[1:] for p in pieces[1:])])
+    return PlannedPath(
+        joined,
+        sum(p.length for p in pieces),
+        sum(p.iterations for p in pieces),
+        sum(p.solve_ms for p in pieces),
+    )
+
+
+def _connects(
+    frame: GridFrame,
+    clearance: np.ndarray,
+    a: Pose,
+    b: Pose,
+    vehicle: Vehicle,
+    settings: PlannerSettings,
+) -> bool:
+    """True when the optimal Reeds-Shepp curve from a to b is valid."""
+    from ompl import base as ob
+
+    space = ob.ReedsSheppStateSpace(vehicle.min_turning_radius)
+    checker = _Checker(clearance, frame, vehicle, settings.margin)
+    return _direct(space, a, b, checker) is not None
+
+
+def _bounds(ob, frame: GridFrame, a: Pose, b: Pose, margin: float):
+    """Sampling bounds: the box around both poses grown by ``margin`` [m], inside the grid."""
+    rows, cols = frame.shape
+    x_lo, x_hi = frame.x0, frame.x0 + cols * frame.resolution
+    y_lo, y_hi = frame.y0, frame.y0 + rows * frame.resolution
+    bounds = ob.RealVectorBounds(2)
+    bounds.setLow(0, max(min(a.x, b.x) - margin, x_lo))
+    bounds.setHigh(0, min(max(a.x, b.x) + margin, x_hi))
+    bounds.setLow(1, max(min(a.y, b.y) - margin, y_lo))
+    bounds.setHigh(1, min(max(a.y, b.y) + margin, y_hi))
+    return bounds
+
+
+def _direct(space, a: Pose, b: Pose, checker: _Checker) -> np.ndarray | None:
+    """The optimal Reeds-Shepp curve from a to b when it is valid (no sampling needed)."""
+    sa, sb, tmp = _state(space, a), _state(space, b), space.allocState()
+    n = max(2, math.ceil(space.distance(sa, sb) / SAMPLE_SPACING) + 1)
+    rows = []
+    for t in np.linspace(0.0, 1.0, n):
+        space.interpolate(sa, sb, float(t), tmp)
+        rows.append([tmp.getX(), tmp.getY(), tmp.getYaw()])
+    xyz = np.array(rows)
+    return _with_direction(xyz) if checker.all_valid(xyz) else None
+
+
+def _length(poses: np.ndarray) -> float:
+    return float(np.linalg.norm(np.diff(poses[:, :2], axis=0), axis=1).sum())
+
+
+def _state(space, pose: Pose):
+    state = space.allocState()
+    state.setX(pose.x)
+    state.setY(pose.y)
+    state.setYaw(pose.yaw)
+    return state
+
+
+def _simplified(si, path, checker: _Checker):
+    """Shortcut the path; keep the original if the shortcut is not valid at the output spacing."""
+    from ompl import geometric as og
+
+    copy = type(path)(path)
+    og.PathSimplifier(si).simplifyMax(copy)
+    return copy if checker.all_valid(_poses(copy)) else path
+
+
+def _poses(path) -> np.ndarray:
+    """States every ≤ SAMPLE_SPACING m with the driving direction of each step."""
+    dense = type(path)(path)
+    dense.interpolate(max(2, math.ceil(path.length() / SAMPLE_SPACING) + 1))
+    states = (dense.getState(i) for i in range(dense.getStateCount()))
+    return _with_direction(np.array([[s.getX(), s.getY(), s.getYaw()] for s in states]))
+
+
+def _with_direction(xyz: np.ndarray) -> np.ndarray:
+    """Append +1 (forward) or -1 (reverse) per pose from the step to the next one."""
+    step = np.diff(xyz[:, :2], axis=0)
+    heading = np.column_stack([np.cos(xyz[:-1, 2]), np.sin(xyz[:-1, 2])])
+    forward = np.sum(step * heading, axis=1) >= 0.0
+    direction = np.where(np.append(forward, forward[-1] if len(forward) else True), 1.0, -1.0)
+    return np.column_stack([xyz, direction])
