@@ -129,3 +129,20 @@ def test_bad_locations(urban):
         _routes(urban, profile, "E2_1", 60.0, Location("E2_1", 58.0))
     with pytest.raises(InputError, match="not a usable segment"):
         _routes(urban, odd.NOMINAL, "E2_1", 60.0, Location("E0_0", 10.0))  # a sidewalk
+
+
+def test_paper_order_sidewalk_before_solid_line(urban):
+    """E0_1 has a solid line to E0_2 on its left and the sidewalk on its right."""
+    profile = odd.load_profile(PROFILES / "paper.toml")
+    routes, _ = _routes(urban, profile, "E0_1", 80.0, Location("E0_1", 100.0), k=3)
+    by_via = {r.nodes[1]: r for r in routes}
+    assert [r.nodes[1] for r in routes][:2] == ["E0_0", "E0_2"]
+    gap = (urban["E0_1"].width + urban["E0_0"].width) / 2.0
+    gap_solid = (urban["E0_1"].width + urban["E0_2"].width) / 2.0
+    base = profile.w2 / profile.nominal_preference + profile.w1 * (100.0 - 82.0)
+    assert by_via["E0_0"].cost == pytest.approx(base + 2 * gap + profile.w2 / 3.0)
+    # two solid-line crossings, each w2 / p_solid_line, plus leaving E0_2 (nominal)
+    solid = by_via["E0_2"]
+    assert solid.cost == pytest.approx(
+        base + 2 * gap_solid + 2 * profile.w2 / 1.0 + profile.w2 / profile.nominal_preference
+    )
