@@ -225,7 +225,7 @@ def _waypoints(m: SegmentMap, route: Route, checker) -> list[Pose] | None:
     out = []
     for node, (a, b) in zip(route.nodes[1:-1], route.intervals[1:-1], strict=True):
         segment = node.removesuffix(OPPOSITE).split("#")[0]
-        for s in (a, b) if abs(b - a) > 1.0 else ((a + b) / 2.0,):
+        for s in (b,) if abs(b - a) > 1.0 else ((a + b) / 2.0,):
             pose = _pose_on(m, segment, s, reverse=node.endswith(OPPOSITE))
             valid = _nearest_valid(pose, checker)
             if valid is None:

@@ -27,11 +27,11 @@ from dcpp_sumo.occupancy import GridFrame
 log = logging.getLogger(__name__)
 
 FOOTPRINT_CIRCLES = 4
-PERIMETER_SPACING = 0.2
+PERIMETER_SPACING = 0.1
 """Spacing of the exact footprint check's points around the rectangle [m]."""
 SAMPLE_SPACING = 0.4
 """Spacing of the output poses [m] (≤ 0.5 m)."""
-BACK_OFF = (2.0, 4.0, 6.0)
+BACK_OFF = (2.0, 4.0, 6.0, 8.0)
 """Straight reversing distances tried before RRT* when leaving a tight spot [m]."""
 MOTION_CHECK_STEP = 0.1
 """Distance between validity checks along a motion [m]."""
@@ -66,13 +66,15 @@ class PlannerSettings:
     """RRT* budget: ``iterations`` once a solution exists, at most ``max_iterations``."""
 
     iterations: int = 60
-    max_iterations: int = 2500
+    max_iterations: int = 5000
     time_cap_s: float = 1.0
     margin: float = 0.3  # safety margin around the footprint [m]
     goal_tolerance: float = 0.5  # Reeds-Shepp distance to the goal pose
-    range: float = 2.0  # longest RRT* extension [m]
-    goal_bias: float = 0.05
-    box_margin: float = 8.0  # sampling box around the two poses of a piece [m]
+    range: float = 4.0  # longest RRT* extension [m]
+    goal_bias: float = 0.2
+    box_margin: float = 4.0  # sampling box around the two poses of a piece [m]
+    analytic: bool = True  # try analytic Reeds-Shepp curves before sampling
+    analytic_radii: tuple[float, ...] = (1.0, 1.5, 2.5, 4.0)  # × the minimum turning radius
     simplify: bool = True
 
 
@@ -204,7 +206,7 @@ def plan_path(
     space = ob.ReedsSheppStateSpace(vehicle.min_turning_radius)
     space.setBounds(_bounds(ob, frame, start, goal, settings.box_margin))
     t0 = time.perf_counter()
-    direct = _direct(space, start, goal, checker)
+    direct = _analytic(ob, start, goal, checker, vehicle, settings) if settings.analytic else None
     if direct is not None:
         return PlannedPath(direct, _length(direct), 0, (time.perf_counter() - t0) * 1000.0)
     si = ob.SpaceInformation(space)
@@ -291,12 +293,28 @@ def _connects(
     vehicle: Vehicle,
     settings: PlannerSettings,
 ) -> bool:
-    """True when the optimal Reeds-Shepp curve from a to b is valid."""
+    """True when an analytic Reeds-Shepp curve from a to b is valid."""
     from ompl import base as ob
 
-    space = ob.ReedsSheppStateSpace(vehicle.min_turning_radius)
     checker = _Checker(clearance, frame, vehicle, settings.margin)
-    return _direct(space, a, b, checker) is not None
+    return _analytic(ob, a, b, checker, vehicle, settings) is not None
+
+
+def _analytic(
+    ob, a: Pose, b: Pose, checker: _Checker, vehicle: Vehicle, settings: PlannerSettings
+) -> np.ndarray | None:
+    """The shortest valid optimal Reeds-Shepp curve from a to b over the radii to try.
+
+    A curve with a radius above the minimum is drivable too and often fits a lane where the
+    tightest one cuts a corner (Hybrid A*'s analytic expansion, tried before sampling).
+    """
+    best = None
+    for factor in settings.analytic_radii:
+        space = ob.ReedsSheppStateSpace(vehicle.min_turning_radius * factor)
+        poses = _direct(space, a, b, checker)
+        if poses is not None and (best is None or _length(poses) < _length(best)):
+            best = poses
+    return best
 
 
 def _bounds(ob, frame: GridFrame, a: Pose, b: Pose, margin: float):
