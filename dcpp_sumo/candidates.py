@@ -219,29 +219,36 @@ def _waypoints(m: SegmentMap, route: Route, checker) -> list[Pose] | None:
 
     On a bypass these are the poses beside the two ends of the blocked stretch: the lane
     change happens before the obstacle and the return after it. Each is moved sideways to the
-    nearest valid pose; None when the vehicle fits nowhere beside one of them (the route is
-    too narrow for it: no RRT* budget is spent on it).
+    valid pose nearest to the ego's own lane (pass close, as drivers do: the shortest
+    swerve and the least use of the O+ area); None when the vehicle fits nowhere beside one
+    of them (the route is too narrow for it: no RRT* budget is spent on it).
     """
+    home = m[routing.node_segment(route.nodes[0])].centerline
     out = []
     for node, (a, b) in zip(route.nodes[1:-1], route.intervals[1:-1], strict=True):
-        segment = node.removesuffix(OPPOSITE).split("#")[0]
-        for s in (b,) if abs(b - a) > 1.0 else ((a + b) / 2.0,):
+        segment = routing.node_segment(node)
+        for s in (a, b) if abs(b - a) > 1.0 else ((a + b) / 2.0,):
             pose = _pose_on(m, segment, s, reverse=node.endswith(OPPOSITE))
-            valid = _nearest_valid(pose, checker)
+            valid = _nearest_valid(pose, checker, home)
             if valid is None:
                 return None
             out.append(valid)
     return out
 
 
-def _nearest_valid(pose: Pose, checker, reach: float = 1.5, step: float = 0.1) -> Pose | None:
-    """``pose`` or the nearest valid pose shifted sideways by up to ``reach`` [m]."""
+def _nearest_valid(
+    pose: Pose, checker, toward: LineString, reach: float = 2.0, step: float = 0.1
+) -> Pose | None:
+    """The valid pose shifted sideways by up to ``reach`` [m] that lies nearest ``toward``."""
     nx, ny = -math.sin(pose.yaw), math.cos(pose.yaw)
-    for k in range(int(reach / step) + 1):
-        for sign in (1, -1) if k else (1,):
-            shifted = Pose(pose.x + sign * k * step * nx, pose.y + sign * k * step * ny, pose.yaw)
-            if checker.all_valid(np.array([[shifted.x, shifted.y, shifted.yaw]])):
-                return shifted
+    shifts = np.arange(-reach, reach + step / 2, step)
+    poses = np.column_stack(
+        [pose.x + shifts * nx, pose.y + shifts * ny, np.full_like(shifts, pose.yaw)]
+    )
+    order = np.argsort(shapely.distance(toward, shapely.points(poses[:, :2])), kind="stable")
+    for i in order:
+        if checker.all_valid(poses[i : i + 1]):
+            return Pose(*poses[i])
     return None
 
 
@@ -354,7 +361,7 @@ def _preference_cost(area: DrivableArea, route: Route, poses: np.ndarray) -> flo
     sequence: list[str] = []
     for point in points:
         for node in route.nodes:
-            segment = node.removesuffix(OPPOSITE).split("#")[0]
+            segment = routing.node_segment(node)
             if m[segment].polygon.covers(point):
                 key = node if node.endswith(OPPOSITE) else segment
                 if not sequence or sequence[-1] != key:

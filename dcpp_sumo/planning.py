@@ -66,7 +66,7 @@ class PlannerSettings:
     """RRT* budget: ``iterations`` once a solution exists, at most ``max_iterations``."""
 
     iterations: int = 60
-    max_iterations: int = 5000
+    max_iterations: int = 2000
     time_cap_s: float = 1.0
     margin: float = 0.3  # safety margin around the footprint [m]
     goal_tolerance: float = 0.5  # Reeds-Shepp distance to the goal pose
@@ -273,9 +273,10 @@ def plan_through(
             ):
                 poses.insert(1, back)
                 break
-    pieces = [
-        plan_path(clearance, frame, a, b, vehicle, settings) for a, b in itertools.pairwise(poses)
-    ]
+    pieces, here = [], poses[0]
+    for goal in poses[1:]:  # each piece starts where the last one really ended (within tolerance)
+        pieces.append(plan_path(clearance, frame, here, goal, vehicle, settings))
+        here = Pose(*pieces[-1].poses[-1, :3])
     joined = np.vstack([pieces[0].poses, *(p.poses[1:] for p in pieces[1:])])
     return PlannedPath(
         joined,
@@ -366,7 +367,8 @@ def _simplified(si, path, checker: _Checker):
 def _poses(path) -> np.ndarray:
     """States every ≤ SAMPLE_SPACING m with the driving direction of each step."""
     dense = type(path)(path)
-    dense.interpolate(max(2, math.ceil(path.length() / SAMPLE_SPACING) + 1))
+    # interpolate() shares the count out over the pieces by length: leave room for rounding
+    dense.interpolate(max(2, math.ceil(path.length() / SAMPLE_SPACING) + 2 * path.getStateCount()))
     states = (dense.getState(i) for i in range(dense.getStateCount()))
     return _with_direction(np.array([[s.getX(), s.getY(), s.getYaw()] for s in states]))
 

@@ -121,9 +121,9 @@ def _pieces(area: DrivableArea, segment_ids) -> Iterator[tuple[str, str, float, 
             continue
         b0, b1 = blocked[sid]
         if b0 >= MIN_PIECE:
-            yield f"{sid}#before", sid, 0.0, b0
+            yield sid + PIECES[0], sid, 0.0, b0
         if length - b1 >= MIN_PIECE:
-            yield f"{sid}#after", sid, b1, length
+            yield sid + PIECES[1], sid, b1, length
 
 
 def _lateral_pairs(
@@ -224,6 +224,15 @@ def _lateral_edges(area: DrivableArea, lateral: list, nodes: dict, pieces: dict)
 
 
 OPPOSITE = "~opposite"
+PIECES = ("#before", "#after")
+
+
+def node_segment(node: str) -> str:
+    """The segment id of a cost-graph node (``<id>``, ``<id>#before``, ``<id>~opposite``...)."""
+    node = node.removesuffix(OPPOSITE)
+    for suffix in PIECES:
+        node = node.removesuffix(suffix)
+    return node
 
 
 def _opposite_nodes(
