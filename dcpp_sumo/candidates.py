@@ -307,6 +307,8 @@ def _modifications(
         # where the route's own segments overlap another area, the space counts as theirs
         mine = [s.polygon for s in own if name in area.params.get(s.id, ())]
         others = [s.polygon for s in near if name in area.params[s.id]]
+        if not others:
+            continue
         region = shapely.union_all(
             [*mine, shapely.difference(shapely.union_all(others), own_union)]
         )
@@ -316,10 +318,11 @@ def _modifications(
         if touched.any():
             out.append(routing.OddModification(name, round(float(ds[touched].sum()), 2), 0))
     centre = LineString(poses[:, :2])
+    solid = [s.left for s in near if s.id in m.left and not m.left[s.id].can_change]
     crossings = sum(
-        len(getattr(centre.intersection(m[a].left), "geoms", [None]))
-        for a, nb in m.left.items()
-        if not nb.can_change and a in {s.id for s in near} and centre.intersects(m[a].left)
+        len(getattr(centre.intersection(line), "geoms", [None]))
+        for line in solid
+        if centre.intersects(line)
     )
     if crossings:
         out.append(routing.OddModification("solid_line", 0.0, crossings))

@@ -13,11 +13,12 @@ from __future__ import annotations
 
 import heapq
 import itertools
+import math
 from collections.abc import Iterator
 
 import networkx as nx
 
-MAX_POPS = 100_000
+MAX_POPS = 50_000
 """Walks examined at most before the enumeration gives up (a guard, never hit on road graphs)."""
 
 
@@ -84,12 +85,24 @@ def _walk(source, target, sidetracks: tuple, nxt: dict) -> tuple[list, int]:
     return nodes, head
 
 
+def _first_repeat(nodes: list) -> int:
+    """Index of the first node that occurs a second time (``len(nodes)`` when none does)."""
+    seen = set()
+    for i, node in enumerate(nodes):
+        if node in seen:
+            return i
+        seen.add(node)
+    return len(nodes)
+
+
 def shortest_simple_paths(
-    graph: nx.DiGraph, source, target, weight: str = "weight"
+    graph: nx.DiGraph, source, target, weight: str = "weight", max_ratio: float = math.inf
 ) -> Iterator[tuple[float, list]]:
     """Yield ``(cost, nodes)`` of the loopless source–target paths in increasing cost.
 
-    The reverse Dijkstra is settled lazily: a sidetrack into a node not settled yet waits in the
+    ``max_ratio`` ends the enumeration at the first path costing more than that many times the
+    shortest: where few loopless paths exist, the walks with loops would otherwise go on and
+    on. The reverse Dijkstra is settled lazily: a sidetrack into a node not settled yet waits in the
     heap under a lower bound of its cost until the search has to look at it.
 
     Raises
@@ -104,8 +117,11 @@ def shortest_simple_paths(
     counter = itertools.count()
     heap: list = [(dist[source], next(counter), (), None)]
     pops = 0
+    max_cost = max_ratio * dist[source] if dist[source] > 0 else math.inf
     while heap and pops < MAX_POPS:
         cost, _, sidetracks, pending = heapq.heappop(heap)
+        if cost > max_cost:
+            return
         if pending is not None:  # v's distance is needed now; it is at least `radius`
             u, v, w, parent, radius = pending
             if tree.settle(v, limit=radius):
@@ -120,12 +136,12 @@ def shortest_simple_paths(
             continue
         pops += 1
         nodes, start = _walk(source, target, sidetracks, nxt)
-        prefix = nodes[: start + 1]
-        if len(set(prefix)) < len(prefix):
+        repeat = _first_repeat(nodes)
+        if repeat <= start:
             continue  # every extension keeps this repeated node
-        if len(set(nodes)) == len(nodes):
+        if repeat == len(nodes):
             yield cost, nodes
-        for u in nodes[start:-1]:
+        for u in nodes[start : min(repeat, len(nodes) - 1)]:  # deviating later keeps the repeat
             for v, data in succ[u].items():
                 if v == nxt[u]:
                     continue

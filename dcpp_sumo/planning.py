@@ -304,18 +304,17 @@ def _connects(
 def _analytic(
     ob, a: Pose, b: Pose, checker: _Checker, vehicle: Vehicle, settings: PlannerSettings
 ) -> np.ndarray | None:
-    """The shortest valid optimal Reeds-Shepp curve from a to b over the radii to try.
+    """The optimal Reeds-Shepp curve from a to b for the smallest radius whose curve is valid.
 
     A curve with a radius above the minimum is drivable too and often fits a lane where the
     tightest one cuts a corner (Hybrid A*'s analytic expansion, tried before sampling).
     """
-    best = None
-    for factor in settings.analytic_radii:
+    for factor in sorted(settings.analytic_radii):  # a larger radius never gives a shorter curve
         space = ob.ReedsSheppStateSpace(vehicle.min_turning_radius * factor)
         poses = _direct(space, a, b, checker)
-        if poses is not None and (best is None or _length(poses) < _length(best)):
-            best = poses
-    return best
+        if poses is not None:
+            return poses
+    return None
 
 
 def _bounds(ob, frame: GridFrame, a: Pose, b: Pose, margin: float):

@@ -44,6 +44,8 @@ MIN_PIECE = 1.0
 """Pieces of a blocked segment shorter than this [m] are dropped."""
 MAX_EXAMINED = 60
 """Loopless routes examined at most while looking for k distinct ones."""
+MAX_COST_RATIO = 10.0
+"""Routes costing more than this times the best one are not offered."""
 
 
 class NoRoute(NoCandidates):
@@ -446,7 +448,9 @@ def search_routes(
     routes: list[Route] = []
     accepted: list[tuple[frozenset[str], frozenset[str]]] = []
     try:
-        paths = ksp.shortest_simple_paths(cg.graph, source, sink, weight="weight")
+        paths = ksp.shortest_simple_paths(
+            cg.graph, source, sink, weight="weight", max_ratio=MAX_COST_RATIO
+        )
         for examined, (_, path) in enumerate(paths):
             signature = _signature(cg, path)
             if not distinct or _distinct(signature, accepted, share):

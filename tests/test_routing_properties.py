@@ -292,6 +292,8 @@ def test_routes_around_a_random_obstacle(net, prof_name, data):
             nx.shortest_simple_paths(cg.graph, source, sink, weight="weight"), PURE_K
         )
     ]
+    # routes beyond MAX_COST_RATIO × the best are not offered
+    yen = [c for c in yen if c <= routing.MAX_COST_RATIO * best + 1e-9]
     assert [_graph_cost(cg, r.nodes) for r in pure] == pytest.approx(yen, rel=1e-12, abs=1e-9)
     # distinct routes are a cost-ordered selection of the loopless paths: never cheaper
     assert routes[0].cost == pytest.approx(pure[0].cost)
