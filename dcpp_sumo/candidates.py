@@ -198,7 +198,7 @@ def _plan(
     clearance = occupancy.clearance(
         allowed, [here.buffer(settings.margin + 2 * occupancy.frame.resolution)]
     )
-    checker = planning._Checker(clearance, occupancy.frame, vehicle, settings.margin)
+    checker = planning.FootprintChecker(clearance, occupancy.frame, vehicle, settings.margin)
     waypoints = _waypoints(m, route, checker)
     if waypoints is None:
         log.info(

@@ -125,7 +125,7 @@ def perimeter_points(vehicle: Vehicle, spacing: float = PERIMETER_SPACING) -> np
     return np.vstack(points)
 
 
-class _Checker:
+class FootprintChecker:
     """Footprint validity on a clearance map, from cheap to exact.
 
     1. the centre's clearance beyond half the diagonal (plus margin): valid; within half the
@@ -197,7 +197,7 @@ def plan_path(
     from ompl import base as ob
     from ompl import geometric as og
 
-    checker = _Checker(clearance, frame, vehicle, settings.margin)
+    checker = FootprintChecker(clearance, frame, vehicle, settings.margin)
     for name, pose in (("start", start), ("goal", goal)):
         if not checker.all_valid(np.array([[pose.x, pose.y, pose.yaw]])):
             raise PlanningFailed(
@@ -297,12 +297,12 @@ def _connects(
     """True when an analytic Reeds-Shepp curve from a to b is valid."""
     from ompl import base as ob
 
-    checker = _Checker(clearance, frame, vehicle, settings.margin)
+    checker = FootprintChecker(clearance, frame, vehicle, settings.margin)
     return _analytic(ob, a, b, checker, vehicle, settings) is not None
 
 
 def _analytic(
-    ob, a: Pose, b: Pose, checker: _Checker, vehicle: Vehicle, settings: PlannerSettings
+    ob, a: Pose, b: Pose, checker: FootprintChecker, vehicle: Vehicle, settings: PlannerSettings
 ) -> np.ndarray | None:
     """The optimal Reeds-Shepp curve from a to b for the smallest radius whose curve is valid.
 
@@ -330,7 +330,7 @@ def _bounds(ob, frame: GridFrame, a: Pose, b: Pose, margin: float):
     return bounds
 
 
-def _direct(space, a: Pose, b: Pose, checker: _Checker) -> np.ndarray | None:
+def _direct(space, a: Pose, b: Pose, checker: FootprintChecker) -> np.ndarray | None:
     """The optimal Reeds-Shepp curve from a to b when it is valid (no sampling needed)."""
     sa, sb, tmp = _state(space, a), _state(space, b), space.allocState()
     n = max(2, math.ceil(space.distance(sa, sb) / SAMPLE_SPACING) + 1)
@@ -354,7 +354,7 @@ def _state(space, pose: Pose):
     return state
 
 
-def _simplified(si, path, checker: _Checker):
+def _simplified(si, path, checker: FootprintChecker):
     """Shortcut the path; keep the original if the shortcut is not valid at the output spacing."""
     from ompl import geometric as og
 

@@ -237,7 +237,13 @@ def _real_scene(segment_map):
 
 @pytest.mark.slow
 @pytest.mark.parametrize(
-    "relative", ["carla-town03/Town03.net.xml", "TAVF-Hamburg/network.net.xml.gz"]
+    "relative",
+    [
+        "carla-town03/Town03.net.xml",
+        "TAVF-Hamburg/network.net.xml.gz",
+        "Doerpfeldstr/net.net.xml.gz",
+        "bologna/acosta/acosta_buslanes.net.xml",
+    ],
 )
 def test_real_networks(relative):
     segment_map = load_segment_map(shared_network(relative))
