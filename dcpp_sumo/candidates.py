@@ -332,7 +332,15 @@ def _modifications(
         out.append(
             routing.OddModification("opposite_lane", round(float(ds[oncoming].sum()), 2), entries)
         )
-    return tuple(sorted(out, key=lambda mod: mod.parameter))
+    return tuple(sorted((_timed(area.profile, mod) for mod in out), key=lambda mod: mod.parameter))
+
+
+def _timed(profile: OddProfile, mod: routing.OddModification) -> routing.OddModification:
+    """Add the time [s] spent on the parameter at its speed cap."""
+    param = profile.parameters.get(mod.parameter)
+    if param is None or param.max_speed is None or mod.length_m <= 0:
+        return mod
+    return replace(mod, duration_s=round(mod.length_m / param.max_speed, 2))
 
 
 def _oncoming(area: DrivableArea, poses: np.ndarray, near) -> np.ndarray:
@@ -416,7 +424,12 @@ def _candidate_json(c: Candidate) -> dict:
         "min_clearance_m": c.min_clearance,
         "route_segments": list(c.route.segments),
         "odd_modifications": [
-            {"parameter": m.parameter, "length_m": m.length_m, "count": m.count}
+            {
+                "parameter": m.parameter,
+                "length_m": m.length_m,
+                "count": m.count,
+                "duration_s": m.duration_s,
+            }
             for m in c.odd_modifications
         ],
         "path": [

@@ -62,11 +62,13 @@ class Location:
 
 @dataclass(frozen=True)
 class OddModification:
-    """An O+ parameter a route uses: metres on it and crossings (transitions)."""
+    """An O+ parameter a route uses: metres on it, crossings (transitions), and the time [s]
+    it takes at the parameter's speed cap (candidates only; None without a cap)."""
 
     parameter: str
     length_m: float
     count: int
+    duration_s: float | None = None
 
 
 @dataclass(frozen=True)

@@ -251,3 +251,11 @@ def test_real_networks(relative):
     result, profile, obstacle = plan(segment_map, "urban", lane, 40.0)
     assert result.candidates
     check_paths(segment_map, result, profile, obstacle)
+
+
+def test_time_on_a_parameter_at_its_speed_cap():
+    segment_map = load("two_way_single")
+    result, profile, _ = plan(segment_map, "urban", "E0_1", 100.0)
+    mod = {m.parameter: m for m in result.recommended.odd_modifications}["opposite_lane"]
+    cap = profile.parameters["opposite_lane"].max_speed
+    assert mod.duration_s == pytest.approx(mod.length_m / cap, abs=0.01)
