@@ -6,8 +6,11 @@ Exit codes: 0 ok, 2 bad input (one line on stderr, no traceback), 1 internal err
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import logging
+import math
+import os
 import re
 import sys
 from collections.abc import Sequence
@@ -21,6 +24,9 @@ log = logging.getLogger("dcpp_sumo")
 REPO_ROOT = Path(__file__).resolve().parents[1]
 BUNDLED_NETWORKS = REPO_ROOT / "networks"
 DEMO_NETWORK = "urban_street"
+MIN_RESOLUTION, MAX_RESOLUTION = 0.05, 1.0
+"""Occupancy grid cell sizes ``plan --resolution`` accepts [m]."""
+MAX_SEED = 2**32 - 1
 
 
 def _bbox(text: str) -> tuple[float, float, float, float]:
@@ -148,12 +154,46 @@ def _split_numbers(text: str, most: int) -> tuple[str, list[float]]:
     return ":".join(parts), numbers
 
 
+def _obstacle_box(text: str, with_width: bool = True) -> tuple[str, float, float, float | None]:
+    """``LANE:POS[:LENGTH[:WIDTH]]`` → (lane, front position [m], length [m], width [m]).
+
+    Length 5 m when omitted; width None (the lane's width less 0.4 m, at most 2 m). Without
+    ``with_width`` only ``LANE:POS[:LENGTH]`` is accepted.
+    """
+    form = "LANE:POS[:LENGTH[:WIDTH]]" if with_width else "LANE:POS[:LENGTH]"
+    lane, numbers = _split_numbers(text, 3 if with_width else 2)
+    if not numbers or not lane:
+        raise InputError(f"--obstacle {text!r}: expected {form}")
+    length = numbers[1] if len(numbers) >= 2 else 5.0
+    width = numbers[2] if len(numbers) == 3 else None
+    if length <= 0 or (width is not None and width <= 0):
+        raise InputError(f"--obstacle {text!r}: length and width must be > 0 m")
+    return lane, numbers[0], length, width
+
+
 def _obstacle_spec(text: str) -> tuple[str, float, float]:
     """``LANE:POS[:LENGTH]`` → (lane, front position [m], length [m], default 5)."""
-    lane, numbers = _split_numbers(text, 2)
-    if not numbers:
-        raise InputError(f"--obstacle {text!r}: expected LANE:POS[:LENGTH]")
-    return lane, numbers[0], numbers[1] if len(numbers) == 2 else 5.0
+    lane, pos, length, _ = _obstacle_box(text, with_width=False)
+    return lane, pos, length
+
+
+def _obstacles(segment_map, specs: Sequence[str], with_width: bool) -> list:
+    from dcpp_sumo import drivable
+
+    obstacles = []
+    for spec in specs:
+        lane, pos, length, width = _obstacle_box(spec, with_width)
+        obstacles.append(drivable.lane_obstacle(segment_map, lane, pos, length, width))
+    return obstacles
+
+
+def _target_past_obstacle(segment_map, spec: str, distance: float):
+    """``distance`` [m] past the front of obstacle ``spec``, straight ahead from its lane."""
+    from dcpp_sumo import routing
+
+    lane, pos, _, _ = _obstacle_box(spec)
+    ahead = routing.straight_ahead(segment_map, lane, pos + distance + 1.0)
+    return routing.target_past(segment_map, ahead, lane, pos, distance)
 
 
 def cmd_routes(args: argparse.Namespace) -> int:
@@ -172,10 +212,7 @@ def cmd_routes(args: argparse.Namespace) -> int:
         return now
 
     t1 = lap("load", t0)
-    obstacles = []
-    for spec in args.obstacle:
-        lane, pos, length = _obstacle_spec(spec)
-        obstacles.append(drivable.lane_obstacle(segment_map, lane, pos, length))
+    obstacles = _obstacles(segment_map, args.obstacle, with_width=False)
     overlay = drivable.update_map(segment_map, obstacles)
     t2 = lap("map_update", t1)
     area = drivable.calculate_drivable_area(segment_map, overlay, profile)
@@ -184,9 +221,7 @@ def cmd_routes(args: argparse.Namespace) -> int:
     if args.to:
         target = _resolve(segment_map, args.to, "--to", None)
     elif args.obstacle:
-        lane, pos, _ = _obstacle_spec(args.obstacle[0])
-        ahead = routing.straight_ahead(segment_map, lane, pos + profile.target_distance + 1.0)
-        target = routing.target_past(segment_map, ahead, lane, pos, profile.target_distance)
+        target = _target_past_obstacle(segment_map, args.obstacle[0], profile.target_distance)
     else:
         raise InputError("--to: required without --obstacle")
     routes = routing.find_routes(area, start, target, k=args.k)
@@ -231,6 +266,101 @@ def _resolve(segment_map, text: str, option: str, default_pos: float | None):
     if not 0.0 <= pos <= length + 1e-6:
         raise InputError(f"{option} {text!r}: position {pos:g} m outside 0..{length:g} m")
     return Location(lane, pos)
+
+
+def _positive(option: str, value: float) -> float:
+    if not 0.0 < value < math.inf:  # also rejects nan
+        raise InputError(f"{option}: must be a number > 0, got {value:g}")
+    return value
+
+
+def cmd_plan(args: argparse.Namespace) -> int:
+    """FindPathCandidates on the static map: candidates JSON, a table, optionally a PNG."""
+    import time
+
+    from dcpp_sumo import candidates, odd, planning
+    from dcpp_sumo.fileio import check_writable, write_json
+    from dcpp_sumo.plotting import modification_label, plot_candidates
+
+    vehicle = planning.Vehicle(
+        _positive("--vehicle-length", args.vehicle_length),
+        _positive("--vehicle-width", args.vehicle_width),
+        _positive("--min-turning-radius", args.min_turning_radius),
+    )
+    if not MIN_RESOLUTION <= args.resolution <= MAX_RESOLUTION:
+        raise InputError(
+            f"--resolution: must be in {MIN_RESOLUTION:g}..{MAX_RESOLUTION:g} m, "
+            f"got {args.resolution:g}"
+        )
+    if args.k is not None and args.k < 1:
+        raise InputError(f"--k: must be >= 1, got {args.k}")
+    if not 1 <= args.seed <= MAX_SEED:  # OMPL replaces 0 by 1 (with a warning)
+        raise InputError(f"--seed: must be in 1..{MAX_SEED}, got {args.seed}")
+    if args.target_distance is not None:
+        _positive("--target-distance", args.target_distance)
+    if args.png is not None and args.png.resolve() == args.out.resolve():
+        raise InputError(f"--png {args.png}: the same file as --out")
+    if not _split_numbers(args.ego, 1)[1]:
+        raise InputError(f"--ego {args.ego!r}: expected LANE:POS (the front bumper)")
+    for spec in args.obstacle:  # malformed specs fail before the net is read
+        _obstacle_box(spec)
+    check_writable(args.out, args.force)
+    if args.png is not None:
+        check_writable(args.png, args.force)
+
+    t0 = time.perf_counter()
+    segment_map = _load(args)
+    profile = odd.load_profile(args.odd)
+    load_ms = (time.perf_counter() - t0) * 1000.0
+    ego = _resolve(segment_map, args.ego, "--ego", None)
+    obstacles = _obstacles(segment_map, args.obstacle, with_width=True)
+    if args.target:
+        target = _resolve(segment_map, args.target, "--target", None)
+    else:
+        distance = args.target_distance or profile.target_distance
+        target = _target_past_obstacle(segment_map, args.obstacle[0], distance)
+    result = candidates.find_path_candidates(
+        segment_map,
+        obstacles,
+        profile,
+        ego,
+        target,
+        vehicle=vehicle,
+        k=args.k,
+        seed=args.seed,
+        resolution=args.resolution,
+    )
+    write_json(args.out, candidates.to_json(result))
+    t1 = time.perf_counter()
+    if args.png is not None:
+        title = (
+            f"{args.net.parent.name}/{args.net.name} — {profile.name}: "
+            f"ego {ego.segment}:{ego.pos:g} → {target.segment}:{target.pos:g}"
+        )
+        plot_candidates(
+            segment_map, odd.classify(segment_map, profile), result, args.png, title=title
+        )
+    plot_ms = (time.perf_counter() - t1) * 1000.0
+
+    print(f"{'rank':>5}  {'cost':>7}  {'length':>8}  ODD modifications")
+    for c in result.candidates:
+        mods = ", ".join(modification_label(m) for m in c.odd_modifications) or "nominal"
+        mark = "*" if c.recommended else " "
+        print(f"{mark}{c.rank:>4}  {c.cost:>7.1f}  {c.cost_terms['length']:>6.1f} m  {mods}")
+    t = result.timing_ms
+    print(
+        f"* recommended. {len(result.candidates)} candidate(s) from {ego.segment}:{ego.pos:g} "
+        f"to {target.segment}:{target.pos:g}, seed {args.seed}"
+    )
+    print(
+        f"timing: load {load_ms:.0f} ms, map update {t['map_update']:.0f} ms, "
+        f"phase I {t['phase1']:.0f} ms, phase II {t['phase2']:.0f} ms"
+        + (f", picture {plot_ms:.0f} ms" if args.png is not None else "")
+    )
+    print(args.out)
+    if args.png is not None:
+        print(args.png)
+    return 0
 
 
 def cmd_prepare(args: argparse.Namespace) -> int:
@@ -370,6 +500,86 @@ def build_parser() -> argparse.ArgumentParser:
     routes.add_argument("--json", action="store_true", help="print a JSON object")
     routes.set_defaults(func=cmd_routes)
 
+    plan = sub.add_parser(
+        "plan", help="FindPathCandidates on a static map: candidate paths around obstacles"
+    )
+    plan.add_argument("--net", type=Path, required=True, help="SUMO network")
+    plan.add_argument(
+        "--additional",
+        "-a",
+        type=Path,
+        nargs="+",
+        default=[],
+        metavar="FILE",
+        help="additional files (parkingArea, busStop, poly)",
+    )
+    plan.add_argument(
+        "--off-road-width",
+        type=float,
+        default=2.0,
+        metavar="M",
+        help="width of the off-road strips [m] (default 2)",
+    )
+    plan.add_argument(
+        "--odd", type=Path, required=True, metavar="PROFILE", help="ODD profile (TOML)"
+    )
+    plan.add_argument(
+        "--ego",
+        required=True,
+        metavar="LANE:POS",
+        help="the ego's lane and front bumper position [m] (SUMO's convention)",
+    )
+    plan.add_argument(
+        "--obstacle",
+        action="append",
+        required=True,
+        metavar="LANE:POS[:LENGTH[:WIDTH]]",
+        help="a box whose front is at POS [m] on LANE, LENGTH m long (default 5), WIDTH m "
+        "wide (default: the lane's width less 0.4 m, at most 2); repeatable",
+    )
+    plan.add_argument(
+        "--target",
+        metavar="LANE[:POS]",
+        help="where the ego's front should end (default: --target-distance past the first "
+        "obstacle's front, straight ahead)",
+    )
+    plan.add_argument(
+        "--target-distance",
+        type=float,
+        metavar="M",
+        help="default target distance past the first obstacle [m] (default: the profile's)",
+    )
+    plan.add_argument("--k", type=int, help="number of routes (default: the profile's k)")
+    plan.add_argument("--seed", type=int, default=1, help="OMPL random seed, 1..2^32-1 (default 1)")
+    plan.add_argument(
+        "--vehicle-length",
+        type=float,
+        default=4.6,
+        metavar="M",
+        help="ego length [m] (default 4.6)",
+    )
+    plan.add_argument(
+        "--vehicle-width", type=float, default=1.9, metavar="M", help="ego width [m] (default 1.9)"
+    )
+    plan.add_argument(
+        "--min-turning-radius",
+        type=float,
+        default=5.0,
+        metavar="M",
+        help="ego minimum turning radius [m] (default 5)",
+    )
+    plan.add_argument(
+        "--resolution",
+        type=float,
+        default=0.2,
+        metavar="M",
+        help="occupancy grid cell size [m] (default 0.2)",
+    )
+    plan.add_argument("--out", type=Path, required=True, help="candidates JSON to write")
+    plan.add_argument("--png", type=Path, help="also draw the candidates into this PNG")
+    plan.add_argument("--force", action="store_true", help="replace existing output files")
+    plan.set_defaults(func=cmd_plan)
+
     prep = nsub.add_parser(
         "prepare", help="add opposite-lane relations (netconvert --opposites.guess)"
     )
@@ -381,7 +591,30 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the ``dcpp-sumo`` console script."""
+    """Entry point of the ``dcpp-sumo`` console script; returns the exit code.
+
+    Called without ``argv`` (the console script, ``python -m dcpp_sumo.cli``) after a command
+    that imported OMPL, the process ends here through :func:`os._exit`: OMPL's nanobind
+    bindings report every OMPL object still alive at interpreter shutdown as a reference leak
+    on stderr, and nanobind offers no Python switch to silence that. Every output file is
+    written and closed by then; stdout, stderr and the log handlers are flushed first.
+    """
+    code = _run(argv)
+    if argv is None and "ompl" in sys.modules:
+        _exit_now(code)
+    return code
+
+
+def _exit_now(code: int) -> None:
+    """Flush the output streams and the log handlers, then leave without interpreter shutdown."""
+    for stream in (sys.stdout, sys.stderr):
+        with contextlib.suppress(OSError, ValueError):  # a closed pipe or stream
+            stream.flush()
+    logging.shutdown()
+    os._exit(code)
+
+
+def _run(argv: Sequence[str] | None) -> int:
     args = build_parser().parse_args(argv)
     level = logging.WARNING - 10 * min(args.verbose, 2)
     logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s")
