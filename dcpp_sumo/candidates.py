@@ -1,9 +1,10 @@
 """FindPathCandidates (the paper's Algorithm 1): map update → drivable area → Phase I → Phase II.
 
 Every Phase I route becomes a corridor (the union of its segments) on the occupancy grid and a
-chain of waypoints (the middle of each segment the route passes beside the obstacle); RRT*
-plans through them. The ODD modifications are then recomputed along the real path, from the
-footprint at every pose, and each candidate is scored:
+chain of waypoints (where the route enters and leaves each segment it takes beside the
+obstacle); each piece between them is an analytic Reeds-Shepp curve where one is valid and an
+RRT* plan otherwise (``dcpp_sumo.planning``). The ODD modifications are then recomputed along
+the real path, from the footprint at every pose, and each candidate is scored:
 
 ``cost = w1 * length + Σ_i w2 / p(i) + w_modifications * n_modifications
 + w_clearance * max(0, clearance_ref - min_clearance) + w_direction * direction_changes``
@@ -128,7 +129,7 @@ def find_path_candidates(
     settings: PlannerSettings | None = None,
     scoring: Scoring | None = None,
     k: int | None = None,
-    seed: int = 0,
+    seed: int = 1,
     resolution: float = DEFAULT_RESOLUTION,
 ) -> CandidateSet:
     """The paper's FindPathCandidates for the ego whose front is at ``ego``.
@@ -142,7 +143,7 @@ def find_path_candidates(
     """
     vehicle, settings = vehicle or Vehicle(), settings or PlannerSettings()
     scoring = scoring or Scoring()
-    planning.seed(seed)
+    seed = planning.seed(seed)
     road_users = tuple(road_users)
     t0 = time.perf_counter()
     overlay = update_map(segment_map, obstacles)
@@ -223,10 +224,13 @@ def _waypoints(m: SegmentMap, route: Route, checker) -> list[Pose] | None:
     swerve and the least use of the O+ area); None when the vehicle fits nowhere beside one
     of them (the route is too narrow for it: no RRT* budget is spent on it).
     """
-    home = m[routing.node_segment(route.nodes[0])].centerline
+    own = routing.node_segment(route.nodes[0])
+    home = m[own].centerline
     out = []
     for node, (a, b) in zip(route.nodes[1:-1], route.intervals[1:-1], strict=True):
         segment = routing.node_segment(node)
+        if segment == own:
+            continue  # back in the ego's lane past the obstacle: the bypass's exit leads there
         for s in (a, b) if abs(b - a) > 1.0 else ((a + b) / 2.0,):
             pose = _pose_on(m, segment, s, reverse=node.endswith(OPPOSITE))
             valid = _nearest_valid(pose, checker, home)
@@ -421,7 +425,7 @@ def _candidate_json(c: Candidate) -> dict:
         "cost": c.cost,
         "cost_terms": c.cost_terms,
         "length_m": c.cost_terms["length"],
-        "min_clearance_m": c.min_clearance,
+        "min_clearance_m": c.min_clearance if math.isfinite(c.min_clearance) else None,
         "route_segments": list(c.route.segments),
         "odd_modifications": [
             {

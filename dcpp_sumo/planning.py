@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from dcpp_sumo.errors import Unfeasible
+from dcpp_sumo.errors import InputError, Unfeasible
 from dcpp_sumo.occupancy import GridFrame
 
 log = logging.getLogger(__name__)
@@ -94,17 +94,28 @@ class PlannedPath:
         return int(np.count_nonzero(d[1:] != d[:-1]))
 
 
-def seed(value: int) -> None:
-    """Seed OMPL's RNG; only the first seed of a process takes effect (OMPL's rule)."""
+def seed(value: int) -> int:
+    """Seed OMPL's RNG and return the seed in effect.
+
+    Only the first seed of a process takes effect (OMPL's rule); OMPL has no seed 0.
+    """
     global _seeded
+    if int(value) < 1:
+        raise InputError(f"seed: must be an integer >= 1, got {value}")
     if _seeded is None:
         from ompl import util as ou
 
         ou.RNG.setSeed(int(value))
-        ou.setLogLevel(ou.LOG_WARN)
+        ou.setLogLevel(ou.LOG_ERROR)  # the simplifier's "may touch" notes: we re-check paths
         _seeded = int(value)
     elif _seeded != int(value):
         log.warning("OMPL was seeded with %d in this process; seed %d ignored", _seeded, value)
+    return _seeded
+
+
+def seed_in_effect() -> int | None:
+    """The seed OMPL's RNG was given in this process (None before the first plan)."""
+    return _seeded
 
 
 def footprint_offsets(vehicle: Vehicle, count: int = FOOTPRINT_CIRCLES) -> tuple[np.ndarray, float]:

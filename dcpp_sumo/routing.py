@@ -437,14 +437,17 @@ def search_routes(
     The successor moves out of the start node are re-weighted for ``start`` in place.
     """
     area = cg.area
-    k = k or area.profile.k
+    k = area.profile.k if k is None else k
     share = area.profile.distinct_share if share is None else share
     if k < 1:
         raise InputError(f"k: must be >= 1, got {k}")
     source, sink = cg.node_at(start), cg.node_at(target)
     if source == sink:
         if target.pos < start.pos:
-            raise NoRoute(f"target {target.segment}:{target.pos:g} lies behind the start")
+            raise NoRoute(
+                f"Zero candidates found: target {target.segment}:{target.pos:g} "
+                "lies behind the start"
+            )
         return [_route(cg, [source], start, target)]
     _start_at(cg, source, start)
     routes: list[Route] = []
