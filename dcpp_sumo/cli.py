@@ -372,10 +372,29 @@ def cmd_prepare(args: argparse.Namespace) -> int:
     return 0
 
 
+DEMO_PROFILE = REPO_ROOT / "odd_profiles" / "urban.toml"
+DEMO_EGO, DEMO_OBSTACLE = ("E0_1", 72.5), ("E0_1", 80.0)
+"""The demo scene: a car parked on E0_1 (solid line on its left), the ego 2.5 m behind it."""
+
+
+def _demo_candidates(segment_map):
+    """FindPathCandidates for the demo scene."""
+    from dcpp_sumo import candidates, drivable, odd, routing
+
+    profile = odd.load_profile(DEMO_PROFILE)
+    obstacle = drivable.lane_obstacle(segment_map, *DEMO_OBSTACLE, length=5.0)
+    target = routing.Location(DEMO_OBSTACLE[0], DEMO_OBSTACLE[1] + profile.target_distance)
+    result = candidates.find_path_candidates(
+        segment_map, [obstacle], profile, routing.Location(*DEMO_EGO), target, seed=1
+    )
+    return profile, result
+
+
 def cmd_demo(args: argparse.Namespace) -> int:
+    from dcpp_sumo import candidates, odd
     from dcpp_sumo.fileio import atomic_dir, write_json
     from dcpp_sumo.network.segments import load_segment_map
-    from dcpp_sumo.plotting import plot_odd_map
+    from dcpp_sumo.plotting import modification_label, plot_candidates, plot_odd_map
 
     folder = BUNDLED_NETWORKS / DEMO_NETWORK
     net = folder / "net.net.xml"
@@ -395,6 +414,15 @@ def cmd_demo(args: argparse.Namespace) -> int:
             tmp / "nominal_odd.png",
             title=f"{DEMO_NETWORK} — nominal ODD",
         )
+        profile, result = _demo_candidates(segment_map)
+        write_json(tmp / "candidates.json", candidates.to_json(result))
+        plot_candidates(
+            segment_map,
+            odd.classify(segment_map, profile),
+            result,
+            tmp / "candidates.png",
+            title=f"{DEMO_NETWORK} — DCPP candidates around a parked car ({profile.name} ODD)",
+        )
         write_json(
             tmp / "demo.json", {"command": "demo", "network": DEMO_NETWORK, "version": __version__}
         )
@@ -405,7 +433,15 @@ def cmd_demo(args: argparse.Namespace) -> int:
         f"{info['by_attribute']['bus_lane']} bus lane, "
         f"{info['by_attribute']['parking']} parking), {info['solid_line_sides']} solid line sides"
     )
-    print(f"demo: wrote {out}/ (segments.geojson, lanelet2.osm, info.json, nominal_odd.png)")
+    for c in result.candidates:
+        mods = ", ".join(modification_label(m) for m in c.odd_modifications) or "nominal ODD"
+        star = " (recommended)" if c.recommended else ""
+        length = c.cost_terms["length"]
+        print(f"demo: candidate {c.rank}{star}: cost {c.cost:.1f}, {length:.1f} m, {mods}")
+    print(
+        f"demo: wrote {out}/ (segments.geojson, lanelet2.osm, info.json, nominal_odd.png, "
+        "candidates.json, candidates.png)"
+    )
     return 0
 
 

@@ -162,10 +162,22 @@ def test_demo_writes_its_folder_and_refuses_a_foreign_one(capsys, tmp_path):
     out = tmp_path / "demo"
     code, stdout, _ = run(capsys, "demo", "--out", out)
     assert code == 0 and "urban_street" in stdout
-    for name in ("segments.geojson", "lanelet2.osm", "info.json", "nominal_odd.png", "demo.json"):
+    names = (
+        "segments.geojson",
+        "lanelet2.osm",
+        "info.json",
+        "nominal_odd.png",
+        "demo.json",
+        "candidates.json",
+        "candidates.png",
+    )
+    for name in names:
         assert (out / name).stat().st_size > 0, name
     info = json.loads((out / "info.json").read_text())
     assert info["by_attribute"]["bus_lane"] >= 1 and info["solid_line_sides"] >= 2
+    plan = json.loads((out / "candidates.json").read_text())
+    assert plan["schema"] == 1 and plan["candidates"][0]["recommended"]
+    assert "candidate 1 (recommended)" in stdout
     assert run(capsys, "demo", "--out", out)[0] == 0  # its own folder: replaced
     foreign = tmp_path / "mine"
     foreign.mkdir()
