@@ -1,0 +1,235 @@
+"""One SUMO simulation through libsumo: the only module that imports libsumo.
+
+libsumo holds global state (one simulation per process), so a :class:`SumoSession` is used as a
+context manager and never twice at once. Positions follow SUMO's conventions where they cross
+this boundary (front bumper, angle in degrees clockwise from north) and the project's inside it
+(geometric centre, yaw in radians counter-clockwise from +x); see libsumo-control-notes.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+from shapely.geometry import Polygon
+
+from dcpp_sumo.errors import DcppError
+
+log = logging.getLogger(__name__)
+
+KEEP_ROUTE_FREE = 6
+"""moveToXY keepRoute bits 2 + 4: exact position, mapped onto any lane (sidewalk, bus, parking)."""
+LANE_CHANGE_NOMINAL = 0b0100_0000_0000 | 0b0000_0000_0101  # no own changes past obstacles
+EGO_ID = "ego"
+
+
+class SimulationError(DcppError, RuntimeError):
+    """libsumo failed (the run ends with status "failed")."""
+
+
+@dataclass(frozen=True)
+class VehicleState:
+    """A vehicle as SUMO reports it; ``x, y`` front bumper [m], ``angle`` SUMO degrees."""
+
+    id: str
+    lane: str
+    pos: float  # [m] along the lane (front bumper)
+    speed: float  # [m/s]
+    x: float
+    y: float
+    angle: float
+    length: float
+    width: float
+
+    @property
+    def yaw(self) -> float:
+        """Heading [rad, CCW from +x]."""
+        return math.radians(90.0 - self.angle)
+
+    @property
+    def centre(self) -> tuple[float, float]:
+        """Geometric centre [m]."""
+        return (self.x - self.length / 2.0 * math.cos(self.yaw),
+                self.y - self.length / 2.0 * math.sin(self.yaw))  # fmt: skip
+
+    def footprint(self) -> Polygon:
+        """The rectangle the vehicle covers [m]."""
+        cx, cy = self.centre
+        c, s = math.cos(self.yaw), math.sin(self.yaw)
+        hl, hw = self.length / 2.0, self.width / 2.0
+        corners = [(hl, hw), (-hl, hw), (-hl, -hw), (hl, -hw)]
+        return Polygon([(cx + c * a - s * b, cy + s * a + c * b) for a, b in corners])
+
+
+def _ts():
+    import libsumo
+
+    return libsumo
+
+
+def sumo_command(
+    net: Path,
+    route_files: Sequence[Path],
+    additional: Sequence[Path],
+    seed: int,
+    step_length: float,
+    end: float,
+    outputs: Path,
+) -> list[str]:
+    """The SUMO command line of a run: headless, deterministic, collisions checked and written."""
+    args = [
+        "sumo", "-n", str(net), "--seed", str(seed), "--threads", "1",
+        "--step-length", f"{step_length:g}", "--end", f"{end:g}",
+        "--time-to-teleport", "-1", "--collision.action", "warn",
+        "--collision.check-junctions", "true", "--collision.mingap-factor", "0",
+        "--no-step-log", "true", "--duration-log.disable", "true",
+        "--tripinfo-output", str(outputs / "tripinfo.xml"),
+        "--statistic-output", str(outputs / "statistics.xml"),
+        "--collision-output", str(outputs / "collisions.xml"),
+        "--device.ssm.probability", "0",
+    ]  # fmt: skip
+    if route_files:
+        args += ["-r", ",".join(str(p) for p in route_files)]
+    if additional:
+        args += ["-a", ",".join(str(p) for p in additional)]
+    return args
+
+
+class SumoSession:
+    """A running simulation; methods wrap the few libsumo calls the co-simulation needs."""
+
+    def __init__(self, command: list[str]) -> None:
+        self.command = command
+        self._open = False
+
+    def __enter__(self) -> SumoSession:
+        try:
+            _ts().start(self.command)
+        except Exception as exc:  # libsumo raises its own TraCIException / FatalTraCIError
+            raise SimulationError(f"SUMO did not start: {exc}") from exc
+        self._open = True
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self._open:
+            _ts().close()
+            self._open = False
+
+    @property
+    def time(self) -> float:
+        """Simulation time [s]."""
+        return _ts().simulation.getTime()
+
+    def step(self) -> None:
+        """Advance one step; SimulationError on a libsumo failure."""
+        try:
+            _ts().simulation.step()
+        except Exception as exc:
+            raise SimulationError(f"t={self.time:.1f}: {exc}") from exc
+
+    def remaining(self) -> int:
+        """Vehicles still to come or running."""
+        return _ts().simulation.getMinExpectedNumber()
+
+    def add_vehicle(self, vid: str, edges: Sequence[str], depart: float, vtype: str,
+                    depart_pos: str = "base", depart_lane: str = "best") -> None:  # fmt: skip
+        """Insert a vehicle on its own route."""
+        ts = _ts()
+        ts.route.add(f"route_{vid}", list(edges))
+        ts.vehicle.add(vid, f"route_{vid}", typeID=vtype, depart=f"{depart:g}",
+                       departPos=depart_pos, departLane=depart_lane)  # fmt: skip
+
+    def add_type(self, type_id: str, base: str = "DEFAULT_VEHTYPE", **params: float | str) -> None:
+        """A vehicle type copied from ``base`` with the given parameters."""
+        ts = _ts()
+        ts.vehicletype.copy(base, type_id)
+        setters = {
+            "length": ts.vehicletype.setLength, "width": ts.vehicletype.setWidth,
+            "max_speed": ts.vehicletype.setMaxSpeed, "accel": ts.vehicletype.setAccel,
+            "decel": ts.vehicletype.setDecel, "vclass": ts.vehicletype.setVehicleClass,
+            "color": ts.vehicletype.setColor,
+        }  # fmt: skip
+        for key, value in params.items():
+            if key in setters:
+                setters[key](type_id, value)
+            elif key.startswith("lc"):  # lane-change model attributes, e.g. lcOpposite
+                ts.vehicletype.setParameter(type_id, f"laneChangeModel.{key}", str(value))
+            else:
+                ts.vehicletype.setParameter(type_id, key, str(value))
+
+    def park(self, vid: str, lane: str, pos: float, duration: float) -> None:
+        """Stop ``vid`` on ``lane`` with its front at ``pos`` [m] for ``duration`` [s]."""
+        ts = _ts()
+        edge, index = lane.rsplit("_", 1)
+        ts.vehicle.setStop(vid, edge, pos=pos, laneIndex=int(index), duration=duration)
+
+    def present(self, vid: str) -> bool:
+        """True while ``vid`` is in the network."""
+        return vid in _ts().vehicle.getIDList()
+
+    def state(self, vid: str) -> VehicleState:
+        """The vehicle's lane, position, speed, front position and size."""
+        v = _ts().vehicle
+        x, y = v.getPosition(vid)
+        return VehicleState(vid, v.getLaneID(vid), v.getLanePosition(vid), v.getSpeed(vid), x, y,
+                            v.getAngle(vid), v.getLength(vid), v.getWidth(vid))  # fmt: skip
+
+    def neighbours(self, around: tuple[float, float], radius: float,
+                   exclude: Iterable[str] = ()) -> list[VehicleState]:  # fmt: skip
+        """Vehicles whose front is within ``radius`` [m] of ``around``."""
+        v = _ts().vehicle
+        skip = set(exclude)
+        out = []
+        for vid in v.getIDList():
+            if vid in skip:
+                continue
+            x, y = v.getPosition(vid)
+            if math.hypot(x - around[0], y - around[1]) <= radius:
+                out.append(self.state(vid))
+        return out
+
+    def persons(self, around: tuple[float, float], radius: float) -> list[Polygon]:
+        """Footprints (0.5 m squares) of persons within ``radius`` [m]."""
+        p = _ts().person
+        out = []
+        for pid in p.getIDList():
+            x, y = p.getPosition(pid)
+            if math.hypot(x - around[0], y - around[1]) <= radius:
+                out.append(Polygon([(x - 0.25, y - 0.25), (x + 0.25, y - 0.25),
+                                    (x + 0.25, y + 0.25), (x - 0.25, y + 0.25)]))  # fmt: skip
+        return out
+
+    def set_lane_change_mode(self, vid: str, mode: int) -> None:
+        _ts().vehicle.setLaneChangeMode(vid, mode)
+
+    def set_speed(self, vid: str, speed: float) -> None:
+        """Fix the speed [m/s]; -1 gives control back to the car-following model."""
+        _ts().vehicle.setSpeed(vid, speed)
+
+    def move_centre(self, vid: str, x: float, y: float, yaw: float, length: float) -> None:
+        """Place the vehicle's centre at (x, y) with ``yaw`` [rad] (keepRoute 6: any lane)."""
+        fx, fy = x + length / 2.0 * math.cos(yaw), y + length / 2.0 * math.sin(yaw)
+        angle = (90.0 - math.degrees(yaw)) % 360.0
+        _ts().vehicle.moveToXY(vid, "", -1, fx, fy, angle, KEEP_ROUTE_FREE)
+
+    def set_route(self, vid: str, edges: Sequence[str]) -> None:
+        """Replace the route (needed after moveToXY mapped the vehicle onto another edge)."""
+        _ts().vehicle.setRoute(vid, list(edges))
+
+    def route(self, vid: str) -> list[str]:
+        return list(_ts().vehicle.getRoute(vid))
+
+    def arrived(self) -> list[str]:
+        """Vehicles that arrived in the last step."""
+        return list(_ts().simulation.getArrivedIDList())
+
+    def collisions(self) -> int:
+        """Collisions in the last step."""
+        return _ts().simulation.getCollidingVehiclesNumber()
+
+    def emergency_brakes(self) -> list[str]:
+        """Vehicles that braked harder than their decel this step (SUMO's emergency stops)."""
+        return list(_ts().simulation.getEmergencyStoppingVehiclesIDList())

@@ -1,0 +1,82 @@
+"""The libsumo session against real SUMO: parking, stopping behind it, driving the ego by XY."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from dcpp_sumo import candidates, odd
+from dcpp_sumo.cosim.controller import PathTracker, speed_profile
+from dcpp_sumo.cosim.session import EGO_ID, SumoSession, sumo_command
+from dcpp_sumo.drivable import lane_obstacle
+from dcpp_sumo.network.segments import load_segment_map
+from dcpp_sumo.routing import Location
+from tests.conftest import NETWORKS, ROOT
+
+NET = NETWORKS / "two_way_single" / "net.net.xml"
+pytestmark = pytest.mark.slow
+
+
+@pytest.fixture
+def session(tmp_path):
+    command = sumo_command(NET, [], [], seed=1, step_length=0.1, end=300.0, outputs=tmp_path)
+    with SumoSession(command) as s:
+        s.add_type("av", length=4.6, width=1.9, max_speed=13.9, lcOpposite="0")
+        s.add_vehicle(
+            "parked", ["E0", "Estub"], depart=0.0, vtype="av", depart_pos="90", depart_lane="1"
+        )
+        s.park("parked", "E0_1", 100.0, 1000.0)
+        s.add_vehicle(EGO_ID, ["Wstub", "E0", "Estub"], depart=1.0, vtype="av")
+        yield s
+
+
+def run_until(session, predicate, limit=120.0):
+    while session.time < limit:
+        session.step()
+        if predicate():
+            return True
+    return False
+
+
+def test_ego_stops_behind_the_parked_car(session):
+    assert run_until(session, lambda: session.present(EGO_ID))
+    session.set_lane_change_mode(EGO_ID, 512)  # SUMO must not overtake for the automated ego
+    run_until(session, lambda: session.time > 60)
+    ego = session.state(EGO_ID)
+    assert ego.lane == "E0_1" and ego.speed < 0.1
+    assert 95.0 - 3.5 < ego.pos < 95.0  # the parked car's rear is at 95 m
+    cx, cy = ego.centre
+    assert math.hypot(cx - ego.x, cy - ego.y) == pytest.approx(2.3)
+
+
+def test_drive_the_ego_through_the_oncoming_lane_and_hand_back(session, tmp_path):
+    run_until(session, lambda: session.present(EGO_ID))
+    session.set_lane_change_mode(EGO_ID, 512)
+    run_until(session, lambda: session.time > 60)
+    m = load_segment_map(NET)
+    profile = odd.load_profile(ROOT / "odd_profiles" / "urban.toml")
+    ego = session.state(EGO_ID)
+    result = candidates.find_path_candidates(
+        m,
+        [lane_obstacle(m, "E0_1", 100.0, 5.0)],
+        profile,
+        Location("E0_1", ego.pos),
+        Location("E0_1", 140.0),
+        seed=1,
+    )
+    poses = result.recommended.path.poses
+    tracker = PathTracker(poses, speed_profile(poses, np.full(len(poses), 5.6), 2.0, 3.0))
+    lanes = set()
+    while not tracker.done and session.time < 200:
+        x, y, yaw, _ = tracker.advance(0.1)
+        session.move_centre(EGO_ID, x, y, yaw, 4.6)
+        session.step()
+        lanes.add(session.state(EGO_ID).lane)
+        assert session.collisions() == 0
+    assert tracker.done
+    assert "-E0_1" in lanes  # mapped onto the oncoming lane (keepRoute 6)
+    session.set_route(EGO_ID, ["E0", "Estub"])
+    session.set_speed(EGO_ID, -1)
+    assert run_until(session, lambda: EGO_ID in session.arrived(), limit=260.0)
