@@ -1,0 +1,150 @@
+"""Algorithm 1 as a state machine, against a fake vehicle and a fake operator (pure logic)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import pytest
+
+from dcpp_sumo.cosim.assistance import AssistanceConfig, AssistanceLoop, Phase
+from dcpp_sumo.errors import NoCandidates
+
+DT = 0.5
+
+
+@dataclass
+class FakeSet:
+    candidates: tuple = ("a", "b")
+
+
+@dataclass
+class FakeDecision:
+    choice: int | None
+    reason: str = "test"
+
+
+@dataclass
+class FakeOperator:
+    answers: list  # choices in order (None = reject)
+    think: float = 2.0
+    requests: int = 0
+    resets: int = 0
+
+    def request(self, candidate_set, now):
+        self.requests += 1
+        return (now + self.think, self.answers.pop(0))
+
+    def poll(self, pending, now):
+        due, choice = pending
+        return FakeDecision(choice) if now >= due else None
+
+    def reset_case(self):
+        self.resets += 1
+
+
+@dataclass
+class FakeVehicle:
+    blocked_until: float = 1e9
+    plans: list = field(default_factory=lambda: ["ok"] * 10)  # "ok" or "none"
+    valid: list = field(default_factory=lambda: [True] * 10)
+    drive_steps: list = field(default_factory=lambda: ["running"] * 4 + ["done"])
+    now: float = 0.0
+    log: list = field(default_factory=list)
+
+    def stopped_behind_obstacle(self):
+        return self.now < self.blocked_until
+
+    def find_candidates(self):
+        if self.plans.pop(0) == "none":
+            raise NoCandidates("Zero candidates found")
+        return FakeSet()
+
+    def is_valid(self, candidate):
+        return self.valid.pop(0)
+
+    def start(self, candidate):
+        self.log.append(("start", candidate))
+
+    def drive(self):
+        return self.drive_steps.pop(0) if len(self.drive_steps) > 1 else self.drive_steps[0]
+
+    def minimal_risk(self):
+        self.log.append(("mrm", self.now))
+
+    def resume(self):
+        self.log.append(("resume", self.now))
+
+
+def run(loop, vehicle, until=200.0):
+    t = 0.0
+    while t < until:
+        vehicle.now = t
+        if loop.step(t) == Phase.RESUMED:
+            break
+        t += DT
+    return [e.kind for e in loop.events]
+
+
+def test_resolved_case():
+    vehicle, operator = FakeVehicle(), FakeOperator([0])
+    loop = AssistanceLoop(vehicle, operator, AssistanceConfig(blocked_time=5.0))
+    kinds = run(loop, vehicle)
+    assert kinds == [
+        "blocked",
+        "assistance_requested",
+        "candidates_ready",
+        "operator_decision",
+        "executing",
+        "resumed",
+    ]
+    times = {e.kind: e.time for e in loop.events}
+    assert times["assistance_requested"] - times["blocked"] == pytest.approx(5.0)
+    assert times["operator_decision"] - times["candidates_ready"] == pytest.approx(2.0)
+    assert vehicle.log[0] == ("start", "a") and vehicle.log[-1][0] == "resume"
+    assert operator.resets == 1 and len(loop.rounds) == 1
+
+
+def test_blockage_that_clears_needs_no_assistance():
+    vehicle = FakeVehicle(blocked_until=3.0)
+    loop = AssistanceLoop(vehicle, FakeOperator([]), AssistanceConfig(blocked_time=5.0))
+    run(loop, vehicle, until=20.0)
+    assert [e.kind for e in loop.events] == ["blocked"] and loop.phase == Phase.NOMINAL
+
+
+def test_invalid_assistance_retries_with_fresh_candidates():
+    vehicle = FakeVehicle(valid=[False, True])
+    operator = FakeOperator([1, 0])
+    loop = AssistanceLoop(vehicle, operator)
+    kinds = run(loop, vehicle)
+    assert kinds.count("candidates_ready") == 2 and "invalid" in kinds
+    assert kinds[-1] == "resumed" and operator.requests == 2
+
+
+def test_rejections_past_the_limit_trigger_mrm_then_retry():
+    vehicle = FakeVehicle()
+    operator = FakeOperator([None, None, 0])
+    loop = AssistanceLoop(vehicle, operator, AssistanceConfig(max_rejections=2, retry_after=10.0))
+    kinds = run(loop, vehicle)
+    assert kinds.index("mrm") < kinds.index("executing")
+    mrm = next(e for e in loop.events if e.kind == "mrm")
+    retry = [e for e in loop.events if e.kind == "assistance_requested"][1]
+    assert retry.time - mrm.time == pytest.approx(10.0)
+    assert ("mrm", mrm.time) in vehicle.log and kinds[-1] == "resumed"
+
+
+def test_zero_candidates_is_an_mrm():
+    vehicle = FakeVehicle(plans=["none", "ok"])
+    loop = AssistanceLoop(vehicle, FakeOperator([0]), AssistanceConfig(retry_after=4.0))
+    kinds = run(loop, vehicle)
+    assert kinds[:3] == ["blocked", "assistance_requested", "mrm"] and kinds[-1] == "resumed"
+
+
+def test_gap_check_holding_too_long_is_an_mrm():
+    vehicle = FakeVehicle(drive_steps=["hold"] * 100)
+    loop = AssistanceLoop(vehicle, FakeOperator([0]), AssistanceConfig(hold_timeout=3.0))
+    run(loop, vehicle, until=30.0)
+    kinds = [e.kind for e in loop.events]
+    assert "mrm" in kinds and kinds.index("executing") < kinds.index("mrm")
+    hold_mrm = next(e for e in loop.events if e.kind == "mrm")
+    executing = next(e for e in loop.events if e.kind == "executing")
+    assert hold_mrm.time - executing.time == pytest.approx(3.0 + DT)
