@@ -131,8 +131,12 @@ def find_path_candidates(
     k: int | None = None,
     seed: int = 1,
     resolution: float = DEFAULT_RESOLUTION,
+    start_pose: Pose | None = None,
 ) -> CandidateSet:
     """The paper's FindPathCandidates for the ego whose front is at ``ego``.
+
+    ``start_pose`` (centre, yaw) is where the vehicle really is, if it is not aligned with its
+    lane (after an interrupted manoeuvre); by default the pose on the lane at ``ego``.
 
     Raises
     ------
@@ -151,7 +155,8 @@ def find_path_candidates(
     t1 = time.perf_counter()
     routes = routing.find_routes(area, ego, target, k=k)
     t2 = time.perf_counter()
-    start, goal = pose_at(segment_map, ego, vehicle), pose_at(segment_map, target, vehicle)
+    start = start_pose or pose_at(segment_map, ego, vehicle)  # the real pose, when known
+    goal = pose_at(segment_map, target, vehicle)
     occupancy = build_occupancy(
         area, _scene(start, goal, overlay.obstacles), resolution, road_users
     )
@@ -200,7 +205,7 @@ def _plan(
         allowed, [here.buffer(settings.margin + 2 * occupancy.frame.resolution)]
     )
     checker = planning.FootprintChecker(clearance, occupancy.frame, vehicle, settings.margin)
-    waypoints = _waypoints(m, route, checker)
+    waypoints = _waypoints(m, route, checker, vehicle)
     if waypoints is None:
         log.info(
             "route %s: the vehicle does not fit beside the obstacle", " → ".join(route.segments)
@@ -215,14 +220,16 @@ def _plan(
         return None
 
 
-def _waypoints(m: SegmentMap, route: Route, checker) -> list[Pose] | None:
+def _waypoints(m: SegmentMap, route: Route, checker, vehicle: Vehicle) -> list[Pose] | None:
     """Where the route enters and leaves each segment between its start and target nodes.
 
-    On a bypass these are the poses beside the two ends of the blocked stretch: the lane
-    change happens before the obstacle and the return after it. Each is moved sideways to the
-    valid pose nearest to the ego's own lane (pass close, as drivers do: the shortest
-    swerve and the least use of the O+ area); None when the vehicle fits nowhere beside one
-    of them (the route is too narrow for it: no RRT* budget is spent on it).
+    On a bypass these are the poses beside the two ends of the blocked stretch, half a
+    vehicle length outside it (the front is beside it before it enters, the rear after it
+    leaves): the lane change happens before the obstacle and the return after it. Both are
+    moved sideways by the one offset that keeps the whole stretch between them valid and lies
+    nearest the ego's own lane (pass close, as drivers do: the shortest swerve and the least
+    use of the O+ area); None when there is none (the route is too narrow for the vehicle: no
+    RRT* budget is spent on it).
     """
     own = routing.node_segment(route.nodes[0])
     home = m[own].centerline
@@ -231,28 +238,35 @@ def _waypoints(m: SegmentMap, route: Route, checker) -> list[Pose] | None:
         segment = routing.node_segment(node)
         if segment == own:
             continue  # back in the ego's lane past the obstacle: the bypass's exit leads there
-        for s in (a, b) if abs(b - a) > 1.0 else ((a + b) / 2.0,):
-            pose = _pose_on(m, segment, s, reverse=node.endswith(OPPOSITE))
-            valid = _nearest_valid(pose, checker, home)
-            if valid is None:
-                return None
-            out.append(valid)
+        reverse = node.endswith(OPPOSITE)
+        half = vehicle.length / 2.0 * (1.0 if b >= a else -1.0)
+        ends = (a - half, b + half) if abs(b - a) > 1.0 else ((a + b) / 2.0,)
+        steps = max(2, math.ceil(abs(ends[-1] - ends[0]) / 1.0) + 1)
+        stretch = [
+            _pose_on(m, segment, min(max(s, 0.0), m[segment].length), reverse)
+            for s in np.linspace(ends[0], ends[-1], steps)
+        ]
+        shifted = _shift_to_valid(stretch, checker, home)
+        if shifted is None:
+            return None
+        out += [shifted[0], shifted[-1]] if len(ends) == 2 else [shifted[0]]
     return out
 
 
-def _nearest_valid(
-    pose: Pose, checker, toward: LineString, reach: float = 2.0, step: float = 0.1
-) -> Pose | None:
-    """The valid pose shifted sideways by up to ``reach`` [m] that lies nearest ``toward``."""
-    nx, ny = -math.sin(pose.yaw), math.cos(pose.yaw)
-    shifts = np.arange(-reach, reach + step / 2, step)
-    poses = np.column_stack(
-        [pose.x + shifts * nx, pose.y + shifts * ny, np.full_like(shifts, pose.yaw)]
-    )
-    order = np.argsort(shapely.distance(toward, shapely.points(poses[:, :2])), kind="stable")
-    for i in order:
-        if checker.all_valid(poses[i : i + 1]):
-            return Pose(*poses[i])
+def _shift_to_valid(
+    poses: list[Pose], checker, toward: LineString, reach: float = 2.0, step: float = 0.1
+) -> list[Pose] | None:
+    """``poses`` shifted sideways by the offset (up to ``reach`` [m]) nearest ``toward`` at
+    which all of them are valid; None when there is none."""
+    base = np.array([[p.x, p.y, p.yaw] for p in poses])
+    normal = np.column_stack([-np.sin(base[:, 2]), np.cos(base[:, 2])])
+    offsets = np.arange(-reach, reach + step / 2, step)
+    firsts = shapely.points(base[0, :2] + offsets[:, None] * normal[0])
+    for k in np.argsort(shapely.distance(toward, firsts), kind="stable"):
+        moved = base.copy()
+        moved[:, :2] += offsets[k] * normal
+        if checker.all_valid(moved):
+            return [Pose(*row) for row in moved]
     return None
 
 

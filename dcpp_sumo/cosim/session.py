@@ -150,7 +150,7 @@ class SumoSession:
             "length": ts.vehicletype.setLength, "width": ts.vehicletype.setWidth,
             "max_speed": ts.vehicletype.setMaxSpeed, "accel": ts.vehicletype.setAccel,
             "decel": ts.vehicletype.setDecel, "vclass": ts.vehicletype.setVehicleClass,
-            "color": ts.vehicletype.setColor,
+            "color": ts.vehicletype.setColor, "min_gap": ts.vehicletype.setMinGap,
         }  # fmt: skip
         for key, value in params.items():
             if key in setters:
