@@ -59,6 +59,28 @@ def _add_net_args(p: argparse.ArgumentParser) -> None:
     )
 
 
+def _add_scene_args(p: argparse.ArgumentParser) -> None:
+    """--net, --additional, --off-road-width and --odd of the planning commands."""
+    p.add_argument("--net", type=Path, required=True, help="SUMO network")
+    p.add_argument(
+        "--additional",
+        "-a",
+        type=Path,
+        nargs="+",
+        default=[],
+        metavar="FILE",
+        help="additional files (parkingArea, busStop, poly)",
+    )
+    p.add_argument(
+        "--off-road-width",
+        type=float,
+        default=2.0,
+        metavar="M",
+        help="width of the off-road strips [m] (default 2)",
+    )
+    p.add_argument("--odd", type=Path, required=True, metavar="PROFILE", help="ODD profile (TOML)")
+
+
 def _load(args: argparse.Namespace):
     from dcpp_sumo.network.segments import load_segment_map
 
@@ -492,26 +514,7 @@ def build_parser() -> argparse.ArgumentParser:
     plot.set_defaults(func=cmd_plot)
 
     routes = sub.add_parser("routes", help="Phase I: the k best routes through the extended ODD")
-    routes.add_argument("--net", type=Path, required=True, help="SUMO network")
-    routes.add_argument(
-        "--additional",
-        "-a",
-        type=Path,
-        nargs="+",
-        default=[],
-        metavar="FILE",
-        help="additional files (parkingArea, busStop, poly)",
-    )
-    routes.add_argument(
-        "--off-road-width",
-        type=float,
-        default=2.0,
-        metavar="M",
-        help="width of the off-road strips [m] (default 2)",
-    )
-    routes.add_argument(
-        "--odd", type=Path, required=True, metavar="PROFILE", help="ODD profile (TOML)"
-    )
+    _add_scene_args(routes)
     routes.add_argument(
         "--from",
         dest="from_",
@@ -539,26 +542,7 @@ def build_parser() -> argparse.ArgumentParser:
     plan = sub.add_parser(
         "plan", help="FindPathCandidates on a static map: candidate paths around obstacles"
     )
-    plan.add_argument("--net", type=Path, required=True, help="SUMO network")
-    plan.add_argument(
-        "--additional",
-        "-a",
-        type=Path,
-        nargs="+",
-        default=[],
-        metavar="FILE",
-        help="additional files (parkingArea, busStop, poly)",
-    )
-    plan.add_argument(
-        "--off-road-width",
-        type=float,
-        default=2.0,
-        metavar="M",
-        help="width of the off-road strips [m] (default 2)",
-    )
-    plan.add_argument(
-        "--odd", type=Path, required=True, metavar="PROFILE", help="ODD profile (TOML)"
-    )
+    _add_scene_args(plan)
     plan.add_argument(
         "--ego",
         required=True,

@@ -48,6 +48,18 @@ MAX_COST_RATIO = 10.0
 """Routes costing more than this times the best one are not offered."""
 
 
+OPPOSITE = "~opposite"
+PIECES = ("#before", "#after")
+
+
+def node_segment(node: str) -> str:
+    """The segment id of a cost-graph node (``<id>``, ``<id>#before``, ``<id>~opposite``...)."""
+    node = node.removesuffix(OPPOSITE)
+    for suffix in PIECES:
+        node = node.removesuffix(suffix)
+    return node
+
+
 class NoRoute(NoCandidates):
     """Zero candidates found: no route from start to target in the drivable area."""
 
@@ -225,18 +237,6 @@ def _lateral_edges(area: DrivableArea, lateral: list, nodes: dict, pieces: dict)
                         "frame": frame,
                     },
                 )
-
-
-OPPOSITE = "~opposite"
-PIECES = ("#before", "#after")
-
-
-def node_segment(node: str) -> str:
-    """The segment id of a cost-graph node (``<id>``, ``<id>#before``, ``<id>~opposite``...)."""
-    node = node.removesuffix(OPPOSITE)
-    for suffix in PIECES:
-        node = node.removesuffix(suffix)
-    return node
 
 
 def _opposite_nodes(
