@@ -33,6 +33,7 @@ Segment attributes map one to one onto the area parameters (:data:`AREA_PARAMETE
 
 from __future__ import annotations
 
+import math
 import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
@@ -158,6 +159,8 @@ def _fail(source: str, key: str, reason: str) -> InputError:
 
 
 def _check_keys(table: Mapping[str, Any], valid: set[str], source: str, where: str) -> None:
+    if not isinstance(table, Mapping):
+        raise _fail(source, where or "(top level)", f"expected a table, got {table!r}")
     unknown = sorted(set(table) - valid)
     if unknown:
         prefix = f"{where}." if where else ""
@@ -167,7 +170,7 @@ def _check_keys(table: Mapping[str, Any], valid: set[str], source: str, where: s
 
 
 def _number(value: Any, source: str, key: str, *, positive: bool = False) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float):
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
         raise _fail(source, key, f"expected a number, got {value!r}")
     if positive and value <= 0:
         raise _fail(source, key, f"must be > 0, got {value:g}")

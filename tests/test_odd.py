@@ -88,6 +88,8 @@ def test_profiles_are_immutable():
         ),
         ("[routing]\nw1 = -1\n", "routing.w1", "must be >= 0"),
         ("[routing]\nw2 = 'a'\n", "routing.w2", "expected a number"),
+        ("[routing]\nw1 = nan\n", "routing.w1", "expected a number, got nan"),
+        ("nominal = 5\n", "nominal", "expected a table"),
         ("[routing]\nk = 0\n", "routing.k", "integer >= 1"),
         ("[routing]\ndistinct_share = 1.5\n", "routing.distinct_share", "within 0..1"),
         ("[routing]\nk = 1.5\n", "routing.k", "integer >= 1"),
