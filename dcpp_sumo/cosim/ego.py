@@ -70,17 +70,10 @@ class AutomatedEgo:
         return self.session.state(EGO_ID)
 
     def stopped_behind_obstacle(self) -> bool:
-        """Stopped, with one of the obstacles just ahead in the ego's lane."""
-        if not self.session.present(EGO_ID):
+        """Stopped, and the vehicle directly ahead in its lane is one of the obstacles."""
+        if not self.session.present(EGO_ID) or self.state().speed > 0.1:
             return False
-        ego = self.state()
-        if ego.speed > 0.1:
-            return False
-        for obstacle in self._obstacles():
-            gap = obstacle.pos - obstacle.length - ego.pos
-            if obstacle.lane == ego.lane and 0.0 < gap < BLOCKING_GAP:
-                return True
-        return False
+        return self.session.leader(EGO_ID, BLOCKING_GAP) in set(self.obstacle_ids)
 
     def _obstacles(self) -> list[VehicleState]:
         return [self.session.state(o) for o in self.obstacle_ids if self.session.present(o)]

@@ -202,6 +202,11 @@ class SumoSession:
                                     (x + 0.25, y + 0.25), (x - 0.25, y + 0.25)]))  # fmt: skip
         return out
 
+    def leader(self, vid: str, distance: float) -> str | None:
+        """The vehicle directly ahead within ``distance`` [m] (SUMO's leader), or None."""
+        found = _ts().vehicle.getLeader(vid, distance)
+        return found[0] if found and found[0] else None
+
     def set_lane_change_mode(self, vid: str, mode: int) -> None:
         _ts().vehicle.setLaneChangeMode(vid, mode)
 
