@@ -118,6 +118,10 @@ def footprints(poses: np.ndarray, vehicle: Vehicle) -> np.ndarray:
     return shapely.polygons(np.stack([x, y], axis=-1))
 
 
+ESCALATIONS = 2
+"""When none of the k best routes can be planned, the 2k, then the 4k best are tried."""
+
+
 def find_path_candidates(
     segment_map: SegmentMap,
     obstacles: Iterable[Obstacle],
@@ -136,7 +140,9 @@ def find_path_candidates(
     """The paper's FindPathCandidates for the ego whose front is at ``ego``.
 
     ``start_pose`` (centre, yaw) is where the vehicle really is, if it is not aligned with its
-    lane (after an interrupted manoeuvre); by default the pose on the lane at ``ego``.
+    lane (after an interrupted manoeuvre); by default the pose on the lane at ``ego``. When
+    Phase II plans none of the k best routes (the vehicle does not fit beside the obstacle on
+    them), the next routes are tried (2k, then 4k) before "zero candidates".
 
     Raises
     ------
@@ -153,27 +159,36 @@ def find_path_candidates(
     overlay = update_map(segment_map, obstacles)
     area = calculate_drivable_area(segment_map, overlay, profile)
     t1 = time.perf_counter()
-    routes = routing.find_routes(area, ego, target, k=k)
-    t2 = time.perf_counter()
+    k = profile.k if k is None else k
     start = start_pose or pose_at(segment_map, ego, vehicle)  # the real pose, when known
     goal = pose_at(segment_map, target, vehicle)
     occupancy = build_occupancy(
         area, _scene(start, goal, overlay.obstacles), resolution, road_users
     )
-    found = []
-    for route in routes:
-        path = _plan(area, occupancy, route, start, goal, vehicle, settings)
-        if path is not None:
-            found.append(_candidate(area, route, path, vehicle, road_users, scoring))
+    found: list[Candidate] = []
+    tried: set[tuple[str, ...]] = set()
+    phase1 = 0.0
+    for more in range(ESCALATIONS + 1):  # none of the k best planned: look further down
+        t = time.perf_counter()
+        routes = routing.find_routes(area, ego, target, k=k * 2**more)
+        phase1 += time.perf_counter() - t
+        fresh = [r for r in routes if r.segments not in tried]
+        for route in fresh:
+            tried.add(route.segments)
+            path = _plan(area, occupancy, route, start, goal, vehicle, settings)
+            if path is not None:
+                found.append(_candidate(area, route, path, vehicle, road_users, scoring))
+        if found or not fresh:
+            break
     t3 = time.perf_counter()
     if not found:
         raise NoCandidates(
-            f"Zero candidates found: none of {len(routes)} routes from {ego.segment}:{ego.pos:g} "
+            f"Zero candidates found: none of {len(tried)} routes from {ego.segment}:{ego.pos:g} "
             f"could be planned under profile {profile.name}"
         )
     found.sort(key=lambda c: c.cost)
     ranked = tuple(replace(c, rank=i + 1, recommended=i == 0) for i, c in enumerate(found))
-    timing = {"map_update": t1 - t0, "phase1": t2 - t1, "phase2": t3 - t2, "total": t3 - t0}
+    timing = {"map_update": t1 - t0, "phase1": phase1, "phase2": t3 - t1 - phase1, "total": t3 - t0}
     return CandidateSet(
         vehicle, overlay.obstacles, ranked, {k: round(v * 1000, 3) for k, v in timing.items()}, seed
     )

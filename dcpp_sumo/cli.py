@@ -24,6 +24,7 @@ log = logging.getLogger("dcpp_sumo")
 REPO_ROOT = Path(__file__).resolve().parents[1]
 BUNDLED_NETWORKS = REPO_ROOT / "networks"
 DEMO_NETWORK = "urban_street"
+DEMO_SCENARIO = REPO_ROOT / "scenarios" / "urban_street.toml"
 MIN_RESOLUTION, MAX_RESOLUTION = 0.05, 1.0
 """Occupancy grid cell sizes ``plan --resolution`` accepts [m]."""
 MAX_SEED = 2**32 - 1
@@ -413,10 +414,11 @@ def _demo_candidates(segment_map):
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
-    from dcpp_sumo import candidates, odd
+    from dcpp_sumo import candidates, odd, runner
     from dcpp_sumo.fileio import atomic_dir, write_json
     from dcpp_sumo.network.segments import load_segment_map
     from dcpp_sumo.plotting import modification_label, plot_candidates, plot_odd_map
+    from dcpp_sumo.scenario import load_scenario
 
     folder = BUNDLED_NETWORKS / DEMO_NETWORK
     net = folder / "net.net.xml"
@@ -445,6 +447,11 @@ def cmd_demo(args: argparse.Namespace) -> int:
             tmp / "candidates.png",
             title=f"{DEMO_NETWORK} — DCPP candidates around a parked car ({profile.name} ODD)",
         )
+        print(f"demo: simulating {DEMO_SCENARIO.name} with every strategy in SUMO ...", flush=True)
+        scenario = load_scenario(DEMO_SCENARIO)
+        paired = runner.run_paired(
+            scenario, tmp / "runs", ["dcpp-sumo", "demo"], workers=os.cpu_count() or 1
+        )
         write_json(
             tmp / "demo.json", {"command": "demo", "network": DEMO_NETWORK, "version": __version__}
         )
@@ -460,11 +467,88 @@ def cmd_demo(args: argparse.Namespace) -> int:
         star = " (recommended)" if c.recommended else ""
         length = c.cost_terms["length"]
         print(f"demo: candidate {c.rank}{star}: cost {c.cost:.1f}, {length:.1f} m, {mods}")
+    print(f"demo: {scenario.description}")
+    for line in paired_table(paired):
+        print(f"demo: {line}")
     print(
         f"demo: wrote {out}/ (segments.geojson, lanelet2.osm, info.json, nominal_odd.png, "
-        "candidates.json, candidates.png)"
+        "candidates.json, candidates.png, runs/ with one run folder per strategy and paired.json)"
     )
-    return 0
+    failed = sum(1 for e in paired["strategies"].values() if e["status"] == "failed")
+    return 3 if failed else 0
+
+
+def _modifications_text(mods: list[dict]) -> str:
+    """``sidewalk 24 m, solid_line ×2`` (metres on areas, crossings of lines)."""
+    parts = [
+        f"{m['parameter']} {m['length_m']:.0f} m" if m["length_m"] > 0
+        else f"{m['parameter']} ×{m['count']}"
+        for m in mods
+    ]  # fmt: skip
+    return ", ".join(parts) or "-"
+
+
+def _seconds(value: float | None) -> str:
+    return "-" if value is None else f"{value:.1f}"
+
+
+def paired_table(paired: dict) -> list[str]:
+    """The per-strategy lines ``run`` and ``demo`` print (ego, traffic vs baseline, safety)."""
+    head = ("strategy", "status", "ego blocked s", "ego resolved s", "traffic loss s",
+            "vs baseline s", "affected", "ODD modifications", "collisions",
+            "teleports")  # fmt: skip
+    rows = [head]
+    for name, entry in paired["strategies"].items():
+        if "traffic" not in entry:
+            rows.append((name, entry["status"], *["-"] * 7, entry.get("error") or ""))
+            continue
+        ego, traffic, diff = entry["ego"], entry["traffic"], entry.get("vs_baseline") or {}
+        rows.append((
+            name, entry["status"], _seconds(ego["blocked_s"]), _seconds(ego["resolution_s"]),
+            f"{traffic['time_loss_s']:.0f}", _seconds(diff.get("time_loss_diff_s")),
+            str(diff.get("affected", "-")), _modifications_text(ego["odd_modifications"]),
+            str(traffic["collisions"]), str(traffic["teleports"]),
+        ))  # fmt: skip
+    widths = [max(len(str(r[i])) for r in rows) for i in range(len(head))]
+    return [
+        "  ".join(str(c).ljust(w) for c, w in zip(r, widths, strict=True)).rstrip() for r in rows
+    ]
+
+
+def _scenario_for_run(args: argparse.Namespace):
+    from dcpp_sumo.scenario import load_scenario
+
+    scenario = load_scenario(args.scenario)
+    strategies = args.strategy or None
+    return scenario.with_overrides(seed=args.seed, strategies=strategies)
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    from dcpp_sumo import runner
+
+    scenario = _scenario_for_run(args)
+    out: Path = args.out
+    if out.exists() and not args.force:
+        raise InputError(f"{out}: exists already (choose another --out or use --force)")
+    command = ["dcpp-sumo", *sys.argv[1:]]
+    strategies = scenario.simulation.strategies
+    if len(strategies) == 1:
+        summary = runner.run_isolated(scenario, strategies[0], out, command, replace=args.force)
+        print(f"run: {strategies[0]}: {summary['status']}" + (
+            f" ({summary['error']})" if summary["status"] == "failed" else ""))  # fmt: skip
+        print(f"run: wrote {out}/")
+        return 3 if summary["status"] == "failed" else 0
+
+    def progress(strategy: str, summary: dict) -> None:
+        print(f"run: {strategy}: {summary['status']}", flush=True)
+
+    paired = runner.run_paired(scenario, out, command, workers=args.workers,
+                               replace=args.force, progress=progress)  # fmt: skip
+    for line in paired_table(paired):
+        print(line)
+    print(f"run: wrote {out}/ ({', '.join(strategies)}, paired.json)")
+    failed = sum(1 for e in paired["strategies"].values() if e["status"] == "failed")
+    return 3 if failed else 0
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -483,6 +567,29 @@ def build_parser() -> argparse.ArgumentParser:
         "--out", type=Path, default=Path("runs/demo"), help="output folder (default runs/demo)"
     )
     demo.set_defaults(func=cmd_demo)
+
+    run = sub.add_parser(
+        "run", help="simulate a scenario in SUMO: one strategy, or all of them paired"
+    )
+    run.add_argument("scenario", type=Path, help="scenario file (TOML, docs/scenario.md)")
+    run.add_argument("--out", type=Path, required=True, help="run folder to write (runs/NAME)")
+    run.add_argument(
+        "--strategy",
+        action="append",
+        metavar="S",
+        help="baseline, human, wait, dcpp or nominal_reroute; repeatable (default: the "
+        "scenario's simulation.strategies). Several strategies: one subfolder each and "
+        "paired.json",
+    )
+    run.add_argument("--seed", type=int, help="override simulation.seed")
+    run.add_argument(
+        "--workers",
+        type=int,
+        default=os.cpu_count() or 1,
+        help="strategies simulated at once (default: the CPU count)",
+    )
+    run.add_argument("--force", action="store_true", help="replace an existing run folder")
+    run.set_defaults(func=cmd_run)
 
     network = sub.add_parser(
         "network", help="SUMO network → segment map: info, convert, plot, prepare"

@@ -6,7 +6,7 @@ from dataclasses import dataclass, field
 
 import pytest
 
-from dcpp_sumo.cosim.assistance import AssistanceConfig, AssistanceLoop, Phase
+from dcpp_sumo.cosim.assistance import AssistanceConfig, AssistanceLoop, Mode, Phase
 from dcpp_sumo.errors import NoCandidates
 
 DT = 0.5
@@ -53,6 +53,12 @@ class FakeVehicle:
 
     def stopped_behind_obstacle(self):
         return self.now < self.blocked_until
+
+    def obstacles_gone(self):
+        return self.now >= self.blocked_until
+
+    def reroute(self):
+        return False
 
     def find_candidates(self):
         if self.plans.pop(0) == "none":
@@ -108,7 +114,34 @@ def test_blockage_that_clears_needs_no_assistance():
     vehicle = FakeVehicle(blocked_until=3.0)
     loop = AssistanceLoop(vehicle, FakeOperator([]), AssistanceConfig(blocked_time=5.0))
     run(loop, vehicle, until=20.0)
-    assert [e.kind for e in loop.events] == ["blocked"] and loop.phase == Phase.NOMINAL
+    assert [e.kind for e in loop.events] == ["blocked", "cleared"]
+    assert loop.phase == Phase.NOMINAL
+
+
+def test_observe_mode_never_asks_and_logs_when_the_way_clears():
+    vehicle, operator = FakeVehicle(blocked_until=60.0), FakeOperator([0])
+    loop = AssistanceLoop(vehicle, operator, AssistanceConfig(blocked_time=5.0), Mode.OBSERVE)
+    kinds = run(loop, vehicle, until=100.0)
+    assert kinds == ["blocked", "cleared"] and operator.requests == 0
+    times = {e.kind: e.time for e in loop.events}
+    assert times["cleared"] == pytest.approx(60.0)
+
+
+def test_reroute_mode_tries_once_then_waits():
+    vehicle = FakeVehicle(blocked_until=50.0)
+    loop = AssistanceLoop(
+        vehicle, FakeOperator([]), AssistanceConfig(blocked_time=5.0), Mode.REROUTE
+    )
+    kinds = run(loop, vehicle, until=100.0)
+    assert kinds == ["blocked", "reroute_failed", "cleared"]
+
+
+def test_obstacle_leaving_during_mrm_hands_the_ego_back():
+    vehicle = FakeVehicle(blocked_until=30.0, plans=["none"] * 10)
+    loop = AssistanceLoop(vehicle, FakeOperator([]), AssistanceConfig(retry_after=100.0))
+    kinds = run(loop, vehicle, until=60.0)
+    assert kinds == ["blocked", "assistance_requested", "mrm", "cleared"]
+    assert vehicle.log[-1] == ("resume", pytest.approx(30.0, abs=DT))
 
 
 def test_invalid_assistance_retries_with_fresh_candidates():

@@ -6,8 +6,8 @@ from __future__ import annotations
 import pytest
 
 from dcpp_sumo import odd
-from dcpp_sumo.cosim.assistance import AssistanceConfig, AssistanceLoop, Phase
-from dcpp_sumo.cosim.ego import LANE_CHANGE_NOMINAL, AutomatedEgo
+from dcpp_sumo.cosim.assistance import AssistanceConfig, AssistanceLoop
+from dcpp_sumo.cosim.ego import AutomatedEgo
 from dcpp_sumo.cosim.session import EGO_ID, SumoSession, sumo_command
 from dcpp_sumo.network.segments import load_segment_map
 from dcpp_sumo.planning import Vehicle
@@ -26,7 +26,7 @@ def test_blocked_ego_is_assisted_through_the_oncoming_lane(tmp_path):
     with SumoSession(command) as s:
         s.add_type("car", length=4.6, width=1.9, max_speed=13.9)
         # an automated vehicle keeps room to manoeuvre behind a standing obstacle
-        s.add_type("av", length=4.6, width=1.9, max_speed=13.9, lcOpposite="0", min_gap=12.0)
+        s.add_type("av", length=4.6, width=1.9, max_speed=13.9, min_gap=12.0)
         s.add_vehicle(
             "parked", ["E0", "Estub"], depart=0.0, vtype="car", depart_pos="90", depart_lane="1"
         )
@@ -46,11 +46,11 @@ def test_blocked_ego_is_assisted_through_the_oncoming_lane(tmp_path):
         arrived = False
         while s.time < 400.0 and not arrived:
             s.step()
-            if s.present(EGO_ID) and loop.phase == Phase.NOMINAL and not loop.events:
-                s.set_lane_change_mode(EGO_ID, LANE_CHANGE_NOMINAL)
             collisions += s.collisions()
             brakes |= set(s.emergency_brakes()) - {EGO_ID}
             arrived = EGO_ID in s.arrived()
+            if EGO_ID in s.departed():
+                ego.restrict_to_nominal()
             if s.present(EGO_ID):
                 loop.step(s.time)
     kinds = [e.kind for e in loop.events]

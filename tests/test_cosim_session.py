@@ -42,7 +42,7 @@ def run_until(session, predicate, limit=120.0):
 
 def test_ego_stops_behind_the_parked_car(session):
     assert run_until(session, lambda: session.present(EGO_ID))
-    session.set_lane_change_mode(EGO_ID, 512)  # SUMO must not overtake for the automated ego
+    session.set_lane_change_param(EGO_ID, "lcOpposite", 0)  # no overtaking on its own
     run_until(session, lambda: session.time > 60)
     ego = session.state(EGO_ID)
     assert ego.lane == "E0_1" and ego.speed < 0.1
@@ -53,7 +53,7 @@ def test_ego_stops_behind_the_parked_car(session):
 
 def test_drive_the_ego_through_the_oncoming_lane_and_hand_back(session, tmp_path):
     run_until(session, lambda: session.present(EGO_ID))
-    session.set_lane_change_mode(EGO_ID, 512)
+    session.set_lane_change_param(EGO_ID, "lcOpposite", 0)
     run_until(session, lambda: session.time > 60)
     m = load_segment_map(NET)
     profile = odd.load_profile(ROOT / "odd_profiles" / "urban.toml")

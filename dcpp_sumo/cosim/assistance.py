@@ -1,4 +1,4 @@
-"""The paper's Algorithm 1 as a state machine, advanced once per simulation step.
+r"""The paper's Algorithm 1 as a state machine, advanced once per simulation step.
 
 ::
 
@@ -10,7 +10,12 @@
                                                         └─(valid)──► executing
     executing ──(gap check fails longer than hold_timeout)──► mrm
     executing ──(path done)──► resumed: route reset, overlay dropped, autonomous again
-    mrm ──(retry_after)──► requested
+    mrm ──(retry_after)──► requested;  mrm / blocked ──(the obstacle left)──► nominal ("cleared")
+
+The loop runs in one of three :class:`Mode`\ s: ``assist`` (the paper's loop, strategy
+``dcpp``), ``observe`` (only ``blocked`` and ``cleared`` are logged: strategies ``wait``,
+``human``, ``baseline``) and ``reroute`` (after ``blocked_time`` the vehicle tries once to
+reroute within its nominal ODD: strategy ``nominal_reroute``).
 
 The vehicle side and the operator are ports (:class:`VehiclePort`, :class:`OperatorPort`):
 the co-simulation passes its libsumo-backed implementation, tests pass fakes.
@@ -38,16 +43,24 @@ class Phase(StrEnum):
     RESUMED = "resumed"
 
 
+class Mode(StrEnum):
+    ASSIST = "assist"
+    OBSERVE = "observe"
+    REROUTE = "reroute"
+
+
 class VehiclePort(Protocol):
     """What the assistance loop asks of the automated vehicle."""
 
     def stopped_behind_obstacle(self) -> bool: ...
+    def obstacles_gone(self) -> bool: ...  # every obstacle has left the network
     def find_candidates(self) -> Any: ...  # a CandidateSet; raises NoCandidates
     def is_valid(self, candidate: Any) -> bool: ...
     def start(self, candidate: Any) -> None: ...
     def drive(self) -> str: ...  # "running" | "hold" | "done"
     def minimal_risk(self) -> None: ...
     def resume(self) -> None: ...
+    def reroute(self) -> bool: ...  # within the nominal ODD; True when a new route was found
 
 
 class OperatorPort(Protocol):
@@ -84,14 +97,18 @@ class AssistanceLoop:
     vehicle: VehiclePort
     operator: OperatorPort
     config: AssistanceConfig = field(default_factory=AssistanceConfig)
+    mode: Mode = Mode.ASSIST
     phase: Phase = Phase.NOMINAL
     events: list[Event] = field(default_factory=list)
     rounds: list[Any] = field(default_factory=list)  # the candidate sets sent, in order
+    executed: list[Any] = field(default_factory=list)  # the candidates started, in order
+    completed: list[Any] = field(default_factory=list)  # the candidates driven to the end
     _since: float = 0.0
     _pending: Any = None
     _candidates: Any = None
     _rejections: int = 0
     _hold_since: float | None = None
+    _rerouted: bool = False
 
     def _log(self, now: float, kind: str, details: str = "") -> None:
         self.events.append(Event(round(now, 3), kind, details))
@@ -113,8 +130,16 @@ class AssistanceLoop:
 
     def _on_blocked(self, now: float) -> None:
         if not self.vehicle.stopped_behind_obstacle():
-            self._enter(Phase.NOMINAL, now)  # the way cleared by itself
-        elif now - self._since >= self.config.blocked_time:
+            self._log(now, "cleared")  # the way cleared by itself (or the ego found its own)
+            self._enter(Phase.NOMINAL, now)
+        elif now - self._since < self.config.blocked_time or self.mode == Mode.OBSERVE:
+            return
+        elif self.mode == Mode.REROUTE:
+            if not self._rerouted:
+                self._rerouted = True
+                found = self.vehicle.reroute()
+                self._log(now, "rerouted" if found else "reroute_failed")
+        else:
             self._log(now, "assistance_requested")
             self._enter(Phase.REQUESTED, now)
 
@@ -154,6 +179,7 @@ class AssistanceLoop:
             self._enter(Phase.REQUESTED, now)
             return
         self.vehicle.start(chosen)
+        self.executed.append(chosen)
         self._log(now, "executing", f"candidate {decision.choice + 1}")
         self._hold_since = None
         self._enter(Phase.EXECUTING, now)
@@ -161,6 +187,7 @@ class AssistanceLoop:
     def _on_executing(self, now: float) -> None:
         status = self.vehicle.drive()
         if status == "done":
+            self.completed.append(self.executed[-1])
             self.vehicle.resume()
             self.operator.reset_case()
             self._rejections = 0
@@ -174,7 +201,12 @@ class AssistanceLoop:
             self._hold_since = None
 
     def _on_mrm(self, now: float) -> None:
-        if now - self._since >= self.config.retry_after:
+        if self.vehicle.obstacles_gone():
+            self.vehicle.resume()
+            self.operator.reset_case()
+            self._log(now, "cleared", "the obstacle left during the minimal-risk manoeuvre")
+            self._enter(Phase.NOMINAL, now)
+        elif now - self._since >= self.config.retry_after:
             self._rejections = 0
             self._log(now, "assistance_requested", "retry after the minimal-risk manoeuvre")
             self._enter(Phase.REQUESTED, now)

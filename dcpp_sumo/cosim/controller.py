@@ -84,6 +84,12 @@ class PathTracker:
     def target_speed(self) -> float:
         return float(np.interp(self.s, self.along, self.speeds))
 
+    def time_to(self, s_target: float) -> float:
+        """Time [s] to get from here to ``s_target`` [m along] on the speed profile."""
+        grid = np.linspace(self.s, max(s_target, self.s), 50)
+        v = np.maximum(np.interp(grid, self.along, self.speeds), 0.5)
+        return float(np.sum(np.diff(grid) / ((v[1:] + v[:-1]) / 2.0)))
+
     def advance(self, dt: float, hold: bool = False) -> tuple[float, float, float, float]:
         """One step: follow the profile, or brake to a stop when ``hold`` (a gap check failed)."""
         want = 0.0 if hold else max(self.target_speed(), 0.3)
@@ -92,8 +98,3 @@ class PathTracker:
             self.speed = 0.0
         self.s = min(self.s + self.speed * dt, self.length)
         return self.pose()
-
-
-def conflict(footprint_ahead, others) -> bool:
-    """True when any other footprint intersects the region the ego is about to occupy."""
-    return any(footprint_ahead.intersects(o) for o in others)

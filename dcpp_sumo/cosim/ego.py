@@ -32,10 +32,15 @@ PERCEPTION_RADIUS = 80.0
 """Road users within this distance [m] enter the occupancy grid."""
 LOOKAHEAD = 8.0
 """Path length [m] ahead that must be free of road users before the ego moves on."""
-ONCOMING_CLEAR = 130.0
-"""Nobody may approach on an oncoming lane within this distance [m] before the ego enters it."""
+ONCOMING_RANGE = 250.0
+"""Oncoming traffic is looked for this far [m] upstream of the stretch the ego uses."""
+ONCOMING_MARGIN = 4.0
+"""An oncoming vehicle must reach the ego's exit point this much later [s] than the ego
+leaves the oncoming lane (gap acceptance)."""
 BLOCKING_GAP = 20.0
-"""An obstacle this close [m] ahead of a stopped ego in its lane blocks it."""
+"""An obstacle (or a standing vehicle queued behind one) this close [m] ahead blocks the ego."""
+QUEUE_DEPTH = 2
+"""Standing vehicles between the ego and the obstacle it still counts as blocked by."""
 USER_MARGIN = 0.2
 """Gap-check margin around road users [m]: below the planner's, so a path planned around a
 standing vehicle does not stop for it."""
@@ -43,7 +48,17 @@ STANDING_SPEED = 1.0
 """Road users slower than this [m/s] are obstacles in the planning grid."""
 MANOEUVRE_MAX_SPEED = 8.3
 """An assisted manoeuvre never goes faster than this [m/s] (30 km/h)."""
-LANE_CHANGE_NOMINAL = 512  # collision avoidance and safety only: no overtaking on its own
+
+
+@dataclass(frozen=True)
+class OncomingStretch:
+    """The part of an oncoming lane a path uses: entry and exit [m along that lane], the
+    path's arc length [m] at the exit, and upstream lanes → their distance [m] to the lane."""
+
+    entry: float
+    exit: float
+    path_exit: float
+    upstream: dict[str, float]
 
 
 @dataclass
@@ -64,16 +79,56 @@ class AutomatedEgo:
     chosen: Candidate | None = None
     entered_oncoming: bool = False
     oncoming_lanes: frozenset[str] = frozenset()
-    trajectory: list[dict] = field(default_factory=list)
+    oncoming: dict[str, OncomingStretch] = field(default_factory=dict)
 
     def state(self) -> VehicleState:
         return self.session.state(EGO_ID)
 
+    def restrict_to_nominal(self) -> None:
+        """No overtaking through the oncoming lane on its own (call when the ego departs).
+
+        Solid lines and restricted lanes follow from the vehicle class; passing on a dashed
+        line is nominal and left to SUMO.
+        """
+        self.session.set_lane_change_param(EGO_ID, "lcOpposite", 0)
+
     def stopped_behind_obstacle(self) -> bool:
-        """Stopped, and the vehicle directly ahead in its lane is one of the obstacles."""
+        """Stopped, and the vehicles directly ahead are one of the obstacles or a standing
+        queue of at most QUEUE_DEPTH vehicles in front of one (SUMO's leader chain)."""
         if not self.session.present(EGO_ID) or self.state().speed > 0.1:
             return False
-        return self.session.leader(EGO_ID, BLOCKING_GAP) in set(self.obstacle_ids)
+        obstacles, vid = set(self.obstacle_ids), EGO_ID
+        for _ in range(QUEUE_DEPTH + 1):
+            leader = self.session.leader(vid, BLOCKING_GAP)
+            if leader is None:
+                return False
+            if leader in obstacles:
+                return True
+            if self.session.state(leader).speed > 0.1:
+                return False
+            vid = leader
+        return False
+
+    def obstacles_gone(self) -> bool:
+        """Every obstacle has left the network (its stop ended)."""
+        return not self._obstacles()
+
+    def reroute(self) -> bool:
+        """Reroute within the nominal ODD around the edges of the obstacles ahead.
+
+        SUMO's router avoids the blocked edges (their travel time set very high for the ego);
+        True when the new route no longer uses them. From the blocked edge itself there is
+        no nominal way out (turning is not nominal): False.
+        """
+        ego = self.state()
+        blocked = {o.lane.rsplit("_", 1)[0] for o in self._obstacles()}
+        route = self.session.reroute_avoiding(EGO_ID, blocked)
+        current = self.segment_map[ego.lane].edge if ego.lane in self.segment_map.segments else ""
+        ahead = route[route.index(current) + 1 :] if current in route else route
+        if current in blocked or blocked & set(ahead):
+            return False
+        self.route = tuple(route)
+        return True
 
     def _obstacles(self) -> list[VehicleState]:
         return [self.session.state(o) for o in self.obstacle_ids if self.session.present(o)]
@@ -133,6 +188,42 @@ class AutomatedEgo:
         self.entered_oncoming = False
         lane = self.state().lane
         self.oncoming_lanes = frozenset({self.segment_map.opposite.get(lane)} - {None})
+        self.oncoming = {
+            o: stretch
+            for o in self.oncoming_lanes
+            if (stretch := self._stretch(o, poses)) is not None
+        }
+
+    def _stretch(self, lane: str, poses: np.ndarray) -> OncomingStretch | None:
+        """Where the path uses the oncoming ``lane`` (None when it does not)."""
+        seg = self.segment_map[lane]
+        prints = candidates.footprints(poses, self.vehicle)
+        inside = np.flatnonzero(shapely.intersects(prints, seg.polygon))
+        if not len(inside):
+            return None
+        line = seg.centerline
+        along = line.project(shapely.points(poses[inside, :2]))
+        scale = seg.length / line.length if line.length > 0 else 1.0
+        path_s = self.tracker.along if self.tracker is not None else np.zeros(len(poses))
+        return OncomingStretch(
+            entry=float(along.max() * scale),
+            exit=float(along.min() * scale),
+            path_exit=float(path_s[inside.max()]),
+            upstream=self._upstream(lane),
+        )
+
+    def _upstream(self, lane: str) -> dict[str, float]:
+        """Lanes leading into ``lane`` within ONCOMING_RANGE → distance [m] from their end."""
+        found, frontier = {lane: 0.0}, [(lane, 0.0)]
+        predecessors = self.segment_map.predecessors
+        while frontier:
+            current, dist = frontier.pop()
+            for pred in predecessors.get(current, ()):
+                d = dist + self.segment_map[pred].length
+                if pred not in found and dist < ONCOMING_RANGE:
+                    found[pred] = dist
+                    frontier.append((pred, d))
+        return found
 
     def _caps(self, poses: np.ndarray) -> np.ndarray:
         """Speed cap [m/s] per pose: the lowest cap of the O+ parameters whose areas it is in."""
@@ -150,24 +241,19 @@ class AutomatedEgo:
         return caps
 
     def drive(self) -> str:
-        """One step of the manoeuvre: "hold" while a gap check fails, "done" at the end."""
-        assert self.tracker is not None
+        """One step of the manoeuvre: "done" at the end; "hold" while a gap check keeps the ego
+        at the start of the path (the loop may give up: MRM); once under way, a failed gap
+        check stops it where it is ("running": it waits there, it cannot give up half-way)."""
+        t = self.tracker
+        assert t is not None
         hold = self._gap_blocked()
-        x, y, yaw, _ = self.tracker.advance(self.step_length, hold=hold)
+        if hold and t.s == 0.0:
+            # not moved yet: SUMO keeps it standing behind the obstacle (setSpeed(0) together
+            # with moveToXY makes SUMO flip the ego's angle and later drive it backwards)
+            return "hold"
+        x, y, yaw, _ = t.advance(self.step_length, hold=hold)
         self.session.move_centre(EGO_ID, x, y, yaw, self.vehicle.length)
-        self.trajectory.append(
-            {
-                "time": self.session.time,
-                "x": x,
-                "y": y,
-                "yaw": yaw,
-                "speed": self.tracker.speed,
-                "assisted": True,
-            }
-        )
-        if self.tracker.done:
-            return "done"
-        return "hold" if hold else "running"
+        return "done" if t.done else "running"
 
     def _gap_blocked(self) -> bool:
         """Somebody on the next metres of the path, or traffic coming on an oncoming lane."""
@@ -178,7 +264,7 @@ class AutomatedEgo:
         region = shapely.union_all(candidates.footprints(t.poses[ahead], self.vehicle))
         ego = self.state()
         for vehicle in self.session.neighbours(
-            (ego.x, ego.y), ONCOMING_CLEAR, {EGO_ID, *self.obstacle_ids}
+            (ego.x, ego.y), LOOKAHEAD + 20.0, {EGO_ID, *self.obstacle_ids}
         ):
             if vehicle.footprint().buffer(USER_MARGIN).intersects(region):
                 log.debug("hold: %s on the path ahead", vehicle.id)
@@ -186,19 +272,42 @@ class AutomatedEgo:
         return self._oncoming_traffic(ego, region)
 
     def _oncoming_traffic(self, ego: VehicleState, region) -> bool:
-        """Before entering an oncoming lane: anybody on it coming towards the manoeuvre."""
+        """Before entering an oncoming lane: an oncoming vehicle reaches the ego's exit point
+        less than ONCOMING_MARGIN after the ego would have left the lane, or is already in
+        the stretch the ego uses (gap acceptance on time, not distance)."""
         if self.entered_oncoming or ego.lane in self.oncoming_lanes:
             self.entered_oncoming = True  # once in it, the way out is ahead: no stopping there
             return False
-        entering = [
-            s for s in self.oncoming_lanes if self.segment_map[s].polygon.intersects(region)
-        ]
+        entering = {
+            lane: st
+            for lane, st in self.oncoming.items()
+            if self.segment_map[lane].polygon.intersects(region)
+        }
         if not entering:
             return False
-        for vehicle in self.session.neighbours((ego.x, ego.y), ONCOMING_CLEAR, {EGO_ID}):
-            if vehicle.lane in entering and vehicle.speed > 0.1:
-                log.debug("hold: %s coming on the oncoming lane %s", vehicle.id, vehicle.lane)
-                return True
+        radius = ONCOMING_RANGE + LOOKAHEAD + 50.0
+        others = self.session.neighbours((ego.x, ego.y), radius, {EGO_ID, *self.obstacle_ids})
+        for lane, st in entering.items():
+            need = self.tracker.time_to(st.path_exit) + ONCOMING_MARGIN
+            for vehicle in others:
+                if vehicle.lane not in st.upstream:
+                    continue
+                if vehicle.lane == lane:
+                    to_exit = st.exit - vehicle.pos
+                    if to_exit <= 0.0:  # past the exit point: in the stretch or gone by
+                        if vehicle.pos - vehicle.length <= st.entry + 1.0:
+                            log.debug("hold: %s in the oncoming stretch", vehicle.id)
+                            return True
+                        continue
+                else:
+                    length = self.segment_map[vehicle.lane].length
+                    to_exit = st.upstream[vehicle.lane] + (length - vehicle.pos) + st.exit
+                arrives = to_exit / max(vehicle.speed, 0.1)
+                if arrives < need:
+                    log.debug(
+                        "hold: %s reaches the exit in %.1f s < %.1f s", vehicle.id, arrives, need
+                    )
+                    return True
         return False
 
     def minimal_risk(self) -> None:
@@ -217,5 +326,4 @@ class AutomatedEgo:
         if remaining:
             self.session.set_route(EGO_ID, remaining)
         self.session.set_speed(EGO_ID, -1)
-        self.session.set_lane_change_mode(EGO_ID, LANE_CHANGE_NOMINAL)
         self.tracker = None

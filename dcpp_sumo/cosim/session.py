@@ -22,7 +22,6 @@ log = logging.getLogger(__name__)
 
 KEEP_ROUTE_FREE = 6
 """moveToXY keepRoute bits 2 + 4: exact position, mapped onto any lane (sidewalk, bus, parking)."""
-LANE_CHANGE_NOMINAL = 0b0100_0000_0000 | 0b0000_0000_0101  # no own changes past obstacles
 EGO_ID = "ego"
 
 
@@ -155,8 +154,6 @@ class SumoSession:
         for key, value in params.items():
             if key in setters:
                 setters[key](type_id, value)
-            elif key.startswith("lc"):  # lane-change model attributes, e.g. lcOpposite
-                ts.vehicletype.setParameter(type_id, f"laneChangeModel.{key}", str(value))
             else:
                 ts.vehicletype.setParameter(type_id, key, str(value))
 
@@ -207,8 +204,12 @@ class SumoSession:
         found = _ts().vehicle.getLeader(vid, distance)
         return found[0] if found and found[0] else None
 
-    def set_lane_change_mode(self, vid: str, mode: int) -> None:
-        _ts().vehicle.setLaneChangeMode(vid, mode)
+    def set_lane_change_param(self, vid: str, key: str, value: float | str) -> None:
+        """A lane-change model attribute of one vehicle (``lcOpposite``, ...).
+
+        Only per vehicle: set on a vehicle type through libsumo they have no effect.
+        """
+        _ts().vehicle.setParameter(vid, f"laneChangeModel.{key}", str(value))
 
     def set_speed(self, vid: str, speed: float) -> None:
         """Fix the speed [m/s]; -1 gives control back to the car-following model."""
@@ -226,6 +227,30 @@ class SumoSession:
 
     def route(self, vid: str) -> list[str]:
         return list(_ts().vehicle.getRoute(vid))
+
+    def find_route(self, from_edge: str, to_edge: str, vtype: str) -> list[str]:
+        """SUMO's fastest route between two edges for ``vtype`` (empty when there is none)."""
+        return list(_ts().simulation.findRoute(from_edge, to_edge, vType=vtype).edges)
+
+    def reroute_avoiding(self, vid: str, edges: Iterable[str]) -> list[str]:
+        """Reroute ``vid`` by travel time with ``edges`` made (almost) impassable for it."""
+        v = _ts().vehicle
+        for edge in edges:
+            v.setAdaptedTraveltime(vid, edge, 1e7)
+        v.rerouteTraveltime(vid, currentTravelTimes=False)
+        return list(v.getRoute(vid))
+
+    def departed(self) -> list[str]:
+        """Vehicles that entered the network in the last step."""
+        return list(_ts().simulation.getDepartedIDList())
+
+    def on_edge(self, edge: str) -> list[str]:
+        """Vehicles on ``edge`` now."""
+        return list(_ts().edge.getLastStepVehicleIDs(edge))
+
+    def halting(self, lane: str) -> int:
+        """Vehicles standing (below 0.1 m/s) on ``lane`` now."""
+        return _ts().lane.getLastStepHaltingNumber(lane)
 
     def arrived(self) -> list[str]:
         """Vehicles that arrived in the last step."""

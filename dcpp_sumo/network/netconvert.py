@@ -1,4 +1,4 @@
-"""Running SUMO's netconvert from the ``eclipse-sumo`` package."""
+"""Finding and running SUMO's binaries and tools (netconvert, randomTrips) from ``eclipse-sumo``."""
 
 from __future__ import annotations
 
@@ -13,20 +13,24 @@ from dcpp_sumo.errors import ToolError
 log = logging.getLogger(__name__)
 
 
-def sumo_binary(name: str) -> Path:
-    """Path of a SUMO binary (``netconvert``, ``sumo``, ...).
-
-    Looks in the ``eclipse-sumo`` package first, then ``$SUMO_HOME/bin``, then ``PATH``.
-    """
-    candidates: list[Path] = []
+def _sumo_homes() -> list[Path]:
+    """SUMO installations: the ``eclipse-sumo`` package first, then ``$SUMO_HOME``."""
+    homes: list[Path] = []
     try:
         import sumo  # the eclipse-sumo package
 
-        candidates.append(Path(sumo.SUMO_HOME) / "bin" / name)
+        homes.append(Path(sumo.SUMO_HOME))
     except ImportError:
         pass
     if os.environ.get("SUMO_HOME"):
-        candidates.append(Path(os.environ["SUMO_HOME"]) / "bin" / name)
+        homes.append(Path(os.environ["SUMO_HOME"]))
+    return homes
+
+
+def sumo_binary(name: str) -> Path:
+    """Path of a SUMO binary (``netconvert``, ``sumo``, ...): a SUMO installation's ``bin``
+    (``eclipse-sumo``, then ``$SUMO_HOME``), then ``PATH``."""
+    candidates = [home / "bin" / name for home in _sumo_homes()]
     found = shutil.which(name)
     if found:
         candidates.append(Path(found))
@@ -36,12 +40,27 @@ def sumo_binary(name: str) -> Path:
     raise ToolError(f"{name}: not found (install the eclipse-sumo package or set SUMO_HOME)")
 
 
-def run_netconvert(args: list[str], cwd: Path | None = None) -> str:
-    """Run netconvert with ``args``; return its stderr (warnings). Raise ToolError on failure."""
-    cmd = [str(sumo_binary("netconvert")), *args]
-    log.debug("running %s", " ".join(cmd))
-    proc = subprocess.run(cmd, cwd=cwd, capture_output=True, text=True, check=False)
+def sumo_tool(name: str) -> Path:
+    """Path of a script in SUMO's ``tools`` folder (``randomTrips.py``, ...)."""
+    for home in _sumo_homes():
+        path = home / "tools" / name
+        if path.is_file():
+            return path
+    raise ToolError(f"{name}: not found in SUMO's tools (install eclipse-sumo or set SUMO_HOME)")
+
+
+def run_tool(
+    args: list[str], what: str, cwd: Path | None = None, env: dict[str, str] | None = None
+) -> str:
+    """Run a SUMO binary or tool command line; return stderr. ToolError with the tail on failure."""
+    log.debug("running %s", " ".join(args))
+    proc = subprocess.run(args, cwd=cwd, env=env, capture_output=True, text=True, check=False)
     if proc.returncode != 0:
         tail = (proc.stderr or proc.stdout).strip().splitlines()[-3:]
-        raise ToolError(f"netconvert failed (exit {proc.returncode}): {' | '.join(tail)}")
+        raise ToolError(f"{what} failed (exit {proc.returncode}): {' | '.join(tail)}")
     return proc.stderr
+
+
+def run_netconvert(args: list[str], cwd: Path | None = None) -> str:
+    """Run netconvert with ``args``; return its stderr (warnings). Raise ToolError on failure."""
+    return run_tool([str(sumo_binary("netconvert")), *args], "netconvert", cwd)

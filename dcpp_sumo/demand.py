@@ -1,0 +1,61 @@
+"""Background demand of a run: SUMO's randomTrips, seeded, routed by duarouter."""
+
+from __future__ import annotations
+
+import os
+import sys
+import xml.etree.ElementTree as ET
+from collections.abc import Iterable
+from pathlib import Path
+
+from dcpp_sumo.network.netconvert import run_tool, sumo_binary, sumo_tool
+from dcpp_sumo.scenario import RandomTrips
+
+TRIP_PREFIX = "bg"
+"""Id prefix of the generated vehicles (``bg0``, ``bg1``, ...)."""
+
+
+def random_trips(net: Path, spec: RandomTrips, seed: int, out: Path, vclass: str) -> Path:
+    """Write ``out`` (a SUMO route file) with random trips on ``net`` routed for ``vclass``.
+
+    The same net, spec and seed always give the same file (randomTrips is seeded; ``--validate``
+    drops trips without a route, so every vehicle can depart).
+    """
+    trips = out.with_name(out.name.replace(".rou.xml", "") + ".trips.xml")
+    args = [
+        sys.executable, str(sumo_tool("randomTrips.py")),
+        "-n", str(net), "-o", str(trips), "-r", str(out),
+        "--seed", str(seed), "--period", f"{spec.period:g}",
+        "-b", f"{spec.begin:g}", "-e", f"{spec.end:g}",
+        "--fringe-factor", str(spec.fringe_factor),
+        "--min-distance", f"{spec.min_distance:g}",
+        "--prefix", TRIP_PREFIX, "--vclass", vclass, "--validate",
+    ]  # fmt: skip
+    env = dict(os.environ, SUMO_HOME=str(sumo_binary("duarouter").parents[1]))
+    run_tool(args, "randomTrips", env=env)
+    return out
+
+
+def vehicles_using(route_files: Iterable[Path], edges: set[str]) -> list[str]:
+    """Ids of the vehicles in ``route_files`` whose route uses one of ``edges``.
+
+    Reads ``<vehicle>`` elements with an inline ``<route>`` or a ``route`` reference (flows and
+    trips are not expanded: their vehicles are not listed).
+    """
+    found: list[str] = []
+    for path in route_files:
+        named: dict[str, set[str]] = {}
+        for _, element in ET.iterparse(path):
+            if element.tag == "route" and element.get("id"):
+                named[element.get("id")] = set(element.get("edges", "").split())
+            elif element.tag == "vehicle":
+                inline = element.find("route")
+                used = (
+                    set(inline.get("edges", "").split())
+                    if inline is not None
+                    else named.get(element.get("route", ""), set())
+                )
+                if used & edges:
+                    found.append(element.get("id"))
+                element.clear()
+    return found

@@ -1,0 +1,199 @@
+"""Run folders: their layout, the writers of dcpp_sumo's files, readers into pandas.
+
+A run folder (``docs/runs.md``) holds ``manifest.json``, ``summary.json``, ``events.csv``,
+``candidates/round-N.json``, ``ego.parquet`` and SUMO's own outputs. ``summary.json`` is
+written last and the folder is renamed into place when complete, so a folder with a summary is
+a finished run (:func:`is_complete`). Everything downstream (paired differences, sweeps,
+reports) reads runs through the functions here.
+"""
+
+from __future__ import annotations
+
+import json
+import xml.etree.ElementTree as ET
+from collections.abc import Iterable, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from dcpp_sumo.errors import InputError, located
+from dcpp_sumo.fileio import atomic_path, write_json
+
+MANIFEST = "manifest.json"
+SUMMARY = "summary.json"
+EVENTS = "events.csv"
+TRAJECTORY = "ego.parquet"
+EDGE_SAMPLES = "blocked_edge.parquet"
+CANDIDATES = "candidates"
+PAIRED = "paired.json"
+TRIPINFO = "tripinfo.xml"
+STATISTICS = "statistics.xml"
+COLLISIONS = "collisions.xml"
+EDGEDATA = "edgedata.xml"
+SSM = "ssm.xml"
+SUMO_LOG = "sumo.log"
+RUN_LOG = "run.log"
+EVENT_COLUMNS = ("time", "kind", "details")
+TIMING_KEYS = frozenset({"timing", "planning_ms"})
+"""Summary keys that hold wall-clock measurements (they differ between identical runs)."""
+AFFECTED_DELAY = 5.0
+"""A vehicle whose time loss grew by more than this [s] is affected (reports)."""
+
+
+def is_complete(folder: Path) -> bool:
+    """True when ``folder`` is a finished run (or a finished set of paired runs)."""
+    return (Path(folder) / SUMMARY).is_file()
+
+
+def candidates_path(folder: Path, round_no: int) -> Path:
+    """``candidates/round-N.json`` of a run (rounds count from 1)."""
+    return Path(folder) / CANDIDATES / f"round-{round_no}.json"
+
+
+# --- writers ---------------------------------------------------------------------------------
+
+
+def write_events(path: Path, events: Iterable[Any]) -> None:
+    """``events.csv``: one row per event (objects with ``time``, ``kind``, ``details``)."""
+    frame = pd.DataFrame([(e.time, e.kind, e.details) for e in events], columns=list(EVENT_COLUMNS))
+    with atomic_path(path) as tmp:
+        frame.to_csv(tmp, index=False)
+
+
+def write_trajectory(path: Path, rows: Sequence[Mapping[str, Any]], columns: Sequence[str]) -> None:
+    """``ego.parquet``: one row per simulation step the ego is in the network."""
+    frame = pd.DataFrame(list(rows), columns=list(columns))
+    with atomic_path(path) as tmp:
+        frame.to_parquet(tmp, index=False)
+
+
+def write_summary(folder: Path, summary: Mapping[str, Any]) -> Path:
+    """``summary.json`` (written last: its presence marks the run complete)."""
+    return write_json(Path(folder) / SUMMARY, summary)
+
+
+# --- readers of dcpp_sumo's files ------------------------------------------------------------
+
+
+def read_json(path: Path) -> dict[str, Any]:
+    """A JSON file of a run folder; InputError naming the file when missing or malformed."""
+    try:
+        return json.loads(Path(path).read_text(encoding="utf-8"))
+    except FileNotFoundError as exc:
+        raise InputError(located(path, None, "not found (not a complete run folder)")) from exc
+    except (OSError, json.JSONDecodeError) as exc:
+        raise InputError(located(path, None, f"cannot read: {exc}")) from exc
+
+
+def read_summary(folder: Path) -> dict[str, Any]:
+    return read_json(Path(folder) / SUMMARY)
+
+
+def read_events(folder: Path) -> pd.DataFrame:
+    return pd.read_csv(Path(folder) / EVENTS, keep_default_na=False)
+
+
+def read_trajectory(folder: Path) -> pd.DataFrame:
+    return pd.read_parquet(Path(folder) / TRAJECTORY)
+
+
+def without_timings(summary: Mapping[str, Any]) -> dict[str, Any]:
+    """The summary with the wall-clock measurements removed (for reproducibility checks)."""
+    out = {}
+    for key, value in summary.items():
+        if key in TIMING_KEYS:
+            continue
+        out[key] = without_timings(value) if isinstance(value, Mapping) else value
+    return out
+
+
+# --- readers of SUMO's outputs ---------------------------------------------------------------
+
+
+def _root(path: Path) -> ET.Element:
+    try:
+        return ET.parse(path).getroot()
+    except FileNotFoundError as exc:
+        raise InputError(located(path, None, "not found")) from exc
+    except ET.ParseError as exc:
+        raise InputError(located(path, None, f"malformed SUMO output: {exc}")) from exc
+
+
+TRIPINFO_COLUMNS = {
+    "depart": float,
+    "arrival": float,
+    "duration": float,
+    "routeLength": float,
+    "waitingTime": float,
+    "timeLoss": float,
+    "departDelay": float,
+    "vType": str,
+}
+
+
+def read_tripinfo(path: Path) -> pd.DataFrame:
+    """SUMO's tripinfo output, one row per vehicle (index ``id``).
+
+    Columns as SUMO names them (``depart``, ``arrival``, ``duration``, ``routeLength``,
+    ``waitingTime``, ``timeLoss``, ``departDelay`` [s or m], ``vType``) and ``arrived``
+    (False for vehicles still running at the end: written by ``--tripinfo-output.write-unfinished``
+    with ``arrival`` -1, their time loss counted up to the end).
+    """
+    rows = []
+    for trip in _root(Path(path)).iter("tripinfo"):
+        row = {"id": trip.get("id")}
+        for key, kind in TRIPINFO_COLUMNS.items():
+            value = trip.get(key)
+            row[key] = kind(value) if value is not None else (np.nan if kind is float else "")
+        rows.append(row)
+    frame = pd.DataFrame(rows, columns=["id", *TRIPINFO_COLUMNS])
+    frame["arrived"] = frame["arrival"] >= 0
+    return frame.set_index("id")
+
+
+def read_statistics(path: Path) -> dict[str, float]:
+    """The counters of SUMO's ``--statistic-output``: ``vehicles.loaded``, ``teleports.total``,
+    ``safety.collisions``, ``safety.emergencyBraking``, ... (element.attribute → number)."""
+    out: dict[str, float] = {}
+    for element in _root(Path(path)):
+        for key, value in element.attrib.items():
+            try:
+                out[f"{element.tag}.{key}"] = float(value)
+            except ValueError:
+                continue
+    return out
+
+
+def read_collisions(path: Path) -> pd.DataFrame:
+    """SUMO's ``--collision-output``: one row per collision (time, type, collider, victim, lane)."""
+    columns = ["time", "type", "lane", "pos", "collider", "victim"]
+    rows = [{key: c.get(key) for key in columns} for c in _root(Path(path)).iter("collision")]
+    frame = pd.DataFrame(rows, columns=columns)
+    frame["time"] = pd.to_numeric(frame["time"])
+    return frame
+
+
+def time_loss_difference(
+    run: pd.DataFrame, base: pd.DataFrame, exclude: Iterable[str] = ()
+) -> dict[str, Any]:
+    """Per-vehicle time-loss difference of ``run`` against ``base`` (SUMO's tripinfoDiff way).
+
+    Vehicles are matched by id; ``exclude`` (the ego, the obstacles) are left out. Returns the
+    matched count, the summed and mean difference [s], the affected vehicles (difference >
+    :data:`AFFECTED_DELAY`) and the ids found in only one of the two runs.
+    """
+    skip = set(exclude)
+    a = run.loc[[i for i in run.index if i not in skip], "timeLoss"]
+    b = base.loc[[i for i in base.index if i not in skip], "timeLoss"]
+    common = a.index.intersection(b.index)
+    diff = a.loc[common] - b.loc[common]
+    return {
+        "matched": len(common),
+        "time_loss_diff_s": round(float(diff.sum()), 3),
+        "mean_time_loss_diff_s": round(float(diff.mean()), 3) if len(common) else 0.0,
+        "affected": int((diff > AFFECTED_DELAY).sum()),
+        "only_in_run": sorted(set(a.index) - set(common)),
+        "only_in_baseline": sorted(set(b.index) - set(common)),
+    }
