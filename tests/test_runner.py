@@ -1,0 +1,139 @@
+"""Runs in real SUMO: paired strategies on two_way_single, reproducibility, failures, the CLI.
+
+The scenario is the bundled two_way_single (a car parked for good in the only eastbound lane)
+shortened to 500 s: the automated ego that waits blocks the followers that would otherwise
+pass the parked car through the oncoming lane, DCPP's bypass through that lane frees them.
+"""
+
+from __future__ import annotations
+
+import json
+
+import pandas as pd
+import pytest
+
+from dcpp_sumo import cli, runner, runs
+from dcpp_sumo.scenario import load_scenario, parse_scenario
+from tests.conftest import ROOT
+
+pytestmark = pytest.mark.slow
+SCENARIO = ROOT / "scenarios" / "two_way_single.toml"
+END = 500.0
+
+
+def shortened(end: float = END, **simulation):
+    """two_way_single ending at ``end`` [s] (demand too), other simulation keys replaced."""
+    base = load_scenario(SCENARIO)
+    doc = base.resolved()
+    doc["simulation"].update(end=end, **simulation)
+    doc["demand"]["random_trips"]["end"] = end
+    return parse_scenario(doc, base.source)
+
+
+@pytest.fixture(scope="module")
+def paired(tmp_path_factory):
+    out = tmp_path_factory.mktemp("paired") / "two_way_single"
+    result = runner.run_paired(shortened(), out, workers=2)
+    return out, result
+
+
+def test_every_strategy_writes_a_complete_run_folder(paired):
+    out, result = paired
+    assert set(result["strategies"]) == {"baseline", "human", "wait", "dcpp"}
+    assert json.loads((out / runs.PAIRED).read_text()) == result
+    for strategy in result["strategies"]:
+        folder = out / strategy
+        for name in (runs.MANIFEST, runs.SUMMARY, runs.EVENTS, runs.TRAJECTORY, runs.TRIPINFO,
+                     runs.STATISTICS, runs.COLLISIONS, runs.EDGEDATA, runs.SSM):  # fmt: skip
+            assert (folder / name).is_file(), f"{strategy}: {name} missing"
+        summary = runs.read_summary(folder)
+        assert summary["strategy"] == strategy and summary["seed"] == 42
+        manifest = runs.read_json(folder / runs.MANIFEST)
+        assert manifest["scenario"]["simulation"]["end"] == END
+        assert manifest["versions"]["eclipse-sumo"].startswith("1.")
+    assert not list(out.parent.glob(".two_way_single.*"))  # no temporary folder left behind
+
+
+def test_traffic_reacts_and_nobody_collides(paired):
+    _, result = paired
+    for strategy, entry in result["strategies"].items():
+        traffic = entry["traffic"]
+        assert traffic["collisions"] == 0 and traffic["collisions_logged"] == 0, strategy
+        assert traffic["teleports"] == 0, strategy
+        assert traffic["emergency_brakes"] == 0, strategy
+    wait, dcpp = result["strategies"]["wait"], result["strategies"]["dcpp"]
+    assert wait["status"] == "unresolved" and not wait["ego"]["arrived"]
+    assert wait["traffic"]["max_queue_vehicles"] >= 5  # followers queue behind the waiting ego
+    assert dcpp["status"] == "resolved" and dcpp["ego"]["arrived"]
+    # the followers' time loss: the ego that waits costs them far more than DCPP's bypass
+    assert (
+        dcpp["traffic"]["obstacle_edge_time_loss_s"] < wait["traffic"]["obstacle_edge_time_loss_s"]
+    )
+    assert dcpp["vs_baseline"]["time_loss_diff_s"] < wait["vs_baseline"]["time_loss_diff_s"]
+    assert result["strategies"]["baseline"]["traffic"]["max_queue_vehicles"] == 0
+
+
+def test_dcpp_timeline_and_trajectory(paired):
+    out, _ = paired
+    events = runs.read_events(out / "dcpp")
+    kinds = list(events["kind"])
+    assert kinds[0] == "obstacle_placed"
+    for later, earlier in [("assistance_requested", "blocked"),
+                           ("candidates_ready", "assistance_requested"),
+                           ("executing", "operator_decision"), ("resumed", "executing"),
+                           ("arrived", "resumed")]:  # fmt: skip
+        assert kinds.index(later) > kinds.index(earlier)
+    rounds = sorted((out / "dcpp" / runs.CANDIDATES).glob("round-*.json"))
+    assert len(rounds) == (events["kind"] == "candidates_ready").sum()
+    assert json.loads(rounds[0].read_text())["schema"] == 1
+    summary = runs.read_summary(out / "dcpp")
+    listed = {m["parameter"] for m in summary["ego"]["odd_modifications"]}
+    assert listed == {"opposite_lane"}
+    trajectory = runs.read_trajectory(out / "dcpp")
+    used = set(trajectory.loc[trajectory["assisted"], "odd_parameter"]) - {""}
+    assert used and used <= listed  # the ego entered only areas its chosen candidate listed
+    assert not (set(trajectory.loc[~trajectory["assisted"], "odd_parameter"]) - {""})
+    assert trajectory["time"].is_monotonic_increasing
+
+
+def test_same_seed_same_summary(paired, tmp_path):
+    out, _ = paired
+    again = runner.run_isolated(shortened(), "dcpp", tmp_path / "again")
+    assert runs.without_timings(again) == runs.without_timings(runs.read_summary(out / "dcpp"))
+    first = pd.read_parquet(out / "dcpp" / runs.TRAJECTORY)
+    pd.testing.assert_frame_equal(first, runs.read_trajectory(tmp_path / "again"))
+
+
+def test_a_failing_run_is_recorded_not_half_written(tmp_path):
+    bad_additional = tmp_path / "bad.add.xml"
+    bad_additional.write_text('<additional><vType id="broken" accel="fast"/></additional>')
+    base = shortened(end=100.0)
+    doc = base.resolved()
+    doc["network"]["additional"] = [*doc["network"]["additional"], str(bad_additional)]
+    scenario = parse_scenario(doc, base.source)
+    summary = runner.run_isolated(scenario, "wait", tmp_path / "failed")
+    assert summary["status"] == "failed" and "SUMO did not start" in summary["error"]
+    assert runs.read_summary(tmp_path / "failed") == summary
+    left = {p.name for p in (tmp_path / "failed").iterdir()}
+    assert left <= {runs.SUMMARY, *runner.FAILED_KEEP} and runs.MANIFEST in left
+    assert any("accel" in line for line in summary["log_tail"])
+
+
+def test_cli_run_refuses_to_replace_a_folder(tmp_path, capsys):
+    out = tmp_path / "existing"
+    out.mkdir()
+    (out / "keep.txt").write_text("mine")
+    code = cli.main(["run", str(SCENARIO), "--out", str(out), "--strategy", "wait"])
+    err = capsys.readouterr().err
+    assert code == 2 and "exists already" in err and len(err.strip().splitlines()) == 1
+    assert (out / "keep.txt").read_text() == "mine"
+
+
+def test_cli_run_bad_scenario_is_one_line(tmp_path, capsys):
+    bad = tmp_path / "bad.toml"
+    text = SCENARIO.read_text().replace('"../', f'"{ROOT}/')  # the same files, absolute paths
+    bad.write_text(text.replace('lane = "E0_1"', 'lane = "nowhere_1"'))
+    code = cli.main(["run", str(bad), "--out", str(tmp_path / "out")])
+    err = capsys.readouterr().err
+    assert code == 2 and "obstacle[0].lane" in err and "Traceback" not in err
+    assert not (tmp_path / "out").exists()

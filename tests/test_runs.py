@@ -1,0 +1,146 @@
+"""Run folders: SUMO output readers and the per-vehicle time-loss matching (known answers), and
+the ego's status and timings from an event timeline (pure)."""
+
+from __future__ import annotations
+
+import pytest
+
+from dcpp_sumo import runs
+from dcpp_sumo.cosim.assistance import Event, Mode
+from dcpp_sumo.errors import InputError
+from dcpp_sumo.runner import ego_summary
+
+TRIPINFO_BASE = """<tripinfos>
+    <tripinfo id="a" depart="0.00" arrival="50.00" duration="50.00" routeLength="500.00"
+              waitingTime="0.00" timeLoss="4.50" departDelay="0.00" vType="DEFAULT_VEHTYPE"/>
+    <tripinfo id="b" depart="5.00" arrival="60.00" duration="55.00" routeLength="500.00"
+              waitingTime="1.00" timeLoss="6.25" departDelay="0.10" vType="DEFAULT_VEHTYPE"/>
+    <tripinfo id="c" depart="9.00" arrival="70.00" duration="61.00" routeLength="500.00"
+              waitingTime="0.00" timeLoss="2.00" departDelay="0.00" vType="DEFAULT_VEHTYPE"/>
+    <tripinfo id="ego" depart="1.00" arrival="40.00" duration="39.00" routeLength="400.00"
+              waitingTime="0.00" timeLoss="1.00" departDelay="0.00" vType="ego_av"/>
+</tripinfos>
+"""
+TRIPINFO_RUN = """<tripinfos>
+    <tripinfo id="a" depart="0.00" arrival="90.00" duration="90.00" routeLength="500.00"
+              waitingTime="30.00" timeLoss="44.50" departDelay="0.00" vType="DEFAULT_VEHTYPE"/>
+    <tripinfo id="b" depart="5.00" arrival="63.00" duration="58.00" routeLength="500.00"
+              waitingTime="1.00" timeLoss="9.25" departDelay="0.10" vType="DEFAULT_VEHTYPE"/>
+    <tripinfo id="d" depart="12.00" arrival="-1.00" duration="188.00" routeLength="300.00"
+              waitingTime="100.00" timeLoss="120.00" departDelay="0.00" vType="DEFAULT_VEHTYPE"/>
+    <tripinfo id="ego" depart="1.00" arrival="140.00" duration="139.00" routeLength="400.00"
+              waitingTime="90.00" timeLoss="101.00" departDelay="0.00" vType="ego_av"/>
+</tripinfos>
+"""
+
+
+@pytest.fixture
+def trips(tmp_path):
+    (tmp_path / "base.xml").write_text(TRIPINFO_BASE)
+    (tmp_path / "run.xml").write_text(TRIPINFO_RUN)
+    return runs.read_tripinfo(tmp_path / "run.xml"), runs.read_tripinfo(tmp_path / "base.xml")
+
+
+def test_read_tripinfo_marks_unfinished_vehicles(trips):
+    run, base = trips
+    assert list(run.index) == ["a", "b", "d", "ego"]
+    assert run.loc["a", "timeLoss"] == 44.5 and run.loc["b", "departDelay"] == pytest.approx(0.1)
+    assert not run.loc["d", "arrived"] and run.loc["a", "arrived"]
+    assert base["arrived"].all()
+
+
+def test_time_loss_difference_matches_vehicles_by_id(trips):
+    run, base = trips
+    diff = runs.time_loss_difference(run, base, exclude={"ego"})
+    # a: 44.5 - 4.5 = 40, b: 9.25 - 6.25 = 3; c only in the baseline, d only in the run
+    assert diff["matched"] == 2
+    assert diff["time_loss_diff_s"] == pytest.approx(43.0)
+    assert diff["mean_time_loss_diff_s"] == pytest.approx(21.5)
+    assert diff["affected"] == 1  # only a lost more than 5 s
+    assert diff["only_in_run"] == ["d"] and diff["only_in_baseline"] == ["c"]
+
+
+def test_readers_name_the_file_on_bad_input(tmp_path):
+    bad = tmp_path / "tripinfo.xml"
+    bad.write_text("<tripinfos><tripinfo id='a'")
+    with pytest.raises(InputError, match=r"tripinfo\.xml: malformed SUMO output"):
+        runs.read_tripinfo(bad)
+    with pytest.raises(InputError, match=r"summary\.json: not found"):
+        runs.read_summary(tmp_path)
+
+
+def test_read_statistics_and_collisions(tmp_path):
+    (tmp_path / "statistics.xml").write_text(
+        '<statistics><vehicles loaded="10" inserted="9" running="1" waiting="0"/>'
+        '<teleports total="2" jam="2" yield="0" wrongLane="0"/>'
+        '<safety collisions="1" emergencyStops="0" emergencyBraking="3"/></statistics>'
+    )
+    stats = runs.read_statistics(tmp_path / "statistics.xml")
+    assert stats["teleports.total"] == 2 and stats["safety.emergencyBraking"] == 3
+    (tmp_path / "collisions.xml").write_text(
+        '<collisions><collision time="12.30" type="collision" lane="E0_1" pos="50.0" '
+        'collider="x" victim="y" colliderType="t" victimType="t" colliderSpeed="3" '
+        'victimSpeed="0" colliderPos="0,0" victimPos="0,0" colliderAngle="0" victimAngle="0"/>'
+        "</collisions>"
+    )
+    frame = runs.read_collisions(tmp_path / "collisions.xml")
+    assert list(frame["collider"]) == ["x"] and frame["time"].iloc[0] == pytest.approx(12.3)
+
+
+def test_without_timings_drops_wall_clock_values():
+    summary = {"status": "resolved", "timing": {"wall_s": 3.0}, "ego": {"planning_ms": 9.0, "x": 1}}
+    assert runs.without_timings(summary) == {"status": "resolved", "ego": {"x": 1}}
+
+
+def events(*pairs):
+    return [Event(t, kind, *details) for t, kind, *details in pairs]
+
+
+class Round:
+    def __init__(self, ms):
+        self.timing_ms = {"total": ms}
+
+
+def moved_after(times):
+    return lambda t: next((m for m in times if m >= t), None)
+
+
+def test_ego_summary_of_a_resolved_case():
+    timeline = events(
+        (10.0, "blocked"),
+        (15.0, "assistance_requested"),
+        (15.1, "candidates_ready"),
+        (23.1, "operator_decision", "reject"),
+        (23.1, "candidates_ready"),
+        (30.1, "operator_decision", "candidate 1: recommended"),
+        (30.1, "executing"),
+        (45.0, "resumed"),
+    )
+    out = ego_summary(timeline, [Round(120.0), Round(80.0)], [], Mode.ASSIST, 100.0,
+                      moved_after([31.0]))  # fmt: skip
+    assert out["status"] == "resolved"
+    assert out["blocked_s"] == pytest.approx(21.0)  # standing from 10 s until it moved at 31 s
+    assert out["detection_s"] == pytest.approx(5.0)
+    assert out["operator_s"] == pytest.approx(15.0)  # 8 s for the rejection + 7 s
+    assert out["execution_s"] == pytest.approx(14.9)
+    assert out["resolution_s"] == pytest.approx(35.0)
+    assert out["planning_ms"] == pytest.approx(200.0)
+    assert out["rounds"] == 2 and out["rejections"] == 1 and out["mrm"] == 0
+
+
+@pytest.mark.parametrize(
+    ("timeline", "mode", "status"),
+    [
+        ([], Mode.ASSIST, "no_assistance_needed"),
+        ([(10.0, "blocked"), (60.0, "cleared")], Mode.OBSERVE, "cleared"),
+        ([(10.0, "blocked")], Mode.OBSERVE, "unresolved"),
+        ([(10.0, "blocked"), (15.0, "assistance_requested"), (15.1, "mrm")], Mode.ASSIST, "mrm"),
+        ([(10.0, "blocked"), (15.0, "rerouted")], Mode.REROUTE, "resolved"),
+        ([(10.0, "blocked"), (15.0, "reroute_failed")], Mode.REROUTE, "unresolved"),
+    ],
+)
+def test_ego_status(timeline, mode, status):
+    out = ego_summary(events(*timeline), [], [], mode, 100.0)
+    assert out["status"] == status
+    if status == "unresolved":
+        assert out["blocked_s"] == pytest.approx(90.0) and out["resolution_s"] is None
