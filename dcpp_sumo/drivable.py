@@ -51,6 +51,11 @@ def box_obstacle(
     return Obstacle(Polygon([c + d + n, c - d + n, c - d - n, c + d - n]), kind, id)
 
 
+def default_width(lane_width: float) -> float:
+    """Width [m] of an obstacle whose width is not given: the lane's less 0.4 m, at most 2 m."""
+    return min(lane_width - 0.4, 2.0)
+
+
 def lane_obstacle(
     segment_map: SegmentMap,
     lane: str,
@@ -74,7 +79,7 @@ def lane_obstacle(
     c = seg.centerline.interpolate(centre_s)
     yaw = math.atan2(p1.y - p0.y, p1.x - p0.x)
     return box_obstacle(
-        c.x, c.y, yaw, length, width or min(seg.width - 0.4, 2.0), kind, f"{lane}@{pos:g}"
+        c.x, c.y, yaw, length, width or default_width(seg.width), kind, f"{lane}@{pos:g}"
     )
 
 

@@ -30,6 +30,7 @@ from dcpp_sumo import __version__, candidates, demand, runs
 from dcpp_sumo.cosim.assistance import AssistanceLoop, Event, Mode, Phase
 from dcpp_sumo.cosim.ego import AutomatedEgo
 from dcpp_sumo.cosim.session import EGO_ID, SumoSession, sumo_command
+from dcpp_sumo.drivable import default_width
 from dcpp_sumo.errors import DcppError
 from dcpp_sumo.fileio import atomic_dir, write_json, write_text
 from dcpp_sumo.network.prepare import prepared_net
@@ -57,6 +58,13 @@ STRATEGY_PLANS: dict[str, StrategyPlan] = {
 }
 """Strategy name (``scenario.STRATEGIES``) → how the run is set up."""
 AV_TYPE, HUMAN_TYPE = "ego_av", "ego_human"
+OBSTACLE_COLOURS = {
+    "parked_vehicle": (255, 160, 0, 255),
+    "breakdown": (255, 60, 0, 255),
+    "construction": (255, 220, 0, 255),
+}
+"""Obstacle kind (``scenario.OBSTACLE_KINDS``) → colour in sumo-gui; every kind is a standing
+vehicle of the obstacle's size on its lane (SUMO's drivers treat it as a stopped vehicle)."""
 AV_STANDING_GAP = 12.0
 """The automated ego stops this far [m] behind a standing vehicle: room to manoeuvre."""
 EDGE_SAMPLE_PERIOD = 1.0
@@ -113,7 +121,7 @@ def _command(scenario: Scenario, net: Path, routes: list[Path], folder: Path) ->
     return [*cmd, "--log", str(folder / runs.SUMO_LOG)]
 
 
-def _add_types(session: SumoSession, scenario: Scenario) -> None:
+def _add_types(session: SumoSession, scenario: Scenario, segment_map: SegmentMap) -> None:
     vt = scenario.ego.vtype
     size = {"length": vt.length, "width": vt.width, "max_speed": vt.max_speed,
             "accel": vt.accel, "decel": vt.decel}  # fmt: skip
@@ -121,8 +129,9 @@ def _add_types(session: SumoSession, scenario: Scenario) -> None:
     session.add_type(AV_TYPE, **size, min_gap=AV_STANDING_GAP, vclass=scenario.odd.vehicle_class,
                      color=(255, 0, 255, 255))  # fmt: skip
     for o in scenario.obstacles:
-        width = {"width": o.width} if o.width is not None else {}
-        session.add_type(f"obstacle_{o.id}", length=o.length, **width, color=(255, 60, 0, 255))
+        width = o.width if o.width is not None else default_width(segment_map[o.lane].width)
+        session.add_type(f"obstacle_{o.id}", length=o.length, width=width,
+                         color=OBSTACLE_COLOURS[o.kind])  # fmt: skip
 
 
 def _place_obstacles(session: SumoSession, scenario: Scenario) -> None:
@@ -154,7 +163,6 @@ class RunRecord:
 
     trajectory: list[tuple] = field(default_factory=list)
     edge_samples: list[tuple] = field(default_factory=list)
-    collisions: int = 0
     emergency_brakes: set[str] = field(default_factory=set)
     ego_emergency_brakes: int = 0
     max_queue: int = 0
@@ -198,7 +206,6 @@ def _simulate(session: SumoSession, scenario: Scenario, loop: AssistanceLoop, eg
     while session.time < sim.end - 1e-9:
         session.step()
         now = session.time
-        rec.collisions += session.collisions()
         for vid in session.emergency_brakes():
             if vid == EGO_ID:
                 rec.ego_emergency_brakes += 1
@@ -328,8 +335,10 @@ def _moved_at(trajectory: Sequence[tuple]):
     return moved_at
 
 
-def traffic_summary(tripinfo, exclude: set[str], rec: RunRecord, stats: Mapping) -> dict:
-    """Network-wide figures of everybody but the ego and the obstacles (SUMO's outputs)."""
+def traffic_summary(tripinfo, exclude: set[str], rec: RunRecord, stats: Mapping,
+                    collisions) -> dict:  # fmt: skip
+    """Network-wide figures of everybody but the ego and the obstacles (SUMO's outputs);
+    ``collisions``: SUMO's collision output (every collision, the ego's included)."""
     others = tripinfo.loc[[i for i in tripinfo.index if i not in exclude]]
     through = others.loc[[i for i in others.index if i in rec.passed_obstacle_edges]]
     return {
@@ -341,8 +350,10 @@ def traffic_summary(tripinfo, exclude: set[str], rec: RunRecord, stats: Mapping)
         "obstacle_edge_time_loss_s": round(float(through["timeLoss"].sum()), 3),
         "max_queue_vehicles": rec.max_queue,
         "teleports": int(stats.get("teleports.total", 0)),
-        "collisions": rec.collisions,
-        "collisions_logged": int(stats.get("safety.collisions", 0)),
+        "collisions": len(collisions),
+        "ego_collisions": int(
+            ((collisions["collider"] == EGO_ID) | (collisions["victim"] == EGO_ID)).sum()
+        ),
         "emergency_brakes": len(rec.emergency_brakes),
         "ego_emergency_brakes": rec.ego_emergency_brakes,
     }
@@ -401,7 +412,7 @@ def run_strategy(scenario: Scenario, strategy: str, folder: Path,
     placed = scenario.obstacles if plan.obstacles else ()
     rec = RunRecord()
     with SumoSession(_command(scenario, net, routes, folder)) as session:
-        _add_types(session, scenario)
+        _add_types(session, scenario, segment_map)
         vtype = AV_TYPE if plan.automated else HUMAN_TYPE
         route = _ego_route(session, scenario, vtype)
         session.add_vehicle(EGO_ID, route, scenario.ego.depart, vtype,
@@ -460,7 +471,9 @@ def _summary(scenario, strategy, plan, loop, ego, rec: RunRecord, folder: Path) 
         "seed": scenario.simulation.seed,
         "scenario": scenario.name,
         "ego": ego_part,
-        "traffic": traffic_summary(tripinfo, exclude, rec, stats),
+        "traffic": traffic_summary(
+            tripinfo, exclude, rec, stats, runs.read_collisions(folder / runs.COLLISIONS)
+        ),
     }
 
 

@@ -58,7 +58,7 @@ def test_traffic_reacts_and_nobody_collides(paired):
     _, result = paired
     for strategy, entry in result["strategies"].items():
         traffic = entry["traffic"]
-        assert traffic["collisions"] == 0 and traffic["collisions_logged"] == 0, strategy
+        assert traffic["collisions"] == 0 and traffic["ego_collisions"] == 0, strategy
         assert traffic["teleports"] == 0, strategy
         assert traffic["emergency_brakes"] == 0, strategy
     wait, dcpp = result["strategies"]["wait"], result["strategies"]["dcpp"]
