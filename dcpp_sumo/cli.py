@@ -551,6 +551,56 @@ def cmd_run(args: argparse.Namespace) -> int:
     return 3 if failed else 0
 
 
+FAILED_RUNS_EXIT = 100
+"""``sweep`` exits with this plus the number of failed runs (capped at 255)."""
+DRY_RUN_ROWS = 10
+
+
+def _rows_table(rows: list[dict]) -> list[str]:
+    keys = list(dict.fromkeys(k for r in rows for k in r))
+    cells = [keys] + [[str(r.get(k, "")) for k in keys] for r in rows]
+    widths = [max(len(c[i]) for c in cells) for i in range(len(keys))]
+    return ["  ".join(c.ljust(w) for c, w in zip(r, widths, strict=True)).rstrip() for r in cells]
+
+
+def cmd_sweep(args: argparse.Namespace) -> int:
+    from dcpp_sumo.sweep import execute, spec
+
+    sweep = spec.load_sweep(args.sweep)
+    if args.dry_run:
+        specs = spec.expand(sweep)
+        unique = spec.unique_runs(specs)
+        shared = len(specs) - len(unique)
+        print(f"sweep: {sweep.name}: {len(specs)} runs ({len(unique)} to simulate, {shared} "
+              f"shared), strategies {', '.join(sweep.strategies)}")  # fmt: skip
+        for line in _rows_table(list(spec.iter_rows(sweep, specs[:DRY_RUN_ROWS]))):
+            print(line)
+        if len(specs) > DRY_RUN_ROWS:
+            print(f"... and {len(specs) - DRY_RUN_ROWS} more")
+        return 0
+    if args.out is None:
+        raise InputError(f"{args.sweep}: --out is required unless --dry-run")
+    outcome = execute.run_sweep(
+        sweep, args.out, backend=args.backend, workers=args.workers,
+        ray_address=args.ray_address, force=args.force, retry_failed=args.retry_failed,
+        command=["dcpp-sumo", *sys.argv[1:]],
+    )  # fmt: skip
+    counts = dict(sorted(outcome.statuses.items()))
+    print(f"sweep: {sweep.name}: {sum(counts.values())} run(s) simulated, {outcome.skipped} "
+          "complete already")  # fmt: skip
+    for status, count in counts.items():
+        print(f"  {status:<22} {count}")
+    if outcome.interrupted:
+        print("sweep: interrupted: run the same command again to finish", file=sys.stderr)
+        return 130
+    print(f"sweep: wrote {outcome.table}")
+    if outcome.failed:
+        print(f"sweep: {outcome.failed} run(s) failed (status \"failed\" in their summary.json)",
+              file=sys.stderr)  # fmt: skip
+        return min(FAILED_RUNS_EXIT + outcome.failed, 255)
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser with every sub-command."""
     parser = argparse.ArgumentParser(
@@ -590,6 +640,25 @@ def build_parser() -> argparse.ArgumentParser:
     )
     run.add_argument("--force", action="store_true", help="replace an existing run folder")
     run.set_defaults(func=cmd_run)
+
+    sweep = sub.add_parser("sweep", help="run a sweep of scenarios: parallel, resumable, Ray")
+    sweep.add_argument("sweep", type=Path, help="sweep file (TOML, docs/sweep.md)")
+    sweep.add_argument("--out", type=Path, help="sweep folder to write (runs/NAME)")
+    sweep.add_argument(
+        "--workers", type=int, default=os.cpu_count() or 1, help="runs at once (default: CPUs)"
+    )
+    sweep.add_argument("--backend", default="local", help="local (default) or ray")
+    sweep.add_argument("--ray-address", metavar="ADDR", help="a Ray cluster (HOST:PORT)")
+    sweep.add_argument(
+        "--dry-run", action="store_true", help="print the expanded run list and exit"
+    )
+    sweep.add_argument(
+        "--force", action="store_true", help="take over a folder holding a different sweep"
+    )
+    sweep.add_argument(
+        "--retry-failed", action="store_true", help="run failed runs again (else they count)"
+    )
+    sweep.set_defaults(func=cmd_sweep)
 
     network = sub.add_parser(
         "network", help="SUMO network → segment map: info, convert, plot, prepare"

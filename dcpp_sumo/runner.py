@@ -15,8 +15,10 @@ import multiprocessing
 import os
 import platform
 import shutil
+import signal
 import subprocess
 import sys
+import threading
 import time
 import traceback
 from collections.abc import Mapping, Sequence
@@ -485,10 +487,45 @@ FAILED_KEEP = frozenset({runs.MANIFEST, runs.RUN_LOG, runs.SUMO_LOG})
 LOG_TAIL = 20
 
 
-def _child(document: dict, source: str, strategy: str, folder: str, command: list[str]) -> None:
-    """Entry point of a run's own process: log to run.log, simulate, write the folder."""
+class RunCancelled(DcppError):
+    """The run's process was stopped on purpose (a second Ctrl-C): nothing is recorded."""
+
+
+_LIVE: set[Any] = set()
+_LIVE_LOCK = threading.Lock()
+CANCELLED = threading.Event()
+"""Set by :func:`cancel_all`: runs that end now are cancelled, not failed."""
+
+
+def cancel_all() -> None:
+    """Stop every run process of this interpreter (their folders are not written)."""
+    CANCELLED.set()
+    with _LIVE_LOCK:
+        for proc in list(_LIVE):
+            proc.kill()
+
+
+def _die_with_parent() -> None:
+    """Linux: the kernel kills this process when its parent dies (a sweep killed by SIGKILL
+    leaves no orphan simulations behind)."""
+    try:
+        import ctypes
+
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        pass
+
+
+def _child(document: dict, source: str, strategy: str, folder: str, command: list[str],
+           parent: int) -> None:  # fmt: skip
+    """Entry point of a run's own process: log to run.log, simulate, write the folder (which
+    the parent made). Ends at once when the parent is gone already (killed while this process
+    started)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle
+    _die_with_parent()
     out = Path(folder)
-    out.mkdir(parents=True, exist_ok=True)
+    if os.getppid() != parent or not out.is_dir():
+        os._exit(4)
     console = os.open(out / runs.SUMO_LOG, os.O_WRONLY | os.O_CREAT | os.O_APPEND, 0o666)
     os.dup2(console, 1)  # SUMO's messages (and anything else printed) go to sumo.log
     os.dup2(console, 2)
@@ -505,7 +542,7 @@ def _child(document: dict, source: str, strategy: str, folder: str, command: lis
         sys.exit(3)
 
 
-def _failed(folder: Path, scenario: Scenario, strategy: str, error: str) -> dict[str, Any]:
+def _failed(folder: Path, document: Mapping, strategy: str, error: str) -> dict[str, Any]:
     """Record a failed run: keep the manifest and logs, drop partial outputs, write a summary."""
     for path in folder.iterdir() if folder.exists() else ():
         if path.name not in FAILED_KEEP:
@@ -523,8 +560,8 @@ def _failed(folder: Path, scenario: Scenario, strategy: str, error: str) -> dict
         "schema": 1,
         "status": "failed",
         "strategy": strategy,
-        "seed": scenario.simulation.seed,
-        "scenario": scenario.name,
+        "seed": document["simulation"]["seed"],
+        "scenario": document.get("name", ""),
         "error": error,
         "log_tail": tail,
     }
@@ -544,20 +581,38 @@ def _error_of(folder: Path, exitcode: int) -> str:
     return f"the run's process exited with code {exitcode}"
 
 
-def simulate_in_process(scenario: Scenario, strategy: str, folder: Path,
-                        command: Sequence[str] = ()) -> dict[str, Any]:  # fmt: skip
-    """Run in a fresh (spawned) process writing into ``folder``; a failure of any kind is
-    recorded there as ``status: "failed"``. Returns the summary."""
+def simulate_document(document: Mapping, source: str, strategy: str, folder: Path,
+                      command: Sequence[str] = ()) -> dict[str, Any]:  # fmt: skip
+    """Run the scenario ``document`` (a resolved scenario, paths absolute; ``source`` names it)
+    in a fresh (spawned) process writing into ``folder``; a failure of any kind is recorded
+    there as ``status: "failed"``. Returns the summary. RunCancelled after :func:`cancel_all`."""
     ctx = multiprocessing.get_context("spawn")
+    folder.mkdir(parents=True, exist_ok=True)
     proc = ctx.Process(
         target=_child,
-        args=(scenario.resolved(), str(scenario.source), strategy, str(folder), list(command)),
+        args=(dict(document), source, strategy, str(folder), list(command), os.getpid()),
     )
-    proc.start()
-    proc.join()
+    with _LIVE_LOCK:
+        if CANCELLED.is_set():
+            raise RunCancelled(f"{strategy}: cancelled before it started")
+        proc.start()
+        _LIVE.add(proc)
+    try:
+        proc.join()
+    finally:
+        with _LIVE_LOCK:
+            _LIVE.discard(proc)
     if proc.exitcode == 0 and runs.is_complete(folder):
         return runs.read_summary(folder)
-    return _failed(folder, scenario, strategy, _error_of(folder, proc.exitcode or 0))
+    if CANCELLED.is_set():
+        raise RunCancelled(f"{strategy}: cancelled")
+    return _failed(folder, document, strategy, _error_of(folder, proc.exitcode or 0))
+
+
+def simulate_in_process(scenario: Scenario, strategy: str, folder: Path,
+                        command: Sequence[str] = ()) -> dict[str, Any]:  # fmt: skip
+    """:func:`simulate_document` of a loaded scenario."""
+    return simulate_document(scenario.resolved(), str(scenario.source), strategy, folder, command)
 
 
 def run_isolated(scenario: Scenario, strategy: str, out: Path, command: Sequence[str] = (),

@@ -67,6 +67,7 @@ class ConnectionRecord:
     from_lane: str
     to_lane: str
     via: str | None
+    direction: str = ""  # SUMO's dir: s(traight), l, r, t(urn), L, R (partial)
 
 
 @dataclass(frozen=True)
@@ -296,7 +297,7 @@ def _connections(elems: Iterable[ET.Element]) -> Iterator[ConnectionRecord]:
     for c in elems:
         src = f"{c.get('from')}_{c.get('fromLane')}"
         dst = f"{c.get('to')}_{c.get('toLane')}"
-        yield ConnectionRecord(src, dst, c.get("via"))
+        yield ConnectionRecord(src, dst, c.get("via"), c.get("dir", ""))
 
 
 def read_additional(paths: Iterable[str | Path], net: NetRecord) -> AdditionalRecord:

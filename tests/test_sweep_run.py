@@ -1,0 +1,127 @@
+"""The bundled smoke sweep in real SUMO: local and Ray backends, resuming after SIGKILL and
+SIGINT, runs.parquet against the run folders."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pandas as pd
+import pytest
+
+from dcpp_sumo import runs
+from dcpp_sumo.sweep import execute, spec
+from tests.conftest import ROOT
+
+pytestmark = pytest.mark.slow
+SMOKE = ROOT / "sweeps" / "smoke.toml"
+
+
+@pytest.fixture(scope="module")
+def smoke(tmp_path_factory):
+    out = tmp_path_factory.mktemp("smoke") / "sweep"
+    sweep = spec.load_sweep(SMOKE)
+    outcome = execute.run_sweep(sweep, out, workers=2)
+    return sweep, out, outcome
+
+
+def summaries(out):
+    return {
+        d.name: runs.without_timings(runs.read_summary(d))
+        for d in (out / execute.RUNS_DIR).iterdir()
+        if not d.name.startswith(".")
+    }
+
+
+def test_smoke_sweep_runs_every_run_once(smoke):
+    sweep, out, outcome = smoke
+    specs = spec.expand(sweep)
+    assert len(specs) <= 8 and outcome.failed == 0 and not outcome.interrupted
+    assert sum(outcome.statuses.values()) == len(spec.unique_runs(specs))
+    assert set(summaries(out)) == {s.id for s in specs}
+    table = pd.read_parquet(out / execute.TABLE)
+    assert len(table) == len(specs)
+    assert {"run_id", "strategy", "placement.lane", "simulation.seed", "status",
+            "traffic.time_loss_s", "ego.resolution_s", "vs_baseline.time_loss_diff_s"} <= set(
+        table.columns)  # fmt: skip
+    for row in table.to_dict("records"):  # the table is what the run folders say
+        summary = runs.read_summary(out / execute.RUNS_DIR / row["run_id"])
+        assert (row["status"], row["strategy"]) == (summary["status"], summary["strategy"])
+        assert row["traffic.time_loss_s"] == summary["traffic"]["time_loss_s"]
+        assert row["traffic.collisions"] == summary["traffic"]["collisions"]
+
+
+def test_running_again_skips_complete_runs(smoke):
+    sweep, out, _ = smoke
+    before = {d.name: (d / runs.SUMMARY).stat().st_mtime_ns for d in (out / "runs").iterdir()}
+    outcome = execute.run_sweep(sweep, out, workers=2)
+    assert sum(outcome.statuses.values()) == 0 and outcome.skipped == len(before)
+    after = {d.name: (d / runs.SUMMARY).stat().st_mtime_ns for d in (out / "runs").iterdir()}
+    assert after == before
+
+
+def test_ray_backend_gives_the_same_summaries(smoke, tmp_path):
+    sweep, out, _ = smoke
+    outcome = execute.run_sweep(sweep, tmp_path / "ray", backend="ray", workers=2)
+    assert outcome.failed == 0
+    assert summaries(tmp_path / "ray") == summaries(out)
+
+
+def start_sweep(out):
+    return subprocess.Popen(
+        [sys.executable, "-m", "dcpp_sumo.cli", "sweep", str(SMOKE), "--out", str(out)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        cwd=ROOT,
+    )
+
+
+def complete(out):
+    folder = out / execute.RUNS_DIR
+    if not folder.exists():
+        return []
+    return [d for d in folder.iterdir() if not d.name.startswith(".") and runs.is_complete(d)]
+
+
+def wait_for(predicate, limit=120.0):
+    deadline = time.monotonic() + limit
+    while time.monotonic() < deadline:
+        if predicate():
+            return True
+        time.sleep(0.2)
+    return False
+
+
+def test_sigkill_midway_then_resume_finishes_every_run_exactly_once(smoke, tmp_path):
+    sweep, reference, _ = smoke
+    out = tmp_path / "killed"
+    proc = start_sweep(out)
+    assert wait_for(lambda: len(complete(out)) >= 2)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait(30)
+    done_before = {d.name: (d / runs.SUMMARY).stat().st_mtime_ns for d in complete(out)}
+    assert 2 <= len(done_before) < 8
+    time.sleep(1.0)  # the kernel kills the orphaned runs (PR_SET_PDEATHSIG)
+    outcome = execute.run_sweep(sweep, out, workers=2)
+    assert outcome.skipped == len(done_before)
+    assert sum(outcome.statuses.values()) == 8 - len(done_before)
+    for name, mtime in done_before.items():  # not simulated a second time
+        assert (out / "runs" / name / runs.SUMMARY).stat().st_mtime_ns == mtime
+    assert not list((out / "runs").glob(".*"))  # no temporary folder left
+    assert summaries(out) == summaries(reference)
+
+
+def test_sigint_stops_after_the_running_runs(tmp_path):
+    out = tmp_path / "interrupted"
+    proc = start_sweep(out)
+    assert wait_for(lambda: len(complete(out)) >= 1)
+    os.kill(proc.pid, signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    assert "stopping after the running runs" in err
+    assert len(complete(out)) < 8
+    assert not list((out / "runs").glob(".*"))

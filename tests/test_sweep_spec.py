@@ -1,0 +1,144 @@
+"""Sweep files: expansion, stable and shared run ids, sampling, placement, bad input."""
+
+from __future__ import annotations
+
+import json
+import socket
+
+import pytest
+
+from dcpp_sumo import cli
+from dcpp_sumo.errors import InputError
+from dcpp_sumo.network.sumo_reader import read_net
+from dcpp_sumo.sweep import placement, spec
+from tests.conftest import NETWORKS, ROOT
+
+BASE = ROOT / "scenarios" / "grid_town.toml"
+
+
+def write_sweep(tmp_path, body: str, name: str = "s.toml"):
+    path = tmp_path / name
+    path.write_text(f'scenario = "{BASE}"\n' + body)
+    return path
+
+
+PROFILES = f"""
+[grid]
+"odd.profile" = ["{ROOT}/odd_profiles/urban.toml", "{ROOT}/odd_profiles/paper.toml"]
+"simulation.seed" = [1, 2, 3]
+"""
+
+
+def test_grid_expansion_and_shared_runs(tmp_path):
+    sweep = spec.load_sweep(write_sweep(tmp_path, PROFILES))
+    specs = spec.expand(sweep)
+    assert len(specs) == 2 * 3 * 4  # combinations × strategies
+    unique = spec.unique_runs(specs)
+    # baseline, human, wait do not depend on the ODD profile: 3 seeds × 3, dcpp: 6
+    assert len(unique) == 3 * 3 + 6
+    by = {}
+    for s in specs:
+        by.setdefault((s.strategy, s.parameters()["simulation.seed"]), set()).add(s.id)
+    assert all(len(ids) == 1 for (strategy, _), ids in by.items() if strategy != "dcpp")
+    assert all(len(ids) == 2 for (strategy, _), ids in by.items() if strategy == "dcpp")
+
+
+def test_ids_are_stable_and_follow_the_values(tmp_path):
+    first = spec.expand(spec.load_sweep(write_sweep(tmp_path, PROFILES)))
+    again = spec.expand(spec.load_sweep(write_sweep(tmp_path, PROFILES, "copy.toml")))
+    assert [s.id for s in first] == [s.id for s in again]
+    other = spec.expand(spec.load_sweep(write_sweep(tmp_path, PROFILES.replace("3]", "4]"))))
+    assert {s.id for s in first} & {s.id for s in other}  # seeds 1 and 2 are the same runs
+    assert {s.id for s in first} != {s.id for s in other}
+
+
+def test_fixed_values_change_every_id(tmp_path):
+    plain = spec.expand(spec.load_sweep(write_sweep(tmp_path, PROFILES)))
+    fixed = spec.load_sweep(write_sweep(tmp_path, '[set]\n"simulation.end" = 900.0\n' + PROFILES))
+    assert fixed.base.simulation.end == 900.0
+    assert not {s.id for s in plain} & {s.id for s in spec.expand(fixed)}
+
+
+def test_sample_is_seeded(tmp_path):
+    body = PROFILES + "[sample]\ncount = 3\nseed = 5\n"
+    a = spec.combinations(spec.load_sweep(write_sweep(tmp_path, body)))
+    b = spec.combinations(spec.load_sweep(write_sweep(tmp_path, body)))
+    assert a == b and len(a) == 3
+    c = spec.combinations(
+        spec.load_sweep(write_sweep(tmp_path, body.replace("seed = 5", "seed = 6")))
+    )
+    assert len(c) == 3
+
+
+def test_placement_routes_the_ego_through_each_lane(tmp_path):
+    body = '[placement]\nmode = "sample"\ncount = 4\nseed = 1\nwhere = "single_lane_roads"\n'
+    sweep = spec.load_sweep(write_sweep(tmp_path, body))
+    assert len(sweep.placements) == 4 and len({p.lane for p in sweep.placements}) == 4
+    for s in spec.expand(sweep)[:4]:
+        doc = spec.scenario_of(sweep, s)
+        lane = s.parameters()[spec.PLACEMENT_KEY]
+        assert doc["obstacle"][0]["lane"] == lane
+        assert doc["ego"]["route"][1] == lane.rsplit("_", 1)[0]
+        assert doc["simulation"]["strategies"] == [s.strategy]
+
+
+def test_qualifying_lanes_need_assistance():
+    net = read_net(NETWORKS / "urban_street" / "net.net.xml")
+    single = {p.lane for p in placement.qualifying_lanes(net, "passenger", "single_lane_roads", 5)}
+    any_lane = {p.lane for p in placement.qualifying_lanes(net, "passenger", "any_driving_lane", 5)}
+    assert "E0_1" in any_lane and "E0_2" in any_lane  # a solid line between them
+    assert "E0_1" not in single  # two passenger lanes on E0
+    assert "E2_1" not in any_lane and "E2_2" not in any_lane  # a dashed line: nominal passing
+    assert single <= any_lane and "-E0_1" in single
+    e0 = next(p for p in placement.qualifying_lanes(net, "passenger", ["E0_1"], 5))
+    assert e0.route == ("Wstub", "E0", "E1")
+
+
+@pytest.mark.parametrize(
+    ("body", "message"),
+    [
+        ('[grid]\n"odd.colour" = ["red"]\n', "unknown key"),
+        ('[grid]\n"weather.rain" = [1]\n', "grid.weather.rain: unknown scenario key"),
+        (
+            '[grid]\n"obstacle.duration" = [300.0, -5.0]\n',
+            "obstacle.duration = -5.0 gives an invalid",
+        ),
+        ('[grid]\n"simulation.seed" = []\n', "non-empty list"),
+        ('[placement]\ncount = 2\nwhere = "motorways"\n', "placement.where: unknown 'motorways'"),
+        ("[placement]\ncount = 500\n", "placement.count: 500 asked"),
+        ('strategies = ["teleport"]\n', "unknown strategy 'teleport'"),
+        ("colour = 1\n", "colour"),
+    ],
+)
+def test_bad_sweeps_name_the_key(tmp_path, body, message):
+    with pytest.raises(InputError, match=message.replace("(", r"\(").replace(".", r"\.")) as info:
+        spec.load_sweep(write_sweep(tmp_path, body))
+    assert str(tmp_path / "s.toml") in str(info.value)
+
+
+def test_cli_dry_run_lists_runs(tmp_path, capsys):
+    assert cli.main(["sweep", str(write_sweep(tmp_path, PROFILES)), "--dry-run"]) == 0
+    out = capsys.readouterr().out
+    assert "24 runs (15 to simulate, 9 shared)" in out and "odd.profile" in out
+
+
+def test_cli_refuses_a_folder_of_another_sweep(tmp_path, capsys):
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "sweep.json").write_text(json.dumps({"sweep_id": "someone-else"}))
+    code = cli.main(["sweep", str(write_sweep(tmp_path, PROFILES)), "--out", str(out)])
+    err = capsys.readouterr().err
+    assert code == 2 and "holds a different sweep" in err and len(err.strip().splitlines()) == 1
+    assert json.loads((out / "sweep.json").read_text()) == {"sweep_id": "someone-else"}
+
+
+def test_cli_ray_address_that_does_not_answer(tmp_path, capsys):
+    with socket.socket() as s:  # a free port nobody listens on
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    sweep = write_sweep(tmp_path, PROFILES)
+    code = cli.main(["sweep", str(sweep), "--out", str(tmp_path / "o"), "--backend", "ray",
+                     "--ray-address", f"127.0.0.1:{port}"])  # fmt: skip
+    err = capsys.readouterr().err
+    assert code == 2 and "no Ray cluster answers" in err
+    assert not (tmp_path / "o").exists()
