@@ -28,7 +28,7 @@ import itertools
 import logging
 import math
 from collections import defaultdict
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, replace
 
 import networkx as nx
@@ -492,20 +492,47 @@ def target_past(segment_map, lanes: list[str], lane: str, pos: float, distance: 
     return Location(lanes[-1], segment_map[lanes[-1]].length)
 
 
-def straight_ahead(segment_map, lane: str, distance: float) -> list[str]:
-    """Lanes from ``lane`` on for ``distance`` [m], taking the successor that turns least."""
+def straight_ahead(segment_map, lane: str, distance: float, route: Sequence[str] = ()) -> list[str]:
+    """Lanes from ``lane`` on for ``distance`` [m]: along ``route`` (edge ids) where a successor
+    leads on it, else the successor that turns least."""
     lanes = [lane]
     covered = segment_map[lane].length
     while covered < distance:
         options = [s for s in segment_map.successors.get(lanes[-1], ()) if s not in lanes]
         if not options:
             break
+        following = _next_route_edge(segment_map, lanes, route)
+        on_route = [s for s in options if following and _leads_to(segment_map, s, following)]
         heading = _end_heading(segment_map[lanes[-1]])
         lanes.append(
-            min(options, key=lambda s: abs(_turn(heading, _start_heading(segment_map[s]))))
+            min(
+                on_route or options,
+                key=lambda s: abs(_turn(heading, _start_heading(segment_map[s]))),
+            )
         )
         covered += segment_map[lanes[-1]].length
     return lanes
+
+
+def _next_route_edge(segment_map, lanes: list[str], route: Sequence[str]) -> str | None:
+    """The route edge after the last normal edge of ``lanes`` (None off the route)."""
+    for sid in reversed(lanes):
+        edge = segment_map[sid].edge
+        if edge in route and not edge.startswith(":"):
+            i = list(route).index(edge)
+            return route[i + 1] if i + 1 < len(route) else None
+    return None
+
+
+def _leads_to(segment_map, sid: str, edge: str, depth: int = 3) -> bool:
+    """``sid`` is on ``edge``, or an internal lane that leads there within ``depth`` steps."""
+    seg_edge = segment_map[sid].edge
+    if seg_edge == edge:
+        return True
+    if depth == 0 or not seg_edge.startswith(":"):
+        return False
+    return any(_leads_to(segment_map, s, edge, depth - 1)
+               for s in segment_map.successors.get(sid, ()))  # fmt: skip
 
 
 def _end_heading(seg) -> float:

@@ -30,7 +30,7 @@ from typing import Any
 
 from dcpp_sumo import __version__, candidates, demand, runs
 from dcpp_sumo.cosim.assistance import AssistanceLoop, Event, Mode, Phase
-from dcpp_sumo.cosim.ego import AutomatedEgo
+from dcpp_sumo.cosim.ego import AV_CLASS, AutomatedEgo, open_nominal_lanes
 from dcpp_sumo.cosim.session import EGO_ID, SumoSession, sumo_command
 from dcpp_sumo.drivable import default_width
 from dcpp_sumo.errors import DcppError
@@ -128,7 +128,7 @@ def _add_types(session: SumoSession, scenario: Scenario, segment_map: SegmentMap
     size = {"length": vt.length, "width": vt.width, "max_speed": vt.max_speed,
             "accel": vt.accel, "decel": vt.decel}  # fmt: skip
     session.add_type(HUMAN_TYPE, **size, color=(40, 120, 255, 255))
-    session.add_type(AV_TYPE, **size, min_gap=AV_STANDING_GAP, vclass=scenario.odd.vehicle_class,
+    session.add_type(AV_TYPE, **size, min_gap=AV_STANDING_GAP, vclass=AV_CLASS,
                      color=(255, 0, 255, 255))  # fmt: skip
     for o in scenario.obstacles:
         width = o.width if o.width is not None else default_width(segment_map[o.lane].width)
@@ -278,12 +278,34 @@ def _spans(events, start: str, end: str, until: float) -> float:
     return total + (until - opened if opened is not None else 0.0)
 
 
-def ego_summary(events, rounds, completed, mode: Mode, end: float,
-                moved_at=None) -> dict[str, Any]:  # fmt: skip
+def main_blockage(events, min_s: float) -> float | None:
+    """Time [s] of the first ``blocked`` episode that counts: it lasted ``min_s`` [s] (the
+    assistance's ``blocked_time``), led to a request or a reroute, or lasted to the end.
+    Shorter episodes (a moment in a queue, creeping behind the obstacle) do not count."""
+    opened = None
+    for e in events:
+        if e.kind == "blocked":
+            opened = e.time
+        elif opened is not None and e.kind == "cleared":
+            if e.time - opened >= min_s:
+                return opened
+            opened = None
+        elif opened is not None and e.kind in ("assistance_requested", "rerouted",
+                                                "reroute_failed"):  # fmt: skip
+            return opened
+    return opened
+
+
+def ego_summary(events, rounds, completed, mode: Mode, end: float, moved_at=None,
+                min_blocked: float = 0.0) -> dict[str, Any]:  # fmt: skip
     """The ego's status and timings [s] from the event timeline, and the ODD modifications of
     the candidates it drove to the end (pure). ``moved_at(t)``: when the ego first moved
-    after ``t`` [s] (None: never), from its trajectory; ``blocked_s`` is the standstill."""
-    blocked = _first(events, "blocked")
+    after ``t`` [s] (None: never), from its trajectory; ``blocked_s`` is the standstill. The
+    timings start at the :func:`main_blockage` (episodes shorter than ``min_blocked`` [s] that
+    cleared by themselves are ignored)."""
+    blocked = main_blockage(events, min_blocked)
+    if blocked is not None:
+        events = [e for e in events if e.time >= blocked]
     resumed = _first(events, "resumed")
     cleared = _first(events, "cleared")
     rerouted = _first(events, "rerouted")
@@ -302,12 +324,12 @@ def ego_summary(events, rounds, completed, mode: Mode, end: float,
     return {
         "status": status,
         "blocked_at": blocked,
-        "blocked_s": round(_standstill(blocked, moved_at, end), 3) if blocked else 0.0,
-        "detection_s": round(requested - blocked, 3) if requested and blocked else None,
+        "blocked_s": 0.0 if blocked is None else round(_standstill(blocked, moved_at, end), 3),
+        "detection_s": None if None in (requested, blocked) else round(requested - blocked, 3),
         "planning_ms": round(sum(r.timing_ms.get("total", 0.0) for r in rounds), 3),
         "operator_s": round(_spans(events, "candidates_ready", "operator_decision", end), 3),
         "execution_s": round(_spans(events, "executing", "resumed|mrm", end), 3),
-        "resolution_s": round(min(done) - blocked, 3) if blocked and done else None,
+        "resolution_s": round(min(done) - blocked, 3) if blocked is not None and done else None,
         "rounds": len(rounds),
         "rejections": sum(
             1 for e in events if e.kind == "operator_decision" and e.details == "reject"
@@ -415,6 +437,8 @@ def run_strategy(scenario: Scenario, strategy: str, folder: Path,
     rec = RunRecord()
     with SumoSession(_command(scenario, net, routes, folder)) as session:
         _add_types(session, scenario, segment_map)
+        if plan.automated:
+            open_nominal_lanes(session, segment_map, scenario.odd)
         vtype = AV_TYPE if plan.automated else HUMAN_TYPE
         route = _ego_route(session, scenario, vtype)
         session.add_vehicle(EGO_ID, route, scenario.ego.depart, vtype,
@@ -454,8 +478,9 @@ def _summary(scenario, strategy, plan, loop, ego, rec: RunRecord, folder: Path) 
     tripinfo = runs.read_tripinfo(folder / runs.TRIPINFO)
     stats = runs.read_statistics(folder / runs.STATISTICS)
     ego_part = ego_summary(
-        loop.events, loop.rounds, loop.completed, plan.mode, rec.end_time, _moved_at(rec.trajectory)
-    )
+        sorted(loop.events, key=lambda e: e.time), loop.rounds, loop.completed, plan.mode,
+        rec.end_time, _moved_at(rec.trajectory), scenario.assistance.blocked_time,
+    )  # fmt: skip
     ego_part["arrived"] = rec.ego_arrived is not None
     ego_part["arrival"] = rec.ego_arrived
     ego_part["time_loss_s"] = (

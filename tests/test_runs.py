@@ -128,6 +128,17 @@ def test_ego_summary_of_a_resolved_case():
     assert out["rounds"] == 2 and out["rejections"] == 1 and out["mrm"] == 0
 
 
+def test_short_episodes_before_the_blockage_do_not_count():
+    timeline = events(
+        (20.0, "blocked"), (20.7, "cleared"),  # a moment in a queue at a junction
+        (91.4, "blocked"), (552.7, "cleared"),
+    )  # fmt: skip
+    out = ego_summary(timeline, [], [], Mode.OBSERVE, 700.0, moved_after([20.8, 553.0]), 5.0)
+    assert out["blocked_at"] == 91.4 and out["status"] == "cleared"
+    assert out["blocked_s"] == pytest.approx(553.0 - 91.4)
+    assert out["resolution_s"] == pytest.approx(552.7 - 91.4)
+
+
 @pytest.mark.parametrize(
     ("timeline", "mode", "status"),
     [

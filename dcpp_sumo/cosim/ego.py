@@ -17,7 +17,7 @@ import numpy as np
 import shapely
 from shapely.geometry import Polygon
 
-from dcpp_sumo import candidates, routing
+from dcpp_sumo import candidates, odd, routing
 from dcpp_sumo.candidates import Candidate, CandidateSet
 from dcpp_sumo.cosim.controller import PathTracker, speed_profile
 from dcpp_sumo.cosim.session import EGO_ID, SumoSession, VehicleState
@@ -48,6 +48,21 @@ STANDING_SPEED = 1.0
 """Road users slower than this [m/s] are obstacles in the planning grid."""
 MANOEUVRE_MAX_SPEED = 8.3
 """An assisted manoeuvre never goes faster than this [m/s] (30 km/h)."""
+
+
+AV_CLASS = "custom1"
+"""SUMO vehicle class of the automated ego: a passenger car's permissions on the lanes of its
+nominal ODD, none elsewhere (so SUMO never drives it onto a parking, bus or shoulder lane that
+passenger cars may use)."""
+
+
+def open_nominal_lanes(session: SumoSession, segment_map: SegmentMap, profile: OddProfile) -> int:
+    """Open the nominal ODD's lanes (and lanes too short to be segments, e.g. tiny internal
+    lanes) to :data:`AV_CLASS` as to the profile's class, and close all others."""
+    classes = odd.classify(segment_map, profile)
+    lanes = [lane for lane, cls in classes.items() if cls == odd.NOMINAL_CLASS]
+    return session.restrict_class(AV_CLASS, profile.vehicle_class,
+                                  [*lanes, *segment_map.skipped])  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -87,8 +102,9 @@ class AutomatedEgo:
     def restrict_to_nominal(self) -> None:
         """No overtaking through the oncoming lane on its own (call when the ego departs).
 
-        Solid lines and restricted lanes follow from the vehicle class; passing on a dashed
-        line is nominal and left to SUMO.
+        The lanes it may use follow from its vehicle class (:data:`AV_CLASS`, open only on the
+        nominal lanes: see :func:`open_nominal_lanes`); passing on a dashed line is nominal and
+        left to SUMO.
         """
         self.session.set_lane_change_param(EGO_ID, "lcOpposite", 0)
 
@@ -145,16 +161,16 @@ class AutomatedEgo:
         return users + self.session.persons((ego.x, ego.y), PERCEPTION_RADIUS)
 
     def find_candidates(self) -> CandidateSet:
-        """FindPathCandidates from the live state (obstacles and road users from libsumo)."""
+        """FindPathCandidates from the live state (obstacles and road users from libsumo),
+        to the profile's target distance past the first obstacle ahead on the ego's route."""
         ego = self.state()
-        obstacles = [Obstacle(o.footprint(), "stopped_vehicle", o.id) for o in self._obstacles()]
-        ahead = [o for o in self._obstacles() if o.lane == ego.lane and o.pos > ego.pos]
-        front = min((o.pos for o in ahead), default=ego.pos)
-        lanes = routing.straight_ahead(
-            self.segment_map, ego.lane, front + self.profile.target_distance
-        )
+        standing = self._obstacles()
+        obstacles = [Obstacle(o.footprint(), "stopped_vehicle", o.id) for o in standing]
+        reach = ego.pos + PERCEPTION_RADIUS + self.profile.target_distance  # from the lane start
+        lanes = routing.straight_ahead(self.segment_map, ego.lane, reach, self.route)
+        lane, front = self._first_ahead(ego, lanes, standing)
         target = routing.target_past(
-            self.segment_map, lanes, ego.lane, front, self.profile.target_distance
+            self.segment_map, lanes, lane, front, self.profile.target_distance
         )
         return candidates.find_path_candidates(
             self.segment_map,
@@ -167,6 +183,24 @@ class AutomatedEgo:
             seed=self.seed,
             start_pose=Pose(*ego.centre, ego.yaw),
         )
+
+    def _first_ahead(self, ego: VehicleState, lanes: Sequence[str],
+                     standing: Sequence[VehicleState]) -> tuple[str, float]:  # fmt: skip
+        """Lane and front position [m] of the nearest obstacle ahead along ``lanes`` (the ego's
+        own position when none is)."""
+        offset, start = {}, -ego.pos
+        for lane in lanes:
+            offset.setdefault(lane, start)
+            start += self.segment_map[lane].length
+        ahead = [
+            (offset[o.lane] + o.pos, o.lane, o.pos)
+            for o in standing
+            if o.lane in offset and offset[o.lane] + o.pos > 0.0
+        ]
+        if not ahead:
+            return ego.lane, ego.pos
+        _, lane, pos = min(ahead)
+        return lane, pos
 
     def is_valid(self, candidate: Candidate) -> bool:
         """isValid: the ego is still where the path starts and no road user is on the path now."""
@@ -317,13 +351,18 @@ class AutomatedEgo:
         self.tracker = None
 
     def resume(self) -> None:
-        """Hand the ego back to SUMO on the rest of its route; autonomous again."""
+        """Hand the ego back to SUMO on the rest of its route; autonomous again.
+
+        On an edge of its route it continues on the rest of the route; anywhere else (an
+        internal junction lane, an edge the manoeuvre ended on) SUMO routes it from there to
+        the route's last edge.
+        """
         ego = self.state()
-        edge = self.segment_map[ego.lane].edge if ego.lane in self.segment_map.segments else None
-        remaining = list(self.route)
-        if edge and edge in remaining:
-            remaining = remaining[remaining.index(edge) :]
-        if remaining:
-            self.session.set_route(EGO_ID, remaining)
+        edge = ego.lane.rsplit("_", 1)[0]
+        route = list(self.route)
+        if edge in route:
+            self.session.set_route(EGO_ID, route[route.index(edge) :])
+        elif route:
+            self.session.change_target(EGO_ID, route[-1])
         self.session.set_speed(EGO_ID, -1)
         self.tracker = None

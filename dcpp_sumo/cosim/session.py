@@ -200,9 +200,12 @@ class SumoSession:
         return out
 
     def leader(self, vid: str, distance: float) -> str | None:
-        """The vehicle directly ahead within ``distance`` [m] (SUMO's leader), or None."""
+        """The vehicle directly ahead within ``distance`` [m] (SUMO's leader), or None.
+
+        SUMO may return a leader further away than asked for; the gap is checked here.
+        """
         found = _ts().vehicle.getLeader(vid, distance)
-        return found[0] if found and found[0] else None
+        return found[0] if found and found[0] and found[1] <= distance else None
 
     def set_lane_change_param(self, vid: str, key: str, value: float | str) -> None:
         """A lane-change model attribute of one vehicle (``lcOpposite``, ...).
@@ -222,8 +225,42 @@ class SumoSession:
         _ts().vehicle.moveToXY(vid, "", -1, fx, fy, angle, KEEP_ROUTE_FREE)
 
     def set_route(self, vid: str, edges: Sequence[str]) -> None:
-        """Replace the route (needed after moveToXY mapped the vehicle onto another edge)."""
-        _ts().vehicle.setRoute(vid, list(edges))
+        """Replace the route (needed after moveToXY mapped the vehicle onto another edge);
+        SimulationError when SUMO refuses it (the route does not start where the vehicle is)."""
+        try:
+            _ts().vehicle.setRoute(vid, list(edges))
+        except Exception as exc:
+            raise SimulationError(f"{vid}: route {list(edges)} refused: {exc}") from exc
+
+    def change_target(self, vid: str, edge: str) -> None:
+        """Let SUMO route ``vid`` from where it is to ``edge``."""
+        try:
+            _ts().vehicle.changeTarget(vid, edge)
+        except Exception as exc:
+            raise SimulationError(f"{vid}: no route from here to {edge}: {exc}") from exc
+
+    def restrict_class(self, vclass: str, like: str, lanes: Iterable[str]) -> int:
+        """Give ``vclass`` the lane and lane-change permissions of ``like`` on ``lanes`` and
+        close every other lane to it. Returns the number of lanes changed."""
+        lane_api = _ts().lane
+        open_lanes = set(lanes)
+        changed = 0
+        for lane in lane_api.getIDList():
+            allowed = set(lane_api.getAllowed(lane))
+            want = set(allowed)
+            if lane in open_lanes and like in allowed:
+                want.add(vclass)
+            else:
+                want.discard(vclass)
+            if want != allowed:
+                lane_api.setAllowed(lane, sorted(want))
+                changed += 1
+            for direction in (1, -1):
+                perms = set(lane_api.getChangePermissions(lane, direction))
+                goal = perms | {vclass} if like in perms else perms - {vclass}
+                if goal != perms:
+                    lane_api.setChangePermissions(lane, sorted(goal), direction)
+        return changed
 
     def route(self, vid: str) -> list[str]:
         return list(_ts().vehicle.getRoute(vid))
