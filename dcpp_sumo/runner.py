@@ -620,6 +620,7 @@ def simulate_document(document: Mapping, source: str, strategy: str, folder: Pat
     with _LIVE_LOCK:
         if CANCELLED.is_set():
             raise RunCancelled(f"{strategy}: cancelled before it started")
+        started = time.perf_counter()
         proc.start()
         _LIVE.add(proc)
     try:
@@ -628,7 +629,10 @@ def simulate_document(document: Mapping, source: str, strategy: str, folder: Pat
         with _LIVE_LOCK:
             _LIVE.discard(proc)
     if proc.exitcode == 0 and runs.is_complete(folder):
-        return runs.read_summary(folder)
+        summary = runs.read_summary(folder)
+        summary["timing"]["process_s"] = round(time.perf_counter() - started, 3)
+        runs.write_summary(folder, summary)  # still in the temporary folder
+        return summary
     if CANCELLED.is_set():
         raise RunCancelled(f"{strategy}: cancelled")
     return _failed(folder, document, strategy, _error_of(folder, proc.exitcode or 0))

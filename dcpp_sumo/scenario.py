@@ -469,9 +469,38 @@ def _network(data: Mapping[str, Any], base: Path, source: str) -> tuple[NetworkS
     )
     additional = _files(table.get("additional", []), base, source, "network.additional")
     prepare = _bool(table.get("prepare", True), source, "network.prepare")
-    net = read_net(net_path)
-    read_additional(additional, net)  # lanes of stops and parking areas exist in the net
+    net = _cached_net(net_path)
+    for path in additional:  # lanes of stops and parking areas exist in the net
+        _checked_additional(path, net_path)
     return NetworkSpec(net_path, additional, prepare), net
+
+
+_NET_CACHE: dict[tuple, NetRecord] = {}
+_ADDITIONAL_CHECKED: set[tuple] = set()
+NET_CACHE_SIZE = 4
+"""Nets kept in memory while validating: a sweep parses its base scenario many times."""
+
+
+def _stamp(path: Path) -> tuple:
+    st = path.stat()
+    return (str(path), st.st_mtime_ns, st.st_size)
+
+
+def _cached_net(path: Path) -> NetRecord:
+    """read_net, reusing the record while the file is unchanged (same mtime and size)."""
+    key = _stamp(path)
+    if key not in _NET_CACHE:
+        if len(_NET_CACHE) >= NET_CACHE_SIZE:
+            _NET_CACHE.pop(next(iter(_NET_CACHE)))
+        _NET_CACHE[key] = read_net(path)
+    return _NET_CACHE[key]
+
+
+def _checked_additional(path: Path, net_path: Path) -> None:
+    key = (_stamp(path), _stamp(net_path))
+    if key not in _ADDITIONAL_CHECKED:
+        read_additional([path], _cached_net(net_path))
+        _ADDITIONAL_CHECKED.add(key)
 
 
 def _random_trips(value: Any, end: float, source: str) -> RandomTrips:
