@@ -601,6 +601,16 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_report(args: argparse.Namespace) -> int:
+    from dcpp_sumo.report.document import build_report
+
+    formats = [f.strip() for f in args.format.split(",") if f.strip()]
+    out = build_report(args.runs, args.out, formats, args.baseline, args.force)
+    written = [name for name, f in (("report.html", "html"), ("report.md", "md")) if f in formats]
+    print(f"report: wrote {out}/ ({', '.join(written)}, PNGs, tables/*.csv and .parquet)")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser with every sub-command."""
     parser = argparse.ArgumentParser(
@@ -659,6 +669,16 @@ def build_parser() -> argparse.ArgumentParser:
         "--retry-failed", action="store_true", help="run failed runs again (else they count)"
     )
     sweep.set_defaults(func=cmd_sweep)
+
+    report = sub.add_parser("report", help="traffic-impact report of a run, paired or sweep folder")
+    report.add_argument(
+        "runs", type=Path, help="a run folder, a paired-run folder or a sweep folder"
+    )
+    report.add_argument("--out", type=Path, required=True, help="report folder (analysis/NAME)")
+    report.add_argument("--format", default="html,md", help="html, md or both (default html,md)")
+    report.add_argument("--baseline", default="baseline", help="the strategy compared with")
+    report.add_argument("--force", action="store_true", help="replace an existing report folder")
+    report.set_defaults(func=cmd_report)
 
     network = sub.add_parser(
         "network", help="SUMO network → segment map: info, convert, plot, prepare"

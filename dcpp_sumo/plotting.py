@@ -450,3 +450,74 @@ def _side_panel(ax, result: CandidateSet, colours: Mapping[int, str]) -> None:
         y -= (len(lines) + 1) * line
         ax.text(0.13, y, notes, fontsize=size - 1, va="top", color="#444444")
         y -= 1.6 * line
+
+
+def plot_executed_path(
+    segment_map: SegmentMap,
+    classes: Mapping[str, str],
+    candidates_json: Mapping[str, Any],
+    executed: np.ndarray,
+    out: str | Path,
+    title: str | None = None,
+    dpi: int = 130,
+) -> Path:
+    """The path the ego really drove (its centre, from ``ego.parquet``) over the candidates it
+    was offered (one ``candidates/round-N.json``) and the obstacles, on the ODD map."""
+    plt = _pyplot()
+    paths = [np.asarray(c["path"], dtype=float) for c in candidates_json["candidates"]]
+    obstacles = [np.asarray(o["polygon"], dtype=float) for o in candidates_json["obstacles"]]
+    points = np.vstack([p[:, :2] for p in paths] + obstacles + [executed[:, :2]])
+    x0, y0 = points.min(axis=0)
+    x1, y1 = points.max(axis=0)
+    view = box(x0 - SCENE_MARGIN, y0 - SCENE_MARGIN, x1 + SCENE_MARGIN, y1 + SCENE_MARGIN)
+    fig, ax = plt.subplots(figsize=(9, 4.8), layout="constrained")
+    _draw_segments(ax, segment_map, classes, view, alpha=0.45)
+    for line in _solid_lines(segment_map, view):
+        ax.plot(line[:, 0], line[:, 1], color="white", linewidth=2.0)
+    for ring in obstacles:
+        ax.fill(ring[:, 0], ring[:, 1], color=OBSTACLE_COLOUR, label="obstacle")
+    for c, path in zip(candidates_json["candidates"], paths, strict=True):
+        colour = RECOMMENDED_COLOUR if c["recommended"] else CANDIDATE_COLOURS[c["rank"] % 6]
+        label = f"candidate {c['rank']}" + (" (recommended)" if c["recommended"] else "")
+        ax.plot(path[:, 0], path[:, 1], color=colour, linewidth=1.4, linestyle="--", label=label)
+    ax.plot(executed[:, 0], executed[:, 1], color="#d62728", linewidth=2.6, label="executed")
+    handles, labels = ax.get_legend_handles_labels()
+    unique = dict(zip(labels, handles, strict=True))
+    ax.legend(unique.values(), unique.keys(), loc="upper left", fontsize=8)
+    _frame(ax, x0, y0, x1, y1, title or "executed path over the candidates", SCENE_MARGIN)
+    _scale_bar(ax, x1 - x0 + 2 * SCENE_MARGIN)
+    return _save(fig, out, dpi)
+
+
+def plot_network_values(
+    segment_map: SegmentMap,
+    panels: Mapping[str, Mapping[str, float]],
+    points: Mapping[str, tuple[float, float]],
+    out: str | Path,
+    label: str,
+    dpi: int = 130,
+) -> Path:
+    """One map per panel (e.g. per strategy): the network in grey and a dot at each location
+    (``points``: key → net XY), coloured by the panel's value there (one shared colour scale)."""
+    plt = _pyplot()
+    from matplotlib.collections import PolyCollection
+
+    values = [v for panel in panels.values() for v in panel.values() if v == v]
+    vmin, vmax = (min(values), max(values)) if values else (0.0, 1.0)
+    fig, axes = plt.subplots(1, len(panels), figsize=(5.2 * len(panels), 5), squeeze=False,
+                             layout="constrained")  # fmt: skip
+    x0, y0, x1, y1 = segment_map.bounds
+    scatter = None
+    for ax, (name, panel) in zip(axes[0], panels.items(), strict=True):
+        rings = [
+            r for seg in segment_map if "driving" in seg.attributes for r in _rings(seg.polygon)
+        ]
+        ax.add_collection(PolyCollection(rings, facecolors="#bdbdbd", edgecolors="none"))
+        keys = [k for k in panel if k in points]
+        xy = np.array([points[k] for k in keys]).reshape(-1, 2)
+        scatter = ax.scatter(xy[:, 0], xy[:, 1], c=[panel[k] for k in keys], cmap="viridis_r",
+                             vmin=vmin, vmax=vmax, s=70, edgecolors="black", zorder=3)  # fmt: skip
+        _frame(ax, x0, y0, x1, y1, name, 10.0)
+    if scatter is not None:
+        fig.colorbar(scatter, ax=axes[0].tolist(), label=label, shrink=0.8)
+    return _save(fig, out, dpi)

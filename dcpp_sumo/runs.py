@@ -197,3 +197,29 @@ def time_loss_difference(
         "only_in_run": sorted(set(a.index) - set(common)),
         "only_in_baseline": sorted(set(b.index) - set(common)),
     }
+
+
+def read_ssm_conflicts(path: Path) -> pd.DataFrame:
+    """SUMO's SSM output: one row per conflict (``begin``, ``end`` [s], ``ego``, ``foe``, and
+    the minimum TTC: ``min_ttc`` [s], ``min_ttc_time`` [s], ``x``, ``y`` [m]; NaN where SUMO
+    wrote NA). ``ego`` is the vehicle carrying the SSM device."""
+    columns = ["begin", "end", "ego", "foe", "min_ttc", "min_ttc_time", "x", "y"]
+    rows = []
+    for c in _root(Path(path)).iter("conflict"):
+        ttc = c.find("minTTC")
+        value = ttc.get("value", "NA") if ttc is not None else "NA"
+        at = ttc.get("time", "NA") if ttc is not None else "NA"
+        pos = (ttc.get("position", "NA") if ttc is not None else "NA").split(",")
+        rows.append({
+            "begin": float(c.get("begin", "nan")), "end": float(c.get("end", "nan")),
+            "ego": c.get("ego"), "foe": c.get("foe"), "min_ttc": _na(value),
+            "min_ttc_time": _na(at), "x": _na(pos[0]), "y": _na(pos[1] if len(pos) > 1 else "NA"),
+        })  # fmt: skip
+    return pd.DataFrame(rows, columns=columns)
+
+
+def _na(text: str) -> float:
+    try:
+        return float(text)
+    except ValueError:
+        return float("nan")

@@ -30,3 +30,13 @@ def shared_network(relative: str) -> Path:
             f"real network {relative} not found: {SHARED_NETWORKS} is absent on this checkout"
         )
     return path
+
+
+@pytest.fixture(scope="session")
+def smoke_sweep(tmp_path_factory):
+    """The bundled smoke sweep run once per test session: (sweep, folder, outcome)."""
+    from dcpp_sumo.sweep import execute, spec
+
+    out = tmp_path_factory.mktemp("smoke") / "sweep"
+    sweep = spec.load_sweep(ROOT / "sweeps" / "smoke.toml")
+    return sweep, out, execute.run_sweep(sweep, out, workers=2)

@@ -20,12 +20,9 @@ pytestmark = pytest.mark.slow
 SMOKE = ROOT / "sweeps" / "smoke.toml"
 
 
-@pytest.fixture(scope="module")
-def smoke(tmp_path_factory):
-    out = tmp_path_factory.mktemp("smoke") / "sweep"
-    sweep = spec.load_sweep(SMOKE)
-    outcome = execute.run_sweep(sweep, out, workers=2)
-    return sweep, out, outcome
+@pytest.fixture
+def smoke(smoke_sweep):
+    return smoke_sweep
 
 
 def summaries(out):

@@ -1,0 +1,222 @@
+"""The report's data: run folders found and read (never re-simulated) into one table.
+
+A report covers a single run folder, a paired folder (``paired.json``) or a sweep folder
+(``sweep.json`` and ``runs.parquet``). Each run becomes one row of :func:`collect`'s table:
+its strategy, combination and swept values, the summary's figures, and what is computed here
+from SUMO's outputs against the combination's baseline run (per-vehicle time-loss
+differences, throughput on the obstacles' edges, SSM conflicts).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from dcpp_sumo import runs
+from dcpp_sumo.errors import InputError, located
+
+EGO_ID = "ego"
+TTC_THRESHOLD = 3.0
+"""SSM conflicts with a minimum time to collision below this [s] count."""
+NEAR_WINDOW = 30.0
+"""Conflicts count when their minimum TTC falls within the blockage ± this [s]."""
+SWEEP_FILE, SWEEP_TABLE, SWEEP_RUNS = "sweep.json", "runs.parquet", "runs"
+
+
+@dataclass(frozen=True)
+class RunRef:
+    """A run folder and what it stands for in the report."""
+
+    run_id: str
+    strategy: str
+    combination: int
+    params: dict[str, Any]
+    folder: Path
+
+
+@dataclass
+class Collected:
+    """The report's input: one row per run, the exposed vehicles' extra delays, the params."""
+
+    kind: str  # "run" | "paired" | "sweep"
+    source: Path
+    table: pd.DataFrame
+    delays: pd.DataFrame  # run_id, strategy, combination, vehicle, extra_delay_s
+    params: list[str]
+    refs: list[RunRef] = field(default_factory=list)
+
+
+def discover(folder: Path) -> tuple[str, list[RunRef], list[str]]:
+    """The runs under ``folder`` (a run, a paired or a sweep folder) and the swept keys."""
+    folder = Path(folder)
+    if (folder / SWEEP_FILE).is_file():
+        if not (folder / SWEEP_TABLE).is_file():
+            reason = "missing: the sweep is not finished (run it again)"
+            raise InputError(located(folder / SWEEP_TABLE, None, reason))
+        table = pd.read_parquet(folder / SWEEP_TABLE)
+        info = runs.read_json(folder / SWEEP_FILE)
+        params = [k for k in ("placement.lane", *info.get("axes", {})) if k in table.columns]
+        refs = [
+            RunRef(
+                r["run_id"],
+                r["strategy"],
+                int(r["combination"]),
+                {k: r[k] for k in params},
+                folder / SWEEP_RUNS / r["run_id"],
+            )
+            for r in table.to_dict("records")
+        ]
+        return "sweep", refs, params
+    if (folder / runs.PAIRED).is_file():
+        paired = runs.read_json(folder / runs.PAIRED)
+        refs = [RunRef(s, s, 0, {}, folder / s) for s in paired["strategies"]]
+        return "paired", refs, []
+    if runs.is_complete(folder):
+        summary = runs.read_summary(folder)
+        return "run", [RunRef(folder.name, summary["strategy"], 0, {}, folder)], []
+    raise InputError(
+        located(
+            folder,
+            None,
+            "not a run, paired-run or sweep folder (no summary.json, paired.json or sweep.json)",
+        )
+    )
+
+
+def _blockage(summary: dict, manifest: dict) -> tuple[float, float]:
+    """The obstacles' time window [s]: from the first begin to the last end (or the run's end)."""
+    obstacles = manifest["scenario"].get("obstacle", [])
+    end = float(
+        summary.get("timing", {}).get("simulated_s") or manifest["scenario"]["simulation"]["end"]
+    )
+    if not obstacles:
+        return (0.0, end)
+    begin = min(o["begin"] for o in obstacles)
+    stop = max(end if o["duration"] == -1 else o["begin"] + o["duration"] for o in obstacles)
+    return begin, min(stop, end)
+
+
+def _edge_samples(folder: Path) -> pd.DataFrame:
+    path = folder / runs.EDGE_SAMPLES
+    return pd.read_parquet(path) if path.is_file() else pd.DataFrame(columns=["time", "vehicle"])
+
+
+def _ssm(folder: Path, window: tuple[float, float]) -> tuple[int, int]:
+    path = folder / runs.SSM
+    if not path.is_file():
+        return 0, 0
+    c = runs.read_ssm_conflicts(path)
+    near = c[
+        (c["min_ttc"] < TTC_THRESHOLD)
+        & c["min_ttc_time"].between(window[0] - NEAR_WINDOW, window[1] + NEAR_WINDOW)
+    ]
+    pairs = {tuple(sorted(p)) for p in zip(near["ego"], near["foe"], strict=True)}
+    with_ego = {p for p in pairs if EGO_ID in p}
+    return len(pairs), len(with_ego)
+
+
+def _run_row(ref: RunRef) -> dict[str, Any]:
+    summary = runs.read_summary(ref.folder)
+    row: dict[str, Any] = {
+        "run_id": ref.run_id,
+        "strategy": ref.strategy,
+        "combination": ref.combination,
+        **ref.params,
+        "status": summary.get("status"),
+        "error": summary.get("error"),
+    }
+    if summary.get("status") == "failed":
+        return row
+    manifest = runs.read_json(ref.folder / runs.MANIFEST)
+    window = _blockage(summary, manifest)
+    for key, value in summary["ego"].items():
+        if key == "odd_modifications":
+            row["odd_parameters"] = "+".join(sorted({m["parameter"] for m in value}))
+            for m in value:
+                row[f"odd_m.{m['parameter']}"] = row.get(f"odd_m.{m['parameter']}", 0.0) + (
+                    m["length_m"] or 0.0
+                )
+        else:
+            row[f"ego.{key}"] = value
+    row.update({f"traffic.{k}": v for k, v in summary["traffic"].items()})
+    samples = _edge_samples(ref.folder)
+    inside = samples[samples["time"].between(*window)]
+    hours = max(window[1] - window[0], 1.0) / 3600.0
+    row["throughput_veh_h"] = round(inside["vehicle"].nunique() / hours, 2)
+    row["ssm_conflicts"], row["ssm_conflicts_ego"] = _ssm(ref.folder, window)
+    row["window_begin"], row["window_end"] = window
+    row["obstacles"] = ",".join(o["id"] for o in manifest["scenario"].get("obstacle", []))
+    return row
+
+
+def _exposed(folder: Path) -> set[str]:
+    samples = _edge_samples(folder)
+    return set(samples["vehicle"]) if len(samples) else set()
+
+
+def collect(folder: Path, baseline: str = "baseline") -> Collected:
+    """Read every run under ``folder`` into the report's table."""
+    kind, refs, params = discover(folder)
+    unique = {r.run_id: r for r in refs}
+    rows = {rid: _run_row(r) for rid, r in unique.items()}
+    trips: dict[str, pd.DataFrame] = {}
+
+    def tripinfo(rid: str) -> pd.DataFrame:
+        if rid not in trips:
+            trips[rid] = runs.read_tripinfo(unique[rid].folder / runs.TRIPINFO)
+        return trips[rid]
+
+    base_of = {r.combination: r.run_id for r in refs if r.strategy == baseline}
+    table_rows, delays = [], []
+    for ref in refs:
+        row = dict(rows[ref.run_id], combination=ref.combination, **ref.params)
+        base = base_of.get(ref.combination)
+        ok = row["status"] != "failed" and base and rows[base]["status"] != "failed"
+        if ok:
+            exclude = {
+                EGO_ID,
+                *row.get("obstacles", "").split(","),
+                *rows[base].get("obstacles", "").split(","),
+            }
+            diff = runs.time_loss_difference(tripinfo(ref.run_id), tripinfo(base), exclude)
+            row.update(
+                {
+                    "vs_baseline.matched": diff["matched"],
+                    "vs_baseline.time_loss_diff_s": diff["time_loss_diff_s"],
+                    "vs_baseline.affected": diff["affected"],
+                    "vs_baseline.missing": len(diff["only_in_run"]) + len(diff["only_in_baseline"]),
+                }
+            )
+            extra = _extra_delays(tripinfo(ref.run_id), tripinfo(base), exclude)
+            affected = extra[extra > runs.AFFECTED_DELAY]
+            row["affected_mean_s"] = round(float(affected.mean()), 3) if len(affected) else 0.0
+            row["affected_p95_s"] = (
+                round(float(np.percentile(affected, 95)), 3) if len(affected) else 0.0
+            )
+            exposed = (_exposed(ref.folder) | _exposed(unique[base].folder)) & set(extra.index)
+            delays.extend(
+                (ref.run_id, ref.strategy, ref.combination, v, float(extra[v]))
+                for v in sorted(exposed)
+            )
+        table_rows.append(row)
+    table = pd.DataFrame(table_rows)
+    frame = pd.DataFrame(
+        delays, columns=["run_id", "strategy", "combination", "vehicle", "extra_delay_s"]
+    )
+    return Collected(kind, Path(folder), table, frame, params, refs)
+
+
+def _extra_delays(run: pd.DataFrame, base: pd.DataFrame, exclude: set[str]) -> pd.Series:
+    common = run.index.intersection(base.index).difference(pd.Index(sorted(exclude)))
+    return run.loc[common, "timeLoss"] - base.loc[common, "timeLoss"]
+
+
+def strategies_in(table: pd.DataFrame, order: Sequence[str]) -> list[str]:
+    """The strategies present, in ``order`` first, then any others."""
+    present = list(dict.fromkeys(table["strategy"])) if len(table) else []
+    return [s for s in order if s in present] + [s for s in present if s not in order]
