@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import pytest
+from shapely.geometry import Point
 
 from dcpp_sumo.cosim.assistance import AssistanceConfig, AssistanceLoop, Mode, Phase
 from dcpp_sumo.errors import NoCandidates
@@ -181,3 +182,36 @@ def test_gap_check_holding_too_long_is_an_mrm():
     hold_mrm = next(e for e in loop.events if e.kind == "mrm")
     executing = next(e for e in loop.events if e.kind == "executing")
     assert hold_mrm.time - executing.time == pytest.approx(3.0 + DT)
+
+
+class StandingSession:
+    """A session with the ego standing at the origin and given persons (for gap checks)."""
+
+    def __init__(self, persons):
+        self._persons = persons
+
+    def state(self, vid):
+        from dcpp_sumo.cosim.session import VehicleState
+
+        return VehicleState(vid, "E0_1", 10.0, 0.0, 2.3, 0.0, 90.0, 4.6, 1.9)
+
+    def neighbours(self, around, radius, exclude=()):
+        return []
+
+    def persons(self, around, radius):
+        return [p for p in self._persons if p.distance(Point(*around)) <= radius]
+
+
+@pytest.mark.parametrize(("person_x", "holds"), [(6.0, True), (40.0, False)])
+def test_the_ego_yields_to_a_person_on_its_path(person_x, holds):
+    import numpy as np
+
+    from dcpp_sumo.cosim.controller import PathTracker, speed_profile
+    from dcpp_sumo.cosim.ego import AutomatedEgo
+    from dcpp_sumo.planning import Vehicle
+
+    poses = np.array([[x, 0.0, 0.0, 1] for x in np.arange(0.0, 30.0, 0.5)])
+    person = Point(person_x, 0.5).buffer(0.25)
+    ego = AutomatedEgo(StandingSession([person]), None, None, Vehicle(), [])
+    ego.tracker = PathTracker(poses, speed_profile(poses, np.full(len(poses), 5.0), 2.0, 3.0))
+    assert ego._gap_blocked() is holds

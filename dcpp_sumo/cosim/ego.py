@@ -44,6 +44,8 @@ QUEUE_DEPTH = 2
 USER_MARGIN = 0.2
 """Gap-check margin around road users [m]: below the planner's, so a path planned around a
 standing vehicle does not stop for it."""
+PERSON_MARGIN = 1.0
+"""The ego keeps this far [m] from persons on its path (it waits for them to pass)."""
 STANDING_SPEED = 1.0
 """Road users slower than this [m/s] are obstacles in the planning grid."""
 MANOEUVRE_MAX_SPEED = 8.3
@@ -290,7 +292,8 @@ class AutomatedEgo:
         return "done" if t.done else "running"
 
     def _gap_blocked(self) -> bool:
-        """Somebody on the next metres of the path, or traffic coming on an oncoming lane."""
+        """Somebody (a vehicle, or a person on a sidewalk: the ego yields) on the next metres
+        of the path, or traffic coming on an oncoming lane."""
         t = self.tracker
         ahead = (t.along >= t.s) & (t.along <= t.s + LOOKAHEAD)
         if not ahead.any():
@@ -302,6 +305,10 @@ class AutomatedEgo:
         ):
             if vehicle.footprint().buffer(USER_MARGIN).intersects(region):
                 log.debug("hold: %s on the path ahead", vehicle.id)
+                return True
+        for person in self.session.persons((ego.x, ego.y), LOOKAHEAD + 20.0):
+            if person.buffer(PERSON_MARGIN).intersects(region):
+                log.debug("hold: a person on the path ahead")
                 return True
         return self._oncoming_traffic(ego, region)
 
