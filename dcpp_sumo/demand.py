@@ -2,26 +2,44 @@
 
 from __future__ import annotations
 
+import hashlib
 import os
+import shutil
 import sys
 import xml.etree.ElementTree as ET
 from collections.abc import Iterable
+from dataclasses import asdict
 from pathlib import Path
 
+from dcpp_sumo.fileio import atomic_path
 from dcpp_sumo.network.netconvert import run_tool, sumo_binary, sumo_tool
+from dcpp_sumo.network.prepare import net_digest
 from dcpp_sumo.scenario import RandomTrips
 
 TRIP_PREFIX = "bg"
 """Id prefix of the generated vehicles (``bg0``, ``bg1``, ...)."""
 
 
-def random_trips(net: Path, spec: RandomTrips, seed: int, out: Path, vclass: str) -> Path:
+def random_trips(net: Path, spec: RandomTrips, seed: int, out: Path, vclass: str,
+                 cache: Path | None = None) -> Path:  # fmt: skip
     """Write ``out`` (a SUMO route file) with random trips on ``net`` routed for ``vclass``.
 
     The same net, spec and seed always give the same file (randomTrips is seeded; ``--validate``
-    drops trips without a route, so every vehicle can depart).
+    drops trips without a route, so every vehicle can depart). With ``cache`` (a folder), a file
+    made before for the same net content, spec, seed and class is copied instead: the paired
+    runs of a case share their demand.
     """
     trips = out.with_name(out.name.replace(".rou.xml", "") + ".trips.xml")
+    key = None
+    if cache is not None:
+        key = hashlib.sha256(
+            f"{net_digest(net)} {asdict(spec)} {seed} {vclass}".encode()
+        ).hexdigest()[:20]
+        hit_routes, hit_trips = cache / f"{key}.rou.xml", cache / f"{key}.trips.xml"
+        if hit_routes.is_file() and hit_trips.is_file():
+            shutil.copyfile(hit_routes, out)
+            shutil.copyfile(hit_trips, trips)
+            return out
     args = [
         sys.executable, str(sumo_tool("randomTrips.py")),
         "-n", str(net), "-o", str(trips), "-r", str(out),
@@ -33,6 +51,11 @@ def random_trips(net: Path, spec: RandomTrips, seed: int, out: Path, vclass: str
     ]  # fmt: skip
     env = dict(os.environ, SUMO_HOME=str(sumo_binary("duarouter").parents[1]))
     run_tool(args, "randomTrips", env=env)
+    if cache is not None and key is not None:
+        cache.mkdir(parents=True, exist_ok=True)
+        for src, name in ((trips, f"{key}.trips.xml"), (out, f"{key}.rou.xml")):
+            with atomic_path(cache / name) as tmp:  # the routes last: a hit needs both
+                shutil.copyfile(src, tmp)
     return out
 
 

@@ -79,6 +79,8 @@ TRAJECTORY_COLUMNS = (
 EDGE_COLUMNS = ("time", "vehicle", "lane", "pos", "speed")
 CACHE = Path.home() / ".cache" / "dcpp_sumo" / "prepared"
 """Prepared nets (with opposite lanes) are cached here by content hash."""
+DEMAND_CACHE = Path.home() / ".cache" / "dcpp_sumo" / "demand"
+"""Generated random trips, by net content, options, seed and class (shared by paired runs)."""
 
 
 # --- setting up --------------------------------------------------------------------------------
@@ -96,8 +98,9 @@ def _demand_files(scenario: Scenario, net: Path, folder: Path) -> list[Path]:
         out = folder / "demand.rou.xml"
         seed = scenario.simulation.seed
         demand.random_trips(
-            net, scenario.demand.random_trips, seed, out, scenario.odd.vehicle_class
-        )
+            net, scenario.demand.random_trips, seed, out, scenario.odd.vehicle_class,
+            cache=DEMAND_CACHE,
+        )  # fmt: skip
         files.append(out)
     return files
 
