@@ -12,7 +12,8 @@ import numpy as np
 import pandas as pd
 
 from dcpp_sumo import plotting, runs
-from dcpp_sumo.report.data import EGO_ID, Collected, RunRef
+from dcpp_sumo.report.data import EGO_ID, Collected, RunRef, strategies_in
+from dcpp_sumo.report.tables import STRATEGY_ORDER
 
 STRATEGY_COLOURS = {
     "baseline": "#7f7f7f",
@@ -122,7 +123,7 @@ def time_space(refs: Sequence[RunRef], out: Path) -> Path | None:
 def sensitivity_plot(key: str, frame: pd.DataFrame, out: Path) -> Path | None:
     """Small multiples: per strategy, the mean time-loss difference (95 % CI) by value."""
     frame = frame[frame["strategy"] != "baseline"]
-    strategies = list(dict.fromkeys(frame["strategy"]))
+    strategies = strategies_in(frame, STRATEGY_ORDER)
     if not strategies:
         return None
     plt = _plt()
