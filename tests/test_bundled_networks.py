@@ -306,6 +306,18 @@ def test_leftmost_driving_lanes_have_opposite_neighbours(name):
         assert pairs[opposite.getID()] == leftmost.getID()
 
 
+def test_grid_town_pairs_no_junction_lanes_as_opposites():
+    # SUMO's drivers would overtake through junctions and change back inside them (collisions)
+    internal = [
+        lane.get("id")
+        for edge in net_root("grid_town").iter("edge")
+        if edge.get("function") == "internal"
+        for lane in edge.iter("lane")
+        if lane.find("neigh") is not None
+    ]
+    assert not internal, f"internal lanes with <neigh>: {internal[:5]}"
+
+
 def test_two_way_single_main_street():
     net = sumolib_net("two_way_single")
     assert neigh_pairs("two_way_single")["E0_1"] == "-E0_1"

@@ -142,3 +142,15 @@ def test_cli_ray_address_that_does_not_answer(tmp_path, capsys):
     err = capsys.readouterr().err
     assert code == 2 and "no Ray cluster answers" in err
     assert not (tmp_path / "o").exists()
+
+
+def test_ids_follow_the_contents_of_the_input_files(tmp_path):
+    for source in (ROOT / "odd_profiles").glob("*.toml"):  # urban extends paper
+        (tmp_path / source.name).write_text(source.read_text())
+    profile = tmp_path / "urban.toml"
+    body = f'[grid]\n"odd.profile" = ["{profile}"]\n"simulation.seed" = [1]\n'
+    before = {s.strategy: s.id for s in spec.expand(spec.load_sweep(write_sweep(tmp_path, body)))}
+    profile.write_text(profile.read_text() + "\n# the same profile, edited\n")
+    after = {s.strategy: s.id for s in spec.expand(spec.load_sweep(write_sweep(tmp_path, body)))}
+    assert before["dcpp"] != after["dcpp"]  # the profile is part of what dcpp runs
+    assert before["wait"] == after["wait"]  # waiting does not read it (but its vehicle class)

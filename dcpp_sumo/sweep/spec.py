@@ -179,13 +179,40 @@ def _digest(data: Any) -> str:
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
+_FILE_DIGESTS: dict[tuple, str] = {}
+
+
+def file_digest(path: str | Path) -> str:
+    """Content digest of an input file (cached while its mtime and size stay the same)."""
+    st = Path(path).stat()
+    key = (str(path), st.st_mtime_ns, st.st_size)
+    if key not in _FILE_DIGESTS:
+        _FILE_DIGESTS[key] = hashlib.sha256(Path(path).read_bytes()).hexdigest()[:16]
+    return _FILE_DIGESTS[key]
+
+
+def _input_files(doc: Mapping[str, Any]) -> dict[str, list[str]]:
+    """Section → the content digests of the files a scenario document reads."""
+    rt = doc["operator"]["response_time"]
+    return {
+        "network": [file_digest(doc["network"]["net"]),
+                    *map(file_digest, doc["network"]["additional"])],
+        "demand": list(map(file_digest, doc["demand"]["route_files"])),
+        "odd": [file_digest(doc["odd"]["profile"])],
+        "operator": [file_digest(rt["file"])] if "file" in rt else [],
+    }  # fmt: skip
+
+
 def _identity_parts(sweep: Sweep) -> dict[str, str]:
-    """Strategy → the digest of the base document as far as that strategy depends on it."""
+    """Strategy → the digest of the base document, and of the contents of the files it reads,
+    as far as that strategy depends on them (a changed net makes new runs)."""
     base = _portable(sweep.base_doc, sweep.folder)
+    contents = _input_files(sweep.base_doc)
     out = {}
     for strategy in sweep.strategies:
         part = {k: v for k, v in base.items() if k not in INDEPENDENT[strategy]}
         part["vehicle_class"] = sweep.base.odd.vehicle_class
+        part["contents"] = {k: v for k, v in contents.items() if k not in INDEPENDENT[strategy]}
         out[strategy] = _digest(part)
     return out
 
@@ -198,6 +225,9 @@ def _run_id(strategy: str, base: str, params: Sequence[tuple[str, Any]], sweep: 
             if key == "odd.profile":  # the vehicle class stays part of the identity
                 own.append(("vehicle_class", sweep.vehicle_classes[value]))
             continue
+        if key in PATH_KEYS:  # the file's content, not only its name
+            paths = value if isinstance(value, list) else [value]
+            value = [value, [file_digest(_absolute(key, p, sweep.folder)) for p in paths]]
         own.append((key, value))
     return _digest([strategy, base, own])
 

@@ -30,6 +30,7 @@
     <junctions>
         <no-turnarounds value="true"/>
         <junctions.corner-detail value="5"/>
+        <internal-junctions.vehicle-width value="2.6"/>
     </junctions>
 
     <pedestrian>
@@ -40,7 +41,7 @@
 </netconvertConfiguration>
 -->
 
-<net version="1.20" junctionCornerDetail="5" walkingareas="true" limitTurnSpeed="5.50" xmlns:xsi="http://www.w3.org/2001/XMLSchema-instance" xsi:noNamespaceSchemaLocation="http://sumo.dlr.de/xsd/net_file.xsd">
+<net version="1.20" junctionCornerDetail="5" walkingareas="true" limitTurnSpeed="5.50" internalJunctionsVehicleWidth="2.60" xmlns:xsi="http://www.w3.org/2001/XMLSchema-instance" xsi:noNamespaceSchemaLocation="http://sumo.dlr.de/xsd/net_file.xsd">
 
     <location netOffset="0.00,0.00" convBoundary="0.00,0.00,450.00,450.00" origBoundary="0.00,0.00,450.00,450.00" projParameter="!"/>
 
@@ -60,9 +61,7 @@
         <lane id=":A0_w1_0" index="0" allow="pedestrian" speed="2.78" length="1.41" width="2.00" shape="3.20,5.20 5.20,5.20 5.20,3.20 4.59,3.26 4.09,3.42 3.70,3.70 3.42,4.09 3.26,4.59"/>
     </edge>
     <edge id=":A1_0" function="internal">
-        <lane id=":A1_0_0" index="0" disallow="pedestrian" speed="13.89" length="20.80" width="3.20" shape="-1.60,160.40 -1.60,139.60">
-            <neigh lane=":A1_7_0"/>
-        </lane>
+        <lane id=":A1_0_0" index="0" disallow="pedestrian" speed="13.89" length="20.80" width="3.20" shape="-1.60,160.40 -1.60,139.60"/>
     </edge>
     <edge id=":A1_1" function="internal">
         <lane id=":A1_1_0" index="0" disallow="pedestrian" speed="8.67" length="16.85" width="3.20" shape="-1.60,160.40 -1.05,155.15 0.60,151.40 3.35,149.15 7.20,148.40"/>
@@ -79,9 +78,7 @@
         <lane id=":A1_5_1" index="1" disallow="pedestrian" speed="7.33" length="11.73" width="3.20" shape="1.60,139.60 1.95,143.45 3.00,146.20 4.75,147.85 7.20,148.40"/>
     </edge>
     <edge id=":A1_7" function="internal">
-        <lane id=":A1_7_0" index="0" disallow="pedestrian" speed="13.89" length="20.80" width="3.20" shape="1.60,139.60 1.60,160.40">
-            <neigh lane=":A1_0_0"/>
-        </lane>
+        <lane id=":A1_7_0" index="0" disallow="pedestrian" speed="13.89" length="20.80" width="3.20" shape="1.60,139.60 1.60,160.40"/>
     </edge>
     <edge id=":A1_w0" function="walkingarea">
         <lane id=":A1_w0_0" index="0" allow="pedestrian" speed="2.78" length="20.80" width="2.00" shape="-3.20,139.60 -5.20,139.60 -5.20,160.40 -3.20,160.40"/>
@@ -93,15 +90,13 @@
         <lane id=":A1_w2_0" index="0" allow="pedestrian" speed="2.78" length="4.24" width="2.00" shape="7.20,143.60 7.20,141.60 5.20,139.60 3.20,139.60 3.31,140.82 3.64,141.82 4.20,142.60 4.98,143.16 5.98,143.49"/>
     </edge>
     <edge id=":A2_0" function="internal">
-        <lane id=":A2_0_0" index="0" disallow="pedestrian" speed="13.89" length="14.40" width="3.20" shape="-1.60,307.20 -1.60,292.80">
-            <neigh lane=":A2_5_0"/>
-        </lane>
+        <lane id=":A2_0_0" index="0" disallow="pedestrian" speed="13.89" length="14.40" width="3.20" shape="-1.60,307.20 -1.60,292.80"/>
     </edge>
     <edge id=":A2_1" function="internal">
-        <lane id=":A2_1_0" index="0" disallow="pedestrian" speed="8.00" length="4.07" width="3.20" shape="-1.60,307.20 -1.05,303.35 -0.96,303.20"/>
+        <lane id=":A2_1_0" index="0" disallow="pedestrian" speed="8.00" length="2.21" width="3.20" shape="-1.60,307.20 -1.29,305.01"/>
     </edge>
     <edge id=":A2_6" function="internal">
-        <lane id=":A2_6_0" index="0" disallow="pedestrian" speed="8.00" length="10.13" width="3.20" shape="-0.96,303.20 0.60,300.60 3.35,298.95 7.20,298.40"/>
+        <lane id=":A2_6_0" index="0" disallow="pedestrian" speed="8.00" length="11.98" width="3.20" shape="-1.29,305.01 -1.05,303.35 0.60,300.60 3.35,298.95 7.20,298.40"/>
     </edge>
     <edge id=":A2_2" function="internal">
         <lane id=":A2_2_0" index="0" disallow="pedestrian" speed="6.51" length="9.03" width="3.20" shape="7.20,301.60 4.75,301.95 3.00,303.00 1.95,304.75 1.60,307.20"/>
@@ -113,9 +108,7 @@
         <lane id=":A2_4_0" index="0" disallow="pedestrian" speed="6.51" length="9.03" width="3.20" shape="1.60,292.80 1.95,295.25 3.00,297.00 4.75,298.05 7.20,298.40"/>
     </edge>
     <edge id=":A2_5" function="internal">
-        <lane id=":A2_5_0" index="0" disallow="pedestrian" speed="13.89" length="14.40" width="3.20" shape="1.60,292.80 1.60,307.20">
-            <neigh lane=":A2_0_0"/>
-        </lane>
+        <lane id=":A2_5_0" index="0" disallow="pedestrian" speed="13.89" length="14.40" width="3.20" shape="1.60,292.80 1.60,307.20"/>
     </edge>
     <edge id=":A2_w0" function="walkingarea">
         <lane id=":A2_w0_0" index="0" allow="pedestrian" speed="2.78" length="14.40" width="2.00" shape="-3.20,292.80 -5.20,292.80 -5.20,307.20 -3.20,307.20"/>
@@ -148,20 +141,16 @@
         <lane id=":B0_2_0" index="0" disallow="pedestrian" speed="6.51" length="9.03" width="3.20" shape="157.20,1.60 154.75,1.95 153.00,3.00 151.95,4.75 151.60,7.20"/>
     </edge>
     <edge id=":B0_3" function="internal">
-        <lane id=":B0_3_0" index="0" disallow="pedestrian" speed="13.89" length="14.40" width="3.20" shape="157.20,1.60 142.80,1.60">
-            <neigh lane=":B0_4_0"/>
-        </lane>
+        <lane id=":B0_3_0" index="0" disallow="pedestrian" speed="13.89" length="14.40" width="3.20" shape="157.20,1.60 142.80,1.60"/>
     </edge>
     <edge id=":B0_4" function="internal">
-        <lane id=":B0_4_0" index="0" disallow="pedestrian" speed="13.89" length="14.40" width="3.20" shape="142.80,-1.60 157.20,-1.60">
-            <neigh lane=":B0_3_0"/>
-        </lane>
+        <lane id=":B0_4_0" index="0" disallow="pedestrian" speed="13.89" length="14.40" width="3.20" shape="142.80,-1.60 157.20,-1.60"/>
     </edge>
     <edge id=":B0_5" function="internal">
-        <lane id=":B0_5_0" index="0" disallow="pedestrian" speed="8.00" length="4.07" width="3.20" shape="142.80,-1.60 146.65,-1.05 146.80,-0.96"/>
+        <lane id=":B0_5_0" index="0" disallow="pedestrian" speed="8.00" length="2.21" width="3.20" shape="142.80,-1.60 144.99,-1.29"/>
     </edge>
     <edge id=":B0_6" function="internal">
-        <lane id=":B0_6_0" index="0" disallow="pedestrian" speed="8.00" length="10.13" width="3.20" shape="146.80,-0.96 149.40,0.60 151.05,3.35 151.60,7.20"/>
+        <lane id=":B0_6_0" index="0" disallow="pedestrian" speed="8.00" length="11.98" width="3.20" shape="144.99,-1.29 146.65,-1.05 149.40,0.60 151.05,3.35 151.60,7.20"/>
     </edge>
     <edge id=":B0_w0" function="walkingarea">
         <lane id=":B0_w0_0" index="0" allow="pedestrian" speed="2.78" length="4.24" width="2.00" shape="142.80,3.20 142.80,5.20 144.80,7.20 146.80,7.20 146.69,5.98 146.36,4.98 145.80,4.20 145.02,3.64 144.02,3.31"/>
@@ -177,15 +166,13 @@
         <lane id=":B1_0_1" index="1" disallow="pedestrian" speed="7.33" length="11.73" width="3.20" shape="148.40,160.40 148.05,156.55 147.00,153.80 145.25,152.15 142.80,151.60"/>
     </edge>
     <edge id=":B1_2" function="internal">
-        <lane id=":B1_2_0" index="0" disallow="pedestrian" speed="13.89" length="20.80" width="3.20" shape="148.40,160.40 148.40,139.60">
-            <neigh lane=":B1_11_0"/>
-        </lane>
+        <lane id=":B1_2_0" index="0" disallow="pedestrian" speed="13.89" length="20.80" width="3.20" shape="148.40,160.40 148.40,139.60"/>
     </edge>
     <edge id=":B1_3" function="internal">
-        <lane id=":B1_3_0" index="0" disallow="pedestrian" speed="8.67" length="5.56" width="3.20" shape="148.40,160.40 148.95,155.15 149.06,154.89"/>
+        <lane id=":B1_3_0" index="0" disallow="pedestrian" speed="8.67" length="2.95" width="3.20" shape="148.40,160.40 148.71,157.47"/>
     </edge>
     <edge id=":B1_18" function="internal">
-        <lane id=":B1_18_0" index="0" disallow="pedestrian" speed="8.67" length="11.29" width="3.20" shape="149.06,154.89 150.60,151.40 153.35,149.15 157.20,148.40"/>
+        <lane id=":B1_18_0" index="0" disallow="pedestrian" speed="8.67" length="13.90" width="3.20" shape="148.71,157.47 148.95,155.15 150.60,151.40 153.35,149.15 157.20,148.40"/>
     </edge>
     <edge id=":B1_4" function="internal">
         <lane id=":B1_4_0" index="0" allow="bus" speed="6.51" length="9.03" width="3.20" shape="157.20,154.80 154.75,155.15 153.00,156.20 151.95,157.95 151.60,160.40"/>
@@ -194,36 +181,32 @@
         <lane id=":B1_5_0" index="0" allow="bus" speed="13.89" length="14.40" width="3.20" shape="157.20,154.80 142.80,154.80"/>
     </edge>
     <edge id=":B1_6" function="internal">
-        <lane id=":B1_6_0" index="0" disallow="pedestrian" speed="7.33" length="2.51" width="3.20" shape="157.20,151.60 154.75,152.15"/>
+        <lane id=":B1_6_0" index="0" disallow="pedestrian" speed="7.33" length="1.51" width="3.20" shape="157.20,151.60 155.72,151.93"/>
     </edge>
     <edge id=":B1_7" function="internal">
-        <lane id=":B1_7_0" index="0" disallow="pedestrian" speed="13.89" length="14.40" width="3.20" shape="157.20,151.60 142.80,151.60">
-            <neigh lane=":B1_16_0"/>
-        </lane>
+        <lane id=":B1_7_0" index="0" disallow="pedestrian" speed="13.89" length="14.40" width="3.20" shape="157.20,151.60 142.80,151.60"/>
     </edge>
     <edge id=":B1_8" function="internal">
-        <lane id=":B1_8_0" index="0" disallow="pedestrian" speed="8.67" length="3.71" width="3.20" shape="157.20,151.60 153.56,150.89"/>
+        <lane id=":B1_8_0" index="0" disallow="pedestrian" speed="8.67" length="1.69" width="3.20" shape="157.20,151.60 155.54,151.28"/>
     </edge>
     <edge id=":B1_19" function="internal">
-        <lane id=":B1_19_0" index="0" disallow="pedestrian" speed="7.33" length="9.21" width="3.20" shape="154.75,152.15 153.00,153.80 151.95,156.55 151.60,160.40"/>
+        <lane id=":B1_19_0" index="0" disallow="pedestrian" speed="7.33" length="10.21" width="3.20" shape="155.72,151.93 154.75,152.15 153.00,153.80 151.95,156.55 151.60,160.40"/>
     </edge>
     <edge id=":B1_20" function="internal">
-        <lane id=":B1_20_0" index="0" disallow="pedestrian" speed="8.67" length="13.14" width="3.20" shape="153.56,150.89 153.35,150.85 150.60,148.60 148.95,144.85 148.40,139.60"/>
+        <lane id=":B1_20_0" index="0" disallow="pedestrian" speed="8.67" length="15.16" width="3.20" shape="155.54,151.28 153.35,150.85 150.60,148.60 148.95,144.85 148.40,139.60"/>
     </edge>
     <edge id=":B1_9" function="internal">
         <lane id=":B1_9_0" index="0" allow="bus" speed="6.51" length="9.03" width="3.20" shape="151.60,139.60 151.95,142.05 153.00,143.80 154.75,144.85 157.20,145.20"/>
         <lane id=":B1_9_1" index="1" disallow="pedestrian" speed="7.33" length="11.73" width="3.20" shape="151.60,139.60 151.95,143.45 153.00,146.20 154.75,147.85 157.20,148.40"/>
     </edge>
     <edge id=":B1_11" function="internal">
-        <lane id=":B1_11_0" index="0" disallow="pedestrian" speed="13.89" length="20.80" width="3.20" shape="151.60,139.60 151.60,160.40">
-            <neigh lane=":B1_2_0"/>
-        </lane>
+        <lane id=":B1_11_0" index="0" disallow="pedestrian" speed="13.89" length="20.80" width="3.20" shape="151.60,139.60 151.60,160.40"/>
     </edge>
     <edge id=":B1_12" function="internal">
-        <lane id=":B1_12_0" index="0" disallow="pedestrian" speed="8.67" length="5.56" width="3.20" shape="151.60,139.60 151.05,144.85 150.94,145.11"/>
+        <lane id=":B1_12_0" index="0" disallow="pedestrian" speed="8.67" length="2.95" width="3.20" shape="151.60,139.60 151.29,142.53"/>
     </edge>
     <edge id=":B1_21" function="internal">
-        <lane id=":B1_21_0" index="0" disallow="pedestrian" speed="8.67" length="11.29" width="3.20" shape="150.94,145.11 149.40,148.60 146.65,150.85 142.80,151.60"/>
+        <lane id=":B1_21_0" index="0" disallow="pedestrian" speed="8.67" length="13.90" width="3.20" shape="151.29,142.53 151.05,144.85 149.40,148.60 146.65,150.85 142.80,151.60"/>
     </edge>
     <edge id=":B1_13" function="internal">
         <lane id=":B1_13_0" index="0" allow="bus" speed="6.51" length="9.03" width="3.20" shape="142.80,145.20 145.25,144.85 147.00,143.80 148.05,142.05 148.40,139.60"/>
@@ -232,21 +215,19 @@
         <lane id=":B1_14_0" index="0" allow="bus" speed="13.89" length="14.40" width="3.20" shape="142.80,145.20 157.20,145.20"/>
     </edge>
     <edge id=":B1_15" function="internal">
-        <lane id=":B1_15_0" index="0" disallow="pedestrian" speed="7.33" length="2.51" width="3.20" shape="142.80,148.40 145.25,147.85"/>
+        <lane id=":B1_15_0" index="0" disallow="pedestrian" speed="7.33" length="1.51" width="3.20" shape="142.80,148.40 144.28,148.07"/>
     </edge>
     <edge id=":B1_16" function="internal">
-        <lane id=":B1_16_0" index="0" disallow="pedestrian" speed="13.89" length="14.40" width="3.20" shape="142.80,148.40 157.20,148.40">
-            <neigh lane=":B1_7_0"/>
-        </lane>
+        <lane id=":B1_16_0" index="0" disallow="pedestrian" speed="13.89" length="14.40" width="3.20" shape="142.80,148.40 157.20,148.40"/>
     </edge>
     <edge id=":B1_17" function="internal">
-        <lane id=":B1_17_0" index="0" disallow="pedestrian" speed="8.67" length="3.71" width="3.20" shape="142.80,148.40 146.44,149.11"/>
+        <lane id=":B1_17_0" index="0" disallow="pedestrian" speed="8.67" length="1.69" width="3.20" shape="142.80,148.40 144.46,148.72"/>
     </edge>
     <edge id=":B1_22" function="internal">
-        <lane id=":B1_22_0" index="0" disallow="pedestrian" speed="7.33" length="9.21" width="3.20" shape="145.25,147.85 147.00,146.20 148.05,143.45 148.40,139.60"/>
+        <lane id=":B1_22_0" index="0" disallow="pedestrian" speed="7.33" length="10.21" width="3.20" shape="144.28,148.07 145.25,147.85 147.00,146.20 148.05,143.45 148.40,139.60"/>
     </edge>
     <edge id=":B1_23" function="internal">
-        <lane id=":B1_23_0" index="0" disallow="pedestrian" speed="8.67" length="13.14" width="3.20" shape="146.44,149.11 146.65,149.15 149.40,151.40 151.05,155.15 151.60,160.40"/>
+        <lane id=":B1_23_0" index="0" disallow="pedestrian" speed="8.67" length="15.16" width="3.20" shape="144.46,148.72 146.65,149.15 149.40,151.40 151.05,155.15 151.60,160.40"/>
     </edge>
     <edge id=":B1_w0" function="walkingarea">
         <lane id=":B1_w0_0" index="0" allow="pedestrian" speed="2.78" length="4.24" width="2.00" shape="142.80,156.40 142.80,158.40 144.80,160.40 146.80,160.40 146.69,159.18 146.36,158.18 145.80,157.40 145.02,156.84 144.02,156.51"/>
@@ -264,57 +245,49 @@
         <lane id=":B2_0_0" index="0" disallow="pedestrian" speed="6.51" length="9.03" width="3.20" shape="148.40,307.20 148.05,304.75 147.00,303.00 145.25,301.95 142.80,301.60"/>
     </edge>
     <edge id=":B2_1" function="internal">
-        <lane id=":B2_1_0" index="0" disallow="pedestrian" speed="13.89" length="14.40" width="3.20" shape="148.40,307.20 148.40,292.80">
-            <neigh lane=":B2_7_0"/>
-        </lane>
+        <lane id=":B2_1_0" index="0" disallow="pedestrian" speed="13.89" length="14.40" width="3.20" shape="148.40,307.20 148.40,292.80"/>
     </edge>
     <edge id=":B2_2" function="internal">
-        <lane id=":B2_2_0" index="0" disallow="pedestrian" speed="8.00" length="4.07" width="3.20" shape="148.40,307.20 148.95,303.35 149.04,303.20"/>
+        <lane id=":B2_2_0" index="0" disallow="pedestrian" speed="8.00" length="2.21" width="3.20" shape="148.40,307.20 148.71,305.01"/>
     </edge>
     <edge id=":B2_12" function="internal">
-        <lane id=":B2_12_0" index="0" disallow="pedestrian" speed="8.00" length="10.13" width="3.20" shape="149.04,303.20 150.60,300.60 153.35,298.95 157.20,298.40"/>
+        <lane id=":B2_12_0" index="0" disallow="pedestrian" speed="8.00" length="11.98" width="3.20" shape="148.71,305.01 148.95,303.35 150.60,300.60 153.35,298.95 157.20,298.40"/>
     </edge>
     <edge id=":B2_3" function="internal">
         <lane id=":B2_3_0" index="0" disallow="pedestrian" speed="6.51" length="9.03" width="3.20" shape="157.20,301.60 154.75,301.95 153.00,303.00 151.95,304.75 151.60,307.20"/>
     </edge>
     <edge id=":B2_4" function="internal">
-        <lane id=":B2_4_0" index="0" disallow="pedestrian" speed="13.89" length="14.40" width="3.20" shape="157.20,301.60 142.80,301.60">
-            <neigh lane=":B2_10_0"/>
-        </lane>
+        <lane id=":B2_4_0" index="0" disallow="pedestrian" speed="13.89" length="14.40" width="3.20" shape="157.20,301.60 142.80,301.60"/>
     </edge>
     <edge id=":B2_5" function="internal">
-        <lane id=":B2_5_0" index="0" disallow="pedestrian" speed="8.00" length="4.07" width="3.20" shape="157.20,301.60 153.35,301.05 153.20,300.96"/>
+        <lane id=":B2_5_0" index="0" disallow="pedestrian" speed="8.00" length="2.21" width="3.20" shape="157.20,301.60 155.01,301.29"/>
     </edge>
     <edge id=":B2_13" function="internal">
-        <lane id=":B2_13_0" index="0" disallow="pedestrian" speed="8.00" length="10.13" width="3.20" shape="153.20,300.96 150.60,299.40 148.95,296.65 148.40,292.80"/>
+        <lane id=":B2_13_0" index="0" disallow="pedestrian" speed="8.00" length="11.98" width="3.20" shape="155.01,301.29 153.35,301.05 150.60,299.40 148.95,296.65 148.40,292.80"/>
     </edge>
     <edge id=":B2_6" function="internal">
         <lane id=":B2_6_0" index="0" disallow="pedestrian" speed="6.51" length="9.03" width="3.20" shape="151.60,292.80 151.95,295.25 153.00,297.00 154.75,298.05 157.20,298.40"/>
     </edge>
     <edge id=":B2_7" function="internal">
-        <lane id=":B2_7_0" index="0" disallow="pedestrian" speed="13.89" length="14.40" width="3.20" shape="151.60,292.80 151.60,307.20">
-            <neigh lane=":B2_1_0"/>
-        </lane>
+        <lane id=":B2_7_0" index="0" disallow="pedestrian" speed="13.89" length="14.40" width="3.20" shape="151.60,292.80 151.60,307.20"/>
     </edge>
     <edge id=":B2_8" function="internal">
-        <lane id=":B2_8_0" index="0" disallow="pedestrian" speed="8.00" length="4.07" width="3.20" shape="151.60,292.80 151.05,296.65 150.96,296.80"/>
+        <lane id=":B2_8_0" index="0" disallow="pedestrian" speed="8.00" length="2.21" width="3.20" shape="151.60,292.80 151.29,294.99"/>
     </edge>
     <edge id=":B2_14" function="internal">
-        <lane id=":B2_14_0" index="0" disallow="pedestrian" speed="8.00" length="10.13" width="3.20" shape="150.96,296.80 149.40,299.40 146.65,301.05 142.80,301.60"/>
+        <lane id=":B2_14_0" index="0" disallow="pedestrian" speed="8.00" length="11.98" width="3.20" shape="151.29,294.99 151.05,296.65 149.40,299.40 146.65,301.05 142.80,301.60"/>
     </edge>
     <edge id=":B2_9" function="internal">
         <lane id=":B2_9_0" index="0" disallow="pedestrian" speed="6.51" length="9.03" width="3.20" shape="142.80,298.40 145.25,298.05 147.00,297.00 148.05,295.25 148.40,292.80"/>
     </edge>
     <edge id=":B2_10" function="internal">
-        <lane id=":B2_10_0" index="0" disallow="pedestrian" speed="13.89" length="14.40" width="3.20" shape="142.80,298.40 157.20,298.40">
-            <neigh lane=":B2_4_0"/>
-        </lane>
+        <lane id=":B2_10_0" index="0" disallow="pedestrian" speed="13.89" length="14.40" width="3.20" shape="142.80,298.40 157.20,298.40"/>
     </edge>
     <edge id=":B2_11" function="internal">
-        <lane id=":B2_11_0" index="0" disallow="pedestrian" speed="8.00" length="4.07" width="3.20" shape="142.80,298.40 146.65,298.95 146.80,299.04"/>
+        <lane id=":B2_11_0" index="0" disallow="pedestrian" speed="8.00" length="2.21" width="3.20" shape="142.80,298.40 144.99,298.71"/>
     </edge>
     <edge id=":B2_15" function="internal">
-        <lane id=":B2_15_0" index="0" disallow="pedestrian" speed="8.00" length="10.13" width="3.20" shape="146.80,299.04 149.40,300.60 151.05,303.35 151.60,307.20"/>
+        <lane id=":B2_15_0" index="0" disallow="pedestrian" speed="8.00" length="11.98" width="3.20" shape="144.99,298.71 146.65,298.95 149.40,300.60 151.05,303.35 151.60,307.20"/>
     </edge>
     <edge id=":B2_w0" function="walkingarea">
         <lane id=":B2_w0_0" index="0" allow="pedestrian" speed="2.78" length="4.24" width="2.00" shape="142.80,303.20 142.80,305.20 144.80,307.20 146.80,307.20 146.69,305.98 146.36,304.98 145.80,304.20 145.02,303.64 144.02,303.31"/>
@@ -329,15 +302,13 @@
         <lane id=":B2_w3_0" index="0" allow="pedestrian" speed="2.78" length="4.24" width="2.00" shape="146.80,292.80 144.80,292.80 142.80,294.80 142.80,296.80 144.02,296.69 145.02,296.36 145.80,295.80 146.36,295.02 146.69,294.02"/>
     </edge>
     <edge id=":B3_0" function="internal">
-        <lane id=":B3_0_0" index="0" disallow="pedestrian" speed="13.89" length="14.40" width="3.20" shape="157.20,451.60 142.80,451.60">
-            <neigh lane=":B3_5_0"/>
-        </lane>
+        <lane id=":B3_0_0" index="0" disallow="pedestrian" speed="13.89" length="14.40" width="3.20" shape="157.20,451.60 142.80,451.60"/>
     </edge>
     <edge id=":B3_1" function="internal">
-        <lane id=":B3_1_0" index="0" disallow="pedestrian" speed="8.00" length="4.07" width="3.20" shape="157.20,451.60 153.35,451.05 153.20,450.96"/>
+        <lane id=":B3_1_0" index="0" disallow="pedestrian" speed="8.00" length="2.21" width="3.20" shape="157.20,451.60 155.01,451.29"/>
     </edge>
     <edge id=":B3_6" function="internal">
-        <lane id=":B3_6_0" index="0" disallow="pedestrian" speed="8.00" length="10.13" width="3.20" shape="153.20,450.96 150.60,449.40 148.95,446.65 148.40,442.80"/>
+        <lane id=":B3_6_0" index="0" disallow="pedestrian" speed="8.00" length="11.98" width="3.20" shape="155.01,451.29 153.35,451.05 150.60,449.40 148.95,446.65 148.40,442.80"/>
     </edge>
     <edge id=":B3_2" function="internal">
         <lane id=":B3_2_0" index="0" disallow="pedestrian" speed="6.51" length="9.03" width="3.20" shape="151.60,442.80 151.95,445.25 153.00,447.00 154.75,448.05 157.20,448.40"/>
@@ -349,9 +320,7 @@
         <lane id=":B3_4_0" index="0" disallow="pedestrian" speed="6.51" length="9.03" width="3.20" shape="142.80,448.40 145.25,448.05 147.00,447.00 148.05,445.25 148.40,442.80"/>
     </edge>
     <edge id=":B3_5" function="internal">
-        <lane id=":B3_5_0" index="0" disallow="pedestrian" speed="13.89" length="14.40" width="3.20" shape="142.80,448.40 157.20,448.40">
-            <neigh lane=":B3_0_0"/>
-        </lane>
+        <lane id=":B3_5_0" index="0" disallow="pedestrian" speed="13.89" length="14.40" width="3.20" shape="142.80,448.40 157.20,448.40"/>
     </edge>
     <edge id=":B3_w0" function="walkingarea">
         <lane id=":B3_w0_0" index="0" allow="pedestrian" speed="2.78" length="14.40" width="2.00" shape="142.80,453.20 142.80,455.20 157.20,455.20 157.20,453.20"/>
@@ -374,14 +343,10 @@
         <lane id=":C0_3_1" index="1" disallow="pedestrian" speed="7.33" length="11.73" width="3.20" shape="310.40,1.60 306.55,1.95 303.80,3.00 302.15,4.75 301.60,7.20"/>
     </edge>
     <edge id=":C0_5" function="internal">
-        <lane id=":C0_5_0" index="0" disallow="pedestrian" speed="13.89" length="20.80" width="3.20" shape="310.40,1.60 289.60,1.60">
-            <neigh lane=":C0_6_0"/>
-        </lane>
+        <lane id=":C0_5_0" index="0" disallow="pedestrian" speed="13.89" length="20.80" width="3.20" shape="310.40,1.60 289.60,1.60"/>
     </edge>
     <edge id=":C0_6" function="internal">
-        <lane id=":C0_6_0" index="0" disallow="pedestrian" speed="13.89" length="20.80" width="3.20" shape="289.60,-1.60 310.40,-1.60">
-            <neigh lane=":C0_5_0"/>
-        </lane>
+        <lane id=":C0_6_0" index="0" disallow="pedestrian" speed="13.89" length="20.80" width="3.20" shape="289.60,-1.60 310.40,-1.60"/>
     </edge>
     <edge id=":C0_7" function="internal">
         <lane id=":C0_7_0" index="0" disallow="pedestrian" speed="8.67" length="16.85" width="3.20" shape="289.60,-1.60 294.85,-1.05 298.60,0.60 300.85,3.35 301.60,7.20"/>
@@ -402,21 +367,19 @@
         <lane id=":C1_1_0" index="0" allow="bus" speed="13.89" length="20.80" width="3.20" shape="295.20,160.40 295.20,139.60"/>
     </edge>
     <edge id=":C1_2" function="internal">
-        <lane id=":C1_2_0" index="0" disallow="pedestrian" speed="8.00" length="4.07" width="3.20" shape="298.40,160.40 297.85,156.55 297.76,156.40"/>
+        <lane id=":C1_2_0" index="0" disallow="pedestrian" speed="8.00" length="2.21" width="3.20" shape="298.40,160.40 298.09,158.21"/>
     </edge>
     <edge id=":C1_3" function="internal">
-        <lane id=":C1_3_0" index="0" disallow="pedestrian" speed="13.89" length="20.80" width="3.20" shape="298.40,160.40 298.40,139.60">
-            <neigh lane=":C1_13_0"/>
-        </lane>
+        <lane id=":C1_3_0" index="0" disallow="pedestrian" speed="13.89" length="20.80" width="3.20" shape="298.40,160.40 298.40,139.60"/>
     </edge>
     <edge id=":C1_4" function="internal">
-        <lane id=":C1_4_0" index="0" disallow="pedestrian" speed="9.26" length="5.01" width="3.20" shape="298.40,160.40 299.11,155.44"/>
+        <lane id=":C1_4_0" index="0" disallow="pedestrian" speed="9.26" length="2.21" width="3.20" shape="298.40,160.40 298.71,158.21"/>
     </edge>
     <edge id=":C1_20" function="internal">
-        <lane id=":C1_20_0" index="0" disallow="pedestrian" speed="8.00" length="10.13" width="3.20" shape="297.76,156.40 296.20,153.80 293.45,152.15 289.60,151.60"/>
+        <lane id=":C1_20_0" index="0" disallow="pedestrian" speed="8.00" length="11.98" width="3.20" shape="298.09,158.21 297.85,156.55 296.20,153.80 293.45,152.15 289.60,151.60"/>
     </edge>
     <edge id=":C1_21" function="internal">
-        <lane id=":C1_21_0" index="0" disallow="pedestrian" speed="9.26" length="14.34" width="3.20" shape="299.11,155.44 299.15,155.15 301.40,151.40 305.15,149.15 310.40,148.40"/>
+        <lane id=":C1_21_0" index="0" disallow="pedestrian" speed="9.26" length="17.14" width="3.20" shape="298.71,158.21 299.15,155.15 301.40,151.40 305.15,149.15 310.40,148.40"/>
     </edge>
     <edge id=":C1_5" function="internal">
         <lane id=":C1_5_0" index="0" allow="bus" speed="6.51" length="9.03" width="3.20" shape="310.40,154.80 307.95,155.15 306.20,156.20 305.15,157.95 304.80,160.40"/>
@@ -425,21 +388,19 @@
         <lane id=":C1_6_0" index="0" allow="bus" speed="13.89" length="20.80" width="3.20" shape="310.40,154.80 289.60,154.80"/>
     </edge>
     <edge id=":C1_7" function="internal">
-        <lane id=":C1_7_0" index="0" disallow="pedestrian" speed="8.00" length="4.07" width="3.20" shape="310.40,151.60 306.55,152.15 306.40,152.24"/>
+        <lane id=":C1_7_0" index="0" disallow="pedestrian" speed="8.00" length="2.21" width="3.20" shape="310.40,151.60 308.21,151.91"/>
     </edge>
     <edge id=":C1_8" function="internal">
-        <lane id=":C1_8_0" index="0" disallow="pedestrian" speed="13.89" length="20.80" width="3.20" shape="310.40,151.60 289.60,151.60">
-            <neigh lane=":C1_18_0"/>
-        </lane>
+        <lane id=":C1_8_0" index="0" disallow="pedestrian" speed="13.89" length="20.80" width="3.20" shape="310.40,151.60 289.60,151.60"/>
     </edge>
     <edge id=":C1_9" function="internal">
-        <lane id=":C1_9_0" index="0" disallow="pedestrian" speed="9.26" length="5.01" width="3.20" shape="310.40,151.60 305.44,150.89"/>
+        <lane id=":C1_9_0" index="0" disallow="pedestrian" speed="9.26" length="2.21" width="3.20" shape="310.40,151.60 308.21,151.29"/>
     </edge>
     <edge id=":C1_22" function="internal">
-        <lane id=":C1_22_0" index="0" disallow="pedestrian" speed="8.00" length="10.13" width="3.20" shape="306.40,152.24 303.80,153.80 302.15,156.55 301.60,160.40"/>
+        <lane id=":C1_22_0" index="0" disallow="pedestrian" speed="8.00" length="11.98" width="3.20" shape="308.21,151.91 306.55,152.15 303.80,153.80 302.15,156.55 301.60,160.40"/>
     </edge>
     <edge id=":C1_23" function="internal">
-        <lane id=":C1_23_0" index="0" disallow="pedestrian" speed="9.26" length="14.34" width="3.20" shape="305.44,150.89 305.15,150.85 301.40,148.60 299.15,144.85 298.40,139.60"/>
+        <lane id=":C1_23_0" index="0" disallow="pedestrian" speed="9.26" length="17.14" width="3.20" shape="308.21,151.29 305.15,150.85 301.40,148.60 299.15,144.85 298.40,139.60"/>
     </edge>
     <edge id=":C1_10" function="internal">
         <lane id=":C1_10_0" index="0" allow="bus" speed="6.51" length="9.03" width="3.20" shape="304.80,139.60 305.15,142.05 306.20,143.80 307.95,144.85 310.40,145.20"/>
@@ -448,21 +409,19 @@
         <lane id=":C1_11_0" index="0" allow="bus" speed="13.89" length="20.80" width="3.20" shape="304.80,139.60 304.80,160.40"/>
     </edge>
     <edge id=":C1_12" function="internal">
-        <lane id=":C1_12_0" index="0" disallow="pedestrian" speed="8.00" length="4.07" width="3.20" shape="301.60,139.60 302.15,143.45 302.24,143.60"/>
+        <lane id=":C1_12_0" index="0" disallow="pedestrian" speed="8.00" length="2.21" width="3.20" shape="301.60,139.60 301.91,141.79"/>
     </edge>
     <edge id=":C1_13" function="internal">
-        <lane id=":C1_13_0" index="0" disallow="pedestrian" speed="13.89" length="20.80" width="3.20" shape="301.60,139.60 301.60,160.40">
-            <neigh lane=":C1_3_0"/>
-        </lane>
+        <lane id=":C1_13_0" index="0" disallow="pedestrian" speed="13.89" length="20.80" width="3.20" shape="301.60,139.60 301.60,160.40"/>
     </edge>
     <edge id=":C1_14" function="internal">
-        <lane id=":C1_14_0" index="0" disallow="pedestrian" speed="9.26" length="5.01" width="3.20" shape="301.60,139.60 300.89,144.56"/>
+        <lane id=":C1_14_0" index="0" disallow="pedestrian" speed="9.26" length="2.21" width="3.20" shape="301.60,139.60 301.29,141.79"/>
     </edge>
     <edge id=":C1_24" function="internal">
-        <lane id=":C1_24_0" index="0" disallow="pedestrian" speed="8.00" length="10.13" width="3.20" shape="302.24,143.60 303.80,146.20 306.55,147.85 310.40,148.40"/>
+        <lane id=":C1_24_0" index="0" disallow="pedestrian" speed="8.00" length="11.98" width="3.20" shape="301.91,141.79 302.15,143.45 303.80,146.20 306.55,147.85 310.40,148.40"/>
     </edge>
     <edge id=":C1_25" function="internal">
-        <lane id=":C1_25_0" index="0" disallow="pedestrian" speed="9.26" length="14.34" width="3.20" shape="300.89,144.56 300.85,144.85 298.60,148.60 294.85,150.85 289.60,151.60"/>
+        <lane id=":C1_25_0" index="0" disallow="pedestrian" speed="9.26" length="17.14" width="3.20" shape="301.29,141.79 300.85,144.85 298.60,148.60 294.85,150.85 289.60,151.60"/>
     </edge>
     <edge id=":C1_15" function="internal">
         <lane id=":C1_15_0" index="0" allow="bus" speed="6.51" length="9.03" width="3.20" shape="289.60,145.20 292.05,144.85 293.80,143.80 294.85,142.05 295.20,139.60"/>
@@ -471,21 +430,19 @@
         <lane id=":C1_16_0" index="0" allow="bus" speed="13.89" length="20.80" width="3.20" shape="289.60,145.20 310.40,145.20"/>
     </edge>
     <edge id=":C1_17" function="internal">
-        <lane id=":C1_17_0" index="0" disallow="pedestrian" speed="8.00" length="4.07" width="3.20" shape="289.60,148.40 293.45,147.85 293.60,147.76"/>
+        <lane id=":C1_17_0" index="0" disallow="pedestrian" speed="8.00" length="2.21" width="3.20" shape="289.60,148.40 291.79,148.09"/>
     </edge>
     <edge id=":C1_18" function="internal">
-        <lane id=":C1_18_0" index="0" disallow="pedestrian" speed="13.89" length="20.80" width="3.20" shape="289.60,148.40 310.40,148.40">
-            <neigh lane=":C1_8_0"/>
-        </lane>
+        <lane id=":C1_18_0" index="0" disallow="pedestrian" speed="13.89" length="20.80" width="3.20" shape="289.60,148.40 310.40,148.40"/>
     </edge>
     <edge id=":C1_19" function="internal">
-        <lane id=":C1_19_0" index="0" disallow="pedestrian" speed="9.26" length="5.01" width="3.20" shape="289.60,148.40 294.56,149.11"/>
+        <lane id=":C1_19_0" index="0" disallow="pedestrian" speed="9.26" length="2.21" width="3.20" shape="289.60,148.40 291.79,148.71"/>
     </edge>
     <edge id=":C1_26" function="internal">
-        <lane id=":C1_26_0" index="0" disallow="pedestrian" speed="8.00" length="10.13" width="3.20" shape="293.60,147.76 296.20,146.20 297.85,143.45 298.40,139.60"/>
+        <lane id=":C1_26_0" index="0" disallow="pedestrian" speed="8.00" length="11.98" width="3.20" shape="291.79,148.09 293.45,147.85 296.20,146.20 297.85,143.45 298.40,139.60"/>
     </edge>
     <edge id=":C1_27" function="internal">
-        <lane id=":C1_27_0" index="0" disallow="pedestrian" speed="9.26" length="14.34" width="3.20" shape="294.56,149.11 294.85,149.15 298.60,151.40 300.85,155.15 301.60,160.40"/>
+        <lane id=":C1_27_0" index="0" disallow="pedestrian" speed="9.26" length="17.14" width="3.20" shape="291.79,148.71 294.85,149.15 298.60,151.40 300.85,155.15 301.60,160.40"/>
     </edge>
     <edge id=":C1_w0" function="walkingarea">
         <lane id=":C1_w0_0" index="0" allow="pedestrian" speed="2.78" length="4.24" width="2.00" shape="289.60,156.40 289.60,158.40 291.60,160.40 293.60,160.40 293.49,159.18 293.16,158.18 292.60,157.40 291.82,156.84 290.82,156.51"/>
@@ -506,36 +463,32 @@
         <lane id=":C2_1_0" index="0" allow="bus" speed="13.89" length="14.40" width="3.20" shape="295.20,307.20 295.20,292.80"/>
     </edge>
     <edge id=":C2_2" function="internal">
-        <lane id=":C2_2_0" index="0" disallow="pedestrian" speed="7.33" length="2.51" width="3.20" shape="298.40,307.20 297.85,304.75"/>
+        <lane id=":C2_2_0" index="0" disallow="pedestrian" speed="7.33" length="1.51" width="3.20" shape="298.40,307.20 298.07,305.72"/>
     </edge>
     <edge id=":C2_3" function="internal">
-        <lane id=":C2_3_0" index="0" disallow="pedestrian" speed="13.89" length="14.40" width="3.20" shape="298.40,307.20 298.40,292.80">
-            <neigh lane=":C2_12_0"/>
-        </lane>
+        <lane id=":C2_3_0" index="0" disallow="pedestrian" speed="13.89" length="14.40" width="3.20" shape="298.40,307.20 298.40,292.80"/>
     </edge>
     <edge id=":C2_4" function="internal">
-        <lane id=":C2_4_0" index="0" disallow="pedestrian" speed="8.67" length="3.71" width="3.20" shape="298.40,307.20 299.11,303.56"/>
+        <lane id=":C2_4_0" index="0" disallow="pedestrian" speed="8.67" length="1.69" width="3.20" shape="298.40,307.20 298.72,305.54"/>
     </edge>
     <edge id=":C2_18" function="internal">
-        <lane id=":C2_18_0" index="0" disallow="pedestrian" speed="7.33" length="9.21" width="3.20" shape="297.85,304.75 296.20,303.00 293.45,301.95 289.60,301.60"/>
+        <lane id=":C2_18_0" index="0" disallow="pedestrian" speed="7.33" length="10.21" width="3.20" shape="298.07,305.72 297.85,304.75 296.20,303.00 293.45,301.95 289.60,301.60"/>
     </edge>
     <edge id=":C2_19" function="internal">
-        <lane id=":C2_19_0" index="0" disallow="pedestrian" speed="8.67" length="13.14" width="3.20" shape="299.11,303.56 299.15,303.35 301.40,300.60 305.15,298.95 310.40,298.40"/>
+        <lane id=":C2_19_0" index="0" disallow="pedestrian" speed="8.67" length="15.16" width="3.20" shape="298.72,305.54 299.15,303.35 301.40,300.60 305.15,298.95 310.40,298.40"/>
     </edge>
     <edge id=":C2_5" function="internal">
         <lane id=":C2_5_0" index="0" allow="bus" speed="6.51" length="9.03" width="3.20" shape="310.40,301.60 307.95,301.95 306.20,303.00 305.15,304.75 304.80,307.20"/>
         <lane id=":C2_5_1" index="1" disallow="pedestrian" speed="7.33" length="11.73" width="3.20" shape="310.40,301.60 306.55,301.95 303.80,303.00 302.15,304.75 301.60,307.20"/>
     </edge>
     <edge id=":C2_7" function="internal">
-        <lane id=":C2_7_0" index="0" disallow="pedestrian" speed="13.89" length="20.80" width="3.20" shape="310.40,301.60 289.60,301.60">
-            <neigh lane=":C2_16_0"/>
-        </lane>
+        <lane id=":C2_7_0" index="0" disallow="pedestrian" speed="13.89" length="20.80" width="3.20" shape="310.40,301.60 289.60,301.60"/>
     </edge>
     <edge id=":C2_8" function="internal">
-        <lane id=":C2_8_0" index="0" disallow="pedestrian" speed="8.67" length="5.56" width="3.20" shape="310.40,301.60 305.15,301.05 304.89,300.94"/>
+        <lane id=":C2_8_0" index="0" disallow="pedestrian" speed="8.67" length="2.95" width="3.20" shape="310.40,301.60 307.47,301.29"/>
     </edge>
     <edge id=":C2_20" function="internal">
-        <lane id=":C2_20_0" index="0" disallow="pedestrian" speed="8.67" length="11.29" width="3.20" shape="304.89,300.94 301.40,299.40 299.15,296.65 298.40,292.80"/>
+        <lane id=":C2_20_0" index="0" disallow="pedestrian" speed="8.67" length="13.90" width="3.20" shape="307.47,301.29 305.15,301.05 301.40,299.40 299.15,296.65 298.40,292.80"/>
     </edge>
     <edge id=":C2_9" function="internal">
         <lane id=":C2_9_0" index="0" allow="bus" speed="6.51" length="9.03" width="3.20" shape="304.80,292.80 305.15,295.25 306.20,297.00 307.95,298.05 310.40,298.40"/>
@@ -544,36 +497,32 @@
         <lane id=":C2_10_0" index="0" allow="bus" speed="13.89" length="14.40" width="3.20" shape="304.80,292.80 304.80,307.20"/>
     </edge>
     <edge id=":C2_11" function="internal">
-        <lane id=":C2_11_0" index="0" disallow="pedestrian" speed="7.33" length="2.51" width="3.20" shape="301.60,292.80 302.15,295.25"/>
+        <lane id=":C2_11_0" index="0" disallow="pedestrian" speed="7.33" length="1.51" width="3.20" shape="301.60,292.80 301.93,294.28"/>
     </edge>
     <edge id=":C2_12" function="internal">
-        <lane id=":C2_12_0" index="0" disallow="pedestrian" speed="13.89" length="14.40" width="3.20" shape="301.60,292.80 301.60,307.20">
-            <neigh lane=":C2_3_0"/>
-        </lane>
+        <lane id=":C2_12_0" index="0" disallow="pedestrian" speed="13.89" length="14.40" width="3.20" shape="301.60,292.80 301.60,307.20"/>
     </edge>
     <edge id=":C2_13" function="internal">
-        <lane id=":C2_13_0" index="0" disallow="pedestrian" speed="8.67" length="3.71" width="3.20" shape="301.60,292.80 300.89,296.44"/>
+        <lane id=":C2_13_0" index="0" disallow="pedestrian" speed="8.67" length="1.69" width="3.20" shape="301.60,292.80 301.28,294.46"/>
     </edge>
     <edge id=":C2_21" function="internal">
-        <lane id=":C2_21_0" index="0" disallow="pedestrian" speed="7.33" length="9.21" width="3.20" shape="302.15,295.25 303.80,297.00 306.55,298.05 310.40,298.40"/>
+        <lane id=":C2_21_0" index="0" disallow="pedestrian" speed="7.33" length="10.21" width="3.20" shape="301.93,294.28 302.15,295.25 303.80,297.00 306.55,298.05 310.40,298.40"/>
     </edge>
     <edge id=":C2_22" function="internal">
-        <lane id=":C2_22_0" index="0" disallow="pedestrian" speed="8.67" length="13.14" width="3.20" shape="300.89,296.44 300.85,296.65 298.60,299.40 294.85,301.05 289.60,301.60"/>
+        <lane id=":C2_22_0" index="0" disallow="pedestrian" speed="8.67" length="15.16" width="3.20" shape="301.28,294.46 300.85,296.65 298.60,299.40 294.85,301.05 289.60,301.60"/>
     </edge>
     <edge id=":C2_14" function="internal">
         <lane id=":C2_14_0" index="0" allow="bus" speed="6.51" length="9.03" width="3.20" shape="289.60,298.40 292.05,298.05 293.80,297.00 294.85,295.25 295.20,292.80"/>
         <lane id=":C2_14_1" index="1" disallow="pedestrian" speed="7.33" length="11.73" width="3.20" shape="289.60,298.40 293.45,298.05 296.20,297.00 297.85,295.25 298.40,292.80"/>
     </edge>
     <edge id=":C2_16" function="internal">
-        <lane id=":C2_16_0" index="0" disallow="pedestrian" speed="13.89" length="20.80" width="3.20" shape="289.60,298.40 310.40,298.40">
-            <neigh lane=":C2_7_0"/>
-        </lane>
+        <lane id=":C2_16_0" index="0" disallow="pedestrian" speed="13.89" length="20.80" width="3.20" shape="289.60,298.40 310.40,298.40"/>
     </edge>
     <edge id=":C2_17" function="internal">
-        <lane id=":C2_17_0" index="0" disallow="pedestrian" speed="8.67" length="5.56" width="3.20" shape="289.60,298.40 294.85,298.95 295.11,299.06"/>
+        <lane id=":C2_17_0" index="0" disallow="pedestrian" speed="8.67" length="2.95" width="3.20" shape="289.60,298.40 292.53,298.71"/>
     </edge>
     <edge id=":C2_23" function="internal">
-        <lane id=":C2_23_0" index="0" disallow="pedestrian" speed="8.67" length="11.29" width="3.20" shape="295.11,299.06 298.60,300.60 300.85,303.35 301.60,307.20"/>
+        <lane id=":C2_23_0" index="0" disallow="pedestrian" speed="8.67" length="13.90" width="3.20" shape="292.53,298.71 294.85,298.95 298.60,300.60 300.85,303.35 301.60,307.20"/>
     </edge>
     <edge id=":C2_w0" function="walkingarea">
         <lane id=":C2_w0_0" index="0" allow="pedestrian" speed="2.78" length="4.24" width="2.00" shape="289.60,303.20 289.60,305.20 291.60,307.20 293.60,307.20 293.49,305.98 293.16,304.98 292.60,304.20 291.82,303.64 290.82,303.31"/>
@@ -588,9 +537,7 @@
         <lane id=":C2_w3_0" index="0" allow="pedestrian" speed="2.78" length="4.24" width="2.00" shape="293.60,292.80 291.60,292.80 289.60,294.80 289.60,296.80 290.82,296.69 291.82,296.36 292.60,295.80 293.16,295.02 293.49,294.02"/>
     </edge>
     <edge id=":C3_0" function="internal">
-        <lane id=":C3_0_0" index="0" disallow="pedestrian" speed="13.89" length="20.80" width="3.20" shape="310.40,451.60 289.60,451.60">
-            <neigh lane=":C3_7_0"/>
-        </lane>
+        <lane id=":C3_0_0" index="0" disallow="pedestrian" speed="13.89" length="20.80" width="3.20" shape="310.40,451.60 289.60,451.60"/>
     </edge>
     <edge id=":C3_1" function="internal">
         <lane id=":C3_1_0" index="0" disallow="pedestrian" speed="8.67" length="16.85" width="3.20" shape="310.40,451.60 305.15,451.05 301.40,449.40 299.15,446.65 298.40,442.80"/>
@@ -607,9 +554,7 @@
         <lane id=":C3_5_1" index="1" disallow="pedestrian" speed="7.33" length="11.73" width="3.20" shape="289.60,448.40 293.45,448.05 296.20,447.00 297.85,445.25 298.40,442.80"/>
     </edge>
     <edge id=":C3_7" function="internal">
-        <lane id=":C3_7_0" index="0" disallow="pedestrian" speed="13.89" length="20.80" width="3.20" shape="289.60,448.40 310.40,448.40">
-            <neigh lane=":C3_0_0"/>
-        </lane>
+        <lane id=":C3_7_0" index="0" disallow="pedestrian" speed="13.89" length="20.80" width="3.20" shape="289.60,448.40 310.40,448.40"/>
     </edge>
     <edge id=":C3_w0" function="walkingarea">
         <lane id=":C3_w0_0" index="0" allow="pedestrian" speed="2.78" length="20.80" width="2.00" shape="289.60,453.20 289.60,455.20 310.40,455.20 310.40,453.20"/>
@@ -637,14 +582,10 @@
         <lane id=":D1_0_1" index="1" disallow="pedestrian" speed="7.33" length="11.73" width="3.20" shape="448.40,160.40 448.05,156.55 447.00,153.80 445.25,152.15 442.80,151.60"/>
     </edge>
     <edge id=":D1_2" function="internal">
-        <lane id=":D1_2_0" index="0" disallow="pedestrian" speed="13.89" length="20.80" width="3.20" shape="448.40,160.40 448.40,139.60">
-            <neigh lane=":D1_3_0"/>
-        </lane>
+        <lane id=":D1_2_0" index="0" disallow="pedestrian" speed="13.89" length="20.80" width="3.20" shape="448.40,160.40 448.40,139.60"/>
     </edge>
     <edge id=":D1_3" function="internal">
-        <lane id=":D1_3_0" index="0" disallow="pedestrian" speed="13.89" length="20.80" width="3.20" shape="451.60,139.60 451.60,160.40">
-            <neigh lane=":D1_2_0"/>
-        </lane>
+        <lane id=":D1_3_0" index="0" disallow="pedestrian" speed="13.89" length="20.80" width="3.20" shape="451.60,139.60 451.60,160.40"/>
     </edge>
     <edge id=":D1_4" function="internal">
         <lane id=":D1_4_0" index="0" disallow="pedestrian" speed="8.67" length="16.85" width="3.20" shape="451.60,139.60 451.05,144.85 449.40,148.60 446.65,150.85 442.80,151.60"/>
@@ -669,20 +610,16 @@
         <lane id=":D2_0_0" index="0" disallow="pedestrian" speed="6.51" length="9.03" width="3.20" shape="448.40,307.20 448.05,304.75 447.00,303.00 445.25,301.95 442.80,301.60"/>
     </edge>
     <edge id=":D2_1" function="internal">
-        <lane id=":D2_1_0" index="0" disallow="pedestrian" speed="13.89" length="14.40" width="3.20" shape="448.40,307.20 448.40,292.80">
-            <neigh lane=":D2_2_0"/>
-        </lane>
+        <lane id=":D2_1_0" index="0" disallow="pedestrian" speed="13.89" length="14.40" width="3.20" shape="448.40,307.20 448.40,292.80"/>
     </edge>
     <edge id=":D2_2" function="internal">
-        <lane id=":D2_2_0" index="0" disallow="pedestrian" speed="13.89" length="14.40" width="3.20" shape="451.60,292.80 451.60,307.20">
-            <neigh lane=":D2_1_0"/>
-        </lane>
+        <lane id=":D2_2_0" index="0" disallow="pedestrian" speed="13.89" length="14.40" width="3.20" shape="451.60,292.80 451.60,307.20"/>
     </edge>
     <edge id=":D2_3" function="internal">
-        <lane id=":D2_3_0" index="0" disallow="pedestrian" speed="8.00" length="4.07" width="3.20" shape="451.60,292.80 451.05,296.65 450.96,296.80"/>
+        <lane id=":D2_3_0" index="0" disallow="pedestrian" speed="8.00" length="2.21" width="3.20" shape="451.60,292.80 451.29,294.99"/>
     </edge>
     <edge id=":D2_6" function="internal">
-        <lane id=":D2_6_0" index="0" disallow="pedestrian" speed="8.00" length="10.13" width="3.20" shape="450.96,296.80 449.40,299.40 446.65,301.05 442.80,301.60"/>
+        <lane id=":D2_6_0" index="0" disallow="pedestrian" speed="8.00" length="11.98" width="3.20" shape="451.29,294.99 451.05,296.65 449.40,299.40 446.65,301.05 442.80,301.60"/>
     </edge>
     <edge id=":D2_4" function="internal">
         <lane id=":D2_4_0" index="0" disallow="pedestrian" speed="6.51" length="9.03" width="3.20" shape="442.80,298.40 445.25,298.05 447.00,297.00 448.05,295.25 448.40,292.80"/>
@@ -1203,34 +1140,34 @@
         <request index="1" response="00" foes="00" cont="0"/>
     </junction>
 
-    <junction id=":A2_6_0" type="internal" x="-0.96" y="303.20" incLanes=":A2_1_0 A1A2_1" intLanes=":A2_3_0 :A2_4_0 :A2_5_0"/>
-    <junction id=":B0_6_0" type="internal" x="146.80" y="-0.96" incLanes=":B0_5_0 C0B0_1" intLanes=":B0_1_0 :B0_2_0 :B0_3_0"/>
-    <junction id=":B1_18_0" type="internal" x="149.06" y="154.89" incLanes=":B1_3_0 B0B1_1" intLanes=":B1_5_0 :B1_7_0 :B1_8_0 :B1_9_0 :B1_9_1 :B1_11_0 :B1_14_0 :B1_16_0 :B1_17_0"/>
-    <junction id=":B1_19_0" type="internal" x="154.75" y="152.15" incLanes=":B1_6_0 C1B1_1" intLanes=":B1_4_0 :B1_5_0 :B1_11_0 :B1_17_0"/>
-    <junction id=":B1_20_0" type="internal" x="153.56" y="150.89" incLanes=":B1_8_0 A1B1_1 A1B1_2" intLanes=":B1_2_0 :B1_3_0 :B1_11_0 :B1_12_0 :B1_13_0 :B1_14_0 :B1_15_0 :B1_16_0"/>
-    <junction id=":B1_21_0" type="internal" x="150.94" y="145.11" incLanes=":B1_12_0 B2B1_1" intLanes=":B1_0_0 :B1_0_1 :B1_2_0 :B1_5_0 :B1_7_0 :B1_8_0 :B1_14_0 :B1_16_0 :B1_17_0"/>
-    <junction id=":B1_22_0" type="internal" x="145.25" y="147.85" incLanes=":B1_15_0 A1B1_1" intLanes=":B1_2_0 :B1_8_0 :B1_13_0 :B1_14_0"/>
-    <junction id=":B1_23_0" type="internal" x="146.44" y="149.11" incLanes=":B1_17_0 C1B1_1 C1B1_2" intLanes=":B1_2_0 :B1_3_0 :B1_4_0 :B1_5_0 :B1_6_0 :B1_7_0 :B1_11_0 :B1_12_0"/>
-    <junction id=":B2_12_0" type="internal" x="149.04" y="303.20" incLanes=":B2_2_0 B1B2_1" intLanes=":B2_4_0 :B2_5_0 :B2_6_0 :B2_7_0 :B2_10_0 :B2_11_0"/>
-    <junction id=":B2_13_0" type="internal" x="153.20" y="300.96" incLanes=":B2_5_0 A2B2_1" intLanes=":B2_1_0 :B2_2_0 :B2_7_0 :B2_8_0 :B2_9_0 :B2_10_0"/>
-    <junction id=":B2_14_0" type="internal" x="150.96" y="296.80" incLanes=":B2_8_0 B3B2_1" intLanes=":B2_0_0 :B2_1_0 :B2_4_0 :B2_5_0 :B2_10_0 :B2_11_0"/>
-    <junction id=":B2_15_0" type="internal" x="146.80" y="299.04" incLanes=":B2_11_0 C2B2_1" intLanes=":B2_1_0 :B2_2_0 :B2_3_0 :B2_4_0 :B2_7_0 :B2_8_0"/>
-    <junction id=":B3_6_0" type="internal" x="153.20" y="450.96" incLanes=":B3_1_0 A3B3_1" intLanes=":B3_3_0 :B3_4_0 :B3_5_0"/>
-    <junction id=":C1_20_0" type="internal" x="297.76" y="156.40" incLanes=":C1_2_0 C2C1_1" intLanes=":C1_1_0 :C1_6_0 :C1_8_0 :C1_14_0"/>
-    <junction id=":C1_21_0" type="internal" x="299.11" y="155.44" incLanes=":C1_4_0 C0C1_1 C0C1_2" intLanes=":C1_6_0 :C1_8_0 :C1_9_0 :C1_10_0 :C1_11_0 :C1_12_0 :C1_13_0 :C1_16_0 :C1_18_0 :C1_19_0"/>
-    <junction id=":C1_22_0" type="internal" x="306.40" y="152.24" incLanes=":C1_7_0 D1C1_1" intLanes=":C1_6_0 :C1_11_0 :C1_13_0 :C1_19_0"/>
-    <junction id=":C1_23_0" type="internal" x="305.44" y="150.89" incLanes=":C1_9_0 B1C1_1 B1C1_2" intLanes=":C1_1_0 :C1_3_0 :C1_4_0 :C1_11_0 :C1_13_0 :C1_14_0 :C1_15_0 :C1_16_0 :C1_17_0 :C1_18_0"/>
-    <junction id=":C1_24_0" type="internal" x="302.24" y="143.60" incLanes=":C1_12_0 C0C1_1" intLanes=":C1_4_0 :C1_11_0 :C1_16_0 :C1_18_0"/>
-    <junction id=":C1_25_0" type="internal" x="300.89" y="144.56" incLanes=":C1_14_0 C2C1_1 C2C1_2" intLanes=":C1_0_0 :C1_1_0 :C1_2_0 :C1_3_0 :C1_6_0 :C1_8_0 :C1_9_0 :C1_16_0 :C1_18_0 :C1_19_0"/>
-    <junction id=":C1_26_0" type="internal" x="293.60" y="147.76" incLanes=":C1_17_0 B1C1_1" intLanes=":C1_1_0 :C1_3_0 :C1_9_0 :C1_16_0"/>
-    <junction id=":C1_27_0" type="internal" x="294.56" y="149.11" incLanes=":C1_19_0 D1C1_1 D1C1_2" intLanes=":C1_1_0 :C1_3_0 :C1_4_0 :C1_5_0 :C1_6_0 :C1_7_0 :C1_8_0 :C1_11_0 :C1_13_0 :C1_14_0"/>
-    <junction id=":C2_18_0" type="internal" x="297.85" y="304.75" incLanes=":C2_2_0 C3C2_1" intLanes=":C2_0_0 :C2_1_0 :C2_7_0 :C2_13_0"/>
-    <junction id=":C2_19_0" type="internal" x="299.11" y="303.56" incLanes=":C2_4_0 C1C2_1 C1C2_2" intLanes=":C2_7_0 :C2_8_0 :C2_9_0 :C2_10_0 :C2_11_0 :C2_12_0 :C2_16_0 :C2_17_0"/>
-    <junction id=":C2_20_0" type="internal" x="304.89" y="300.94" incLanes=":C2_8_0 B2C2_1" intLanes=":C2_1_0 :C2_3_0 :C2_4_0 :C2_10_0 :C2_12_0 :C2_13_0 :C2_14_0 :C2_14_1 :C2_16_0"/>
-    <junction id=":C2_21_0" type="internal" x="302.15" y="295.25" incLanes=":C2_11_0 C1C2_1" intLanes=":C2_4_0 :C2_9_0 :C2_10_0 :C2_16_0"/>
-    <junction id=":C2_22_0" type="internal" x="300.89" y="296.44" incLanes=":C2_13_0 C3C2_1 C3C2_2" intLanes=":C2_0_0 :C2_1_0 :C2_2_0 :C2_3_0 :C2_7_0 :C2_8_0 :C2_16_0 :C2_17_0"/>
-    <junction id=":C2_23_0" type="internal" x="295.11" y="299.06" incLanes=":C2_17_0 D2C2_1" intLanes=":C2_1_0 :C2_3_0 :C2_4_0 :C2_5_0 :C2_5_1 :C2_7_0 :C2_10_0 :C2_12_0 :C2_13_0"/>
-    <junction id=":D2_6_0" type="internal" x="450.96" y="296.80" incLanes=":D2_3_0 D3D2_1" intLanes=":D2_0_0 :D2_1_0 :D2_5_0"/>
+    <junction id=":A2_6_0" type="internal" x="-1.29" y="305.01" incLanes=":A2_1_0 A1A2_1" intLanes=":A2_3_0 :A2_4_0 :A2_5_0"/>
+    <junction id=":B0_6_0" type="internal" x="144.99" y="-1.29" incLanes=":B0_5_0 C0B0_1" intLanes=":B0_1_0 :B0_2_0 :B0_3_0"/>
+    <junction id=":B1_18_0" type="internal" x="148.71" y="157.47" incLanes=":B1_3_0 B0B1_1" intLanes=":B1_5_0 :B1_7_0 :B1_8_0 :B1_9_0 :B1_9_1 :B1_11_0 :B1_14_0 :B1_16_0 :B1_17_0"/>
+    <junction id=":B1_19_0" type="internal" x="155.72" y="151.93" incLanes=":B1_6_0 C1B1_1" intLanes=":B1_4_0 :B1_5_0 :B1_11_0 :B1_17_0"/>
+    <junction id=":B1_20_0" type="internal" x="155.54" y="151.28" incLanes=":B1_8_0 A1B1_1 A1B1_2" intLanes=":B1_2_0 :B1_3_0 :B1_11_0 :B1_12_0 :B1_13_0 :B1_14_0 :B1_15_0 :B1_16_0"/>
+    <junction id=":B1_21_0" type="internal" x="151.29" y="142.53" incLanes=":B1_12_0 B2B1_1" intLanes=":B1_0_0 :B1_0_1 :B1_2_0 :B1_5_0 :B1_7_0 :B1_8_0 :B1_14_0 :B1_16_0 :B1_17_0"/>
+    <junction id=":B1_22_0" type="internal" x="144.28" y="148.07" incLanes=":B1_15_0 A1B1_1" intLanes=":B1_2_0 :B1_8_0 :B1_13_0 :B1_14_0"/>
+    <junction id=":B1_23_0" type="internal" x="144.46" y="148.72" incLanes=":B1_17_0 C1B1_1 C1B1_2" intLanes=":B1_2_0 :B1_3_0 :B1_4_0 :B1_5_0 :B1_6_0 :B1_7_0 :B1_11_0 :B1_12_0"/>
+    <junction id=":B2_12_0" type="internal" x="148.71" y="305.01" incLanes=":B2_2_0 B1B2_1" intLanes=":B2_4_0 :B2_5_0 :B2_6_0 :B2_7_0 :B2_10_0 :B2_11_0"/>
+    <junction id=":B2_13_0" type="internal" x="155.01" y="301.29" incLanes=":B2_5_0 A2B2_1" intLanes=":B2_1_0 :B2_2_0 :B2_7_0 :B2_8_0 :B2_9_0 :B2_10_0"/>
+    <junction id=":B2_14_0" type="internal" x="151.29" y="294.99" incLanes=":B2_8_0 B3B2_1" intLanes=":B2_0_0 :B2_1_0 :B2_4_0 :B2_5_0 :B2_10_0 :B2_11_0"/>
+    <junction id=":B2_15_0" type="internal" x="144.99" y="298.71" incLanes=":B2_11_0 C2B2_1" intLanes=":B2_1_0 :B2_2_0 :B2_3_0 :B2_4_0 :B2_7_0 :B2_8_0"/>
+    <junction id=":B3_6_0" type="internal" x="155.01" y="451.29" incLanes=":B3_1_0 A3B3_1" intLanes=":B3_3_0 :B3_4_0 :B3_5_0"/>
+    <junction id=":C1_20_0" type="internal" x="298.09" y="158.21" incLanes=":C1_2_0 C2C1_1" intLanes=":C1_1_0 :C1_6_0 :C1_8_0 :C1_14_0"/>
+    <junction id=":C1_21_0" type="internal" x="298.71" y="158.21" incLanes=":C1_4_0 C0C1_1 C0C1_2" intLanes=":C1_6_0 :C1_8_0 :C1_9_0 :C1_10_0 :C1_11_0 :C1_12_0 :C1_13_0 :C1_16_0 :C1_18_0 :C1_19_0"/>
+    <junction id=":C1_22_0" type="internal" x="308.21" y="151.91" incLanes=":C1_7_0 D1C1_1" intLanes=":C1_6_0 :C1_11_0 :C1_13_0 :C1_19_0"/>
+    <junction id=":C1_23_0" type="internal" x="308.21" y="151.29" incLanes=":C1_9_0 B1C1_1 B1C1_2" intLanes=":C1_1_0 :C1_3_0 :C1_4_0 :C1_11_0 :C1_13_0 :C1_14_0 :C1_15_0 :C1_16_0 :C1_17_0 :C1_18_0"/>
+    <junction id=":C1_24_0" type="internal" x="301.91" y="141.79" incLanes=":C1_12_0 C0C1_1" intLanes=":C1_4_0 :C1_11_0 :C1_16_0 :C1_18_0"/>
+    <junction id=":C1_25_0" type="internal" x="301.29" y="141.79" incLanes=":C1_14_0 C2C1_1 C2C1_2" intLanes=":C1_0_0 :C1_1_0 :C1_2_0 :C1_3_0 :C1_6_0 :C1_8_0 :C1_9_0 :C1_16_0 :C1_18_0 :C1_19_0"/>
+    <junction id=":C1_26_0" type="internal" x="291.79" y="148.09" incLanes=":C1_17_0 B1C1_1" intLanes=":C1_1_0 :C1_3_0 :C1_9_0 :C1_16_0"/>
+    <junction id=":C1_27_0" type="internal" x="291.79" y="148.71" incLanes=":C1_19_0 D1C1_1 D1C1_2" intLanes=":C1_1_0 :C1_3_0 :C1_4_0 :C1_5_0 :C1_6_0 :C1_7_0 :C1_8_0 :C1_11_0 :C1_13_0 :C1_14_0"/>
+    <junction id=":C2_18_0" type="internal" x="298.07" y="305.72" incLanes=":C2_2_0 C3C2_1" intLanes=":C2_0_0 :C2_1_0 :C2_7_0 :C2_13_0"/>
+    <junction id=":C2_19_0" type="internal" x="298.72" y="305.54" incLanes=":C2_4_0 C1C2_1 C1C2_2" intLanes=":C2_7_0 :C2_8_0 :C2_9_0 :C2_10_0 :C2_11_0 :C2_12_0 :C2_16_0 :C2_17_0"/>
+    <junction id=":C2_20_0" type="internal" x="307.47" y="301.29" incLanes=":C2_8_0 B2C2_1" intLanes=":C2_1_0 :C2_3_0 :C2_4_0 :C2_10_0 :C2_12_0 :C2_13_0 :C2_14_0 :C2_14_1 :C2_16_0"/>
+    <junction id=":C2_21_0" type="internal" x="301.93" y="294.28" incLanes=":C2_11_0 C1C2_1" intLanes=":C2_4_0 :C2_9_0 :C2_10_0 :C2_16_0"/>
+    <junction id=":C2_22_0" type="internal" x="301.28" y="294.46" incLanes=":C2_13_0 C3C2_1 C3C2_2" intLanes=":C2_0_0 :C2_1_0 :C2_2_0 :C2_3_0 :C2_7_0 :C2_8_0 :C2_16_0 :C2_17_0"/>
+    <junction id=":C2_23_0" type="internal" x="292.53" y="298.71" incLanes=":C2_17_0 D2C2_1" intLanes=":C2_1_0 :C2_3_0 :C2_4_0 :C2_5_0 :C2_5_1 :C2_7_0 :C2_10_0 :C2_12_0 :C2_13_0"/>
+    <junction id=":D2_6_0" type="internal" x="451.29" y="294.99" incLanes=":D2_3_0 D3D2_1" intLanes=":D2_0_0 :D2_1_0 :D2_5_0"/>
 
     <connection from="A0A1" to="A1B1" fromLane="1" toLane="1" via=":A1_5_0" dir="r" state="M"/>
     <connection from="A0A1" to="A1B1" fromLane="1" toLane="2" via=":A1_5_1" dir="r" state="M"/>
