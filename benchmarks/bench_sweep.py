@@ -27,9 +27,14 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def timed_sweep(path: Path, out: Path, workers: int) -> dict:
+    """The sweep into ``out`` with a cold demand cache of its own (the run processes read
+    ``$DCPP_SUMO_CACHE``), so both worker counts pay the same demand generation."""
+    import os
+
     from dcpp_sumo import runs
     from dcpp_sumo.sweep import execute, spec
 
+    os.environ["DCPP_SUMO_CACHE"] = str(out.parent / f"cache-{workers}")
     sweep = spec.load_sweep(path)
     started = time.perf_counter()
     outcome = execute.run_sweep(sweep, out, workers=workers)

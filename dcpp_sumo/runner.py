@@ -77,9 +77,11 @@ TRAJECTORY_COLUMNS = (
     "odd_parameter",
 )  # fmt: skip
 EDGE_COLUMNS = ("time", "vehicle", "lane", "pos", "speed")
-CACHE = Path.home() / ".cache" / "dcpp_sumo" / "prepared"
+CACHE_ROOT = Path(os.environ.get("DCPP_SUMO_CACHE", Path.home() / ".cache" / "dcpp_sumo"))
+"""Where prepared nets and generated demand are kept (``$DCPP_SUMO_CACHE`` to move it)."""
+CACHE = CACHE_ROOT / "prepared"
 """Prepared nets (with opposite lanes) are cached here by content hash."""
-DEMAND_CACHE = Path.home() / ".cache" / "dcpp_sumo" / "demand"
+DEMAND_CACHE = CACHE_ROOT / "demand"
 """Generated random trips, by net content, options, seed and class (shared by paired runs)."""
 
 
