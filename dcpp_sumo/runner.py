@@ -668,7 +668,7 @@ def paired_differences(folder: Path, strategies: Sequence[str], baseline: str = 
         for s in strategies
         if summaries[s]["status"] != "failed"
     }
-    exclude = {EGO_ID, *_obstacle_ids(folder, strategies)}
+    exclude = set().union(*(runs.excluded_ids(folder / s, EGO_ID) for s in strategies))
     out: dict[str, Any] = {"baseline": baseline if baseline in tripinfo else None, "strategies": {}}
     for s in strategies:
         summary = summaries[s]
@@ -684,14 +684,6 @@ def paired_differences(folder: Path, strategies: Sequence[str], baseline: str = 
             entry["error"] = summary.get("error")
         out["strategies"][s] = entry
     return out
-
-
-def _obstacle_ids(folder: Path, strategies: Sequence[str]) -> set[str]:
-    for s in strategies:
-        path = folder / s / runs.MANIFEST
-        if path.is_file():
-            return {o["id"] for o in runs.read_json(path)["scenario"]["obstacle"]}
-    return set()
 
 
 def run_paired(scenario: Scenario, out: Path, command: Sequence[str] = (), workers: int = 1,

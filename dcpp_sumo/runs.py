@@ -175,28 +175,40 @@ def read_collisions(path: Path) -> pd.DataFrame:
     return frame
 
 
+def time_loss_deltas(run: pd.DataFrame, base: pd.DataFrame, exclude: Iterable[str] = ()):
+    """Per-vehicle time-loss difference [s] of ``run`` against ``base``, matched by id
+    (SUMO's tripinfoDiff way), ``exclude`` (the ego, the obstacles) left out; and the ids
+    found in only one of the two runs (run-only, baseline-only)."""
+    skip = pd.Index(sorted(set(exclude)))
+    a, b = run.index.difference(skip), base.index.difference(skip)
+    common = a.intersection(b)
+    deltas = run.loc[common, "timeLoss"] - base.loc[common, "timeLoss"]
+    return deltas, sorted(a.difference(common)), sorted(b.difference(common))
+
+
 def time_loss_difference(
     run: pd.DataFrame, base: pd.DataFrame, exclude: Iterable[str] = ()
 ) -> dict[str, Any]:
-    """Per-vehicle time-loss difference of ``run`` against ``base`` (SUMO's tripinfoDiff way).
-
-    Vehicles are matched by id; ``exclude`` (the ego, the obstacles) are left out. Returns the
-    matched count, the summed and mean difference [s], the affected vehicles (difference >
-    :data:`AFFECTED_DELAY`) and the ids found in only one of the two runs.
-    """
-    skip = set(exclude)
-    a = run.loc[[i for i in run.index if i not in skip], "timeLoss"]
-    b = base.loc[[i for i in base.index if i not in skip], "timeLoss"]
-    common = a.index.intersection(b.index)
-    diff = a.loc[common] - b.loc[common]
+    """:func:`time_loss_deltas` summed up: the matched count, the summed and mean difference
+    [s], the affected vehicles (difference > :data:`AFFECTED_DELAY`) and the ids found in only
+    one of the two runs."""
+    diff, only_run, only_base = time_loss_deltas(run, base, exclude)
     return {
-        "matched": len(common),
+        "matched": len(diff),
         "time_loss_diff_s": round(float(diff.sum()), 3),
-        "mean_time_loss_diff_s": round(float(diff.mean()), 3) if len(common) else 0.0,
+        "mean_time_loss_diff_s": round(float(diff.mean()), 3) if len(diff) else 0.0,
         "affected": int((diff > AFFECTED_DELAY).sum()),
-        "only_in_run": sorted(set(a.index) - set(common)),
-        "only_in_baseline": sorted(set(b.index) - set(common)),
+        "only_in_run": only_run,
+        "only_in_baseline": only_base,
     }
+
+
+def excluded_ids(folder: Path, ego: str = "ego") -> set[str]:
+    """The ids traffic figures leave out: the ego and the run's obstacles (from its manifest)."""
+    manifest = Path(folder) / MANIFEST
+    if not manifest.is_file():
+        return {ego}
+    return {ego, *(o["id"] for o in read_json(manifest)["scenario"].get("obstacle", []))}
 
 
 def read_ssm_conflicts(path: Path) -> pd.DataFrame:

@@ -150,7 +150,6 @@ def _run_row(ref: RunRef) -> dict[str, Any]:
     row["throughput_veh_h"] = round(inside["vehicle"].nunique() / hours, 2)
     row["ssm_conflicts"], row["ssm_conflicts_ego"] = _ssm(ref.folder, window)
     row["window_begin"], row["window_end"] = window
-    row["obstacles"] = ",".join(o["id"] for o in manifest["scenario"].get("obstacle", []))
     return row
 
 
@@ -178,21 +177,18 @@ def collect(folder: Path, baseline: str = "baseline") -> Collected:
         base = base_of.get(ref.combination)
         ok = row["status"] != "failed" and base and rows[base]["status"] != "failed"
         if ok:
-            exclude = {
-                EGO_ID,
-                *row.get("obstacles", "").split(","),
-                *rows[base].get("obstacles", "").split(","),
-            }
-            diff = runs.time_loss_difference(tripinfo(ref.run_id), tripinfo(base), exclude)
+            exclude = runs.excluded_ids(ref.folder, EGO_ID) | runs.excluded_ids(unique[base].folder)
+            extra, only_run, only_base = runs.time_loss_deltas(
+                tripinfo(ref.run_id), tripinfo(base), exclude
+            )
             row.update(
                 {
-                    "vs_baseline.matched": diff["matched"],
-                    "vs_baseline.time_loss_diff_s": diff["time_loss_diff_s"],
-                    "vs_baseline.affected": diff["affected"],
-                    "vs_baseline.missing": len(diff["only_in_run"]) + len(diff["only_in_baseline"]),
+                    "vs_baseline.matched": len(extra),
+                    "vs_baseline.time_loss_diff_s": round(float(extra.sum()), 3),
+                    "vs_baseline.affected": int((extra > runs.AFFECTED_DELAY).sum()),
+                    "vs_baseline.missing": len(only_run) + len(only_base),
                 }
             )
-            extra = _extra_delays(tripinfo(ref.run_id), tripinfo(base), exclude)
             affected = extra[extra > runs.AFFECTED_DELAY]
             row["affected_mean_s"] = round(float(affected.mean()), 3) if len(affected) else 0.0
             row["affected_p95_s"] = (
@@ -209,11 +205,6 @@ def collect(folder: Path, baseline: str = "baseline") -> Collected:
         delays, columns=["run_id", "strategy", "combination", "vehicle", "extra_delay_s"]
     )
     return Collected(kind, Path(folder), table, frame, params, refs)
-
-
-def _extra_delays(run: pd.DataFrame, base: pd.DataFrame, exclude: set[str]) -> pd.Series:
-    common = run.index.intersection(base.index).difference(pd.Index(sorted(exclude)))
-    return run.loc[common, "timeLoss"] - base.loc[common, "timeLoss"]
 
 
 def strategies_in(table: pd.DataFrame, order: Sequence[str]) -> list[str]:

@@ -208,13 +208,6 @@ def _flatten(summary: dict[str, Any]) -> dict[str, Any]:
     return row
 
 
-def _obstacles(folder: Path) -> set[str]:
-    manifest = folder / runs.MANIFEST
-    if not manifest.is_file():
-        return set()
-    return {o["id"] for o in runs.read_json(manifest)["scenario"].get("obstacle", [])}
-
-
 def write_table(out: Path, sweep: Sweep, specs: Sequence[RunSpec]) -> Path:
     """``runs.parquet``: one row per combination and strategy: the swept values, the run id
     and every summary figure, and the per-vehicle time-loss difference to the combination's
@@ -240,8 +233,8 @@ def write_table(out: Path, sweep: Sweep, specs: Sequence[RunSpec]) -> Path:
         base = baseline_of.get(spec.combination)
         if (base and base != spec.id and summary.get("status") not in (None, "failed")
                 and summaries.get(base, {}).get("status") not in (None, "failed")):  # fmt: skip
-            diff = runs.time_loss_difference(tripinfo(spec.id), tripinfo(base),
-                                             {EGO_ID, *_obstacles(folder)})  # fmt: skip
+            exclude = runs.excluded_ids(folder, EGO_ID) | runs.excluded_ids(runs_dir / base)
+            diff = runs.time_loss_difference(tripinfo(spec.id), tripinfo(base), exclude)
             row.update({f"vs_baseline.{k}": diff[k] for k in DIFF_KEYS})
         rows.append(row)
     path = out / TABLE
