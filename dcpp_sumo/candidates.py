@@ -25,10 +25,10 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 import shapely
-from shapely.geometry import LineString, Polygon, box
+from shapely.geometry import LineString, Point, Polygon, box
 from shapely.geometry.base import BaseGeometry
 
-from dcpp_sumo import planning, routing
+from dcpp_sumo import bypass, planning, routing
 from dcpp_sumo.drivable import (
     DrivableArea,
     Obstacle,
@@ -37,7 +37,13 @@ from dcpp_sumo.drivable import (
 )
 from dcpp_sumo.errors import NoCandidates
 from dcpp_sumo.network.segments import SegmentMap
-from dcpp_sumo.occupancy import DEFAULT_RESOLUTION, OccupancyGrid, build_occupancy
+from dcpp_sumo.occupancy import (
+    DEFAULT_RESOLUTION,
+    ROAD_USER_MARGIN,
+    OccupancyGrid,
+    build_occupancy,
+    longitudinal_buffer,
+)
 from dcpp_sumo.odd import AREA_PARAMETERS, OddProfile
 from dcpp_sumo.planning import PlannedPath, PlannerSettings, Pose, Vehicle
 from dcpp_sumo.routing import OPPOSITE, Location, Route
@@ -162,9 +168,8 @@ def find_path_candidates(
     k = profile.k if k is None else k
     start = start_pose or pose_at(segment_map, ego, vehicle)  # the real pose, when known
     goal = pose_at(segment_map, target, vehicle)
-    occupancy = build_occupancy(
-        area, _scene(start, goal, overlay.obstacles), resolution, road_users
-    )
+    request = _Request(area, start, goal, vehicle, settings, road_users, resolution,
+                   scoring.clearance_ref)  # fmt: skip
     found: list[Candidate] = []
     tried: set[tuple[str, ...]] = set()
     phase1 = 0.0
@@ -175,7 +180,7 @@ def find_path_candidates(
         fresh = [r for r in routes if r.segments not in tried]
         for route in fresh:
             tried.add(route.segments)
-            path = _plan(area, occupancy, route, start, goal, vehicle, settings)
+            path = request.plan(route)
             if path is not None:
                 found.append(_candidate(area, route, path, vehicle, road_users, scoring))
         if found or not fresh:
@@ -202,37 +207,128 @@ def _scene(start: Pose, goal: Pose, obstacles: Iterable[Obstacle]) -> Polygon:
     return box(min(xs), min(ys), max(xs), max(ys)).buffer(SCENE_MARGIN, join_style="mitre")
 
 
-def _plan(
-    area: DrivableArea,
-    occupancy: OccupancyGrid,
-    route: Route,
-    start: Pose,
-    goal: Pose,
-    vehicle: Vehicle,
-    settings: PlannerSettings,
-) -> PlannedPath | None:
-    """RRT* through the route's corridor and waypoints; None when it cannot be planned."""
-    m = area.segment_map
-    corridor = shapely.union_all([m[s].polygon for s in route.segments]).buffer(0.05)
-    allowed = occupancy.frame.rasterize([corridor])
-    here = footprints(np.array([[start.x, start.y, start.yaw]]), vehicle)[0]
-    clearance = occupancy.clearance(
-        allowed, [here.buffer(settings.margin + 2 * occupancy.frame.resolution)]
-    )
-    checker = planning.FootprintChecker(clearance, occupancy.frame, vehicle, settings.margin)
-    waypoints = _waypoints(m, route, checker, vehicle)
-    if waypoints is None:
-        log.info(
-            "route %s: the vehicle does not fit beside the obstacle", " → ".join(route.segments)
+class _Request:
+    """What every route of one request shares: the poses, the blockers, the lazily built grid.
+
+    Each route is planned as a lane-aligned bypass (:mod:`dcpp_sumo.bypass`) first; where none
+    fits, through waypoints with analytic Reeds-Shepp curves and RRT* on the occupancy grid.
+    """
+
+    def __init__(self, area: DrivableArea, start: Pose, goal: Pose, vehicle: Vehicle,
+                 settings: PlannerSettings, road_users: tuple[BaseGeometry, ...],
+                 resolution: float, preferred_clearance: float) -> None:  # fmt: skip
+        self.area, self.start, self.goal = area, start, goal
+        self.vehicle, self.settings = vehicle, settings
+        self.road_users, self.resolution = road_users, resolution
+        self.preferred_clearance = preferred_clearance
+        self.here = footprints(np.array([[start.x, start.y, start.yaw]]), vehicle)[0]
+        blockers = [longitudinal_buffer(o.polygon) for o in area.overlay.obstacles]
+        blockers += [g.buffer(ROAD_USER_MARGIN) for g in road_users]
+        free = self.here.buffer(settings.margin + 0.05)  # where it stands is free (as the grid)
+        self.blockers = shapely.union_all(blockers).difference(free) if blockers else Polygon()
+        self._occupancy: OccupancyGrid | None = None
+
+    @property
+    def occupancy(self) -> OccupancyGrid:
+        if self._occupancy is None:
+            window = _scene(self.start, self.goal, self.area.overlay.obstacles)
+            self._occupancy = build_occupancy(self.area, window, self.resolution, self.road_users)
+        return self._occupancy
+
+    def plan(self, route: Route) -> PlannedPath | None:
+        """The route's path; None when it cannot be planned."""
+        m = self.area.segment_map
+        corridor = shapely.union_all([m[s].polygon for s in route.segments])
+        if self.settings.bypass:
+            path = self._bypass(route, corridor)
+            if path is not None:
+                return path
+        return self._sampled(route, corridor.buffer(0.05))
+
+    def _bypass(self, route: Route, corridor: BaseGeometry) -> PlannedPath | None:
+        m = self.area.segment_map
+        lanes = home_lanes(m, route, self.start, REFERENCE_BEHIND + self.vehicle.length)
+        behind = [m[s].polygon for s in lanes if self.area.usable(s)]
+        allowed = shapely.union_all([corridor, *behind, self.here.buffer(0.2)])
+        try:
+            ref = bypass.ReferenceLine.from_polyline(
+                np.vstack([np.asarray(m[s].centerline.coords) for s in lanes])
+            )
+        except ValueError:
+            return None
+        return bypass.plan_bypass(
+            ref, allowed, self.blockers, self.start, self.goal, self.vehicle, self.settings,
+            self.preferred_clearance,
+        )  # fmt: skip
+
+    def _sampled(self, route: Route, corridor: BaseGeometry) -> PlannedPath | None:
+        """RRT* through the route's corridor and waypoints; None when it cannot be planned."""
+        occupancy, settings, vehicle = self.occupancy, self.settings, self.vehicle
+        allowed = occupancy.frame.rasterize([corridor])
+        clearance = occupancy.clearance(
+            allowed, [self.here.buffer(settings.margin + 2 * occupancy.frame.resolution)]
         )
-        return None
-    try:
-        return planning.plan_through(
-            clearance, occupancy.frame, [start, *waypoints, goal], vehicle, settings
-        )
-    except planning.PlanningFailed as exc:
-        log.info("route %s: %s", " → ".join(route.segments), exc)
-        return None
+        checker = planning.FootprintChecker(clearance, occupancy.frame, vehicle, settings.margin)
+        m = self.area.segment_map
+        waypoints = _waypoints(m, route, checker, vehicle)
+        if waypoints is None:
+            log.info(
+                "route %s: the vehicle does not fit beside the obstacle",
+                " → ".join(route.segments),
+            )
+            return None
+        try:
+            path = planning.plan_through(
+                clearance, occupancy.frame, [self.start, *waypoints, self.goal], vehicle, settings
+            )
+        except planning.PlanningFailed as exc:
+            log.info("route %s: %s", " → ".join(route.segments), exc)
+            return None
+        rate = planning.heading_rate(path.poses)
+        if rate > TURN_TOLERANCE / vehicle.min_turning_radius:  # a kink where pieces join
+            log.info("route %s: heading changes by %.2f rad/m", " → ".join(route.segments), rate)
+            return None
+        return path
+
+
+TURN_TOLERANCE = 1.05
+"""A sampled path whose heading changes faster than this over the minimum turning radius is
+not offered (Reeds-Shepp pieces joined within the goal tolerance can kink)."""
+REFERENCE_BEHIND = 15.0
+"""The reference line of a bypass reaches this far [m] (plus a vehicle length) behind the
+start, so that reversing stays on it."""
+
+
+def home_lanes(m: SegmentMap, route: Route, start: Pose, behind: float) -> list[str]:
+    """The lanes of the ego's own direction that end at the route's target segment and reach
+    ``behind`` [m] behind the start: predecessors back from the target, the route's own first,
+    then the straightest."""
+    on_route = set(route.segments)
+    chain = [routing.node_segment(route.nodes[-1])]
+    point = Point(start.x, start.y)
+    for _ in range(MAX_HOME_LANES):
+        line = LineString(np.vstack([np.asarray(m[s].centerline.coords) for s in chain]))
+        if line.project(point) >= behind and line.distance(point) < bypass.REACH:
+            break
+        first = m[chain[0]]
+        options = [p for p in m.predecessors.get(chain[0], ())
+                   if p not in chain and m[p].kind == "lane"]  # fmt: skip
+        if not options:
+            break
+        chain.insert(0, min(options, key=lambda p: (p not in on_route, _bend(m[p], first))))
+    return chain
+
+
+MAX_HOME_LANES = 12
+"""Lanes followed back from the target at most."""
+
+
+def _bend(before, after) -> float:
+    """Heading change [rad] from the end of segment ``before`` to the start of ``after``."""
+    (ax, ay), (bx, by) = before.centerline.coords[-2], before.centerline.coords[-1]
+    (cx, cy), (dx, dy) = after.centerline.coords[0], after.centerline.coords[1]
+    turn = math.atan2(dy - cy, dx - cx) - math.atan2(by - ay, bx - ax)
+    return abs(math.remainder(turn, 2 * math.pi))
 
 
 def _waypoints(m: SegmentMap, route: Route, checker, vehicle: Vehicle) -> list[Pose] | None:
@@ -329,7 +425,7 @@ def _modifications(
 ) -> tuple[routing.OddModification, ...]:
     """O+ parameters the footprint really uses: metres on each area, crossings of lines."""
     m = area.segment_map
-    window = shapely.union_all(prints).envelope
+    window = box(*shapely.total_bounds(prints))
     near = [s for s in m.query(window) if area.usable(s.id)]
     own = [m[s] for s in route.segments]
     own_union = shapely.union_all([s.polygon for s in own])
@@ -402,15 +498,14 @@ def _preference_cost(area: DrivableArea, route: Route, poses: np.ndarray) -> flo
     """Σ w2 / p(i) over the route segments the path's centre passes through, in order."""
     m, w2 = area.segment_map, area.profile.w2
     points = shapely.points(poses[:, :2])
+    keys = [n if n.endswith(OPPOSITE) else routing.node_segment(n) for n in route.nodes]
+    covered = np.array([shapely.covers(m[routing.node_segment(n)].polygon, points)
+                        for n in route.nodes])  # fmt: skip
     sequence: list[str] = []
-    for point in points:
-        for node in route.nodes:
-            segment = routing.node_segment(node)
-            if m[segment].polygon.covers(point):
-                key = node if node.endswith(OPPOSITE) else segment
-                if not sequence or sequence[-1] != key:
-                    sequence.append(key)
-                break
+    for i in np.flatnonzero(covered.any(axis=0)):  # the first route node covering each point
+        key = keys[int(np.argmax(covered[:, i]))]
+        if not sequence or sequence[-1] != key:
+            sequence.append(key)
     p_opposite = (
         area.profile.preference("opposite_lane") if area.profile.allows("opposite_lane") else None
     )
@@ -456,6 +551,7 @@ def _candidate_json(c: Candidate) -> dict:
         "length_m": c.cost_terms["length"],
         "min_clearance_m": c.min_clearance if math.isfinite(c.min_clearance) else None,
         "route_segments": list(c.route.segments),
+        "planner": c.path.planner,
         "odd_modifications": [
             {
                 "parameter": m.parameter,

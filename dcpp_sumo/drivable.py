@@ -10,6 +10,7 @@ on it (the paper's ``h_k(i)``) and its preference ``p(i)``.
 from __future__ import annotations
 
 import math
+import weakref
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from types import MappingProxyType
@@ -168,7 +169,25 @@ def zone_polygons(profile: OddProfile, segment_map: SegmentMap) -> list[tuple[Zo
 def calculate_drivable_area(
     segment_map: SegmentMap, overlay: MapOverlay, profile: OddProfile
 ) -> DrivableArea:
-    """The paper's calculateDrivableArea: usable segments, their ``h_k(i)`` and ``p(i)``."""
+    """The paper's calculateDrivableArea: usable segments, their ``h_k(i)`` and ``p(i)``.
+
+    What the profile makes of the map does not depend on the obstacles: it is computed once
+    per map and profile (an assistance request on a city map then costs only its overlay).
+    """
+    per_map = _AREAS.setdefault(segment_map, {})
+    cached = per_map.get(id(profile))
+    if cached is None or cached[0] is not profile:
+        cached = (profile, *_usable(segment_map, profile))
+        per_map[id(profile)] = cached
+    _, params, preference, nominal = cached
+    return DrivableArea(segment_map, overlay, profile, params, preference, nominal)
+
+
+_AREAS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+"""SegmentMap → id(profile) → (profile, params, preference, nominal)."""
+
+
+def _usable(segment_map: SegmentMap, profile: OddProfile):
     classes = classify(segment_map, profile)
     zones = zone_polygons(profile, segment_map)
     params: dict[str, frozenset[str]] = {}
@@ -190,11 +209,4 @@ def calculate_drivable_area(
         p += sum(z.preference or 0.0 for z in in_zones)
         params[seg.id] = frozenset(present | {f"zone:{z.name}" for z in in_zones})
         preference[seg.id] = p
-    return DrivableArea(
-        segment_map,
-        overlay,
-        profile,
-        MappingProxyType(params),
-        MappingProxyType(preference),
-        frozenset(nominal),
-    )
+    return MappingProxyType(params), MappingProxyType(preference), frozenset(nominal)

@@ -35,6 +35,8 @@ BACK_OFF = (2.0, 4.0, 6.0, 8.0)
 """Straight reversing distances tried before RRT* when leaving a tight spot [m]."""
 MOTION_CHECK_STEP = 0.1
 """Distance between validity checks along a motion [m]."""
+HEADING_WINDOW = 0.4
+"""Heading changes are measured over at least this much driving [m] (:func:`heading_rate`)."""
 
 _seeded: int | None = None
 
@@ -76,6 +78,10 @@ class PlannerSettings:
     analytic: bool = True  # try analytic Reeds-Shepp curves before sampling
     analytic_radii: tuple[float, ...] = (1.0, 1.5, 2.5, 4.0)  # × the minimum turning radius
     simplify: bool = True
+    bypass: bool = True  # try the lane-aligned bypass primitives (dcpp_sumo.bypass) first
+    bypass_speed: float = 3.0  # manoeuvre speed the bypass curvature is bounded for [m/s]
+    lateral_accel: float = 1.5  # lateral acceleration allowed at that speed [m/s²]
+    edge_margin: float = 0.1  # margin to the edges of the drivable corridor [m]
 
 
 @dataclass(frozen=True, eq=False)
@@ -86,6 +92,7 @@ class PlannedPath:
     length: float
     iterations: int
     solve_ms: float
+    planner: str = "rrt_star"  # "bypass" | "reeds_shepp" | "rrt_star" (pieces joined: the last)
 
     @property
     def direction_changes(self) -> int:
@@ -219,7 +226,8 @@ def plan_path(
     t0 = time.perf_counter()
     direct = _analytic(ob, start, goal, checker, vehicle, settings) if settings.analytic else None
     if direct is not None:
-        return PlannedPath(direct, _length(direct), 0, (time.perf_counter() - t0) * 1000.0)
+        ms = (time.perf_counter() - t0) * 1000.0
+        return PlannedPath(direct, _length(direct), 0, ms, "reeds_shepp")
     si = ob.SpaceInformation(space)
     si.setStateValidityChecker(checker)
     si.setStateValidityCheckingResolution(MOTION_CHECK_STEP / space.getMaximumExtent())
@@ -289,12 +297,34 @@ def plan_through(
         pieces.append(plan_path(clearance, frame, here, goal, vehicle, settings))
         here = Pose(*pieces[-1].poses[-1, :3])
     joined = np.vstack([pieces[0].poses, *(p.poses[1:] for p in pieces[1:])])
+    sampled = any(p.planner == "rrt_star" for p in pieces)
     return PlannedPath(
         joined,
         sum(p.length for p in pieces),
         sum(p.iterations for p in pieces),
         sum(p.solve_ms for p in pieces),
+        "rrt_star" if sampled else "reeds_shepp",
     )
+
+
+def heading_rate(poses: np.ndarray, over: float = HEADING_WINDOW) -> float:
+    """The largest heading change per metre [rad/m] of a pose list (N, 4), measured over at
+    least ``over`` [m] of driving in one direction (a kink shows however densely sampled)."""
+    worst = 0.0
+    change = np.flatnonzero(poses[1:, 3] != poses[:-1, 3]) + 1
+    for run in np.split(np.arange(len(poses)), change):
+        if len(run) < 2:
+            continue
+        part = poses[run]
+        s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(part[:, :2], axis=0), axis=1))])
+        j = np.searchsorted(s, s + over)
+        ok = j < len(part)
+        if not ok.any():
+            continue
+        i, j = np.flatnonzero(ok), j[ok]
+        turn = np.abs(np.angle(np.exp(1j * (part[j, 2] - part[i, 2]))))
+        worst = max(worst, float((turn / (s[j] - s[i])).max()))
+    return worst
 
 
 def _connects(

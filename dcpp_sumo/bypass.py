@@ -1,0 +1,497 @@
+"""Lane-aligned bypass primitives in the route's curvilinear (Frenet) frame.
+
+The common bypass of a standing obstacle (into the adjacent lane, the oncoming lane, a
+sidewalk, a bus lane or a parking bay) is a lateral shift along the vehicle's own lane:
+shift out, hold the offset past the obstacle, shift back. Here a path is a lateral offset
+``d(s)`` [m, left positive] over the arc length ``s`` [m] of a smoothed reference line (the
+ego's lanes from behind it to the target), so the bypass follows curved lanes. The shifts are
+quintic Hermite pieces (zero lateral curvature at both ends: the steering angle is continuous
+and the heading has no kink at any join); their length is the shortest whose curvature stays
+within ``min(1 / R_min, a_lat / v²)`` at the manoeuvre speed ``v`` (Autoware's shift lines
+bound the lateral acceleration the same way).
+
+The layout is searched, cheapest first, against the exact footprint (shapely): the hold
+offset nearest the ego's lane that clears everything in the way (with the preferred lateral
+clearance where the space allows), the latest shift-out and the earliest shift-back (the
+least time in the O+ area), and a straight reverse first when the ego stands too close
+behind the obstacle to pull out forward. Deterministic, no sampling; None when no layout
+fits (the caller falls back to RRT*).
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import shapely
+from scipy.ndimage import gaussian_filter1d
+from shapely.geometry import LineString, box
+from shapely.geometry.base import BaseGeometry
+
+from dcpp_sumo.network.geometry import cumulative_length, dedupe
+from dcpp_sumo.planning import PlannedPath, PlannerSettings, Pose, Vehicle
+
+REFERENCE_SPACING = 0.25
+"""Spacing of the reference line's points [m]."""
+SMOOTHING = 1.5
+"""Gaussian smoothing of the lane centre lines, standard deviation [m]: removes the heading
+kinks at the vertices of SUMO's lane shapes."""
+EXTENSION = 15.0
+"""The reference line is extended straight beyond both ends by this much [m]."""
+PATH_SPACING = 0.3
+"""Spacing of the path's poses along the reference [m] (≤ 0.4 m along the path)."""
+QUINTIC_PEAK = 10.0 / math.sqrt(3.0)
+"""Peak of the second derivative of the quintic shift of unit height over unit length."""
+OFFSET_STEP = 0.1
+"""Lateral resolution of the hold-offset search [m]."""
+REACH = 8.0
+"""Largest lateral offset from the reference considered [m]."""
+LAYOUT_STEP = 1.0
+"""Step of the shift-out and shift-back search along the reference [m]."""
+REVERSE = (1.0, 2.0, 3.0, 4.5, 6.0, 8.0, 10.0)
+"""Straight reversing distances tried when no forward pull-out fits [m]."""
+GAP_CLOSING = 0.3
+"""Gaps narrower than twice this [m] between the segments of a corridor are closed (the
+lanes of two opposite edges of an OSM import rarely touch exactly)."""
+LENGTH_GROWTH = 1.15
+SHALLOWER = (1.0, 1.4, 2.0)
+"""Shift lengths tried, as multiples of the shortest: a longer shift turns less and sweeps a
+narrower band (a sidewalk pull-out)."""
+"""Shift lengths grow by this factor when the curvature check of a path fails."""
+
+
+@dataclass(frozen=True, eq=False)
+class ReferenceLine:
+    """A smooth polyline: points [m], arc length [m], heading [rad], curvature [1/m]."""
+
+    xy: np.ndarray
+    s: np.ndarray
+    heading: np.ndarray
+    curvature: np.ndarray
+
+    @classmethod
+    def from_polyline(cls, points: np.ndarray, sigma: float = SMOOTHING) -> ReferenceLine:
+        """Resample ``points`` (N, 2), extend both ends straight, smooth; ValueError when the
+        polyline is degenerate."""
+        pts = dedupe(np.asarray(points, dtype=float)[:, :2])
+        if len(pts) < 2 or cumulative_length(pts)[-1] < 1.0:
+            raise ValueError("reference polyline shorter than 1 m")
+        pts = _extended(pts, EXTENSION)
+        xy = _resampled(pts, REFERENCE_SPACING)
+        smooth = gaussian_filter1d(xy, sigma / REFERENCE_SPACING, axis=0, mode="nearest")
+        xy = _resampled(smooth, REFERENCE_SPACING)
+        s = cumulative_length(xy)
+        d = np.gradient(xy, axis=0)
+        heading = np.unwrap(np.arctan2(d[:, 1], d[:, 0]))
+        curvature = np.gradient(heading) / np.maximum(np.gradient(s), 1e-9)
+        return cls(xy, s, heading, curvature)
+
+    @property
+    def length(self) -> float:
+        return float(self.s[-1])
+
+    def frame(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Points (N, 2), headings and curvatures at arc lengths ``s``."""
+        x = np.interp(s, self.s, self.xy[:, 0])
+        y = np.interp(s, self.s, self.xy[:, 1])
+        return (
+            np.column_stack([x, y]),
+            np.interp(s, self.s, self.heading),
+            np.interp(s, self.s, self.curvature),
+        )
+
+    def project(self, x: float, y: float) -> tuple[float, float, float]:
+        """Arc length [m], signed lateral offset [m, left positive] and heading there [rad]."""
+        s = float(shapely.line_locate_point(LineString(self.xy), shapely.Point(x, y)))
+        (p,), (th,), _ = self.frame(np.array([s]))
+        d = -(x - p[0]) * math.sin(th) + (y - p[1]) * math.cos(th)
+        return s, float(d), float(th)
+
+    def poses(self, s: np.ndarray, d: np.ndarray, slope: np.ndarray) -> np.ndarray:
+        """Centre poses (N, 3) at offsets ``d`` [m] with ``slope`` = dd/ds."""
+        p, th, k = self.frame(s)
+        normal = np.column_stack([-np.sin(th), np.cos(th)])
+        xy = p + d[:, None] * normal
+        yaw = th + np.arctan2(slope, 1.0 - k * d)
+        return np.column_stack([xy, np.angle(np.exp(1j * yaw))])
+
+
+def _extended(pts: np.ndarray, distance: float) -> np.ndarray:
+    head = pts[0] - _unit(pts[1] - pts[0]) * distance
+    tail = pts[-1] + _unit(pts[-1] - pts[-2]) * distance
+    return np.vstack([head, pts, tail])
+
+
+def _unit(v: np.ndarray) -> np.ndarray:
+    return v / max(float(np.linalg.norm(v)), 1e-9)
+
+
+def _resampled(pts: np.ndarray, spacing: float) -> np.ndarray:
+    s = cumulative_length(pts)
+    grid = np.linspace(0.0, s[-1], max(2, math.ceil(s[-1] / spacing) + 1))
+    return np.column_stack([np.interp(grid, s, pts[:, 0]), np.interp(grid, s, pts[:, 1])])
+
+
+# --- the lateral profile ------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Knot:
+    """A point of the lateral profile: arc length [m], offset [m], slope dd/ds."""
+
+    s: float
+    d: float
+    slope: float = 0.0
+
+
+def profile(knots: list[Knot], s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Offset and slope at ``s`` of the quintic Hermite pieces between ``knots`` (second
+    derivative zero at every knot); constant before the first and after the last."""
+    d = np.full(len(s), knots[0].d, dtype=float)
+    slope = np.zeros(len(s))
+    d[s >= knots[-1].s] = knots[-1].d
+    for a, b in itertools.pairwise(knots):
+        h = b.s - a.s
+        inside = (s >= a.s) & (s < b.s)
+        if h <= 0 or not inside.any():
+            continue
+        t = (s[inside] - a.s) / h
+        t2, t3, t4, t5 = t * t, t**3, t**4, t**5
+        h0, h1 = 1 - 10 * t3 + 15 * t4 - 6 * t5, t - 6 * t3 + 8 * t4 - 3 * t5
+        h4, h5 = 10 * t3 - 15 * t4 + 6 * t5, -4 * t3 + 7 * t4 - 3 * t5
+        g0, g1 = -30 * t2 + 60 * t3 - 30 * t4, 1 - 18 * t2 + 32 * t3 - 15 * t4
+        g4, g5 = 30 * t2 - 60 * t3 + 30 * t4, -12 * t2 + 28 * t3 - 15 * t4
+        d[inside] = a.d * h0 + h * a.slope * h1 + b.d * h4 + h * b.slope * h5
+        slope[inside] = (a.d * g0 + h * a.slope * g1 + b.d * g4 + h * b.slope * g5) / h
+    return d, slope
+
+
+def shift_length(shift: float, curvature: float) -> float:
+    """Shortest quintic shift [m] of ``shift`` [m] whose lateral curvature stays ≤ ``curvature``."""
+    return max(2.0, math.sqrt(QUINTIC_PEAK * abs(shift) / curvature))
+
+
+def path_curvature(poses: np.ndarray) -> np.ndarray:
+    """Heading change per metre between consecutive poses [1/m]."""
+    ds = np.linalg.norm(np.diff(poses[:, :2], axis=0), axis=1)
+    dyaw = np.abs(np.angle(np.exp(1j * np.diff(poses[:, 2]))))
+    return dyaw / np.maximum(ds, 1e-6)
+
+
+# --- validity -------------------------------------------------------------------------------
+
+
+class ExactChecker:
+    """The footprint rectangle against exact geometry: inside ``allowed`` by ``edge_margin``,
+    and ``margin`` [m] clear of ``blockers``."""
+
+    def __init__(self, allowed: BaseGeometry, blockers: BaseGeometry, vehicle: Vehicle,
+                 margin: float, edge_margin: float, window: BaseGeometry) -> None:  # fmt: skip
+        """``window``: where the footprints will be (the geometry is clipped to it)."""
+        outer = window.buffer(GAP_CLOSING + edge_margin + 1.0, join_style="mitre")
+        inner = allowed.intersection(outer).buffer(GAP_CLOSING, join_style="mitre")
+        inner = inner.buffer(-GAP_CLOSING - edge_margin, join_style="mitre")
+        self.outside = window.buffer(50.0, join_style="mitre").difference(inner)
+        blockers = blockers.intersection(window)
+        self.blockers = blockers.buffer(margin) if not blockers.is_empty else blockers
+        shapely.prepare(self.outside)
+        if not self.blockers.is_empty:
+            shapely.prepare(self.blockers)
+        half = np.array([[1, 1], [-1, 1], [-1, -1], [1, -1]]) * [vehicle.length, vehicle.width]
+        self.body = half / 2.0
+
+    def footprints(self, poses: np.ndarray) -> np.ndarray:
+        c, s = np.cos(poses[:, 2])[:, None], np.sin(poses[:, 2])[:, None]
+        x = poses[:, 0:1] + c * self.body[:, 0] - s * self.body[:, 1]
+        y = poses[:, 1:2] + s * self.body[:, 0] + c * self.body[:, 1]
+        return shapely.polygons(np.stack([x, y], axis=-1))
+
+    def valid(self, poses: np.ndarray) -> np.ndarray:
+        """Per pose: the footprint is allowed."""
+        prints = self.footprints(poses)
+        bad = shapely.intersects(prints, self.outside)
+        if not self.blockers.is_empty:
+            bad |= shapely.intersects(prints, self.blockers)
+        return ~bad
+
+    def all_valid(self, poses: np.ndarray) -> bool:
+        return bool(len(poses) == 0 or self.valid(poses).all())
+
+
+# --- the layout search ----------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class _Scene:
+    ref: ReferenceLine
+    checker: ExactChecker
+    vehicle: Vehicle
+    curvature: float  # the bound [1/m]
+    start: Pose
+    s0: float
+    d0: float
+    slope0: float
+    sg: float
+    dg: float
+    blocked: tuple[float, float] | None  # arc-length interval of what is in the way
+
+
+def max_curvature(vehicle: Vehicle, settings: PlannerSettings) -> float:
+    """The curvature bound of a bypass [1/m]: the turning radius and the lateral
+    acceleration at the manoeuvre speed."""
+    return min(1.0 / vehicle.min_turning_radius,
+               settings.lateral_accel / settings.bypass_speed**2)  # fmt: skip
+
+
+def plan_bypass(
+    ref: ReferenceLine,
+    allowed: BaseGeometry,
+    blockers: BaseGeometry,
+    start: Pose,
+    goal: Pose,
+    vehicle: Vehicle,
+    settings: PlannerSettings | None = None,
+    preferred_clearance: float = 1.0,
+) -> PlannedPath | None:
+    """A shift-out, hold, shift-back path from ``start`` to ``goal`` along ``ref`` inside
+    ``allowed``, clear of ``blockers``; None when no layout fits.
+
+    ``preferred_clearance`` [m]: the lateral clearance to what is passed that the hold offset
+    keeps where the space allows (at least ``settings.margin``).
+    """
+    t0 = time.perf_counter()
+    settings = settings or PlannerSettings()
+    reach = REVERSE[-1] + REACH + vehicle.length
+    window = box(min(start.x, goal.x) - reach, min(start.y, goal.y) - reach,
+                 max(start.x, goal.x) + reach, max(start.y, goal.y) + reach)  # fmt: skip
+    checker = ExactChecker(allowed, blockers, vehicle, settings.margin, settings.edge_margin,
+                           window)  # fmt: skip
+    scene = _scene(ref, checker, vehicle, max_curvature(vehicle, settings), start, goal)
+    if scene is None:
+        return None
+    extra = max(preferred_clearance - settings.margin, 0.0)
+    poses = _search(scene, extra)
+    if poses is None:
+        return None
+    length = float(np.linalg.norm(np.diff(poses[:, :2], axis=0), axis=1).sum())
+    return PlannedPath(poses, length, 0, (time.perf_counter() - t0) * 1000.0, "bypass")
+
+
+def _scene(ref: ReferenceLine, checker: ExactChecker, vehicle: Vehicle, curvature: float,
+           start: Pose, goal: Pose) -> _Scene | None:  # fmt: skip
+    s0, d0, th0 = ref.project(start.x, start.y)
+    sg, dg, _ = ref.project(goal.x, goal.y)
+    psi = math.remainder(start.yaw - th0, 2 * math.pi)
+    if sg <= s0 + 1.0 or abs(psi) > math.pi / 3 or abs(d0) > REACH or abs(dg) > REACH:
+        return None  # backwards, across, or too far from the reference: not a lane bypass
+    (_, _, (k0,)) = ref.frame(np.array([s0]))
+    slope0 = math.tan(psi) * (1.0 - k0 * d0)
+    blocked = _blocked_interval(ref, checker, vehicle, s0, sg)
+    return _Scene(ref, checker, vehicle, curvature, start, s0, d0, slope0, sg, dg, blocked)
+
+
+def _blocked_interval(ref: ReferenceLine, checker: ExactChecker, vehicle: Vehicle,
+                      s0: float, sg: float) -> tuple[float, float] | None:  # fmt: skip
+    """Arc-length interval [m] of the blockers in the band the ego sweeps along the
+    reference ahead of its rear, up to the goal."""
+    if checker.blockers.is_empty:
+        return None
+    s = np.arange(s0 - vehicle.length / 2.0, sg + vehicle.length / 2.0, REFERENCE_SPACING)
+    p, _, _ = ref.frame(s)
+    band = LineString(p).buffer(vehicle.width / 2.0, cap_style="flat")
+    hit = checker.blockers.intersection(band)
+    if hit.is_empty:
+        return None
+    coords = shapely.get_coordinates(hit)
+    along = shapely.line_locate_point(LineString(ref.xy), shapely.points(coords))
+    return float(along.min()), float(along.max())
+
+
+def _search(scene: _Scene, extra: float) -> np.ndarray | None:
+    """The cheapest valid layout's poses (N, 4)."""
+    if scene.blocked is None:  # nothing in the way: back to the lane and on
+        return _through(scene, None)
+    for hold in _hold_offsets(scene, extra):
+        found = _through(scene, hold)
+        if found is not None:
+            return found
+    return None
+
+
+def _hold_offsets(scene: _Scene, extra: float) -> list[float]:
+    """Offsets [m] at which the vehicle, aligned with the reference, clears the blocked
+    stretch: per side the one nearest the reference (moved out by up to ``extra`` where that
+    is valid too), nearest side first.
+
+    Every offset is tried at the stretch's ends and middle first (one batch); the survivors,
+    nearest first, over the whole stretch.
+    """
+    lo, hi = scene.blocked
+    half = scene.vehicle.length / 2.0
+    stretch = np.arange(lo - half, hi + half + 1e-9, 1.0)
+    offsets = np.round(np.arange(-REACH, REACH + 1e-9, OFFSET_STEP), 3)
+    key = np.array([lo, (lo + hi) / 2.0, hi])
+    ss, dd = np.meshgrid(key, offsets)
+    poses = scene.ref.poses(ss.ravel(), dd.ravel(), np.zeros(ss.size))
+    survivors = offsets[scene.checker.valid(poses).reshape(dd.shape).all(axis=1)]
+
+    def clear(d: float) -> bool:
+        at = scene.ref.poses(stretch, np.full(len(stretch), d), np.zeros(len(stretch)))
+        return scene.checker.all_valid(at)
+
+    sides = []
+    for side in (1.0, -1.0):
+        mine = sorted((d for d in survivors if d * side >= 0.0), key=abs)
+        nearest = next((d for d in mine if clear(d)), None)
+        if nearest is None:
+            continue
+        out, further = nearest, set(mine)
+        while abs(out - nearest) < extra - 1e-9:
+            step = round(out + side * OFFSET_STEP, 3)
+            if step not in further or not clear(step):
+                break
+            out = step
+        sides.append((abs(nearest), [out, nearest] if out != nearest else [nearest]))
+    return [float(d) for _, pair in sorted(sides, key=lambda item: item[0]) for d in pair]
+
+
+def _through(scene: _Scene, hold: float | None) -> np.ndarray | None:
+    """Poses of a path holding offset ``hold`` [m] over the blocked stretch (None: nothing
+    is in the way), with shift lengths grown until the curvature bound holds."""
+    growth = 1.0
+    for _ in range(4):
+        poses = _layout(scene, hold, growth)
+        if poses is None:
+            return None
+        forward = poses[poses[:, 3] > 0]
+        if len(forward) < 2 or path_curvature(forward[:, :3]).max() <= scene.curvature * 1.02:
+            return poses
+        growth *= LENGTH_GROWTH
+    return None
+
+
+def _layout(scene: _Scene, hold: float | None, growth: float) -> np.ndarray | None:
+    """The latest valid shift-out (after a reverse if needed) and the earliest valid
+    shift-back for offset ``hold``, each as short as the curvature bound allows or, where that
+    one does not fit, longer (shallower)."""
+    ref = scene.ref
+    near = (ref.s >= scene.s0 - REVERSE[-1]) & (ref.s <= scene.sg)
+    bound = scene.curvature - float(np.abs(ref.curvature[near]).max(initial=0.0))
+    bound = max(bound, 0.25 * scene.curvature)  # a bend sharper than that: the check decides
+    if hold is None:  # only settle back onto the reference
+        length = shift_length(scene.dg - scene.d0, bound) * growth
+        knots = [Knot(scene.s0, scene.d0, scene.slope0), Knot(scene.s0 + length, scene.dg)]
+        poses = _forward(scene, scene.s0, knots, scene.sg)
+        return poses if scene.checker.all_valid(poses[:, :3]) else None
+    lo, hi = scene.blocked
+    half = scene.vehicle.length / 2.0
+    out_len = shift_length(hold - scene.d0, bound) * growth
+    back_len = shift_length(hold - scene.dg, bound) * growth
+    prefix = next(
+        (p for f in SHALLOWER if (p := _pull_out(scene, hold, out_len * f, lo - half, hi + half))),
+        None,
+    )
+    if prefix is None:
+        return None
+    reverse, knots = prefix
+    for f in SHALLOWER:
+        length = back_len * f
+
+        def back_at(s2: float, length=length) -> list[Knot] | None:
+            tail = [Knot(s2, hold), Knot(s2 + length, scene.dg)]
+            poses = _forward(scene, s2, tail, scene.sg)
+            return tail if scene.checker.all_valid(poses[:, :3]) else None
+
+        earliest = max(hi + half - 0.7 * length, knots[-1].s)
+        found = _extreme(back_at, scene.sg - length, earliest)
+        if found is not None:
+            return _joined(scene, reverse, [*knots, *found])
+    return None
+
+
+def _extreme(attempt, roomy: float, tight: float, step: float = LAYOUT_STEP):
+    """The result of ``attempt(x)`` for the ``x`` nearest ``tight`` (within ``step``; an
+    integer step bisects integers) between ``roomy`` and ``tight`` whose attempt succeeds,
+    assuming success is monotone (more room never hurts); None when ``roomy`` fails."""
+    best = attempt(roomy)
+    if best is None or roomy == tight:
+        return best
+    if (found := attempt(tight)) is not None:
+        return found
+    good, bad = roomy, tight
+    while abs(good - bad) > step:
+        mid = (good + bad) // 2 if isinstance(step, int) else (good + bad) / 2.0
+        if (found := attempt(mid)) is None:
+            bad = mid
+        else:
+            good, best = mid, found
+    return best
+
+
+def _pull_out(scene: _Scene, hold: float, length: float, hold_from: float,
+              hold_to: float) -> tuple[np.ndarray, list[Knot]] | None:  # fmt: skip
+    """The latest forward shift-out that is valid through the blocked stretch, else the
+    shortest straight reverse after which one is: (reverse poses, knots up to the hold)."""
+    here, aligned = scene.s0, abs(scene.slope0) < 0.02
+
+    def out_at(s1: float) -> list[Knot] | None:
+        knots = [Knot(here, scene.d0, scene.slope0)]
+        if s1 > here:
+            knots.append(Knot(s1, scene.d0))
+        knots.append(Knot(s1 + length, hold))
+        poses = _forward(scene, here, knots, max(hold_to, knots[-1].s))
+        return knots if scene.checker.all_valid(poses[:, :3]) else None
+
+    latest = hold_from - 0.3 * length
+    found = _extreme(out_at, here, latest) if aligned and latest > here else out_at(here)
+    if found is not None:
+        return np.empty((0, 4)), found
+    longest = _reverse(scene, REVERSE[-1])
+    ok = scene.checker.valid(longest[:, :3])
+    room = REVERSE[-1] if ok.all() else PATH_SPACING * (int(np.argmin(ok)) - 1)
+    free = [d for d in REVERSE if d <= room + 1e-9]
+    if not free:
+        return None
+
+    def out_after(i: float) -> tuple[np.ndarray, list[Knot]] | None:
+        back = _reverse(scene, free[round(i)])
+        x, y, _, _ = back[-1]
+        s, d, th = scene.ref.project(x, y)
+        (_, _, (k,)) = scene.ref.frame(np.array([s]))
+        slope = math.tan(math.remainder(scene.start.yaw - th, 2 * math.pi)) * (1.0 - k * d)
+        knots = [Knot(s, d, slope), Knot(s + length, hold)]
+        poses = _forward(scene, s, knots, max(hold_to, s + length))
+        return (back, knots) if scene.checker.all_valid(poses[:, :3]) else None
+
+    return _extreme(out_after, len(free) - 1, 0, step=1)
+
+
+def _reverse(scene: _Scene, distance: float) -> np.ndarray:
+    """Straight reversing poses from the start pose, ``distance`` [m] back (direction -1)."""
+    st = scene.start
+    t = np.linspace(0.0, distance, max(2, math.ceil(distance / PATH_SPACING) + 1))
+    x, y = st.x - t * math.cos(st.yaw), st.y - t * math.sin(st.yaw)
+    return np.column_stack([x, y, np.full(len(t), st.yaw), -np.ones(len(t))])
+
+
+def _forward(scene: _Scene, s_from: float, knots: list[Knot], s_to: float) -> np.ndarray:
+    """Forward poses (N, 4) along the reference from ``s_from`` to ``s_to`` [m]."""
+    n = max(2, math.ceil((s_to - s_from) / PATH_SPACING) + 1)
+    s = np.linspace(s_from, s_to, n)
+    d, slope = profile(knots, s)
+    return np.column_stack([scene.ref.poses(s, d, slope), np.ones(n)])
+
+
+def _joined(scene: _Scene, reverse: np.ndarray, knots: list[Knot]) -> np.ndarray | None:
+    """The whole path: reverse poses, then forward to the goal; None when invalid."""
+    forward = _forward(scene, knots[0].s, knots, scene.sg)
+    if len(reverse):
+        forward[0, :3] = reverse[-1, :3]  # the cusp: one pose, the reversed one
+        poses = np.vstack([reverse[:-1], forward])
+    else:
+        forward[0, :3] = (scene.start.x, scene.start.y, scene.start.yaw)
+        poses = forward
+    return poses if scene.checker.all_valid(poses[:, :3]) else None
