@@ -269,28 +269,29 @@ class _Request:
             allowed, [self.here.buffer(settings.margin + 2 * occupancy.frame.resolution)]
         )
         checker = planning.FootprintChecker(clearance, occupancy.frame, vehicle, settings.margin)
-        m = self.area.segment_map
-        waypoints = _waypoints(m, route, checker, vehicle)
+        name = " → ".join(route.segments)
+        waypoints = _waypoints(self.area.segment_map, route, checker, vehicle)
         if waypoints is None:
-            log.info(
-                "route %s: the vehicle does not fit beside the obstacle",
-                " → ".join(route.segments),
-            )
+            log.info("route %s: the vehicle does not fit beside the obstacle", name)
             return None
-        try:
-            path = planning.plan_through(
-                clearance, occupancy.frame, [self.start, *waypoints, self.goal], vehicle, settings
-            )
-        except planning.PlanningFailed as exc:
-            log.info("route %s: %s", " → ".join(route.segments), exc)
-            return None
-        rate = planning.heading_rate(path.poses)
-        if rate > TURN_TOLERANCE / vehicle.min_turning_radius:  # a kink where pieces join
-            log.info("route %s: heading changes by %.2f rad/m", " → ".join(route.segments), rate)
-            return None
-        return path
+        chains = [[self.start, *waypoints, self.goal]]
+        if waypoints:  # the waypoints may be what makes it infeasible: then straight to the goal
+            chains.append([self.start, self.goal])
+        for chain, budget in zip(chains, (settings, replace(settings, **DIRECT)), strict=False):
+            try:
+                path = planning.plan_through(clearance, occupancy.frame, chain, vehicle, budget)
+            except planning.PlanningFailed as exc:
+                log.info("route %s: %s", name, exc)
+                continue
+            rate = planning.heading_rate(path.poses)
+            if rate <= TURN_TOLERANCE / vehicle.min_turning_radius:
+                return path
+            log.info("route %s: heading changes by %.2f rad/m where pieces join", name, rate)
+        return None
 
 
+DIRECT = {"planner": "informed_rrt_star", "max_iterations": 4000, "box_margin": 6.0}
+"""The RRT* budget of a route planned from start to goal without waypoints (the last resort)."""
 TURN_TOLERANCE = 1.05
 """A sampled path whose heading changes faster than this over the minimum turning radius is
 not offered (Reeds-Shepp pieces joined within the goal tolerance can kink)."""

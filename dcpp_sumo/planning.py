@@ -40,6 +40,13 @@ HEADING_WINDOW = 0.4
 
 _seeded: int | None = None
 
+PLANNERS = {
+    "rrt_star": lambda og: og.RRTstar,
+    "informed_rrt_star": lambda og: og.InformedRRTstar,
+}
+"""OMPL's asymptotically optimal planners a sampled piece may use (``PlannerSettings.planner``).
+Informed RRT* samples only where a shorter path can be once it has one."""
+
 
 class PlanningFailed(Unfeasible):
     """RRT* found no path within its iteration budget."""
@@ -78,6 +85,7 @@ class PlannerSettings:
     analytic: bool = True  # try analytic Reeds-Shepp curves before sampling
     analytic_radii: tuple[float, ...] = (1.0, 1.5, 2.5, 4.0)  # × the minimum turning radius
     simplify: bool = True
+    planner: str = "rrt_star"  # a key of PLANNERS
     bypass: bool = True  # try the lane-aligned bypass primitives (dcpp_sumo.bypass) first
     bypass_speed: float = 3.0  # manoeuvre speed the bypass curvature is bounded for [m/s]
     lateral_accel: float = 1.5  # lateral acceleration allowed at that speed [m/s²]
@@ -235,7 +243,7 @@ def plan_path(
     pdef = ob.ProblemDefinition(si)
     pdef.setStartAndGoalStates(_state(space, start), _state(space, goal), settings.goal_tolerance)
     pdef.setOptimizationObjective(ob.PathLengthOptimizationObjective(si))
-    planner = og.RRTstar(si)
+    planner = PLANNERS[settings.planner](og)(si)
     planner.setRange(settings.range)
     planner.setGoalBias(settings.goal_bias)
     planner.setProblemDefinition(pdef)
