@@ -7,9 +7,12 @@ or the complete new one, never a half-written file.
 from __future__ import annotations
 
 import contextlib
+import errno
+import fcntl
 import json
 import os
 import shutil
+import stat
 import tempfile
 from collections.abc import Iterator
 from pathlib import Path
@@ -22,6 +25,45 @@ def _umask() -> int:
     mask = os.umask(0)
     os.umask(mask)
     return mask
+
+
+MAX_INPUT_BYTES = 64 * 1024 * 1024
+"""Input files (scenarios, profiles, sweeps, response-time tables) larger than this are
+refused: a file that travels between people is untrusted."""
+
+
+def read_input_bytes(path: str | Path, limit: int = MAX_INPUT_BYTES) -> bytes:
+    """The bytes of a regular file of at most ``limit`` bytes; InputError naming the file and
+    the reason otherwise (a folder, a device such as /dev/zero, a FIFO, missing, too large)."""
+    path = Path(path)
+    try:
+        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK)
+    except FileNotFoundError as exc:
+        raise InputError(f"{path}: file not found") from exc
+    except OSError as exc:
+        raise InputError(f"{path}: cannot be read ({exc.strerror})") from exc
+    try:
+        info = os.fstat(fd)
+        if not stat.S_ISREG(info.st_mode):
+            kind = "a folder" if stat.S_ISDIR(info.st_mode) else "not a regular file"
+            raise InputError(f"{path}: {kind}, expected a file")
+        chunks, size = [], info.st_size
+        while size <= limit and (chunk := os.read(fd, 1 << 20)):
+            chunks.append(chunk)
+            size = sum(map(len, chunks))
+    finally:
+        os.close(fd)
+    if size > limit:
+        raise InputError(f"{path}: larger than {limit / (1024 * 1024):g} MiB")
+    return b"".join(chunks)
+
+
+def read_input_text(path: str | Path, limit: int = MAX_INPUT_BYTES) -> str:
+    """:func:`read_input_bytes` decoded as UTF-8 (a byte-order mark is dropped)."""
+    try:
+        return read_input_bytes(path, limit).decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise InputError(f"{path}: not a UTF-8 text file (byte {exc.start})") from exc
 
 
 def check_writable(path: Path, force: bool) -> None:
@@ -62,27 +104,69 @@ def write_json(path: str | Path, data: Any) -> Path:
 
 
 @contextlib.contextmanager
-def atomic_dir(path: str | Path, replace: bool = False) -> Iterator[Path]:
+def atomic_dir(path: str | Path, replace: bool = False,
+               keep_old_if=None) -> Iterator[Path]:  # fmt: skip
     """Yield a temporary folder beside ``path``, renamed to ``path`` when the block succeeds.
 
     An existing ``path`` is an error unless ``replace`` (then it is swapped out only after
-    the new folder is complete).
+    the new folder is complete). While the block runs, ``path`` is locked: a second writer
+    of the same ``path`` (another process, at the same time) fails at once with InputError.
+    ``keep_old_if(tmp)``: when it is true of the finished new folder (a failed run), an
+    existing ``path`` is kept and the new folder is put beside it as ``<path>.failed``.
     """
     path = Path(path)
-    if path.exists() and not replace:
-        raise InputError(f"{path}: exists already (choose another --out or remove it)")
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent))
+    with _locked(path):
+        if path.exists() and not replace:
+            raise InputError(f"{path}: exists already (choose another --out or remove it)")
+        tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent))
+        try:
+            yield tmp
+            os.chmod(tmp, 0o777 & ~_umask())
+            if path.exists() and keep_old_if is not None and keep_old_if(tmp):
+                _swap_in(tmp, path.with_name(f"{path.name}.failed"))
+            else:
+                _swap_in(tmp, path)
+        finally:
+            shutil.rmtree(tmp, ignore_errors=True)
+
+
+def _swap_in(new: Path, path: Path) -> None:
+    """Rename ``new`` onto ``path``, the old ``path`` (if any) removed only afterwards."""
+    if path.exists():
+        old = path.with_name(f".{path.name}.old")
+        shutil.rmtree(old, ignore_errors=True)
+        os.replace(path, old)
+        os.replace(new, path)
+        shutil.rmtree(old, ignore_errors=True)
+    else:
+        os.replace(new, path)
+
+
+@contextlib.contextmanager
+def _locked(path: Path) -> Iterator[None]:
+    """An exclusive lock on ``path`` (the lock file ``.<name>.lock`` beside it, removed at the
+    end); InputError at once when another process holds it."""
+    lock = path.with_name(f".{path.name}.lock")
+    while True:
+        fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o666)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError as exc:
+            os.close(fd)
+            if exc.errno in (errno.EAGAIN, errno.EACCES):
+                raise InputError(f"{path}: is being written by another run") from exc
+            raise
+        try:  # the holder before us may have removed the file after we opened it
+            same = os.path.samestat(os.fstat(fd), os.stat(lock))
+        except FileNotFoundError:
+            same = False
+        if same:
+            break
+        os.close(fd)
     try:
-        yield tmp
-        os.chmod(tmp, 0o777 & ~_umask())
-        if path.exists():
-            old = path.with_name(f".{path.name}.old")
-            shutil.rmtree(old, ignore_errors=True)
-            os.replace(path, old)
-            os.replace(tmp, path)
-            shutil.rmtree(old, ignore_errors=True)
-        else:
-            os.replace(tmp, path)
+        yield
     finally:
-        shutil.rmtree(tmp, ignore_errors=True)
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(lock)
+        os.close(fd)

@@ -33,6 +33,7 @@ from typing import TYPE_CHECKING, Any, Protocol
 import numpy as np
 
 from dcpp_sumo.errors import InputError
+from dcpp_sumo.fileio import read_input_text
 
 if TYPE_CHECKING:
     from dcpp_sumo.candidates import Candidate, CandidateSet
@@ -43,6 +44,8 @@ TIME_TOLERANCE = 1e-9
 """A decision due at ``t`` is available when polled at ``t - TIME_TOLERANCE`` or later [s]."""
 EMPIRICAL_HEADER = "response_time_s"
 """The optional header of an empirical response-time CSV file."""
+MAX_EMPIRICAL_BYTES = 8 * 1024 * 1024
+"""Largest empirical response-time file read [bytes] (about a million values)."""
 REQUEST_NUMBER = "request_number"
 """Key the operator adds to a policy's params: 1 for the first request of a case, 2, ..."""
 NOT_YET = {"human": "a console can join later behind the same interface"}
@@ -350,11 +353,9 @@ def _empirical(table: Mapping[str, Any], base_dir: Path) -> Empirical:
         raise _fail(key, f"expected a file path, got {table['file']!r}")
     path = Path(base_dir) / Path(table["file"]).expanduser()
     try:
-        text = path.read_text(encoding="utf-8-sig")
-    except FileNotFoundError as exc:
-        raise _fail(key, f"file not found: {path}") from exc
-    except (OSError, UnicodeDecodeError) as exc:
-        raise _fail(key, f"cannot read {path}: {exc}") from exc
+        text = read_input_text(path, MAX_EMPIRICAL_BYTES)
+    except InputError as exc:
+        raise _fail(key, str(exc)) from exc
     return Empirical(_read_seconds(text, path), path)
 
 
@@ -377,9 +378,9 @@ def _read_seconds(text: str, path: Path) -> tuple[float, ...]:
             value = float(row[0])
         except ValueError as exc:
             hint = f" (the only header allowed is {EMPIRICAL_HEADER})" if n == first else ""
-            raise _fail(key, f"{path}: line {n}: not a number: {row[0].strip()!r}{hint}") from exc
+            raise _fail(key, f"{path}: line {n}: not a number{hint}") from exc
         if not math.isfinite(value) or value < 0:
-            raise _fail(key, f"{path}: line {n}: expected seconds >= 0, got {row[0].strip()}")
+            raise _fail(key, f"{path}: line {n}: expected seconds >= 0")
         values.append(value)
     if not values:
         raise _fail(key, f"{path}: no response times in the file")

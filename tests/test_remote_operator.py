@@ -457,10 +457,10 @@ def test_human_policy_says_not_available_yet():
         ("", "no response times in the file"),
         ("\n \n", "no response times in the file"),
         ("response_time_s\n", "no response times in the file"),
-        ("1.0\nabout 3\n", "line 2: not a number: 'about 3'"),
-        ("seconds\n1.0\n", "line 1: not a number: 'seconds' (the only header allowed is "),
-        ("1.0\n-2\n", "line 2: expected seconds >= 0, got -2"),
-        ("1.0\nnan\n", "line 2: expected seconds >= 0, got nan"),
+        ("1.0\nabout 3\n", "line 2: not a number"),
+        ("seconds\n1.0\n", "line 1: not a number (the only header allowed is "),
+        ("1.0\n-2\n", "line 2: expected seconds >= 0"),
+        ("1.0\nnan\n", "line 2: expected seconds >= 0"),
         ("response_time_s,id\n1.0,a\n", "line 1: expected one column, got 2"),
     ],
 )
@@ -478,7 +478,33 @@ def test_empirical_file_not_found(tmp_path):
     config = {"policy": "recommended", "response_time": {"dist": "empirical", "file": "no.csv"}}
     with pytest.raises(InputError) as info:
         ro.operator_from_config(config, 1, tmp_path)
-    assert str(info.value) == f"operator.response_time.file: file not found: {tmp_path / 'no.csv'}"
+    assert str(info.value) == f"operator.response_time.file: {tmp_path / 'no.csv'}: file not found"
+
+
+def test_empirical_file_content_is_never_echoed(tmp_path):
+    """Scenario files travel between people: an error names the file and line, not its text."""
+    (tmp_path / "secret.csv").write_text("root:x:0:0:SECRET\n")
+    config = {"policy": "recommended", "response_time": {"dist": "empirical", "file": "secret.csv"}}
+    with pytest.raises(InputError) as info:
+        ro.operator_from_config(config, 1, tmp_path)
+    assert "line 1: not a number" in str(info.value)
+    assert "SECRET" not in str(info.value) and "x:0:0" not in str(info.value)
+
+
+@pytest.mark.parametrize(
+    ("name", "reason"), [("/dev/zero", "not a regular file"), (".", "a folder")]
+)
+def test_empirical_file_must_be_a_regular_file(tmp_path, name, reason):
+    config = {"policy": "recommended", "response_time": {"dist": "empirical", "file": name}}
+    with pytest.raises(InputError, match=reason):
+        ro.operator_from_config(config, 1, tmp_path)
+
+
+def test_empirical_file_is_bounded(tmp_path):
+    (tmp_path / "big.csv").write_text("1.0\n" * (ro.MAX_EMPIRICAL_BYTES // 4 + 1))
+    config = {"policy": "recommended", "response_time": {"dist": "empirical", "file": "big.csv"}}
+    with pytest.raises(InputError, match="larger than"):
+        ro.operator_from_config(config, 1, tmp_path)
 
 
 @pytest.mark.parametrize("seed", [-1, 1.5, "1", True])

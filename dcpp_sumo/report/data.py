@@ -51,6 +51,16 @@ class Collected:
     refs: list[RunRef] = field(default_factory=list)
 
 
+def _inside(folder: Path, name: object, source: Path) -> Path:
+    """``folder / name`` for a plain folder name; InputError for anything that would lead
+    elsewhere (``..``, a path, an absolute path, a symbolic link out of ``folder``)."""
+    bad = not isinstance(name, str) or name in ("", ".", "..") or Path(name).name != name
+    path = folder / str(name)
+    if bad or not path.resolve().is_relative_to(folder.resolve()):
+        raise InputError(located(source, None, f"run {name!r} is not a folder inside {folder}"))
+    return path
+
+
 def discover(folder: Path) -> tuple[str, list[RunRef], list[str]]:
     """The runs under ``folder`` (a run, a paired or a sweep folder) and the swept keys."""
     folder = Path(folder)
@@ -67,14 +77,15 @@ def discover(folder: Path) -> tuple[str, list[RunRef], list[str]]:
                 r["strategy"],
                 int(r["combination"]),
                 {k: r[k] for k in params},
-                folder / SWEEP_RUNS / r["run_id"],
+                _inside(folder / SWEEP_RUNS, r["run_id"], folder / SWEEP_TABLE),
             )
             for r in table.to_dict("records")
         ]
         return "sweep", refs, params
     if (folder / runs.PAIRED).is_file():
         paired = runs.read_json(folder / runs.PAIRED)
-        refs = [RunRef(s, s, 0, {}, folder / s) for s in paired["strategies"]]
+        where = folder / runs.PAIRED
+        refs = [RunRef(s, s, 0, {}, _inside(folder, s, where)) for s in paired["strategies"]]
         return "paired", refs, []
     if runs.is_complete(folder):
         summary = runs.read_summary(folder)
