@@ -53,6 +53,7 @@ AREA_PARAMETERS = (
     "sidewalk",
     "bike_lane",
     "shoulder",
+    "restricted_road",
     "off_road",
 )
 TRANSITION_PARAMETERS = ("solid_line", "opposite_lane")

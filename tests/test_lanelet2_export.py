@@ -21,9 +21,11 @@ from dcpp_sumo.network.lanelet2_export import (  # noqa: E402
     export_lanelet2,
     is_walking_area,
     lanelet_subtype,
+    participant_tags,
 )
 from dcpp_sumo.network.netconvert import run_netconvert  # noqa: E402
 from dcpp_sumo.network.segments import Segment, SegmentMap, load_segment_map  # noqa: E402
+from tests import attribute_nets  # noqa: E402
 
 SHARED = Path(__file__).resolve().parents[2] / "shared" / "networks"
 REAL_NETS = [
@@ -272,10 +274,107 @@ def _segment(
         ({"parking"}, "e", frozenset(), "parking"),
         ({"shoulder"}, "e", frozenset({"emergency"}), "emergency_lane"),
         ({"shoulder"}, "e", frozenset(), "road_shoulder"),
+        ({"restricted_road"}, "e", frozenset({"delivery", "bicycle"}), "road"),
+        ({"junction", "restricted_road"}, ":J_0", frozenset({"delivery"}), "road"),
+        (set(), "e", frozenset(), "road"),  # closed: participant:vehicle=no
     ],
 )
 def test_lanelet_subtype(attributes, edge, allowed, subtype):
     assert lanelet_subtype(_segment(attributes, edge, allowed)) == subtype
+
+
+@pytest.mark.parametrize(
+    ("attributes", "allowed", "tags"),
+    [
+        ({"driving"}, {"passenger", "delivery"}, {}),
+        ({"bus_lane"}, {"bus", "taxi"}, {}),
+        (
+            {"restricted_road"},
+            {"bicycle", "delivery", "pedestrian"},
+            {
+                "participant:bicycle": "yes",
+                "participant:pedestrian": "yes",
+                "participant:vehicle:truck": "yes",
+                "sumo:allow": "bicycle delivery pedestrian",
+            },
+        ),
+        (
+            {"restricted_road"},
+            {"emergency", "authority"},
+            {"participant:vehicle:emergency": "yes", "sumo:allow": "authority emergency"},
+        ),
+        ({"restricted_road"}, {"private"}, {"participant:vehicle": "no", "sumo:allow": "private"}),
+        (set(), set(), {"participant:vehicle": "no"}),
+        ({"junction"}, set(), {"participant:vehicle": "no"}),
+    ],
+)
+def test_participant_tags(attributes, allowed, tags):
+    assert participant_tags(_segment(attributes, "e", frozenset(allowed))) == tags
+
+
+@pytest.fixture(scope="module")
+def permission_maps(tmp_path_factory):
+    """The hand-made permission net and the OSM import, exported and loaded by lanelet2."""
+    out = {}
+    for name, build in (
+        ("plain", attribute_nets.build_plain_net),
+        ("osm", attribute_nets.build_osm_net),
+    ):
+        directory = tmp_path_factory.mktemp(name)
+        segment_map = load_segment_map(build(directory))
+        export = export_lanelet2(segment_map, directory / "map.osm")
+        out[name] = segment_map, _load(export)
+    return out
+
+
+PASSES = {
+    # attribute: lanelet2 participants that must pass, and that must not
+    "driving": ({"VehicleCar", "VehicleTruck", "VehicleBus"}, set()),
+    "bus_lane": ({"VehicleBus"}, {"VehicleCar", "VehicleTruck"}),
+    "restricted_road": (set(), {"Vehicle", "VehicleCar"}),
+    "shoulder": (set(), {"Vehicle", "VehicleCar", "VehicleBus", "VehicleTruck"}),
+    "closed": (set(), {"Vehicle", "VehicleCar", "VehicleBus", "VehicleTruck", "Bicycle"}),
+}
+
+
+@pytest.mark.parametrize("name", ["plain", "osm"])
+def test_permission_nets_round_trip_with_participants(permission_maps, name):
+    """Who may pass each lanelet, asked of lanelet2's own German traffic rules."""
+    segment_map, lanelet_map = permission_maps[name]
+    rules = {
+        p: traffic_rules.create(
+            traffic_rules.Locations.Germany, getattr(traffic_rules.Participants, p)
+        )
+        for p in (
+            "Vehicle",
+            "VehicleCar",
+            "VehicleTruck",
+            "VehicleBus",
+            "Bicycle",
+            "VehicleEmergency",
+        )
+    }
+    seen = set()
+    for ll in lanelet_map.laneletLayer:
+        seg = segment_map[ll.attributes["sumo:id"]]
+        assert ll.attributes["subtype"] == lanelet_subtype(seg)
+        kind = next((a for a in PASSES if a in seg.attributes), None)
+        if kind is None and not seg.attributes - {"junction"}:
+            kind = "closed"
+        if kind is None:
+            continue
+        seen.add(kind)
+        must, must_not = PASSES[kind]
+        assert all(rules[p].canPass(ll) for p in must), (seg.id, kind)
+        assert not any(rules[p].canPass(ll) for p in must_not), (seg.id, kind)
+        if kind == "restricted_road":
+            assert ll.attributes["subtype"] == "road"
+            assert rules["VehicleTruck"].canPass(ll) == bool(seg.allowed & {"delivery", "truck"})
+            assert rules["VehicleEmergency"].canPass(ll) == ("emergency" in seg.allowed)
+            assert rules["Bicycle"].canPass(ll) == ("bicycle" in seg.allowed)
+    expected = {"driving", "bus_lane", "restricted_road"}
+    expected |= {"shoulder", "closed"} if name == "plain" else set()
+    assert expected <= seen
 
 
 @pytest.mark.parametrize(

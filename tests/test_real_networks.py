@@ -229,7 +229,7 @@ def expected_counts(name: str) -> dict[str, int]:
         lane_type = (xml[lane.getID()][0].get("type") or "").lower()
         if lane_type in SIDEWALK_TYPES or (lane.allows("pedestrian") and not motor):
             counts["sidewalk"] += 1
-        if lane.allows("bus") and not lane.allows("passenger"):
+        if lane.allows("bus") and not lane.allows("passenger") and not lane.allows("delivery"):
             counts["bus_lane"] += 1
         if lane.allows("passenger") and lane_type not in NON_DRIVING_TYPES:
             counts["driving"] += 1
@@ -261,7 +261,7 @@ def test_lane_attributes_match_sumolib_lane_by_lane(name):
         expected = {
             "sidewalk": lane_type in SIDEWALK_TYPES
             or ("pedestrian" in allowed and not allowed & MOTOR),
-            "bus_lane": "bus" in allowed and "passenger" not in allowed,
+            "bus_lane": "bus" in allowed and not allowed & {"passenger", "delivery"},
             "driving": "passenger" in allowed and lane_type not in NON_DRIVING_TYPES,
         }
         actual = {a: a in seg.attributes for a in expected}
@@ -413,7 +413,7 @@ def test_cli_network_info_json(name, capsys):
     smap = segment_map(name)
     assert info["segments"] == len(smap)
     assert set(info["by_attribute"]) == set(ATTRIBUTES)
-    assert len(info["by_attribute"]) == 10
+    assert len(info["by_attribute"]) == 11
     assert info["by_attribute"] == smap.count_by_attribute()
     assert info["solid_line_sides"] == smap.solid_line_sides
     assert info["skipped"] == len(smap.skipped)

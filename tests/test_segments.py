@@ -211,23 +211,67 @@ def _lane(**kw) -> LaneRecord:
     return LaneRecord(**base)
 
 
+BUILTIN_SERVICE = "bicycle delivery pedestrian"  # netconvert's highway.service
+BUILTIN_SERVICE_PSV = "bicycle bus delivery pedestrian"  # highway.service + psv=yes
+BUILTIN_TRACK = "bicycle moped motorcycle pedestrian"  # highway.track
+
+
 @pytest.mark.parametrize(
-    ("allowed", "lane_type", "expected"),
+    ("allowed", "lane_type", "beside", "expected"),
     [
-        ({"pedestrian"}, None, {"sidewalk"}),
-        ({"pedestrian", "bicycle"}, None, {"sidewalk", "bike_lane"}),
-        ({"bicycle"}, None, {"bike_lane"}),
-        ({"bus", "taxi"}, None, {"bus_lane"}),
-        ({"tram"}, None, {"rail"}),
-        ({"passenger", "tram", "bus"}, None, {"driving"}),
-        ({"passenger"}, "parking", {"parking"}),
-        ({"passenger"}, "driving", {"driving"}),
-        (set(), "shoulder", {"shoulder"}),
-        (set(), None, {"shoulder"}),
-        ({"emergency", "authority"}, None, {"shoulder"}),
+        ("pedestrian", None, False, {"sidewalk"}),
+        ("pedestrian bicycle", None, False, {"sidewalk", "bike_lane"}),
+        ("pedestrian emergency", None, True, {"sidewalk"}),  # services do not make a road
+        ("bicycle", None, False, {"bike_lane"}),
+        ("tram", None, False, {"rail"}),
+        ("tram emergency", None, True, {"rail"}),
+        ("passenger tram bus", None, False, {"driving"}),
+        ("passenger", "parking", False, {"parking"}),
+        ("passenger", "driving", False, {"driving"}),
+        # bus lanes: public transport (and services, bicycles, trams), never the ego or delivery
+        ("bus", None, False, {"bus_lane"}),
+        ("bus taxi", None, False, {"bus_lane"}),
+        ("bus coach taxi emergency authority bicycle", None, True, {"bus_lane"}),
+        ("authority bus emergency", None, False, {"bus_lane"}),  # OSM access=no + bus=yes
+        ("bus tram", None, False, {"bus_lane"}),
+        ("coach", None, False, {"bus_lane"}),
+        # restricted roads: closed to the ego, open to other motor traffic
+        (BUILTIN_SERVICE, None, False, {"restricted_road"}),
+        (BUILTIN_SERVICE_PSV, None, False, {"restricted_road"}),
+        (BUILTIN_TRACK, None, False, {"restricted_road"}),
+        ("bicycle delivery", None, True, {"restricted_road"}),
+        ("delivery", None, False, {"restricted_road"}),
+        ("truck trailer", None, True, {"restricted_road"}),
+        ("bus delivery", None, True, {"restricted_road"}),
+        ("taxi", None, False, {"restricted_road"}),
+        ("private", None, False, {"restricted_road"}),
+        ("hov bus", None, False, {"restricted_road"}),
+        ("emergency authority", None, False, {"restricted_road"}),  # a service road
+        # shoulders: the lane type, or nobody but the services beside a lane of the ego
+        ("", "shoulder", False, {"shoulder"}),
+        ("emergency", "border", False, {"shoulder"}),
+        ("", None, True, {"shoulder"}),
+        ("emergency authority", None, True, {"shoulder"}),
+        ("authority emergency", "parking", True, {"parking"}),
+        # nobody may use it and it is beside no road: outside every ODD
+        ("", None, False, set()),
+        ("ship wheelchair", None, False, set()),
     ],
 )
-def test_lane_attribute_rules(allowed, lane_type, expected):
+def test_lane_attribute_rules(allowed, lane_type, beside, expected):
     from dcpp_sumo.network.segments import lane_attributes
 
-    assert lane_attributes(_lane(allowed=frozenset(allowed), lane_type=lane_type)) == expected
+    lane = _lane(allowed=frozenset(allowed.split()), lane_type=lane_type)
+    assert lane_attributes(lane, beside_driving=beside) == expected
+
+
+def test_junction_lanes_take_the_same_rules():
+    from dcpp_sumo.network.segments import lane_attributes
+
+    lane = _lane(function="internal", allowed=frozenset(BUILTIN_SERVICE.split()))
+    assert lane_attributes(lane) == {"junction", "restricted_road"}
+    assert lane_attributes(_lane(function="internal")) == {"junction"}
+    assert lane_attributes(_lane(function="internal"), beside_driving=True) == {
+        "junction",
+        "shoulder",
+    }

@@ -39,7 +39,9 @@ Tags
 ----
 Lanelets: ``type=lanelet``, ``subtype`` from :func:`lanelet_subtype`, ``location=urban``,
 ``one_way=yes`` (``no`` for the pedestrian subtypes, which SUMO walks both ways),
-``speed_limit`` (``"<v> km/h"``), ``sumo:id``, ``sumo:edge``. Areas: ``subtype`` from
+``speed_limit`` (``"<v> km/h"``), ``sumo:id``, ``sumo:edge``; restricted roads and closed
+lanes also the ``participant:*`` whitelist of :func:`participant_tags` and ``sumo:allow``.
+Areas: ``subtype`` from
 :data:`AREA_SUBTYPE` (walking areas ``walkway``), ``location``, ``sumo:id``, ``sumo:kind``,
 ``sumo:edge``.
 
@@ -114,6 +116,23 @@ CHANGE_SUBTYPE = {
     (False, True): "dashed_solid",  # left lane → right lane only
 }
 """Line subtype by (lower lane may change left, upper lane may change right)."""
+PARTICIPANTS = {
+    "bus": "vehicle:bus",
+    "coach": "vehicle:bus",
+    "public_transport": "vehicle:bus",
+    "taxi": "vehicle:taxi",
+    "delivery": "vehicle:truck",
+    "truck": "vehicle:truck",
+    "trailer": "vehicle:truck",
+    "transport": "vehicle:truck",
+    "motorcycle": "vehicle:motorcycle",
+    "moped": "vehicle:motorcycle",
+    "emergency": "vehicle:emergency",
+    "public_emergency": "vehicle:emergency",
+    "bicycle": "bicycle",
+    "pedestrian": "pedestrian",
+}
+"""SUMO vehicle class → lanelet2 participant, for the participant tags of restricted roads."""
 
 
 @dataclass(frozen=True)
@@ -180,10 +199,12 @@ def is_walking_area(segment: Segment) -> bool:
 def lanelet_subtype(segment: Segment) -> str:
     """The lanelet2 ``subtype`` of a lane segment.
 
-    ``road`` (driving), ``crosswalk`` (sidewalk on a crossing edge), ``shared_walkway``
-    (sidewalk + bike lane), ``walkway``, ``bus_lane``, ``bicycle_lane``, ``rail`` (not a
-    lanelet2 value; no vehicle may pass), ``parking``, ``emergency_lane`` (shoulder open to
-    emergency vehicles) and ``road_shoulder`` (Autoware's value; other shoulders).
+    ``road`` (driving; also restricted roads and closed lanes, whose participant tags say who
+    may pass: :func:`participant_tags`), ``crosswalk`` (sidewalk on a crossing edge),
+    ``shared_walkway`` (sidewalk + bike lane), ``walkway``, ``bus_lane``, ``bicycle_lane``,
+    ``rail`` (not a lanelet2 value; no vehicle may pass), ``parking``, ``emergency_lane``
+    (shoulder open to emergency vehicles) and ``road_shoulder`` (Autoware's value; other
+    shoulders).
     """
     attrs = segment.attributes
     if "driving" in attrs:
@@ -197,10 +218,34 @@ def lanelet_subtype(segment: Segment) -> str:
         ("bike_lane", "bicycle_lane"),
         ("rail", "rail"),
         ("parking", "parking"),
+        ("restricted_road", "road"),
     ):
         if attribute in attrs:
             return subtype
-    return "emergency_lane" if "emergency" in segment.allowed else "road_shoulder"
+    if "shoulder" in attrs:
+        return "emergency_lane" if "emergency" in segment.allowed else "road_shoulder"
+    return "road"  # a closed lane: participant:vehicle=no
+
+
+def participant_tags(segment: Segment) -> dict[str, str]:
+    """lanelet2 participant overrides of a restricted road or closed lane (else none).
+
+    lanelet2 reads any ``participant:*`` tag as a whitelist: only the participants tagged
+    ``yes`` may pass. A restricted road lists the lanelet2 participants of its SUMO classes
+    (:data:`PARTICIPANTS`; never ``vehicle:car``, since the passenger car may not use it) and
+    keeps every class in ``sumo:allow``; a closed lane (no attribute), or a restricted road
+    whose classes lanelet2 does not know, gets ``participant:vehicle=no``: nobody passes.
+    """
+    attrs = segment.attributes - {"junction"}
+    if attrs and "restricted_road" not in attrs:
+        return {}
+    known = sorted(c for c in segment.allowed if c in PARTICIPANTS)
+    tags = {f"participant:{PARTICIPANTS[c]}": "yes" for c in known}
+    if not tags:
+        tags = {"participant:vehicle": "no"}
+    if segment.allowed:
+        tags["sumo:allow"] = " ".join(sorted(segment.allowed))
+    return tags
 
 
 def _speed_tag(speed: float) -> str:
@@ -219,6 +264,7 @@ def _lanelet_tags(segment: Segment, subtype: str) -> dict[str, str]:
     }
     if segment.edge:
         tags["sumo:edge"] = segment.edge
+    tags.update(participant_tags(segment))
     return tags
 
 

@@ -7,21 +7,34 @@ along a road, or a parking polygon. Each carries attributes from :data:`ATTRIBUT
 lane-change flag, opposite lanes). ``build_segment_map`` is pure; ``load_segment_map`` is the
 thin shell that reads the files.
 
-Attributes of a lane (first rule that applies per attribute; several may hold):
+Attributes of a lane (several may hold; "the ego" is :data:`EGO_CLASS`, the passenger car;
+"ordinary motor traffic" is every motor-vehicle class but the privileged services
+:data:`SERVICE_CLASSES` — emergency, authority, army, vip):
 
 - ``junction``: the lane is on an internal, crossing or walking-area edge.
 - OpenDRIVE-style lane ``type`` (lane attribute, or the edge ``type`` split by ``|``):
   sidewalk/walking → ``sidewalk``, parking → ``parking``, biking → ``bike_lane``,
   shoulder/border/stop/curb/restricted/median → ``shoulder``, rail/tram → ``rail``.
-- permissions: rail classes and no motor vehicle (a track of its own) → ``rail``;
-  pedestrians and no motor vehicle → ``sidewalk``; bicycles and no motor vehicle →
-  ``bike_lane``; bus but not passenger → ``bus_lane``;
-  passenger (and not typed as another kind) → ``driving``.
-- a lane with none of these (e.g. ``disallow="all"``, emergency-only) → ``shoulder``.
+- permissions: rail classes and no ordinary motor traffic (a track of its own) → ``rail``;
+  pedestrians and no ordinary motor traffic → ``sidewalk``; bicycles and no ordinary motor
+  traffic → ``bike_lane``; the ego may use it and it is not typed as another kind →
+  ``driving``.
+- ``bus_lane``: reserved for public transport: the ego may not use it, bus or coach may, and
+  no ordinary motor traffic besides bus, coach and taxi (services, bicycles, trams may).
+- ``restricted_road`` (untyped lanes only): the ego may not use it but other motor traffic
+  may and it is not a bus lane — OSM service roads and driveways (``delivery``), tracks
+  (``motorcycle moped``), private or truck-only access; and lanes only the services may use
+  that lie beside no lane of the ego (an emergency access road).
+- ``shoulder`` from permissions (untyped lanes only): nobody but the services may use it and
+  it lies beside (index ± 1 on its edge) a lane the ego may use — ``disallow="all"`` and
+  emergency lanes along a road.
+- anything else (``disallow="all"`` away from every road, exotic classes) has no attribute
+  but ``junction``: it is outside every ODD.
 """
 
 from __future__ import annotations
 
+import itertools
 import logging
 import math
 from collections import defaultdict
@@ -61,6 +74,7 @@ ATTRIBUTES = (
     "bike_lane",
     "parking",
     "shoulder",
+    "restricted_road",
     "off_road",
     "junction",
     "rail",
@@ -74,7 +88,34 @@ DEFAULT_OFF_ROAD_WIDTH = 2.0
 """Width of the off-road strips along road edges [m]."""
 EGO_CLASS = "passenger"
 
-RAIL_CLASSES = frozenset({"tram", "rail_urban", "rail", "rail_electric", "rail_fast"})
+RAIL_CLASSES = frozenset(
+    {
+        "tram",
+        "rail_urban",
+        "rail",
+        "rail_electric",
+        "rail_fast",
+        "rail_slow",
+        "cityrail",
+        "lightrail",
+        "subway",
+    }
+)
+SERVICE_CLASSES = frozenset(
+    {
+        "emergency",
+        "authority",
+        "army",
+        "vip",
+        "public_emergency",  # SUMO's deprecated aliases
+        "public_authority",
+        "public_army",
+    }
+)
+"""Privileged motor vehicles that may use lanes closed to everybody else (not "ordinary")."""
+BUS_CLASSES = frozenset({"bus", "coach", "public_transport"})
+PUBLIC_TRANSPORT_CLASSES = BUS_CLASSES | {"taxi"}
+"""The ordinary motor traffic a bus lane may allow (a bus class among it)."""
 MOTOR_CLASSES = frozenset(
     {
         "passenger",
@@ -89,13 +130,12 @@ MOTOR_CLASSES = frozenset(
         "moped",
         "evehicle",
         "hov",
-        "emergency",
-        "authority",
-        "army",
-        "vip",
         "custom1",
         "custom2",
+        "transport",  # deprecated alias of truck
+        "public_transport",  # deprecated alias of bus
     }
+    | SERVICE_CLASSES
 )
 TYPE_ATTRIBUTE = {
     "sidewalk": "sidewalk",
@@ -230,8 +270,11 @@ class SegmentMap:
         return tuple(shapely.total_bounds(polys))  # type: ignore[return-value]
 
 
-def lane_attributes(lane: LaneRecord) -> frozenset[str]:
-    """The attributes of a SUMO lane (rules in the module docstring)."""
+def lane_attributes(lane: LaneRecord, beside_driving: bool = False) -> frozenset[str]:
+    """The attributes of a SUMO lane (rules in the module docstring).
+
+    ``beside_driving``: a lane next to it on its edge (index ± 1) allows :data:`EGO_CLASS`.
+    """
     attrs: set[str] = set()
     if lane.function != "normal":
         attrs.add("junction")
@@ -239,20 +282,38 @@ def lane_attributes(lane: LaneRecord) -> frozenset[str]:
     if typed:
         attrs.add(typed)
     allowed = lane.allowed
-    motor = allowed & MOTOR_CLASSES
-    if allowed & RAIL_CLASSES and not motor:
+    ordinary = allowed & MOTOR_CLASSES - SERVICE_CLASSES
+    if allowed & RAIL_CLASSES and not ordinary:
         attrs.add("rail")
-    if "pedestrian" in allowed and not motor:
+    if "pedestrian" in allowed and not ordinary:
         attrs.add("sidewalk")
-    if "bicycle" in allowed and not motor:
+    if "bicycle" in allowed and not ordinary:
         attrs.add("bike_lane")
-    if "bus" in allowed and EGO_CLASS not in allowed:
+    if EGO_CLASS in allowed:
+        if typed is None:
+            attrs.add("driving")
+        return frozenset(attrs)
+    if ordinary & BUS_CLASSES and ordinary <= PUBLIC_TRANSPORT_CLASSES:
         attrs.add("bus_lane")
-    if EGO_CLASS in allowed and typed is None:
-        attrs.add("driving")
-    if not attrs - {"junction"}:
-        attrs.add("shoulder")
+    elif typed is None:
+        unused = not attrs - {"junction"}  # no pedestrian, bicycle or rail use either
+        if ordinary or (unused and allowed & SERVICE_CLASSES and not beside_driving):
+            attrs.add("restricted_road")
+        elif unused and beside_driving:
+            attrs.add("shoulder")
     return frozenset(attrs)
+
+
+def _beside_driving(net: NetRecord) -> frozenset[str]:
+    """Lanes with a neighbour on their edge (index ± 1) that :data:`EGO_CLASS` may use."""
+    out = set()
+    for edge in net.edges.values():
+        for lo, hi in itertools.pairwise(edge.lanes):
+            if EGO_CLASS in net.lanes[hi].allowed:
+                out.add(lo)
+            if EGO_CLASS in net.lanes[lo].allowed:
+                out.add(hi)
+    return frozenset(out)
 
 
 def _line(points: np.ndarray) -> LineString:
@@ -274,7 +335,7 @@ def _strip_polygon(left: np.ndarray, right: np.ndarray) -> Polygon | MultiPolygo
     return polygonal(Polygon(np.vstack([left, right[::-1]])))
 
 
-def _lane_segment(lane: LaneRecord, shape: np.ndarray) -> Segment:
+def _lane_segment(lane: LaneRecord, shape: np.ndarray, beside_driving: bool) -> Segment:
     half = lane.width / 2.0
     if lane.function == "walkingarea":
         return _area_segment(lane, shape)
@@ -286,7 +347,7 @@ def _lane_segment(lane: LaneRecord, shape: np.ndarray) -> Segment:
         source=lane.id,
         edge=lane.edge,
         index=lane.index,
-        attributes=lane_attributes(lane),
+        attributes=lane_attributes(lane, beside_driving),
         allowed=lane.allowed,
         length=lane.length,
         width=lane.width,
@@ -582,12 +643,13 @@ def build_segment_map(
     additional = additional or AdditionalRecord()
     lanes: dict[str, Segment] = {}
     skipped: list[str] = []
+    beside = _beside_driving(net)
     for lane in net.lanes.values():
         shape = _lane_shape(lane)
         if shape is None:
             skipped.append(lane.id)
             continue
-        lanes[lane.id] = _lane_segment(lane, shape)
+        lanes[lane.id] = _lane_segment(lane, shape, lane.id in beside)
     kept = set(lanes)
     opposite = _opposites(net, kept)
     left, right = _neighbours(net, kept)
