@@ -218,7 +218,13 @@ class ExactChecker:
         return ~bad
 
     def all_valid(self, poses: np.ndarray) -> bool:
-        return bool(len(poses) == 0 or self.valid(poses).all())
+        """Every pose valid; every third is checked first (most layouts tried fail)."""
+        if len(poses) == 0:
+            return True
+        sparse = np.zeros(len(poses), dtype=bool)
+        sparse[::3] = True
+        sparse[-1] = True
+        return bool(self.valid(poses[sparse]).all() and self.valid(poses[~sparse]).all())
 
 
 # --- the layout search ----------------------------------------------------------------------
