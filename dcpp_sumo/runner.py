@@ -9,6 +9,7 @@ runs several strategies of a scenario with the same seed and demand and writes `
 
 from __future__ import annotations
 
+import faulthandler
 import logging
 import math
 import multiprocessing
@@ -21,6 +22,7 @@ import sys
 import threading
 import time
 import traceback
+import xml.etree.ElementTree as ET
 from collections.abc import Mapping, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
@@ -29,13 +31,15 @@ from pathlib import Path
 from typing import Any
 
 from dcpp_sumo import __version__, candidates, demand, runs
+from dcpp_sumo.cosim import clearance
 from dcpp_sumo.cosim.assistance import AssistanceLoop, Event, Mode, Phase
 from dcpp_sumo.cosim.ego import AV_CLASS, AutomatedEgo, open_nominal_lanes
 from dcpp_sumo.cosim.session import EGO_ID, SumoSession, sumo_command
 from dcpp_sumo.drivable import default_width
 from dcpp_sumo.errors import DcppError
 from dcpp_sumo.fileio import atomic_dir, write_json, write_text
-from dcpp_sumo.network.prepare import prepared_net
+from dcpp_sumo.network.netconvert import run_tool, sumo_binary
+from dcpp_sumo.network.prepare import has_opposites, prepared_net
 from dcpp_sumo.network.segments import SegmentMap, load_segment_map
 from dcpp_sumo.scenario import REPO_ROOT, UNTIL_END, Scenario, parse_scenario
 
@@ -72,6 +76,14 @@ AV_STANDING_GAP = 12.0
 EDGE_SAMPLE_PERIOD = 1.0
 """Vehicles on the obstacles' edges are sampled every this many seconds (blocked_edge.parquet)."""
 SSM_OPTIONS = ["--device.ssm.measures", "TTC DRAC PET", "--device.ssm.thresholds", "3.0 3.0 2.0"]
+HEARTBEAT_PERIOD = 60.0
+"""run.log gets a line every this many simulated seconds (where a crashed run had got to)."""
+SAFETY_RADIUS = 30.0
+"""While the ego is assisted, road users within this distance [m] of it (SUMO's position: the
+front bumper) enter the geometric safety check (every overlap is within it: a bus overlapping
+the ego has its front within the two lengths)."""
+REPLAY_PREFIX = "replay-"
+"""``sumo -c sumo.sumocfg`` writes its outputs with this prefix (the run's own stay intact)."""
 TRAJECTORY_COLUMNS = (
     "time", "x", "y", "yaw", "speed", "lane", "pos", "segment", "phase", "assisted",
     "odd_parameter",
@@ -97,7 +109,7 @@ def net_for(scenario: Scenario) -> Path:
 def _demand_files(scenario: Scenario, net: Path, folder: Path) -> list[Path]:
     files = list(scenario.demand.route_files)
     if scenario.demand.random_trips is not None:
-        out = folder / "demand.rou.xml"
+        out = folder / runs.DEMAND_ROUTES
         seed = scenario.simulation.seed
         demand.random_trips(
             net, scenario.demand.random_trips, seed, out, scenario.odd.vehicle_class,
@@ -108,7 +120,7 @@ def _demand_files(scenario: Scenario, net: Path, folder: Path) -> list[Path]:
 
 
 def _edgedata_file(folder: Path) -> Path:
-    path = folder / "edgedata.add.xml"
+    path = folder / runs.EDGEDATA_ADDITIONAL
     write_text(
         path,
         f'<additional>\n    <edgeData id="edgedata" file="{runs.EDGEDATA}" period="60" '
@@ -117,28 +129,141 @@ def _edgedata_file(folder: Path) -> Path:
     return path
 
 
-def _command(scenario: Scenario, net: Path, routes: list[Path], folder: Path) -> list[str]:
+def ssm_vehicles(scenario: Scenario, plan: StrategyPlan, routes: Sequence[Path],
+                 opposites: bool) -> list[str]:  # fmt: skip
+    """The vehicles that carry SUMO's SSM device.
+
+    SUMO 1.28's SSM device crashes SUMO (signal 11) when the vehicle carrying it overtakes
+    through the oncoming lane and its look-ahead reaches an edge without an opposite lane
+    (docs/runs.md, "SUMO crashes"). So on a net with opposite lanes (``opposites``) only the
+    automated ego carries it: SUMO never drives it into the oncoming lane itself
+    (``lcOpposite`` 0; ``moveToXY`` maps it onto that lane as onto any other). Elsewhere the
+    ego and every vehicle whose route uses an obstacle's edge carry it.
+    """
+    if opposites:
+        return [scenario.ego.id] if plan.automated else []
+    edges = {o.edge for o in scenario.obstacles}
+    return [scenario.ego.id, *demand.vehicles_using(routes, edges)]
+
+
+def _command(scenario: Scenario, net: Path, routes: list[Path], folder: Path,
+             ssm: Sequence[str]) -> list[str]:  # fmt: skip
     sim = scenario.simulation
     additional = [*scenario.network.additional, _edgedata_file(folder)]
     cmd = sumo_command(net, routes, additional, sim.seed, sim.step_length, sim.end, folder)
-    watched = demand.vehicles_using(routes, {o.edge for o in scenario.obstacles})
     cmd += ["--scale", f"{scenario.demand.scale:g}", "--tripinfo-output.write-unfinished", "true"]
-    cmd += ["--device.ssm.explicit", ",".join([scenario.ego.id, *watched])]
-    cmd += ["--device.ssm.file", str(folder / runs.SSM), *SSM_OPTIONS]
+    if ssm:
+        cmd += ["--device.ssm.explicit", ",".join(ssm)]
+        cmd += ["--device.ssm.file", str(folder / runs.SSM), *SSM_OPTIONS]
     return [*cmd, "--log", str(folder / runs.SUMO_LOG)]
 
 
-def _add_types(session: SumoSession, scenario: Scenario, segment_map: SegmentMap) -> None:
+def _types(scenario: Scenario, segment_map: SegmentMap) -> dict[str, dict[str, Any]]:
+    """Vehicle type id → the parameters the run gives it (copied from SUMO's default type)."""
     vt = scenario.ego.vtype
     size = {"length": vt.length, "width": vt.width, "max_speed": vt.max_speed,
             "accel": vt.accel, "decel": vt.decel}  # fmt: skip
-    session.add_type(HUMAN_TYPE, **size, color=(40, 120, 255, 255))
-    session.add_type(AV_TYPE, **size, min_gap=AV_STANDING_GAP, vclass=AV_CLASS,
-                     color=(255, 0, 255, 255))  # fmt: skip
+    types = {
+        HUMAN_TYPE: {**size, "color": (40, 120, 255, 255)},
+        AV_TYPE: {**size, "min_gap": AV_STANDING_GAP, "vclass": AV_CLASS,
+                  "color": (255, 0, 255, 255)},
+    }  # fmt: skip
     for o in scenario.obstacles:
         width = o.width if o.width is not None else default_width(segment_map[o.lane].width)
-        session.add_type(f"obstacle_{o.id}", length=o.length, width=width,
-                         color=OBSTACLE_COLOURS[o.kind])  # fmt: skip
+        types[f"obstacle_{o.id}"] = {"length": o.length, "width": width,
+                                     "color": OBSTACLE_COLOURS[o.kind]}  # fmt: skip
+    return types
+
+
+TYPE_ATTRIBUTES = {"length": "length", "width": "width", "max_speed": "maxSpeed",
+                   "accel": "accel", "decel": "decel", "min_gap": "minGap", "vclass": "vClass",
+                   "color": "color"}  # fmt: skip
+"""A :func:`_types` parameter → its ``<vType>`` attribute."""
+
+
+def _vtype(type_id: str, params: Mapping[str, Any], **extra: str) -> ET.Element:
+    attrs = {"id": type_id}
+    for key, value in params.items():
+        if isinstance(value, tuple):
+            value = ",".join(str(v) for v in value)
+        attrs[TYPE_ATTRIBUTES.get(key, key)] = value if isinstance(value, str) else f"{value:g}"
+    return ET.Element("vType", {**attrs, **extra})
+
+
+def replay_routes(scenario: Scenario, plan: StrategyPlan, types: Mapping[str, Mapping[str, Any]],
+                  route: Sequence[str]) -> str:  # fmt: skip
+    """``replay.rou.xml``: what the run adds through libsumo, as plain SUMO input: the ego's
+    and the obstacles' types, the obstacles (inserted where and when the run inserts them,
+    with their stops) and the ego on its route. The automated ego gets the ODD profile's
+    vehicle class (the permissions of its own class are set through libsumo) and keeps
+    ``lcOpposite="0"``; nobody drives it (it waits where the run's ego would be assisted)."""
+    root = ET.Element("routes")
+    root.append(ET.Comment(" written by dcpp_sumo for sumo.sumocfg (docs/runs.md) "))
+    vtype = AV_TYPE if plan.automated else HUMAN_TYPE
+    ego_type = dict(types[vtype])
+    extra = {}
+    if plan.automated:
+        ego_type["vclass"] = scenario.odd.vehicle_class
+        extra["lcOpposite"] = "0"
+    root.append(_vtype(vtype, ego_type, **extra))
+    vehicles = []
+    ego = ET.Element("vehicle", {"id": EGO_ID, "type": vtype,
+                                 "depart": f"{scenario.ego.depart:g}",
+                                 "departLane": str(scenario.ego.depart_lane)})  # fmt: skip
+    ET.SubElement(ego, "route", {"edges": " ".join(route)})
+    vehicles.append((scenario.ego.depart, ego))
+    for o in scenario.obstacles if plan.obstacles else ():
+        root.append(_vtype(f"obstacle_{o.id}", types[f"obstacle_{o.id}"]))
+        duration = scenario.simulation.end + 1.0 if o.duration == UNTIL_END else o.duration
+        car = ET.Element("vehicle", {"id": o.id, "type": f"obstacle_{o.id}",
+                                     "depart": f"{o.begin:g}",
+                                     "departPos": f"{max(o.pos - 0.5, o.length):g}",
+                                     "departLane": str(o.lane_index)})  # fmt: skip
+        ET.SubElement(car, "route", {"edges": o.edge})
+        ET.SubElement(car, "stop", {"lane": o.lane, "endPos": f"{o.pos:g}",
+                                    "duration": f"{duration:g}"})  # fmt: skip
+        vehicles.append((o.begin, car))
+    for _, element in sorted(vehicles, key=lambda v: v[0]):  # SUMO wants them by departure
+        root.append(element)
+    ET.indent(root, space="    ")
+    return ET.tostring(root, encoding="unicode") + "\n"
+
+
+STRING_PATHS = ("device.ssm.file",)
+"""Options that name files but that SUMO's ``--save-configuration.relative`` leaves alone."""
+
+
+def write_replay_config(cmd: Sequence[str], folder: Path) -> Path | None:
+    """``sumo.sumocfg``: SUMO's own configuration of the run's command line ``cmd`` (SUMO
+    writes it: ``--save-configuration``, paths relative to the folder) with ``replay.rou.xml``
+    added to the route files and the outputs prefixed ``replay-``. None (and a warning) when
+    SUMO cannot write it: the run goes on without."""
+    args = list(cmd[1:])
+    extra = str((folder / runs.REPLAY_ROUTES).resolve())
+    if "-r" in args:
+        args[args.index("-r") + 1] += f",{extra}"
+    else:
+        args += ["-r", extra]
+    out = (folder / runs.SUMO_CONFIG).resolve()
+    args += ["--output-prefix", REPLAY_PREFIX, "--save-configuration", str(out),
+             "--save-configuration.relative", "true"]  # fmt: skip
+    try:
+        run_tool([str(sumo_binary("sumo")), *args], "sumo --save-configuration")
+        tree = ET.parse(out)
+        for element in tree.getroot().iter():
+            if element.tag in STRING_PATHS and element.get("value"):  # SUMO left them as given
+                path = Path(element.get("value")).resolve()
+                element.set("value", os.path.relpath(path, out.parent))
+        tree.write(out, encoding="UTF-8", xml_declaration=True)
+    except (DcppError, OSError, ET.ParseError) as exc:
+        log.warning("no %s: %s", runs.SUMO_CONFIG, exc)
+        return None
+    return out
+
+
+def _add_types(session: SumoSession, types: Mapping[str, Mapping[str, Any]]) -> None:
+    for type_id, params in types.items():
+        session.add_type(type_id, **params)
 
 
 def _place_obstacles(session: SumoSession, scenario: Scenario) -> None:
@@ -176,6 +301,8 @@ class RunRecord:
     passed_obstacle_edges: set[str] = field(default_factory=set)
     ego_arrived: float | None = None
     end_time: float = 0.0
+    clearance: clearance.ClearanceLog = field(default_factory=clearance.ClearanceLog)
+    safety_s: float = 0.0  # wall-clock time [s] of the geometric safety check
 
 
 def _parameter_labels(segment_map: SegmentMap, scenario: Scenario, route: Sequence[str]):
@@ -203,16 +330,22 @@ def _parameter_labels(segment_map: SegmentMap, scenario: Scenario, route: Sequen
 
 
 def _simulate(session: SumoSession, scenario: Scenario, loop: AssistanceLoop, ego: AutomatedEgo,
-              segment_map: SegmentMap, automated: bool, rec: RunRecord) -> None:  # fmt: skip
+              segment_map: SegmentMap, automated: bool, rec: RunRecord,
+              clock: Any = None) -> None:  # fmt: skip
+    """The simulation loop. ``clock.value`` (a shared value, when given) holds the simulated
+    time [s] of the last completed step: the parent process reads it when SUMO crashes."""
     sim = scenario.simulation
     obstacle_ids = {o.id for o in scenario.obstacles}
     obstacle_edges = sorted({o.edge for o in scenario.obstacles})
     obstacle_lanes = sorted({o.lane for o in scenario.obstacles})
     label = _parameter_labels(segment_map, scenario, ego.route)
-    next_sample = 0.0
+    next_sample, next_beat = 0.0, HEARTBEAT_PERIOD
+    watching = False  # the geometric safety check is on (the ego is assisted)
     while session.time < sim.end - 1e-9:
         session.step()
         now = session.time
+        if clock is not None:
+            clock.value = now
         for vid in session.emergency_brakes():
             if vid == EGO_ID:
                 rec.ego_emergency_brakes += 1
@@ -235,11 +368,44 @@ def _simulate(session: SumoSession, scenario: Scenario, loop: AssistanceLoop, eg
         for lane in obstacle_lanes:
             rec.max_queue = max(rec.max_queue, session.halting(lane))
         if rec.ego_arrived is None and session.present(EGO_ID):
+            if watching:
+                _check_clearance(session, now, rec)
             phase = loop.step(now)
             _record_ego(session, segment_map, phase, label, now, rec)
-        if session.remaining() == 0:
+            if (automated and phase != Phase.NOMINAL) != watching:
+                watching = _watch(session, not watching, rec)
+        elif watching:
+            watching = _watch(session, False, rec)
+        remaining = session.remaining()
+        if now >= next_beat - 1e-9:
+            next_beat += HEARTBEAT_PERIOD
+            log.info("t=%.1f s: %d vehicles running or to come", now, remaining)
+        if remaining == 0:
             break
+    rec.clearance.pause()
     rec.end_time = session.time
+
+
+def _watch(session: SumoSession, on: bool, rec: RunRecord) -> bool:
+    """Start or stop the geometric safety check (SUMO's context subscriptions around the ego)."""
+    if on:
+        session.watch_around(EGO_ID, SAFETY_RADIUS)
+    else:
+        session.unwatch_around(EGO_ID)
+        rec.clearance.pause()
+    return on
+
+
+def _check_clearance(session: SumoSession, now: float, rec: RunRecord) -> None:
+    """The ego's distance to every road user around it (vehicles, obstacles, persons), from
+    their footprints (shapely), as of this step."""
+    started = time.perf_counter()
+    ego, others, rows = session.around(EGO_ID)
+    if ego is None:  # SUMO lists the ego in its own context; should it not
+        st = session.state(EGO_ID)
+        ego = (st.x, st.y, st.angle, st.length, st.width)
+    rec.clearance.update(now, ego, others, rows)
+    rec.safety_s += time.perf_counter() - started
 
 
 def _event(now: float, kind: str, details: str = "") -> Event:
@@ -364,10 +530,21 @@ def _moved_at(trajectory: Sequence[tuple]):
     return moved_at
 
 
+def sumo_ego_collisions(collisions) -> list[tuple[float, str]]:
+    """``(time [s], the other party)`` of each record of SUMO's collision output that involves
+    the ego."""
+    mine = collisions[(collisions["collider"] == EGO_ID) | (collisions["victim"] == EGO_ID)]
+    return [
+        (float(t), victim if collider == EGO_ID else collider)
+        for t, collider, victim in zip(mine["time"], mine["collider"], mine["victim"], strict=True)
+    ]
+
+
 def traffic_summary(tripinfo, exclude: set[str], rec: RunRecord, stats: Mapping,
-                    collisions) -> dict:  # fmt: skip
+                    collisions, ego_contacts: Sequence[clearance.Contact]) -> dict:  # fmt: skip
     """Network-wide figures of everybody but the ego and the obstacles (SUMO's outputs);
-    ``collisions``: SUMO's collision output (every collision, the ego's included)."""
+    ``collisions``: SUMO's collision output (every collision, the ego's included);
+    ``ego_contacts``: the ego's distinct contacts (:func:`clearance.merge_contacts`)."""
     others = tripinfo.loc[[i for i in tripinfo.index if i not in exclude]]
     through = others.loc[[i for i in others.index if i in rec.passed_obstacle_edges]]
     return {
@@ -380,9 +557,8 @@ def traffic_summary(tripinfo, exclude: set[str], rec: RunRecord, stats: Mapping,
         "max_queue_vehicles": rec.max_queue,
         "teleports": int(stats.get("teleports.total", 0)),
         "collisions": len(collisions),
-        "ego_collisions": int(
-            ((collisions["collider"] == EGO_ID) | (collisions["victim"] == EGO_ID)).sum()
-        ),
+        "ego_collisions": sum(c.counted for c in ego_contacts),
+        "ego_overlaps": sum("geometric" in c.seen_by for c in ego_contacts),
         "emergency_brakes": len(rec.emergency_brakes),
         "ego_emergency_brakes": rec.ego_emergency_brakes,
     }
@@ -425,11 +601,13 @@ def manifest(scenario: Scenario, strategy: str, command: Sequence[str]) -> dict[
     }
 
 
-def run_strategy(scenario: Scenario, strategy: str, folder: Path,
-                 command: Sequence[str] = ()) -> dict[str, Any]:  # fmt: skip
+def run_strategy(scenario: Scenario, strategy: str, folder: Path, command: Sequence[str] = (),
+                 clock: Any = None) -> dict[str, Any]:  # fmt: skip
     """Simulate ``scenario`` with ``strategy`` in this process; write the run into ``folder``.
 
-    Returns the summary (also written last, as ``summary.json``).
+    Before the first step the folder gets ``sumo.sumocfg`` and ``replay.rou.xml`` (plain
+    SUMO's replay of the run). ``clock``: see :func:`_simulate`. Returns the summary (also
+    written last, as ``summary.json``).
     """
     plan = STRATEGY_PLANS[strategy]
     started = time.perf_counter()
@@ -440,12 +618,18 @@ def run_strategy(scenario: Scenario, strategy: str, folder: Path,
     segment_map = load_segment_map(net, scenario.network.additional)
     placed = scenario.obstacles if plan.obstacles else ()
     rec = RunRecord()
-    with SumoSession(_command(scenario, net, routes, folder)) as session:
-        _add_types(session, scenario, segment_map)
+    types = _types(scenario, segment_map)
+    ssm = ssm_vehicles(scenario, plan, routes, scenario.network.prepare or has_opposites(net))
+    cmd = _command(scenario, net, routes, folder, ssm)
+    with SumoSession(cmd) as session:
+        _add_types(session, types)
         if plan.automated:
             open_nominal_lanes(session, segment_map, scenario.odd)
         vtype = AV_TYPE if plan.automated else HUMAN_TYPE
         route = _ego_route(session, scenario, vtype)
+        write_text(folder / runs.REPLAY_ROUTES,
+                   replay_routes(scenario, plan, types, route))  # fmt: skip
+        write_replay_config(cmd, folder)
         session.add_vehicle(EGO_ID, route, scenario.ego.depart, vtype,
                             depart_lane=str(scenario.ego.depart_lane))  # fmt: skip
         if placed:
@@ -458,8 +642,11 @@ def run_strategy(scenario: Scenario, strategy: str, folder: Path,
         operator = scenario.operator.build(scenario.simulation.seed)
         loop = AssistanceLoop(ego, operator, scenario.assistance, plan.mode)
         sim_started = time.perf_counter()
-        _simulate(session, scenario, loop, ego, segment_map, plan.automated, rec)
+        _simulate(session, scenario, loop, ego, segment_map, plan.automated, rec, clock)
         sim_wall = time.perf_counter() - sim_started
+    if rec.clearance.steps:
+        log.info("safety check: %d steps, %.1f µs a step", rec.clearance.steps,
+                 rec.safety_s / rec.clearance.steps * 1e6)  # fmt: skip
     events = sorted(loop.events, key=lambda e: e.time)
     for i, rnd in enumerate(loop.rounds, start=1):
         write_json(runs.candidates_path(folder, i), candidates.to_json(rnd))
@@ -474,6 +661,7 @@ def run_strategy(scenario: Scenario, strategy: str, folder: Path,
         "simulation_wall_without_planning_s": round(sim_wall - planning_s, 3),
         "simulated_s": round(rec.end_time, 3),
         "sim_s_per_wall_s": round(rec.end_time / sim_wall, 2) if sim_wall > 0 else None,
+        "safety_check_s": round(rec.safety_s, 3),
     }
     runs.write_summary(folder, summary)
     return summary
@@ -492,6 +680,10 @@ def _summary(scenario, strategy, plan, loop, ego, rec: RunRecord, folder: Path) 
         round(float(tripinfo.loc[EGO_ID, "timeLoss"]), 3) if EGO_ID in tripinfo.index else None
     )
     ego_part["executions"] = len(loop.executed)
+    low = rec.clearance.min_clearance
+    ego_part["min_clearance_m"] = None if low is None else round(low, 3)
+    collisions = runs.read_collisions(folder / runs.COLLISIONS)
+    contacts = clearance.merge_contacts(rec.clearance, sumo_ego_collisions(collisions))
     exclude = {EGO_ID, *(o.id for o in scenario.obstacles)}
     status = ego_part.pop("status")
     if not plan.automated:
@@ -503,17 +695,17 @@ def _summary(scenario, strategy, plan, loop, ego, rec: RunRecord, folder: Path) 
         "seed": scenario.simulation.seed,
         "scenario": scenario.name,
         "ego": ego_part,
-        "traffic": traffic_summary(
-            tripinfo, exclude, rec, stats, runs.read_collisions(folder / runs.COLLISIONS)
-        ),
+        "traffic": traffic_summary(tripinfo, exclude, rec, stats, collisions, contacts),
+        "contacts": [c.as_dict() for c in contacts],
     }
 
 
 # --- isolation and pairing -------------------------------------------------------------------
 
 
-FAILED_KEEP = frozenset({runs.MANIFEST, runs.RUN_LOG, runs.SUMO_LOG})
-"""What stays in the folder of a failed run (besides its summary): no half-written outputs."""
+FAILED_KEEP = frozenset({runs.MANIFEST, runs.RUN_LOG, runs.SUMO_LOG, *runs.REPLAY_INPUTS})
+"""What stays in the folder of a failed run (besides its summary): the manifest, the logs and
+what ``sumo -c sumo.sumocfg`` needs to replay it; no half-written outputs."""
 LOG_TAIL = 20
 
 
@@ -547,10 +739,11 @@ def _die_with_parent() -> None:
 
 
 def _child(document: dict, source: str, strategy: str, folder: str, command: list[str],
-           parent: int) -> None:  # fmt: skip
+           parent: int, clock: Any = None) -> None:  # fmt: skip
     """Entry point of a run's own process: log to run.log, simulate, write the folder (which
     the parent made). Ends at once when the parent is gone already (killed while this process
-    started)."""
+    started). A fatal signal writes the Python stack to run.log (faulthandler); ``clock`` is
+    the shared value the simulated time goes to."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle
     _die_with_parent()
     out = Path(folder)
@@ -564,8 +757,10 @@ def _child(document: dict, source: str, strategy: str, folder: str, command: lis
     root = logging.getLogger()
     root.addHandler(handler)
     root.setLevel(logging.INFO)
+    crash_log = open(out / runs.RUN_LOG, "a", encoding="utf-8")  # noqa: SIM115 (until exit)
+    faulthandler.enable(file=crash_log)
     try:
-        run_strategy(parse_scenario(document, source), strategy, out, command)
+        run_strategy(parse_scenario(document, source), strategy, out, command, clock)
     except BaseException:
         log.error("run failed:\n%s", traceback.format_exc())
         handler.flush()
@@ -573,7 +768,9 @@ def _child(document: dict, source: str, strategy: str, folder: str, command: lis
 
 
 def _failed(folder: Path, document: Mapping, strategy: str, error: str) -> dict[str, Any]:
-    """Record a failed run: keep the manifest and logs, drop partial outputs, write a summary."""
+    """Record a failed run: keep the manifest, the logs and the replay configuration (with
+    copies of the inputs it names from outside the folder: the folder replays anywhere), drop
+    partial outputs, write a summary."""
     for path in folder.iterdir() if folder.exists() else ():
         if path.name not in FAILED_KEEP:
             if path.is_dir():
@@ -581,6 +778,11 @@ def _failed(folder: Path, document: Mapping, strategy: str, error: str) -> dict[
             else:
                 path.unlink()
     folder.mkdir(parents=True, exist_ok=True)
+    if (folder / runs.SUMO_CONFIG).is_file():
+        try:
+            runs.bundle_inputs(folder)
+        except (OSError, DcppError, ET.ParseError) as exc:
+            log.warning("%s: inputs not copied into the failed run's folder: %s", folder, exc)
     tail: list[str] = []
     for name in (runs.RUN_LOG, runs.SUMO_LOG):
         if (folder / name).is_file():
@@ -599,11 +801,50 @@ def _failed(folder: Path, document: Mapping, strategy: str, error: str) -> dict[
     return summary
 
 
-def _error_of(folder: Path, exitcode: int) -> str:
+CRASH_MARKERS = ("terminate called", "what():", "Error:", "Fatal Python error")
+"""Lines of sumo.log that say why a process died (C++ exceptions, SUMO's errors, faulthandler)."""
+
+
+def _crash_line(folder: Path) -> str | None:
+    """The last line of sumo.log or run.log that tells why the process died, if any."""
+    for name in (runs.SUMO_LOG, runs.RUN_LOG):
+        path = folder / name
+        if not path.is_file():
+            continue
+        lines = path.read_text(encoding="utf-8", errors="replace").splitlines()[-200:]
+        found = [ln.strip() for ln in lines if any(m in ln for m in CRASH_MARKERS)]
+        if found:
+            return found[-1]
+    return None
+
+
+def crash_message(folder: Path, signum: int, simulated: float | None) -> str:
+    """One line on a run whose process died of signal ``signum``: the signal, the simulated
+    time [s] of the last completed step (``simulated``; None or < 0: before the first step),
+    what SUMO or faulthandler left in the logs, and how to replay."""
+    try:
+        name = f"{signum} ({signal.Signals(signum).name})"
+    except ValueError:
+        name = str(signum)
+    when = (
+        "before the first simulation step"
+        if simulated is None or simulated < 0
+        else f"after simulated time {simulated:.1f} s (the last step completed)"
+    )
+    message = f"the run's process was killed by signal {name} {when}: SUMO (or OMPL) crashed"
+    cause = _crash_line(folder)
+    if cause:
+        message += f"; {cause}"
+    if (folder / runs.SUMO_CONFIG).is_file():
+        message += f"; replay: sumo -c {runs.SUMO_CONFIG} in the run's folder"
+    return message
+
+
+def _error_of(folder: Path, exitcode: int, simulated: float | None = None) -> str:
     """The last error line a failed child left in run.log, or how the process ended."""
     log_file = folder / runs.RUN_LOG
     if exitcode < 0:
-        return f"the run's process was killed by signal {-exitcode} (a crash in SUMO or OMPL?)"
+        return crash_message(folder, -exitcode, simulated)
     if log_file.is_file():
         lines = [ln for ln in log_file.read_text(errors="replace").splitlines() if ln.strip()]
         if lines:
@@ -618,9 +859,10 @@ def simulate_document(document: Mapping, source: str, strategy: str, folder: Pat
     there as ``status: "failed"``. Returns the summary. RunCancelled after :func:`cancel_all`."""
     ctx = multiprocessing.get_context("spawn")
     folder.mkdir(parents=True, exist_ok=True)
+    clock = ctx.Value("d", -1.0, lock=False)  # the child's simulated time [s]
     proc = ctx.Process(
         target=_child,
-        args=(dict(document), source, strategy, str(folder), list(command), os.getpid()),
+        args=(dict(document), source, strategy, str(folder), list(command), os.getpid(), clock),
     )
     with _LIVE_LOCK:
         if CANCELLED.is_set():
@@ -640,7 +882,8 @@ def simulate_document(document: Mapping, source: str, strategy: str, folder: Pat
         return summary
     if CANCELLED.is_set():
         raise RunCancelled(f"{strategy}: cancelled")
-    return _failed(folder, document, strategy, _error_of(folder, proc.exitcode or 0))
+    error = _error_of(folder, proc.exitcode or 0, clock.value)
+    return _failed(folder, document, strategy, error)
 
 
 def simulate_in_process(scenario: Scenario, strategy: str, folder: Path,

@@ -10,6 +10,7 @@ reports) reads runs through the functions here.
 from __future__ import annotations
 
 import json
+import shutil
 import xml.etree.ElementTree as ET
 from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
@@ -35,6 +36,18 @@ EDGEDATA = "edgedata.xml"
 SSM = "ssm.xml"
 SUMO_LOG = "sumo.log"
 RUN_LOG = "run.log"
+SUMO_CONFIG = "sumo.sumocfg"
+REPLAY_ROUTES = "replay.rou.xml"
+DEMAND_ROUTES = "demand.rou.xml"
+DEMAND_TRIPS = "demand.trips.xml"
+EDGEDATA_ADDITIONAL = "edgedata.add.xml"
+INPUTS = "inputs"
+REPLAY_INPUTS = (SUMO_CONFIG, REPLAY_ROUTES, DEMAND_ROUTES, DEMAND_TRIPS, EDGEDATA_ADDITIONAL,
+                 INPUTS)  # fmt: skip
+"""What ``sumo -c sumo.sumocfg`` reads from a run folder (``inputs/``: copies of the files
+from outside, made when a run fails: :func:`bundle_inputs`)."""
+CONFIG_INPUTS = ("net-file", "route-files", "additional-files")
+"""The options of ``sumo.sumocfg`` that name input files."""
 EVENT_COLUMNS = ("time", "kind", "details")
 TIMING_KEYS = frozenset({"timing", "planning_ms"})
 """Summary keys that hold wall-clock measurements (they differ between identical runs)."""
@@ -72,6 +85,41 @@ def write_trajectory(path: Path, rows: Sequence[Mapping[str, Any]], columns: Seq
 def write_summary(folder: Path, summary: Mapping[str, Any]) -> Path:
     """``summary.json`` (written last: its presence marks the run complete)."""
     return write_json(Path(folder) / SUMMARY, summary)
+
+
+def bundle_inputs(folder: Path) -> list[Path]:
+    """Make a run folder replayable on its own: copy the input files ``sumo.sumocfg`` names
+    from outside the folder (the net, which may be a prepared net in the cache, the scenario's
+    route and additional files) into ``inputs/`` and point the configuration at the copies.
+    Returns the copies. (Files that those files name in turn are not followed.)"""
+    folder = Path(folder).resolve()
+    config = folder / SUMO_CONFIG
+    tree = ET.parse(config)
+    copies: list[Path] = []
+    taken: set[str] = set()
+    for element in tree.getroot().iter():
+        if element.tag not in CONFIG_INPUTS or not element.get("value"):
+            continue
+        values = []
+        for value in element.get("value").split(","):
+            source = (folder / value).resolve()
+            if source.is_relative_to(folder) or not source.is_file():
+                values.append(value)
+                continue
+            name = source.name
+            while name in taken:
+                name = f"_{name}"
+            taken.add(name)
+            target = folder / INPUTS / name
+            target.parent.mkdir(exist_ok=True)
+            with atomic_path(target) as tmp:
+                shutil.copyfile(source, tmp)
+            copies.append(target)
+            values.append(f"{INPUTS}/{name}")
+        element.set("value", ",".join(values))
+    with atomic_path(config) as tmp:
+        tree.write(tmp, encoding="UTF-8", xml_declaration=True)
+    return copies
 
 
 # --- readers of dcpp_sumo's files ------------------------------------------------------------

@@ -8,11 +8,13 @@ pass the parked car through the oncoming lane, DCPP's bypass through that lane f
 from __future__ import annotations
 
 import json
+import subprocess
 
 import pandas as pd
 import pytest
 
 from dcpp_sumo import cli, runner, runs
+from dcpp_sumo.network.netconvert import sumo_binary
 from dcpp_sumo.scenario import load_scenario, parse_scenario
 from tests.conftest import ROOT
 
@@ -44,8 +46,11 @@ def test_every_strategy_writes_a_complete_run_folder(paired):
     for strategy in result["strategies"]:
         folder = out / strategy
         for name in (runs.MANIFEST, runs.SUMMARY, runs.EVENTS, runs.TRAJECTORY, runs.TRIPINFO,
-                     runs.STATISTICS, runs.COLLISIONS, runs.EDGEDATA, runs.SSM):  # fmt: skip
+                     runs.STATISTICS, runs.COLLISIONS, runs.EDGEDATA, runs.SUMO_CONFIG,
+                     runs.REPLAY_ROUTES):  # fmt: skip
             assert (folder / name).is_file(), f"{strategy}: {name} missing"
+        # the SSM device only on a vehicle SUMO never drives into the oncoming lane
+        assert (folder / runs.SSM).is_file() == (strategy != "human"), strategy
         summary = runs.read_summary(folder)
         assert summary["strategy"] == strategy and summary["seed"] == 42
         manifest = runs.read_json(folder / runs.MANIFEST)
@@ -55,10 +60,13 @@ def test_every_strategy_writes_a_complete_run_folder(paired):
 
 
 def test_traffic_reacts_and_nobody_collides(paired):
-    _, result = paired
+    out, result = paired
     for strategy, entry in result["strategies"].items():
         traffic = entry["traffic"]
-        assert traffic["collisions"] == 0 and traffic["ego_collisions"] == 0, strategy
+        collisions = runs.read_collisions(out / strategy / runs.COLLISIONS)
+        others = collisions[(collisions["collider"] != "ego") & (collisions["victim"] != "ego")]
+        # the ego's: SUMO's records that the geometric check does not confirm do not count
+        assert len(others) == 0 and traffic["ego_collisions"] == 0, strategy
         assert traffic["teleports"] == 0, strategy
         assert traffic["emergency_brakes"] == 0, strategy
     wait, dcpp = result["strategies"]["wait"], result["strategies"]["dcpp"]
@@ -71,6 +79,36 @@ def test_traffic_reacts_and_nobody_collides(paired):
     )
     assert dcpp["vs_baseline"]["time_loss_diff_s"] < wait["vs_baseline"]["time_loss_diff_s"]
     assert result["strategies"]["baseline"]["traffic"]["max_queue_vehicles"] == 0
+
+
+def test_the_geometric_safety_check_sees_the_assisted_ego_clear(paired):
+    out, _ = paired
+    summaries = {s: runs.read_summary(out / s) for s in ("baseline", "human", "wait", "dcpp")}
+    assert summaries["baseline"]["ego"]["min_clearance_m"] is None  # never assisted
+    assert summaries["human"]["ego"]["min_clearance_m"] is None
+    for strategy in ("wait", "dcpp"):  # blocked, assisted: the obstacle is within 30 m
+        summary = summaries[strategy]
+        assert 0.0 < summary["ego"]["min_clearance_m"] < 30.0, strategy
+        assert summary["traffic"]["ego_collisions"] == 0 and summary["traffic"]["ego_overlaps"] == 0
+        assert not [c for c in summary["contacts"] if c["counted"]], strategy
+        assert summary["timing"]["safety_check_s"] > 0.0
+
+
+def test_plain_sumo_replays_a_run_from_its_folder(paired, tmp_path):
+    out, _ = paired
+    folder = out / "wait"
+    before = (folder / runs.TRIPINFO).read_bytes()
+    sumo = str(sumo_binary("sumo"))
+    proc = subprocess.run([sumo, "-c", str(folder / runs.SUMO_CONFIG)], cwd=tmp_path,
+                          capture_output=True, text=True, check=False)  # fmt: skip
+    assert proc.returncode == 0, proc.stderr[-500:]
+    replayed = runs.read_tripinfo(folder / f"{runner.REPLAY_PREFIX}{runs.TRIPINFO}")
+    assert {"ego", "parked_car"} <= set(replayed.index)  # added through libsumo in the run
+    assert (folder / f"{runner.REPLAY_PREFIX}{runs.SSM}").is_file()
+    assert (folder / runs.TRIPINFO).read_bytes() == before  # the run's own outputs stay
+    assert not list(tmp_path.iterdir())  # nothing written where sumo was started
+    config = (folder / runs.SUMO_CONFIG).read_text()
+    assert str(folder) not in config and str(ROOT) not in config  # relative paths only
 
 
 def test_dcpp_timeline_and_trajectory(paired):

@@ -4,11 +4,13 @@ less time than behind an automated ego that waits."""
 
 from __future__ import annotations
 
+import xml.etree.ElementTree as ET
+
 import pytest
 
 from dcpp_sumo import runner, runs
-from dcpp_sumo.scenario import load_scenario
-from tests.conftest import DATA, shared_network
+from dcpp_sumo.scenario import load_scenario, parse_scenario
+from tests.conftest import DATA, ROOT, shared_network
 
 pytestmark = pytest.mark.slow
 CASES = {
@@ -25,7 +27,10 @@ def test_dcpp_beats_waiting_on_a_real_network(name, tmp_path):
     strategies = result["strategies"]
     for strategy, entry in strategies.items():
         assert entry["status"] != "failed", (strategy, entry.get("error"))
-        assert entry["traffic"]["collisions"] == 0, strategy
+        collisions = runs.read_collisions(tmp_path / name / strategy / runs.COLLISIONS)
+        ego = (collisions["collider"] == "ego") | (collisions["victim"] == "ego")
+        # SUMO's ego records the geometric check refutes do not count (docs/runs.md)
+        assert (~ego).sum() == 0 and entry["traffic"]["ego_collisions"] == 0, strategy
         assert entry["traffic"]["teleports"] == 0, strategy
         assert entry["ego"]["arrived"], strategy
     dcpp, wait = strategies["dcpp"], strategies["wait"]
@@ -41,3 +46,23 @@ def test_dcpp_beats_waiting_on_a_real_network(name, tmp_path):
     assert used <= listed, f"entered {used - listed} that the chosen candidate did not list"
     # outside the assisted manoeuvre the automated ego stays in its nominal ODD
     assert not set(trajectory.loc[~trajectory["assisted"], "odd_parameter"]) - {""}
+
+
+def test_wait_on_hamburg_with_followers_overtaking_does_not_crash(tmp_path):
+    """A run that SUMO itself killed (signal 11) while a follower carrying the SSM device
+    overtook the waiting ego and the obstacle through the oncoming lane (docs/runs.md, "SUMO
+    crashes"): now only the automated ego carries the device, and the run completes."""
+    shared_network("TAVF-Hamburg/network.net.xml.gz")
+    base = load_scenario(ROOT / "scenarios" / "hamburg_tavf.toml")
+    doc = base.resolved()
+    doc["demand"]["random_trips"].update(period=1.5, end=400.0)
+    doc["ego"].update(route=["gneE157", "-142954620", "566711300"], depart=150.0)
+    doc["obstacle"][0].update(lane="-142954620_0", pos=44.83, length=4.6, width=1.9,
+                              begin=140.0, duration=400.0)  # fmt: skip
+    doc["simulation"].update(seed=1, end=400.0)
+    summary = runner.run_isolated(parse_scenario(doc, base.source), "wait", tmp_path / "wait")
+    assert summary["status"] != "failed", summary.get("error")
+    assert summary["ego"]["blocked_at"] is not None  # the followers overtook it
+    assert summary["ego"]["min_clearance_m"] > 0.0 and summary["traffic"]["ego_collisions"] == 0
+    config = ET.parse(tmp_path / "wait" / runs.SUMO_CONFIG).getroot()
+    assert config.find("ssm_device/device.ssm.explicit").get("value") == "ego"

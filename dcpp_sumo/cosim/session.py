@@ -300,3 +300,50 @@ class SumoSession:
     def emergency_brakes(self) -> list[str]:
         """Vehicles that braked harder than their decel this step (SUMO's emergency stops)."""
         return list(_ts().simulation.getEmergencyStoppingVehiclesIDList())
+
+    # --- used by the runner's geometric safety check (runner.py, cosim/clearance.py) ---------
+
+    def watch_around(self, vid: str, radius: float) -> None:
+        """Context subscriptions on ``vid``: the position, angle, length and width of every
+        vehicle and person within ``radius`` [m] of it, collected by SUMO at each step (cheap:
+        no per-vehicle calls from Python). :meth:`around` reads them."""
+        ts = _ts()
+        tc = ts.constants
+        variables = [tc.VAR_POSITION, tc.VAR_ANGLE, tc.VAR_LENGTH, tc.VAR_WIDTH]
+        ts.vehicle.subscribeContext(vid, tc.CMD_GET_VEHICLE_VARIABLE, radius, variables)
+        ts.vehicle.subscribeContext(vid, tc.CMD_GET_PERSON_VARIABLE, radius, variables)
+        self._watched = {**getattr(self, "_watched", {}), vid: radius}
+
+    def unwatch_around(self, vid: str) -> None:
+        """End :meth:`watch_around` (nothing when ``vid`` has left the network)."""
+        ts = _ts()
+        tc = ts.constants
+        radius = getattr(self, "_watched", {}).pop(vid, None)
+        if radius is None or vid not in ts.vehicle.getIDList():
+            return
+        for domain in (tc.CMD_GET_VEHICLE_VARIABLE, tc.CMD_GET_PERSON_VARIABLE):
+            ts.vehicle.unsubscribeContext(vid, domain, radius)
+
+    def around(self, vid: str) -> tuple[tuple | None, list[str], list[tuple]]:
+        """The road users of :meth:`watch_around` as of the last step: ``vid``'s own row (None
+        when SUMO did not list it), the others' ids and their rows, each ``x, y`` [m, front
+        bumper], ``angle`` [deg, SUMO's], ``length``, ``width`` [m]."""
+        ts = _ts()
+        tc = ts.constants
+        found = ts.vehicle.getContextSubscriptionResults(vid)
+        own, ids, rows = None, [], []
+        for other, values in found.items():
+            if tc.VAR_POSITION not in values:
+                continue  # libsumo files a person's length and width under its type's id
+            x, y = values[tc.VAR_POSITION]
+            if tc.VAR_LENGTH in values:
+                length, width = values[tc.VAR_LENGTH], values[tc.VAR_WIDTH]
+            else:  # a person
+                length, width = ts.person.getLength(other), ts.person.getWidth(other)
+            row = (x, y, values[tc.VAR_ANGLE], length, width)
+            if other == vid:
+                own = row
+            else:
+                ids.append(other)
+                rows.append(row)
+        return own, ids, rows

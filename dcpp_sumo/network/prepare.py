@@ -7,6 +7,7 @@ opposites; most imported nets have none. ``prepare_net`` re-runs netconvert with
 
 from __future__ import annotations
 
+import gzip
 import hashlib
 import logging
 from pathlib import Path
@@ -50,6 +51,22 @@ def prepare_net(net: str | Path, out: str | Path) -> Path:
             tmp_net.unlink(missing_ok=True)
     log.info("prepared %s -> %s", net, out)
     return out
+
+
+def has_opposites(net: str | Path) -> bool:
+    """True when ``net`` pairs opposite lanes (``<neigh>``): SUMO's drivers may overtake
+    through the oncoming lane there."""
+    opener = gzip.open if Path(net).name.endswith(".gz") else open
+    tail = b""
+    try:
+        with opener(net, "rb") as f:
+            while chunk := f.read(1 << 20):
+                if b"<neigh " in tail + chunk:
+                    return True
+                tail = chunk[-8:]
+    except OSError as exc:
+        raise NetworkFileError(located(net, None, f"cannot read: {exc}")) from exc
+    return False
 
 
 def net_digest(net: str | Path) -> str:
