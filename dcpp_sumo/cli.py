@@ -247,7 +247,8 @@ def cmd_routes(args: argparse.Namespace) -> int:
         target = _target_past_obstacle(segment_map, args.obstacle[0], profile.target_distance)
     else:
         raise InputError("--to: required without --obstacle")
-    routes = routing.find_routes(area, start, target, k=args.k)
+    search = routing.route_search(area, start, target, k=args.k)
+    routes = list(search.routes)
     lap("phase1", t3)
     timing["total"] = round((time.perf_counter() - t1) * 1000.0, 3)
     result = {
@@ -260,6 +261,11 @@ def cmd_routes(args: argparse.Namespace) -> int:
             for o in obstacles
         ],
         "routes": routing.routes_to_json(routes),
+        "search": {
+            "graphs": search.graphs,
+            "whole_graph": search.window is None,
+            "nodes": search.graph.graph.number_of_nodes(),
+        },
         "timing_ms": timing,
     }
     if args.json:

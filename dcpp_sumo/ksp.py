@@ -22,22 +22,24 @@ MAX_POPS = 50_000
 """Walks examined at most before the enumeration gives up (a guard, never hit on road graphs)."""
 
 
-class ReverseDijkstra:
-    """Distances to ``target`` and next hops, settled lazily: only as far as a query needs."""
+class LazyDijkstra:
+    """Distances from (or, ``reverse``, to) ``origin`` and next hops, settled lazily: only as
+    far as a query needs."""
 
-    def __init__(self, graph: nx.DiGraph, target, weight: str = "weight") -> None:
-        self._pred = graph._pred  # networkx's adjacency dicts: the fast path, read only
+    def __init__(self, graph: nx.DiGraph, origin, weight: str = "weight", reverse: bool = False):
+        # networkx's adjacency dicts: the fast path, read only
+        self._adjacent = graph._pred if reverse else graph._succ
         self._weight = weight
         self.dist: dict = {}  # settled nodes only
-        self.nxt: dict = {}
-        self._best = {target: 0.0}
+        self.nxt: dict = {}  # reverse: the next hop towards the origin; else the previous one
+        self._best = {origin: 0.0}
         self._hop: dict = {}
         self._counter = itertools.count()
-        self._heap = [(0.0, next(self._counter), target)]
+        self._heap = [(0.0, next(self._counter), origin)]
 
     @property
     def radius(self) -> float:
-        """Every node not settled yet is at least this far from the target."""
+        """Every node not settled yet is at least this far from the origin."""
         return self._heap[0][0] if self._heap else float("inf")
 
     def settle(self, node, limit: float = float("inf")) -> bool:
@@ -50,7 +52,7 @@ class ReverseDijkstra:
             self.dist[v] = d
             if v in self._hop:
                 self.nxt[v] = self._hop[v]
-            for u, data in self._pred[v].items():
+            for u, data in self._adjacent[v].items():
                 du = d + data[weight]
                 if du < best.get(u, float("inf")):
                     best[u] = du
@@ -58,11 +60,26 @@ class ReverseDijkstra:
                     heapq.heappush(heap, (du, next(self._counter), u))
         return node in self.dist
 
+    def settle_within(self, limit: float) -> None:
+        """Settle every node at most ``limit`` away; :attr:`radius` is then above it."""
+        self.settle(_NEVER, limit)
+
+
+_NEVER = object()
+"""A node no graph has."""
+
+
+class ReverseDijkstra(LazyDijkstra):
+    """Distances to ``target`` and next hops towards it, settled lazily."""
+
+    def __init__(self, graph: nx.DiGraph, target, weight: str = "weight") -> None:
+        super().__init__(graph, target, weight, reverse=True)
+
 
 def reverse_dijkstra(graph: nx.DiGraph, target, weight: str = "weight") -> tuple[dict, dict]:
     """Distance of every node to ``target`` and its next hop on a shortest path there."""
     tree = ReverseDijkstra(graph, target, weight)
-    tree.settle(object())  # a node that is never reached: settles everything
+    tree.settle_within(float("inf"))
     return tree.dist, tree.nxt
 
 

@@ -20,6 +20,17 @@ Edge cost, the paper's formula: ``c(i, j) = w1 d(i, j) + w2 / p(i)`` with
 ``p(i) = Σ_k h_k(i) p_k(i)`` from the drivable area (nominal segments: the nominal
 preference). A route's cost is the sum over its edges plus ``w1`` times the distance into
 the target node; distances out of the start node count from the start position.
+
+Windows, exactly: :func:`find_routes` builds the graph only over a window around start, target
+and obstacles (:data:`WINDOW_MARGIN` first) and returns its routes only when they are provably
+those of the whole drivable area. The enumeration examined the window's loopless paths up to a
+cost, its *horizon* (the last path examined, or ``MAX_COST_RATIO`` × the best when it ran out);
+a path of the whole graph that leaves the window costs at least the cheapest way from the start
+to a move out of the window plus the cheapest way from a move into it to the target (two
+disjoint parts of it, both inside the window: :func:`leave_bound`). When that bound exceeds the
+horizon, the whole graph's enumeration examines the same paths (up to the order of equal
+costs); otherwise the window grows, and after :data:`MAX_WINDOWS` windows, or once a window
+would cover :data:`WHOLE_SHARE` of the map, the whole graph is searched.
 """
 
 from __future__ import annotations
@@ -27,12 +38,14 @@ from __future__ import annotations
 import itertools
 import logging
 import math
+import weakref
 from collections import defaultdict
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, replace
 
 import networkx as nx
-from shapely.geometry import MultiPoint
+from shapely import affinity
+from shapely.geometry import MultiPoint, Point, Polygon, box
 
 from dcpp_sumo import ksp
 from dcpp_sumo.drivable import DrivableArea
@@ -46,6 +59,14 @@ MAX_EXAMINED = 60
 """Loopless routes examined at most while looking for k distinct ones."""
 MAX_COST_RATIO = 10.0
 """Routes costing more than this times the best one are not offered."""
+WINDOW_MARGIN = 150.0
+"""Margin [m] of the first window around start, target and obstacles."""
+MAX_WINDOWS = 4
+"""Windows tried, each larger, before the whole graph is searched."""
+WHOLE_SHARE = 0.5
+"""A window covering this share of the map's bounding box is not built: the whole graph is."""
+WINDOW_SLACK = 50.0
+"""[m] of slack on each side of a grown window (:func:`reach_window`)."""
 
 
 OPPOSITE = "~opposite"
@@ -61,7 +82,14 @@ def node_segment(node: str) -> str:
 
 
 class NoRoute(NoCandidates):
-    """Zero candidates found: no route from start to target in the drivable area."""
+    """Zero candidates found: no route from start to target in the drivable area.
+
+    ``graphs``: the cost graphs :func:`route_search` built to know it (``whole_graph``: the
+    last was the whole drivable area's); 0 when raised elsewhere.
+    """
+
+    graphs: int = 0
+    whole_graph: bool = False
 
 
 @dataclass(frozen=True)
@@ -105,11 +133,15 @@ class Route:
 
 @dataclass(frozen=True, eq=False)
 class CostGraph:
-    """The directed cost graph; node attributes ``segment``, ``s0``, ``s1`` [m]."""
+    """The directed cost graph; node attributes ``segment``, ``s0``, ``s1`` [m].
+
+    ``window``: the usable segments it was built over (None: the whole drivable area).
+    """
 
     graph: nx.DiGraph
     area: DrivableArea
     pieces: dict[str, tuple[str, ...]]  # segment id → its node ids
+    window: frozenset[str] | None = None
 
     def node_at(self, loc: Location) -> str:
         """The node containing ``loc``; InputError when not in the drivable area."""
@@ -192,7 +224,8 @@ def build_cost_graph(area: DrivableArea, window=None) -> CostGraph:
     g.add_nodes_from(nodes.items())
     g.add_edges_from(_successor_edges(area, usable, nodes, pieces))
     g.add_edges_from(_lateral_edges(area, lateral, nodes, pieces))
-    return CostGraph(g, area, {k: tuple(v) for k, v in pieces.items()})
+    inside = frozenset(usable) if window is not None else None
+    return CostGraph(g, area, {k: tuple(v) for k, v in pieces.items()}, inside)
 
 
 def _successor_edges(area: DrivableArea, usable: set[str], nodes: dict, pieces: dict) -> Iterator:
@@ -221,10 +254,16 @@ def _lateral_edges(area: DrivableArea, lateral: list, nodes: dict, pieces: dict)
         gap = (m[sa].width + m[sb].width) / 2.0
         extra = w2 / profile.preference(transition) if transition == "solid_line" else 0.0
         counted = transition if extra or b.endswith(OPPOSITE) else None
+        la, lb = m[sa].length, m[sb].length
+        aligned = frame in ("same", "reverse")
         for u, v in itertools.product(pieces.get(a, ()), pieces.get(b, ())):
             du, dv = nodes[u], nodes[v]
-            lo, hi = sorted(_to_frame(area, sa, sb, frame, s) for s in (du["s0"], du["s1"]))
-            if min(hi, dv["s1"]) - max(lo, dv["s0"]) > 0.0:
+            if aligned and du["s0"] == dv["s0"] == 0.0 and du["s1"] == la and dv["s1"] == lb:
+                overlap = lb  # two whole lanes side by side
+            else:
+                lo, hi = sorted(_to_frame(area, sa, sb, frame, s) for s in (du["s0"], du["s1"]))
+                overlap = min(hi, dv["s1"]) - max(lo, dv["s0"])
+            if overlap > 0.0:
                 weight = w1 * gap + w2 / du["pref"] + extra
                 yield (
                     u,
@@ -268,14 +307,11 @@ def _opposite_nodes(
     return pairs
 
 
-def window_around(area: DrivableArea, start: Location, target: Location, margin: float = 150.0):
+def window_around(
+    area: DrivableArea, start: Location, target: Location, margin: float = WINDOW_MARGIN
+):
     """A window polygon around start, target and the obstacles, grown by ``margin`` [m]."""
-    m = area.segment_map
-    points = [
-        m[loc.segment].centerline.interpolate(min(loc.pos, m[loc.segment].length))
-        for loc in (start, target)
-    ]
-    points += [o.polygon.centroid for o in area.overlay.obstacles]
+    points = _points(area, start, target) + [o.polygon.centroid for o in area.overlay.obstacles]
     return MultiPoint(points).convex_hull.buffer(margin)
 
 
@@ -394,6 +430,20 @@ def _distinct(
     return True
 
 
+@dataclass(frozen=True, eq=False)
+class RouteSearch:
+    """A Phase I search: the routes, the cost graph they come from, and how it was found.
+
+    ``window``: the polygon (net XY) in which the routes were proved to be the whole drivable
+    area's (None: the whole graph was searched); ``graphs``: cost graphs built on the way.
+    """
+
+    routes: tuple[Route, ...]
+    graph: CostGraph
+    window: Polygon | None
+    graphs: int
+
+
 def find_routes(
     area: DrivableArea,
     start: Location,
@@ -401,12 +451,15 @@ def find_routes(
     k: int | None = None,
     distinct: bool = True,
     share: float | None = None,
-    window_margin: float | None = 150.0,
+    window_margin: float | None = WINDOW_MARGIN,
 ) -> list[Route]:
     """The k best loopless routes from ``start`` to ``target``, by cost.
 
     The routes come from :func:`dcpp_sumo.ksp.shortest_simple_paths`: the same sequence as
-    Yen's algorithm, for about the price of one Dijkstra.
+    Yen's algorithm, for about the price of one Dijkstra. They are the whole drivable area's
+    best, at any distance: the search starts in a window of ``window_margin`` [m] around the
+    scene and grows it until the routes provably lie inside (module docstring);
+    ``window_margin=None`` searches the whole graph at once.
 
     With ``distinct``, routes that an operator would not see as different (same O+
     parameters, more than ``share`` of their segments in common; default: the profile's
@@ -420,8 +473,176 @@ def find_routes(
     NoRoute
         No route exists ("Zero candidates found").
     """
+    return list(route_search(area, start, target, k, distinct, share, window_margin).routes)
+
+
+def route_search(
+    area: DrivableArea,
+    start: Location,
+    target: Location,
+    k: int | None = None,
+    distinct: bool = True,
+    share: float | None = None,
+    window_margin: float | None = WINDOW_MARGIN,
+) -> RouteSearch:
+    """:func:`find_routes` with the cost graph and the window it was proved in.
+
+    The first window is :func:`window_around` with ``window_margin``; a larger one is the
+    ellipse around start and target that holds every point a path costing the horizon could
+    reach (:func:`reach_window`, ``horizon / w1`` plus :data:`WINDOW_SLACK` each side), at
+    least 1.5 times the last one's reach (3 times when the last window had no route at all).
+    """
+    graphs, whole = 0, box(*area.segment_map.bounds)
     window = window_around(area, start, target, window_margin) if window_margin else None
-    return search_routes(build_cost_graph(area, window), start, target, k, distinct, share)
+    reach = _distance(area, start, target) + 2.0 * (window_margin or 0.0)
+    while window is not None and graphs < MAX_WINDOWS:
+        if window.intersection(whole).area >= WHOLE_SHARE * whole.area:
+            break  # cheaper to search everything than to build most of it and prove
+        cg = build_cost_graph(area, window)
+        graphs += 1
+        found = _search(cg, start, target, k, distinct, share)
+        bound = leave_bound(cg, found.source, found.sink, found.horizon)
+        if bound == math.inf or found.horizon < bound:  # inf: no path can leave the window
+            return _result(found, cg, window, graphs, start, target)
+        w1 = area.profile.w1
+        need = found.horizon / w1 + 2.0 * WINDOW_SLACK if w1 > 0 else math.inf
+        reach = max(1.5 * reach, need) if math.isfinite(need) else 3.0 * reach
+        log.debug("window %d not proved (horizon %.1f): reach %.0f m", graphs, found.horizon, reach)
+        window = reach_window(area, start, target, reach)
+    cg = build_cost_graph(area)
+    found = _search(cg, start, target, k, distinct, share)
+    return _result(found, cg, None, graphs + 1, start, target)
+
+
+def _points(area: DrivableArea, start: Location, target: Location):
+    m = area.segment_map
+    return [
+        m[loc.segment].centerline.interpolate(min(loc.pos, m[loc.segment].length))
+        for loc in (start, target)
+    ]
+
+
+def _distance(area: DrivableArea, start: Location, target: Location) -> float:
+    a, b = _points(area, start, target)
+    return a.distance(b)
+
+
+def reach_window(area: DrivableArea, start: Location, target: Location, reach: float):
+    """The ellipse of the points p with ``|p - start| + |p - target| <= reach`` [m] (start and
+    target as points of the net): all that a path of that length could touch, if the lanes are
+    at least as long as the straight line; with the obstacles' centroids."""
+    a_pt, b_pt = _points(area, start, target)
+    d = a_pt.distance(b_pt)
+    major = max(reach, d + 1.0) / 2.0
+    minor = math.sqrt(max(major**2 - (d / 2.0) ** 2, 1.0))
+    angle = math.degrees(math.atan2(b_pt.y - a_pt.y, b_pt.x - a_pt.x))
+    ellipse = affinity.scale(Point(0.0, 0.0).buffer(1.0, quad_segs=16), major, minor)
+    ellipse = affinity.rotate(ellipse, angle, origin=(0.0, 0.0))
+    ellipse = affinity.translate(ellipse, (a_pt.x + b_pt.x) / 2.0, (a_pt.y + b_pt.y) / 2.0)
+    obstacles = [o.polygon.centroid for o in area.overlay.obstacles]
+    return ellipse.union(MultiPoint(obstacles).buffer(WINDOW_SLACK)) if obstacles else ellipse
+
+
+def _result(
+    found: _Found, cg: CostGraph, window, graphs: int, start: Location, target: Location
+) -> RouteSearch:
+    if not found.routes:
+        error = NoRoute(
+            f"Zero candidates found: no route from {start.segment}:{start.pos:g} to "
+            f"{target.segment}:{target.pos:g} under profile {cg.area.profile.name}"
+        )
+        error.graphs, error.whole_graph = graphs, window is None
+        raise error
+    return RouteSearch(tuple(found.routes), cg, window, graphs)
+
+
+@dataclass(frozen=True)
+class _Found:
+    """The routes of one graph; ``horizon``: every loopless path of the graph cheaper than it
+    (in edge weight, as the enumeration orders them) was examined."""
+
+    routes: list[Route]
+    horizon: float
+    source: str
+    sink: str
+
+
+def leave_bound(cg: CostGraph, source: str, sink: str, limit: float = math.inf) -> float:
+    """A lower bound on the edge weight of every ``source``–``sink`` path of the whole graph
+    that leaves the window of ``cg`` (inf: none can; always inf on a whole graph).
+
+    Such a path is inside the window up to its first move out, u → x, and again from its
+    last move in, y → v: it costs at least ``dist(source, u) + c(u, x)`` plus
+    ``c(y, v) + dist(v, sink)``, two disjoint parts of it, with both distances within the
+    window and the moves' costs bounded from the map (:func:`_exit_cost`,
+    :func:`_entry_cost`). The distances are settled only up to ``limit``: a bound above it is
+    returned as soon as it is known.
+    """
+    if cg.window is None:
+        return math.inf
+    forward = ksp.LazyDijkstra(cg.graph, source)
+    forward.settle_within(limit)
+    exits = (d + _exit_cost(cg, u, u == source) for u, d in forward.dist.items())
+    out = min(min(exits, default=math.inf), forward.radius)
+    if out > limit:
+        return out
+    back = ksp.LazyDijkstra(cg.graph, sink, reverse=True)
+    back.settle_within(limit - out)
+    entries = (d + _entry_cost(cg, v) for v, d in back.dist.items())
+    return out + min(min(entries, default=math.inf), back.radius)
+
+
+def _outside(cg: CostGraph, segments) -> list[str]:
+    """The drivable ``segments`` that are not in the window of ``cg``."""
+    inside, area = cg.window, cg.area
+    return [s for s in segments if s not in inside and area.usable(s)]
+
+
+def _exit_cost(cg: CostGraph, node: str, is_source: bool) -> float:
+    """Least cost of a move from ``node`` out of the window (inf: none): a successor move
+    costs at least the node's length (from the start position on the start node: >= 0) and a
+    sideways move the lateral gap, each plus ``w2 / p(node)``."""
+    m, profile, data = cg.area.segment_map, cg.area.profile, cg.graph._node[node]
+    sid = data["segment"]
+    gaps = [(m[sid].width + m[x].width) / 2.0 for x in _outside(cg, _beside(m).get(sid, ()))]
+    if not node.endswith(OPPOSITE) and _outside(cg, m.successors.get(sid, ())):
+        gaps.append(0.0 if is_source else data["s1"] - data["s0"])
+    return profile.w1 * min(gaps, default=math.inf) + profile.w2 / data["pref"]
+
+
+def _entry_cost(cg: CostGraph, node: str) -> float:
+    """Least cost of a move into the window onto ``node`` (inf: none): from a predecessor at
+    least its length (its last piece when blocked) plus ``w2 / p`` of it, sideways at least the
+    lateral gap."""
+    m, area, profile = cg.area.segment_map, cg.area, cg.area.profile
+    sid = cg.graph._node[node]["segment"]
+    gaps = [(m[sid].width + m[y].width) / 2.0 for y in _outside(cg, _beside(m).get(sid, ()))]
+    costs = [profile.w1 * g for g in gaps]
+    if not node.endswith(OPPOSITE):
+        blocked = area.overlay.blocked
+        for y in _outside(cg, m.predecessors.get(sid, ())):
+            length = m[y].length - (blocked[y][1] if y in blocked else 0.0)
+            costs.append(profile.w1 * length + profile.w2 / area.preference[y])
+    return min(costs, default=math.inf)
+
+
+_BESIDE: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def _beside(m) -> Mapping[str, tuple[str, ...]]:
+    """Segment → the segments a sideways move may lead to or come from (neighbours, opposite
+    lanes both ways, host lane and the areas along a lane); cached per map."""
+    cached = _BESIDE.get(m)
+    if cached is None:
+        near: dict[str, set[str]] = defaultdict(set)
+        pairs = [(a, n.segment) for side in (m.left, m.right) for a, n in side.items()]
+        pairs += list(m.opposite.items())
+        pairs += [(s.id, s.host_lane) for s in m if s.host_lane]
+        for a, b in pairs:
+            near[a].add(b)
+            near[b].add(a)
+        cached = _BESIDE[m] = {k: tuple(sorted(v)) for k, v in near.items()}
+    return cached
 
 
 def search_routes(
@@ -432,10 +653,22 @@ def search_routes(
     distinct: bool = True,
     share: float | None = None,
 ) -> list[Route]:
-    """:func:`find_routes` on a cost graph built already.
+    """:func:`find_routes` on a cost graph built already (its routes, whatever the window).
 
     The successor moves out of the start node are re-weighted for ``start`` in place.
     """
+    found = _search(cg, start, target, k, distinct, share)
+    return list(_result(found, cg, None, 0, start, target).routes)
+
+
+def _search(
+    cg: CostGraph,
+    start: Location,
+    target: Location,
+    k: int | None,
+    distinct: bool,
+    share: float | None,
+) -> _Found:
     area = cg.area
     k = area.profile.k if k is None else k
     share = area.profile.distinct_share if share is None else share
@@ -448,30 +681,29 @@ def search_routes(
                 f"Zero candidates found: target {target.segment}:{target.pos:g} "
                 "lies behind the start"
             )
-        return [_route(cg, [source], start, target)]
+        return _Found([_route(cg, [source], start, target)], -math.inf, source, sink)
     _start_at(cg, source, start)
     routes: list[Route] = []
     accepted: list[tuple[frozenset[str], frozenset[str]]] = []
+    horizon = math.inf  # no path at all: nothing is proved inside a window
     try:
         paths = ksp.shortest_simple_paths(
             cg.graph, source, sink, weight="weight", max_ratio=MAX_COST_RATIO
         )
-        for examined, (_, path) in enumerate(paths):
+        for examined, (cost, path) in enumerate(paths):
+            if examined == 0:  # if the paths run out: those up to where the ratio ends them
+                horizon = MAX_COST_RATIO * cost if cost > 0 else math.inf
             signature = _signature(cg, path)
             if not distinct or _distinct(signature, accepted, share):
                 accepted.append(signature)
                 routes.append(_route(cg, path, start, target))
             if len(routes) == k or examined + 1 >= MAX_EXAMINED:
+                horizon = cost
                 break
     except nx.NetworkXNoPath:
         pass
-    if not routes:
-        raise NoRoute(
-            f"Zero candidates found: no route from {start.segment}:{start.pos:g} to "
-            f"{target.segment}:{target.pos:g} under profile {area.profile.name}"
-        )
     routes.sort(key=lambda r: r.cost)
-    return [replace(r, rank=i + 1) for i, r in enumerate(routes)]
+    return _Found([replace(r, rank=i + 1) for i, r in enumerate(routes)], horizon, source, sink)
 
 
 def target_past(segment_map, lanes: list[str], lane: str, pos: float, distance: float) -> Location:

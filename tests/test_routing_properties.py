@@ -3,9 +3,10 @@
 An obstacle on a random driving lane at a random position, the ego a few metres behind it,
 the target 30 m past it straight ahead (as the CLI places it). Whatever the routes are, they
 must be loopless, sorted and ranked, the k shortest of the cost graph (checked with networkx's
-Dijkstra and Yen), cost exactly what the paper's formula gives — recomputed both from the
-graph's edge and node data and from the segment map, overlay and profile alone — stay in the
-drivable area, and report exactly the O+ parameters they use.
+Dijkstra and Yen) and the costs of the whole graph's routes, cost exactly what the paper's
+formula gives — recomputed both from the graph's edge and node data and from the segment map,
+overlay and profile alone — stay in the drivable area, and report exactly the O+ parameters
+they use.
 """
 
 from __future__ import annotations
@@ -256,25 +257,34 @@ def test_routes_around_a_random_obstacle(net, prof_name, data):
     lane, pos, behind = data.draw(scenarios(net))
     m, area, start, target = _setup(net, prof_name, lane, pos, behind)
     try:
-        routes = find_routes(area, start, target)
+        search = routing.route_search(area, start, target)
     except Unfeasible as exc:
         # Zero candidates is a legal outcome; it is a NoRoute (an Unfeasible) and really
-        # means that the target cannot be reached in the window graph.
+        # means that the target cannot be reached in the whole drivable area.
         assert isinstance(exc, NoRoute)
         event("no route")
-        cg = build_cost_graph(area, window_around(area, start, target))
+        cg = build_cost_graph(area)
         assert not nx.has_path(cg.graph, cg.node_at(start), cg.node_at(target))
         return
+    routes = list(search.routes)
+    assert find_routes(area, start, target) == routes
+    event("first window" if search.graphs == 1 and search.window else f"{search.graphs} graphs")
     assert 1 <= len(routes) <= area.profile.k
     event(f"{len(routes)} routes")
     for r in routes:
         for p in r.parameters:
             event(f"uses {p}")
 
-    # The same routes from the window graph built by hand, on which networkx can check them.
-    cg = build_cost_graph(area, window_around(area, start, target))
+    # The same routes from the graph they were proved in, on which networkx can check them,
+    # and the same costs from the whole graph.
+    cg = search.graph
     assert search_routes(cg, start, target) == routes
     _check_routes(m, area, cg, routes, start, target)
+    whole = search_routes(build_cost_graph(area), start, target)
+    assert [r.cost for r in whole] == pytest.approx([r.cost for r in routes], rel=1e-12, abs=1e-9)
+    if search.window is not None:  # the first window is the one of window_around
+        first = build_cost_graph(area, window_around(area, start, target))
+        assert search.graphs > 1 or set(first.graph) == set(cg.graph)
 
     # (c) distinct=False is plain k-shortest: Dijkstra for the first, Yen for the first k.
     pure = search_routes(cg, start, target, k=PURE_K, distinct=False)

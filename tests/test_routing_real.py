@@ -1,14 +1,19 @@
 """Phase I on real SUMO networks against sumolib's own shortest route (integration, slow).
 
 With the nominal ODD, no obstacle and ``w2 = 0`` the cost is pure distance, so the best route
-must be SUMO's shortest route for a passenger car. sumolib is the independent implementation:
-``getShortestPath(from, to, vClass="passenger")`` (read in
-``sumolib/net/__init__.py``, ``getOptimalPath``) is an *edge-level* Dijkstra whose cost is the
-full length of every edge on the path (the first and the last included, as no positions are
-given) plus, between two consecutive edges, the *shortest* chain of internal lanes over all
-connections between them that allow the class (``getInternalPath``). Lane permissions count
-at the connection level only (from lane, to lane and connection must allow ``passenger``);
-lane changes are free and unrestricted (sumolib reads no ``changeLeft``/``changeRight``).
+must be SUMO's shortest route for a passenger car. Routes are found as ``find_routes`` finds
+them by default: in a window around start and target, grown until it proves them the whole
+graph's (``tests/test_routing_window.py`` compares with the whole graph directly); the last
+test places start and target at random positions on their lanes.
+
+sumolib is the independent implementation: ``getShortestPath(from, to, vClass="passenger")``
+(read in ``sumolib/net/__init__.py``, ``getOptimalPath``) is an *edge-level* Dijkstra whose
+cost is the full length of every edge on the path (the first and the last included, as no
+positions are given) plus, between two consecutive edges, the *shortest* chain of internal
+lanes over all connections between them that allow the class (``getInternalPath``). Lane
+permissions count at the connection level only (from lane, to lane and connection must allow
+``passenger``); lane changes are free and unrestricted (sumolib reads no
+``changeLeft``/``changeRight``).
 
 Our graph is lane-level, so three differences are expected and bounded here exactly:
 
@@ -52,6 +57,7 @@ NETS = {
     "tavf-hamburg": "TAVF-Hamburg/network.net.xml.gz",
     "doerpfeldstr": "Doerpfeldstr/net.net.xml.gz",
     "bologna-acosta": "bologna/acosta/acosta_buslanes.net.xml",
+    "bologna-pasubio": "bologna/pasubio/pasubio_buslanes.net.xml",
     "carla-town03": "carla-town03/Town03.net.xml",
 }
 PAIRS = 40  # random (from edge, to edge) pairs per net
@@ -340,7 +346,7 @@ def _compare(rn: RealNet, a: str, b: str) -> Pair:
         la, lb = _drivable_lanes(rn, a)[0], _drivable_lanes(rn, b)[0]
         pair.start, pair.target = Location(la, 0.0), Location(lb, m[lb].length)
         try:
-            find_routes(rn.area, pair.start, pair.target, k=1, window_margin=None)
+            find_routes(rn.area, pair.start, pair.target, k=1)
             pair.problems.append(f"sumolib: no route, find_routes: a route {la} -> {lb}")
         except NoRoute:
             pass
@@ -352,7 +358,7 @@ def _compare(rn: RealNet, a: str, b: str) -> Pair:
     pair.start, pair.target = Location(la, 0.0), Location(lb, m[lb].length)
     pair.lane_optimum = _lane_distance(rn.lane_graph, net, la, lb)
     try:
-        routes = find_routes(rn.area, pair.start, pair.target, k=1, window_margin=None)
+        routes = find_routes(rn.area, pair.start, pair.target, k=1)
     except NoRoute:
         if pair.lane_optimum < float("inf"):
             pair.kind = "ours-none"
@@ -500,3 +506,85 @@ def test_route_distance_m_is_sumolibs_length(name):
                 f"{p.route.distance_cost:.2f}, {changes} lane changes"
             )
     assert not bad, f"{name}: {len(bad)} routes:\n" + "\n".join(bad)
+
+
+# ---------------------------------------------------------------------------------------------
+# Positions on the first and the last lane, through the window (find_routes' default)
+
+
+@dataclass
+class Positioned:
+    pair: Pair
+    start: Location
+    target: Location
+    sumo_edges: list[str]  # sumolib's path with fromPos/toPos, internal edges included
+    sumo_cost: float
+    route: Route
+    lateral_start: bool  # our route leaves the start lane sideways
+
+
+def _positioned(rn: RealNet, p: Pair, rng: random.Random) -> Positioned:
+    net, la, lb = rn.net, p.start.segment, p.target.segment
+    s = round(rng.uniform(0.0, net.getLane(la).getLength()), 2)
+    t = round(rng.uniform(0.0, net.getLane(lb).getLength()), 2)
+    path, cost = net.getShortestPath(
+        net.getEdge(p.a), net.getEdge(p.b), vClass=VCLASS, withInternal=True, fromPos=s, toPos=t
+    )
+    start, target = Location(la, s), Location(lb, t)
+    route = find_routes(rn.area, start, target, k=1)[0]
+    g = rn.lane_graph
+    u, v = route.nodes[:2]
+    lateral = g.has_edge(u, v) and g[u][v]["move"] == "lateral"
+    return Positioned(p, start, target, [e.getID() for e in path], cost, route, lateral)
+
+
+@cache
+def positioned(name: str) -> tuple[Positioned, ...]:
+    rn = real_net(name)
+    rng = random.Random(SEED + 1)
+    return tuple(_positioned(rn, p, rng) for p in compared(name) if p.kind == "exact")
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", NETS)
+def test_positions_on_the_end_lanes_match_sumolibs_positioned_route(name):
+    """Random positions on the first and last lane of the pairs whose full-lane routes match:
+    the windowed route equals the whole graph's; its cost is the lane metres from the start
+    position to the target position (the start lane counted from the position when the route
+    leaves it straight on, the target lane up to the position); and where it drives sumolib's
+    normal edges (``getShortestPath`` with ``withInternal``, ``fromPos``, ``toPos``), the cost
+    differs from sumolib's by no more than the lane-level terms (lateral gaps, metres its
+    internal lanes exceed sumolib's shortest chain, dropped stubs)."""
+    rn = real_net(name)
+    items = positioned(name)
+    assert items, f"{name}: no exact pair to place positions on"
+    bad, same_edges, same_internal = [], 0, 0
+    for x in items:
+        whole = find_routes(rn.area, x.start, x.target, k=1, window_margin=None)[0]
+        if x.route.cost != pytest.approx(whole.cost, rel=1e-12, abs=1e-9):
+            bad.append(f"  {x.pair}: windowed {x.route.cost:.3f} != whole graph {whole.cost:.3f}")
+        distance, gaps, stubs, edges, problems = _route_breakdown(rn, x.route)
+        bad += [f"  {x.pair}: {p}" for p in problems]
+        expected = distance - (0.0 if x.lateral_start else x.start.pos)
+        expected -= rn.net.getLane(x.target.segment).getLength() - x.target.pos
+        if x.route.cost != pytest.approx(expected, abs=1e-6):
+            bad.append(f"  {x.pair}: cost {x.route.cost:.3f} != lane metres {expected:.3f}")
+        normal = [e for e in x.sumo_edges if not e.startswith(":")]
+        if x.lateral_start or edges != normal:
+            continue
+        same_edges += 1
+        diff = x.route.cost - x.sumo_cost
+        spread = _internal_spread(rn, x.route)
+        ours_internal = [rn.segment_map[n].edge for n in x.route.nodes if n.startswith(":")]
+        internal = [e for e in x.sumo_edges if e.startswith(":")]
+        same_internal += list(dict.fromkeys(ours_internal)) == internal
+        if not -stubs - 1e-6 <= diff <= gaps + spread + 1e-6:
+            bad.append(
+                f"  {x.pair} from {x.start.pos} to {x.target.pos}: ours {x.route.cost:.2f}, "
+                f"sumolib {x.sumo_cost:.2f} (gaps {gaps:.2f}, spread {spread:.2f}, stubs "
+                f"{stubs:.2f})"
+            )
+    print(f"{name}: {len(items)} positioned, {same_edges} on sumolib's edges, "
+          f"{same_internal} also on its internal edges")  # fmt: skip
+    assert not bad, f"{name}:\n" + "\n".join(bad)
+    assert same_edges >= 0.7 * len(items)

@@ -263,7 +263,7 @@ class SegmentMap:
         """The net's projection, or None for nets in plain XY."""
         return projection_of(self.location, self.source)
 
-    @property
+    @cached_property
     def bounds(self) -> tuple[float, float, float, float]:
         """(xmin, ymin, xmax, ymax) of all segments [m]."""
         polys = [s.polygon for s in self.segments.values()]
