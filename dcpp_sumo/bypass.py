@@ -56,6 +56,9 @@ REVERSE = (1.0, 2.0, 3.0, 4.5, 6.0, 8.0, 10.0)
 GAP_CLOSING = 0.3
 """Gaps narrower than twice this [m] between the segments of a corridor are closed (the
 lanes of two opposite edges of an OSM import rarely touch exactly)."""
+LANE_GAP = 1.0
+"""Longitudinal room [m] kept between the ego and an obstacle on the lane SUMO maps the
+ego's front to (one simulation step at manoeuvre speed, and some)."""
 LENGTH_GROWTH = 1.15
 SHALLOWER = (1.0, 1.4, 2.0)
 """Shift lengths tried, as multiples of the shortest: a longer shift turns less and sweeps a
@@ -184,13 +187,32 @@ def path_curvature(poses: np.ndarray) -> np.ndarray:
 # --- validity -------------------------------------------------------------------------------
 
 
+@dataclass(frozen=True, eq=False)
+class LaneRule:
+    """SUMO's view of a lane with an obstacle on it: a vehicle is on the lane its front centre
+    is on, and occupies ``[front - length, front]`` along it; SUMO reports a collision when that
+    overlaps the obstacle's ``[s0, s1]`` [m along ``centerline``], however far apart the bodies
+    are sideways."""
+
+    polygon: BaseGeometry
+    centerline: LineString
+    s0: float
+    s1: float
+
+
 class ExactChecker:
     """The footprint rectangle against exact geometry: inside ``allowed`` by ``edge_margin``,
-    and ``margin`` [m] clear of ``blockers``."""
+    ``margin`` [m] clear of ``blockers``, and never where a :class:`LaneRule` would see an
+    overlap (with :data:`LANE_GAP` to spare)."""
 
     def __init__(self, allowed: BaseGeometry, blockers: BaseGeometry, vehicle: Vehicle,
-                 margin: float, edge_margin: float, window: BaseGeometry) -> None:  # fmt: skip
+                 margin: float, edge_margin: float, window: BaseGeometry,
+                 lane_rules: tuple[LaneRule, ...] = ()) -> None:  # fmt: skip
         """``window``: where the footprints will be (the geometry is clipped to it)."""
+        self.length = vehicle.length
+        self.lane_rules = lane_rules
+        for rule in lane_rules:
+            shapely.prepare(rule.polygon)
         outer = window.buffer(GAP_CLOSING + edge_margin + 1.0, join_style="mitre")
         inner = allowed.intersection(outer).buffer(GAP_CLOSING, join_style="mitre")
         inner = inner.buffer(-GAP_CLOSING - edge_margin, join_style="mitre")
@@ -215,7 +237,22 @@ class ExactChecker:
         bad = shapely.intersects(prints, self.outside)
         if not self.blockers.is_empty:
             bad |= shapely.intersects(prints, self.blockers)
+        if self.lane_rules:
+            bad |= self._lane_overlap(poses)
         return ~bad
+
+    def _lane_overlap(self, poses: np.ndarray) -> np.ndarray:
+        half = self.length / 2.0
+        front = poses[:, :2] + half * np.column_stack([np.cos(poses[:, 2]), np.sin(poses[:, 2])])
+        points = shapely.points(front)
+        bad = np.zeros(len(poses), dtype=bool)
+        for rule in self.lane_rules:
+            on = np.flatnonzero(shapely.contains(rule.polygon, points))
+            if not len(on):
+                continue
+            s = shapely.line_locate_point(rule.centerline, points[on])
+            bad[on] |= (s > rule.s0 - LANE_GAP) & (s - self.length < rule.s1 + LANE_GAP)
+        return bad
 
     def all_valid(self, poses: np.ndarray) -> bool:
         """Every pose valid; every third is checked first (most layouts tried fail)."""
@@ -261,6 +298,7 @@ def plan_bypass(
     vehicle: Vehicle,
     settings: PlannerSettings | None = None,
     preferred_clearance: float = 1.0,
+    lane_rules: tuple[LaneRule, ...] = (),
 ) -> PlannedPath | None:
     """A shift-out, hold, shift-back path from ``start`` to ``goal`` along ``ref`` inside
     ``allowed``, clear of ``blockers``; None when no layout fits.
@@ -274,7 +312,7 @@ def plan_bypass(
     window = box(min(start.x, goal.x) - reach, min(start.y, goal.y) - reach,
                  max(start.x, goal.x) + reach, max(start.y, goal.y) + reach)  # fmt: skip
     checker = ExactChecker(allowed, blockers, vehicle, settings.margin, settings.edge_margin,
-                           window)  # fmt: skip
+                           window, lane_rules)  # fmt: skip
     scene = _scene(ref, checker, vehicle, max_curvature(vehicle, settings), start, goal)
     if scene is None:
         return None

@@ -226,6 +226,7 @@ class _Request:
         blockers += [g.buffer(ROAD_USER_MARGIN) for g in road_users]
         free = self.here.buffer(settings.margin + 0.05)  # where it stands is free (as the grid)
         self.blockers = shapely.union_all(blockers).difference(free) if blockers else Polygon()
+        self.lane_rules = lane_rules(area.segment_map, area.overlay.obstacles)
         self._occupancy: OccupancyGrid | None = None
 
     @property
@@ -258,7 +259,7 @@ class _Request:
             return None
         return bypass.plan_bypass(
             ref, allowed, self.blockers, self.start, self.goal, self.vehicle, self.settings,
-            self.preferred_clearance,
+            self.preferred_clearance, self.lane_rules,
         )  # fmt: skip
 
     def _sampled(self, route: Route, corridor: BaseGeometry) -> PlannedPath | None:
@@ -295,6 +296,23 @@ DIRECT = {"planner": "informed_rrt_star", "max_iterations": 4000, "box_margin": 
 TURN_TOLERANCE = 1.05
 """A sampled path whose heading changes faster than this over the minimum turning radius is
 not offered (Reeds-Shepp pieces joined within the goal tolerance can kink)."""
+
+
+def lane_rules(m: SegmentMap, obstacles: Iterable[Obstacle]) -> tuple[bypass.LaneRule, ...]:
+    """What SUMO's lane-based collision check sees of each obstacle: its extent along every
+    lane it stands on (vehicles are mapped to lanes, so only lanes count)."""
+    rules = []
+    for obstacle in obstacles:
+        for seg in m.query(obstacle.polygon):
+            if seg.kind != "lane" or seg.polygon.intersection(obstacle.polygon).area < 1e-3:
+                continue
+            along = shapely.line_locate_point(
+                seg.centerline, shapely.points(shapely.get_coordinates(obstacle.polygon))
+            )
+            rules.append(bypass.LaneRule(seg.polygon, seg.centerline, along.min(), along.max()))
+    return tuple(rules)
+
+
 REFERENCE_BEHIND = 15.0
 """The reference line of a bypass reaches this far [m] (plus a vehicle length) behind the
 start, so that reversing stays on it."""

@@ -199,3 +199,31 @@ def test_project_inverts_poses(s, d):
     s2, d2, _ = ref.project(x, y)
     assert s2 == pytest.approx(s_ref, abs=0.02)
     assert d2 == pytest.approx(d, abs=0.02)
+
+
+def test_sumo_sees_no_overlap_on_the_obstacle_lane():
+    """SUMO puts a vehicle on the lane of its front centre and measures gaps along it: the
+    bypass never has its front on the obstacle's lane while its body is beside the obstacle."""
+    centre, own, oncoming = street()
+    obstacle = box(55, -1.0, 60, 1.0)
+    rule = bypass.LaneRule(own, LineString(centre), 55.0, 60.0)
+    ref = bypass.ReferenceLine.from_polyline(centre)
+    allowed = own.union(oncoming)
+    start, goal = Pose(40.0, 0.0, 0.0), Pose(90.0, 0.0, 0.0)
+    free = bypass.plan_bypass(ref, allowed, obstacle, start, goal, VEHICLE, SETTINGS)
+    ruled = bypass.plan_bypass(
+        ref, allowed, obstacle, start, goal, VEHICLE, SETTINGS, lane_rules=(rule,)
+    )
+    assert free is not None and ruled is not None
+
+    def overlaps(path) -> int:
+        n = 0
+        for x, y, yaw, _ in path.poses:
+            fx, fy = x + VEHICLE.length / 2 * math.cos(yaw), y + VEHICLE.length / 2 * math.sin(yaw)
+            if own.contains(Point(fx, fy)) and fx > 55.0 and fx - VEHICLE.length < 60.0:
+                n += 1
+        return n
+
+    assert overlaps(free) > 0  # without the rule the return starts beside the obstacle
+    assert overlaps(ruled) == 0
+    check(ruled, allowed, obstacle, start, goal)
