@@ -4,10 +4,11 @@ Prints JSON lines (nothing else on stdout):
 
 - ``{"bench": "cost_graph", ...}``: building the cost graph of the whole network;
 - ``{"bench": "routing", ...}``: per network, over ``--pairs`` start/target pairs: median and
-  p95 of ``find_routes`` (window graph build + search) for k routes; medians of the search alone
-  (``search_routes``: distinct options and Route objects), of the k shortest loopless paths
-  alone (``ksp``), and of one networkx Dijkstra on the same window graph; and the median ratios
-  search / Dijkstra (``ratio_median``) and k paths / Dijkstra (``ratio_k_paths_median``).
+  p95 of ``find_routes`` (the window graphs built, searched and proved the whole graph's) for
+  k routes; medians of the search alone (``search_routes``: distinct options and Route
+  objects), of the k shortest loopless paths alone (``ksp``), and of one networkx Dijkstra on
+  the graph that proved the routes; and the median ratios search / Dijkstra
+  (``ratio_median``) and k paths / Dijkstra (``ratio_k_paths_median``).
 
     python benchmarks/bench_routing.py [--networks DIR] [--pairs 50] [--k 3] [--seed 1]
 """
@@ -36,8 +37,8 @@ from dcpp_sumo.routing import (  # noqa: E402
     NoRoute,
     build_cost_graph,
     find_routes,
+    route_search,
     search_routes,
-    window_around,
 )
 
 NETWORKS = {
@@ -112,9 +113,9 @@ def bench(name: str, path: Path, args: argparse.Namespace) -> list[dict]:
     total, search, dijkstra, paths, ratio, ratio_paths = [], [], [], [], [], []
     for start, target in pairs:
         t0 = time.perf_counter()
-        find_routes(area, start, target, k=args.k)
+        found = route_search(area, start, target, k=args.k)
         total.append(_ms(t0))
-        window_graph = build_cost_graph(area, window_around(area, start, target))
+        window_graph = found.graph  # the window (or the whole graph) that proved the routes
         t0 = time.perf_counter()
         search_routes(window_graph, start, target, k=args.k)
         search.append(_ms(t0))
