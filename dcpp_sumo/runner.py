@@ -637,7 +637,8 @@ def run_strategy(scenario: Scenario, strategy: str, folder: Path, command: Seque
         ego = AutomatedEgo(
             session, segment_map, scenario.odd, scenario.ego.vtype.planning_vehicle(),
             [o.id for o in placed], route=route, step_length=scenario.simulation.step_length,
-            seed=scenario.simulation.seed + 1,
+            accel=scenario.ego.vtype.accel, decel=scenario.ego.vtype.decel,
+            max_speed=scenario.ego.vtype.max_speed, seed=scenario.simulation.seed + 1,
         )  # fmt: skip
         operator = scenario.operator.build(scenario.simulation.seed)
         loop = AssistanceLoop(ego, operator, scenario.assistance, plan.mode)

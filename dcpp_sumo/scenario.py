@@ -701,6 +701,8 @@ def _assistance(data: Mapping[str, Any], source: str) -> AssistanceConfig:
         key = f"assistance.{name}"
         if name == "max_rejections":
             values[name] = _integer(v, source, key)
+        elif name == "hold_traffic":
+            values[name] = _bool(v, source, key)
         else:
             values[name] = _num(v, source, key, positive=name != "retry_after")
     return AssistanceConfig(**values)

@@ -2,12 +2,22 @@
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass, field
 
 import pytest
 from shapely.geometry import Point
 
-from dcpp_sumo.cosim.assistance import AssistanceConfig, AssistanceLoop, Mode, Phase
+from dcpp_sumo.cosim.assistance import (
+    RETRY_LADDER,
+    AssistanceConfig,
+    AssistanceLoop,
+    Handback,
+    Mode,
+    Phase,
+    Request,
+    Situation,
+)
 from dcpp_sumo.errors import NoCandidates
 
 DT = 0.5
@@ -45,11 +55,26 @@ class FakeOperator:
 
 @dataclass
 class FakeVehicle:
+    """A scripted vehicle: ``drive_steps`` are drive()'s answers in order (the last one
+    repeats), ``plans`` whether each FindPathCandidates finds any, ``handbacks`` resume()'s
+    answers. It has moved once drive() answered "running"; ``stuck`` makes it stand off its
+    nominal lanes with ``bg1`` in its way while held."""
+
     blocked_until: float = 1e9
-    plans: list = field(default_factory=lambda: ["ok"] * 10)  # "ok" or "none"
-    valid: list = field(default_factory=lambda: [True] * 10)
+    plans: list = field(default_factory=lambda: ["ok"] * 20)  # "ok" or "none"
+    valid: list = field(default_factory=lambda: [True] * 20)
     drive_steps: list = field(default_factory=lambda: ["running"] * 4 + ["done"])
+    handbacks: list = field(default_factory=list)  # Handback answers (default: ok)
+    reversible: bool = True
+    oncoming_steps: int = 0  # drive() calls for which it is in an oncoming lane
+    held_now: tuple = ()
+    path_free_after: float = 1e9  # time from which the interrupted path is free
+    on_route: bool = True
     now: float = 0.0
+    moved: bool = False
+    driving: bool = False
+    drives: int = 0
+    requests: list = field(default_factory=list)
     log: list = field(default_factory=list)
 
     def stopped_behind_obstacle(self):
@@ -61,7 +86,8 @@ class FakeVehicle:
     def reroute(self):
         return False
 
-    def find_candidates(self):
+    def find_candidates(self, request):
+        self.requests.append(request)
         if self.plans.pop(0) == "none":
             raise NoCandidates("Zero candidates found")
         return FakeSet()
@@ -70,26 +96,76 @@ class FakeVehicle:
         return self.valid.pop(0)
 
     def start(self, candidate):
+        self.driving = True
         self.log.append(("start", candidate))
 
     def drive(self):
-        return self.drive_steps.pop(0) if len(self.drive_steps) > 1 else self.drive_steps[0]
+        status = self.drive_steps.pop(0) if len(self.drive_steps) > 1 else self.drive_steps[0]
+        self.drives += 1
+        self.moved = self.moved or status == "running"
+        return status
+
+    def situation(self):
+        held = self.moved and self.drive_steps[0] == "hold"
+        return Situation(
+            moved=self.moved,
+            standing=held or not self.driving,
+            exposed=self.moved,
+            oncoming=self.drives <= self.oncoming_steps and self.moved,
+            in_the_way=("bg1",) if held else (),
+            on_route=self.on_route,
+            path_free=not self.driving and self.now >= self.path_free_after,
+        )
+
+    def stand(self):
+        self.driving = False
+        self.log.append(("stand", self.now))
+
+    def go_on(self):
+        self.driving = True
+        self.drive_steps = ["running", "done"]
+        self.log.append(("go_on", self.now))
+        return True
+
+    def reverse_out(self):
+        if not self.reversible:
+            return False
+        self.drive_steps = ["running"] * 3 + ["done"]
+        self.log.append(("reverse", self.now))
+        return True
+
+    def hold_traffic(self):
+        held, self.held_now = self.held_now, ()
+        return held, ()
+
+    def release_traffic(self):
+        self.log.append(("release", self.now))
+        return ("bg3",)
 
     def minimal_risk(self):
+        self.driving = False
         self.log.append(("mrm", self.now))
 
     def resume(self):
         self.log.append(("resume", self.now))
+        answer = self.handbacks.pop(0) if self.handbacks else Handback(True, "rest of the route")
+        if answer.ok and not answer.pending:
+            self.moved = self.driving = False
+        return answer
 
 
-def run(loop, vehicle, until=200.0):
+def run(loop, vehicle, until=200.0, stop_at=Phase.RESUMED):
     t = 0.0
     while t < until:
         vehicle.now = t
-        if loop.step(t) == Phase.RESUMED:
+        if loop.step(t) == stop_at:
             break
         t += DT
     return [e.kind for e in loop.events]
+
+
+def details(loop, kind):
+    return [e.details for e in loop.events if e.kind == kind]
 
 
 def test_resolved_case():
@@ -109,6 +185,8 @@ def test_resolved_case():
     assert times["operator_decision"] - times["candidates_ready"] == pytest.approx(2.0)
     assert vehicle.log[0] == ("start", "a") and vehicle.log[-1][0] == "resume"
     assert operator.resets == 1 and len(loop.rounds) == 1
+    assert details(loop, "resumed") == ["rest of the route"]
+    assert vehicle.requests == [Request()]
 
 
 def test_blockage_that_clears_needs_no_assistance():
@@ -145,13 +223,15 @@ def test_obstacle_leaving_during_mrm_hands_the_ego_back():
     assert vehicle.log[-1] == ("resume", pytest.approx(30.0, abs=DT))
 
 
-def test_invalid_assistance_retries_with_fresh_candidates():
+def test_invalid_assistance_retries_with_a_changed_request():
     vehicle = FakeVehicle(valid=[False, True])
     operator = FakeOperator([1, 0])
     loop = AssistanceLoop(vehicle, operator)
     kinds = run(loop, vehicle)
     assert kinds.count("candidates_ready") == 2 and "invalid" in kinds
     assert kinds[-1] == "resumed" and operator.requests == 2
+    assert vehicle.requests[0] != vehicle.requests[1]
+    assert "changed: k ×1 → ×2" in details(loop, "assistance_requested")[1]
 
 
 def test_rejections_past_the_limit_trigger_mrm_then_retry():
@@ -161,7 +241,7 @@ def test_rejections_past_the_limit_trigger_mrm_then_retry():
     kinds = run(loop, vehicle)
     assert kinds.index("mrm") < kinds.index("executing")
     mrm = next(e for e in loop.events if e.kind == "mrm")
-    retry = [e for e in loop.events if e.kind == "assistance_requested"][1]
+    retry = [e for e in loop.events if e.kind == "assistance_requested"][-1]
     assert retry.time - mrm.time == pytest.approx(10.0)
     assert ("mrm", mrm.time) in vehicle.log and kinds[-1] == "resumed"
 
@@ -173,6 +253,27 @@ def test_zero_candidates_is_an_mrm():
     assert kinds[:3] == ["blocked", "assistance_requested", "mrm"] and kinds[-1] == "resumed"
 
 
+def test_a_retry_never_repeats_the_failing_request():
+    """Zero candidates at every retry: each request differs from the one before, the events
+    say what changed, and after the last rung the ladder starts again."""
+    vehicle = FakeVehicle(plans=["none"] * 12 + ["ok"])
+    loop = AssistanceLoop(vehicle, FakeOperator([0]), AssistanceConfig(retry_after=2.0))
+    kinds = run(loop, vehicle, until=400.0)
+    assert kinds[-1] == "resumed"
+    sent = vehicle.requests
+    assert len(sent) == 13 and all(a != b for a, b in itertools.pairwise(sent))
+    assert sent[: len(RETRY_LADDER)] == list(RETRY_LADDER)
+    assert sent[len(RETRY_LADDER)] == RETRY_LADDER[0]
+    why = details(loop, "assistance_requested")
+    assert why[0] == "" and all("changed:" in w for w in why[1:])
+    assert "reverse 0 m → 3 m" in why[4] and "k ×4 → ×1" in why[5]
+
+
+def test_request_changes_read_well():
+    assert Request(k=2).changes(Request()) == "k ×1 → ×2"
+    assert Request().changes(Request()) == "nothing"
+
+
 def test_gap_check_holding_too_long_is_an_mrm():
     vehicle = FakeVehicle(drive_steps=["hold"] * 100)
     loop = AssistanceLoop(vehicle, FakeOperator([0]), AssistanceConfig(hold_timeout=3.0))
@@ -182,6 +283,137 @@ def test_gap_check_holding_too_long_is_an_mrm():
     hold_mrm = next(e for e in loop.events if e.kind == "mrm")
     executing = next(e for e in loop.events if e.kind == "executing")
     assert hold_mrm.time - executing.time == pytest.approx(3.0 + DT)
+    assert "deadlock" not in kinds  # before moving it is not a deadlock
+
+
+def test_deadlock_under_way_replans_from_the_pose_now():
+    """Held half-way off its lanes with a road user in the way: after deadlock_after a new
+    round from where it stands, a new path, done."""
+    vehicle = FakeVehicle(drive_steps=["running"] * 3 + ["hold"] * 200)
+    operator = FakeOperator([0, 0])
+    loop = AssistanceLoop(vehicle, operator, AssistanceConfig(deadlock_after=6.0))
+
+    def start(candidate):
+        vehicle.driving = True
+        if any(what == "start" for what, _ in vehicle.log):  # the new path is free
+            vehicle.drive_steps = ["running"] * 3 + ["done"]
+        vehicle.log.append(("start", candidate))
+
+    vehicle.start = start
+    kinds = run(loop, vehicle)
+    assert kinds == [
+        "blocked", "assistance_requested", "candidates_ready", "operator_decision",
+        "executing", "deadlock", "assistance_requested", "candidates_ready",
+        "operator_decision", "executing", "resumed",
+    ]  # fmt: skip
+    deadlock = next(e for e in loop.events if e.kind == "deadlock")
+    first_hold = next(e for e in loop.events if e.kind == "executing").time + 3 * DT
+    assert deadlock.time - first_hold == pytest.approx(6.0)
+    assert "off its nominal lanes" in deadlock.details and "bg1" in deadlock.details
+    replan = details(loop, "assistance_requested")[1]
+    assert "re-plan from the pose now after a deadlock" in replan and "changed: k" in replan
+    assert ("stand", pytest.approx(deadlock.time + DT)) in vehicle.log  # kept where it stands
+    assert len(loop.rounds) == 2 and "mrm" not in kinds
+
+
+def test_deadlock_without_candidates_reverses_out_then_retries():
+    vehicle = FakeVehicle(drive_steps=["running"] * 3 + ["hold"] * 200, plans=["ok"] + ["none"] * 9)
+    loop = AssistanceLoop(
+        vehicle, FakeOperator([0]), AssistanceConfig(deadlock_after=5.0, retry_after=10.0)
+    )
+    kinds = run(loop, vehicle, until=60.0, stop_at=None)
+    i = kinds.index("deadlock")
+    assert kinds[i : i + 4] == ["deadlock", "assistance_requested", "reversing", "mrm"]
+    assert details(loop, "mrm")[0] == "reversed out to where the path started"
+    assert ("reverse", pytest.approx(loop.events[i + 2].time)) in vehicle.log
+    assert not vehicle.moved  # handed back where it started (behind the obstacle)
+    later = [e for e in loop.events if e.kind == "assistance_requested"][2]
+    assert later.time - loop.events[i + 3].time == pytest.approx(10.0)
+
+
+def test_deadlock_that_cannot_reverse_stands_and_goes_on_when_the_way_is_free():
+    vehicle = FakeVehicle(
+        drive_steps=["running"] * 3 + ["hold"] * 200,
+        plans=["ok", "none"],
+        reversible=False,
+        path_free_after=25.0,
+    )
+    loop = AssistanceLoop(
+        vehicle, FakeOperator([0]), AssistanceConfig(deadlock_after=5.0, retry_after=100.0)
+    )
+    kinds = run(loop, vehicle)
+    i = kinds.index("deadlock")
+    assert kinds[i:] == ["deadlock", "assistance_requested", "mrm", "continuing", "resumed"]
+    assert next(e.time for e in loop.events if e.kind == "continuing") == pytest.approx(25.0)
+
+
+def test_deadlock_while_reversing_out_is_an_mrm():
+    vehicle = FakeVehicle(drive_steps=["running"] * 3 + ["hold"] * 200, plans=["ok", "none"])
+    loop = AssistanceLoop(vehicle, FakeOperator([0]), AssistanceConfig(deadlock_after=4.0))
+
+    def stuck_reverse():
+        vehicle.drive_steps = ["running", "hold"]
+        return True
+
+    vehicle.reverse_out = stuck_reverse
+    kinds = run(loop, vehicle, until=40.0, stop_at=None)
+    assert kinds.count("deadlock") == 2
+    assert details(loop, "mrm")[0] == "deadlock while reversing out"
+
+
+def test_oncoming_drivers_are_held_while_the_ego_is_in_their_lane():
+    vehicle = FakeVehicle(drive_steps=["running"] * 8 + ["done"], oncoming_steps=5)
+    vehicle.held_now = ("bg3",)
+    loop = AssistanceLoop(vehicle, FakeOperator([0]))
+    kinds = run(loop, vehicle)
+    assert kinds.index("executing") < kinds.index("priority") < kinds.index("priority_released")
+    assert details(loop, "priority") == ["drivers held: bg3"]
+    assert kinds[-1] == "resumed"
+
+
+def test_no_priority_when_the_scenario_says_so():
+    vehicle = FakeVehicle(drive_steps=["running"] * 8 + ["done"], oncoming_steps=5)
+    vehicle.held_now = ("bg3",)
+    loop = AssistanceLoop(vehicle, FakeOperator([0]), AssistanceConfig(hold_traffic=False))
+    assert "priority" not in run(loop, vehicle)
+
+
+def test_a_failed_handback_is_recorded_and_the_loop_goes_on():
+    failed = Handback(False, "no continuation from -E0_1: ChangeTarget failed")
+    vehicle = FakeVehicle(handbacks=[failed])
+    loop = AssistanceLoop(vehicle, FakeOperator([0, 0]), AssistanceConfig(retry_after=5.0))
+    kinds = run(loop, vehicle, until=80.0)
+    i = kinds.index("handback_failed")
+    assert kinds[i + 1] == "mrm" and "resumed" in kinds[i:]
+    assert "ChangeTarget failed" in details(loop, "handback_failed")[0]
+    assert "retry after a failed hand-back" in details(loop, "assistance_requested")[1]
+
+
+def test_a_pending_handback_finishes_in_a_later_step():
+    vehicle = FakeVehicle(handbacks=[Handback(False, "mapped onto E0_1", pending=True)])
+    loop = AssistanceLoop(vehicle, FakeOperator([0]))
+    kinds = run(loop, vehicle, until=60.0, stop_at=Phase.NOMINAL)
+    assert kinds[-1] == "resumed" and kinds.count("resumed") == 1
+    resumes = [t for what, t in vehicle.log if what == "resume"]
+    assert len(resumes) == 2 and resumes[1] - resumes[0] == pytest.approx(DT)
+
+
+def test_obstacle_leaving_while_off_the_route_does_not_hand_back_there():
+    """Standing in the oncoming lane (MRM) when the obstacle leaves: no hand-back there (SUMO
+    would turn it around); it drives its path on once the way is free."""
+    vehicle = FakeVehicle(
+        blocked_until=40.0,
+        drive_steps=["running"] * 3 + ["hold"] * 200,
+        plans=["ok", "none"],
+        reversible=False,
+        on_route=False,
+        path_free_after=60.0,
+    )
+    loop = AssistanceLoop(
+        vehicle, FakeOperator([0]), AssistanceConfig(deadlock_after=5.0, retry_after=100.0)
+    )
+    kinds = run(loop, vehicle, until=120.0)
+    assert "cleared" not in kinds and kinds[-2:] == ["continuing", "resumed"]
 
 
 class StandingSession:
@@ -214,4 +446,7 @@ def test_the_ego_yields_to_a_person_on_its_path(person_x, holds):
     person = Point(person_x, 0.5).buffer(0.25)
     ego = AutomatedEgo(StandingSession([person]), None, None, Vehicle(), [])
     ego.tracker = PathTracker(poses, speed_profile(poses, np.full(len(poses), 5.0), 2.0, 3.0))
-    assert ego._gap_blocked() is holds
+    stop_at, who = ego._conflict(ego.tracker)
+    assert (stop_at is not None) is holds and (who == ("person",)) is holds
+    if holds:
+        assert stop_at < person_x - 2.3 - 1.0  # the front stops short of the person's margin

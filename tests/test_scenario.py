@@ -261,7 +261,8 @@ CASES = [
     (
         {"assistance.patience": 3},
         "assistance.patience",
-        "unknown key (valid: blocked_time, hold_timeout, max_rejections, retry_after)",
+        "unknown key (valid: blocked_time, deadlock_after, hold_timeout, hold_traffic, "
+        "max_rejections, retry_after)",
     ),
     ({"odd.file": "x"}, "odd.file", "unknown key (valid: profile)"),
     (
@@ -355,6 +356,12 @@ CASES = [
     ),
     ({"assistance.blocked_time": 0}, "assistance.blocked_time", "must be > 0, got 0"),
     ({"assistance.retry_after": -1}, "assistance.retry_after", "must be >= 0, got -1"),
+    ({"assistance.deadlock_after": 0}, "assistance.deadlock_after", "must be > 0, got 0"),
+    (
+        {"assistance.hold_traffic": "yes"},
+        "assistance.hold_traffic",
+        "expected true or false, got 'yes'",
+    ),
     (
         {"assistance.max_rejections": -1},
         "assistance.max_rejections",

@@ -301,6 +301,72 @@ class SumoSession:
         """Vehicles that braked harder than their decel this step (SUMO's emergency stops)."""
         return list(_ts().simulation.getEmergencyStoppingVehiclesIDList())
 
+    # --- used by the automated ego's recovery and hand-back (cosim/ego.py) -------------------
+
+    def route_ahead(self, vid: str) -> list[str]:
+        """The edges of ``vid``'s route from the one it is on (or about to enter) on."""
+        v = _ts().vehicle
+        return list(v.getRoute(vid))[max(v.getRouteIndex(vid), 0) :]
+
+    def type_of(self, vid: str) -> str:
+        """The vehicle type id of ``vid``."""
+        return _ts().vehicle.getTypeID(vid)
+
+    def place_on(self, vid: str, edge: str, lane_index: int, x: float, y: float, yaw: float,
+                 length: float, keep_route: int = 2) -> None:  # fmt: skip
+        """Place the vehicle's centre at (x, y) with ``yaw`` [rad], mapped onto ``edge``'s lane
+        ``lane_index`` where it is among the candidates (keepRoute 2: exact position, lane
+        permissions respected). The mapping replaces the route by that edge: set the route in
+        the next step."""
+        fx, fy = x + length / 2.0 * math.cos(yaw), y + length / 2.0 * math.sin(yaw)
+        angle = (90.0 - math.degrees(yaw)) % 360.0
+        try:
+            _ts().vehicle.moveToXY(vid, edge, lane_index, fx, fy, angle, keep_route)
+        except Exception as exc:
+            raise SimulationError(f"{vid}: cannot be placed on {edge}: {exc}") from exc
+
+    def add_moving(self, vid: str, edges: Sequence[str], depart: float, vtype: str,
+                   lane_index: int, pos: float, speed: float) -> None:  # fmt: skip
+        """Insert a vehicle on its own route at ``pos`` [m] of its first edge's lane
+        ``lane_index``, already at ``speed`` [m/s] (a car coming out of a side street)."""
+        ts = _ts()
+        ts.route.add(f"route_{vid}", list(edges))
+        ts.vehicle.add(vid, f"route_{vid}", typeID=vtype, depart=f"{depart:g}",
+                       departPos=f"{pos:g}", departLane=str(lane_index),
+                       departSpeed=f"{speed:g}")  # fmt: skip
+
+    def reinsert(self, vid: str) -> bool:
+        """Sort ``vid`` in among its lane's vehicles again: after moveToXY carried it past a
+        vehicle on the same lane, SUMO keeps that one as its leader (at a negative gap), stops
+        it and drives it backwards. Moving it to a lane of another edge of its route and
+        straight back (``moveTo`` twice, within the step) makes SUMO insert it in order; its
+        speed is kept. False when there is no such lane (a junction lane, a one-edge route)."""
+        v = _ts().vehicle
+        lane, pos = v.getLaneID(vid), v.getLanePosition(vid)
+        edge = lane.rsplit("_", 1)[0]
+        if not lane or edge.startswith(":"):
+            return False
+        others = [e for e in v.getRoute(vid) if e != edge and not e.startswith(":")]
+        for other in others:
+            try:
+                v.moveTo(vid, f"{other}_0", 0.0)
+            except Exception:  # libsumo's own exception types
+                continue
+            try:
+                v.moveTo(vid, lane, pos)
+            except Exception as exc:
+                raise SimulationError(f"{vid}: cannot be put back onto {lane}: {exc}") from exc
+            return True
+        return False
+
+    def set_speed_mode(self, vid: str, mode: int) -> int:
+        """SUMO's speed mode of ``vid`` (bits: 1 safe speed, 2 max acceleration, 4 max
+        deceleration, ...; 0: ``setSpeed`` is taken as it is); returns the previous mode."""
+        v = _ts().vehicle
+        before = v.getSpeedMode(vid)
+        v.setSpeedMode(vid, mode)
+        return before
+
     # --- used by the runner's geometric safety check (runner.py, cosim/clearance.py) ---------
 
     def watch_around(self, vid: str, radius: float) -> None:
