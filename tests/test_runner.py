@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import json
 import subprocess
+import xml.etree.ElementTree as ET
+from pathlib import Path
 
 import pandas as pd
 import pytest
@@ -107,8 +109,13 @@ def test_plain_sumo_replays_a_run_from_its_folder(paired, tmp_path):
     assert (folder / f"{runner.REPLAY_PREFIX}{runs.SSM}").is_file()
     assert (folder / runs.TRIPINFO).read_bytes() == before  # the run's own outputs stay
     assert not list(tmp_path.iterdir())  # nothing written where sumo was started
-    config = (folder / runs.SUMO_CONFIG).read_text()
-    assert str(folder) not in config and str(ROOT) not in config  # relative paths only
+    files = [
+        v
+        for e in ET.parse(folder / runs.SUMO_CONFIG).iter()
+        if e.tag.endswith("-file") or e.tag.endswith("-files") or e.tag.endswith("-output")
+        for v in e.get("value", "").split(",")
+    ]
+    assert files and not [f for f in files if Path(f).is_absolute()]  # relative paths only
 
 
 def test_dcpp_timeline_and_trajectory(paired):

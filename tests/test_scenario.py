@@ -497,7 +497,7 @@ CASES = [
         {"operator.policy": "preference_order", "operator.preference_order": ["parking", "lava"]},
         "operator.preference_order[1]",
         "unknown O+ parameter 'lava' (valid: bus_lane, bus_stop, parking, sidewalk, bike_lane, "
-        "shoulder, off_road, solid_line, opposite_lane)",
+        "shoulder, restricted_road, off_road, solid_line, opposite_lane)",
     ),
     (
         {"operator.response_time": {"dist": "gamma", "k": 2}},
@@ -560,7 +560,7 @@ def test_the_empirical_file_must_exist(tmp_path):
     path = write(tmp_path, patched(changes))
     with pytest.raises(InputError) as info:
         sc.load_scenario(path)
-    reason = f"file not found: {tmp_path.resolve() / 'times.csv'}"
+    reason = f"{tmp_path.resolve() / 'times.csv'}: file not found"
     assert str(info.value) == f"{path.resolve()}: operator.response_time.file: {reason}"
     (tmp_path / "times.csv").write_text("4.0\nabout 3\n")
     with pytest.raises(InputError, match=r"operator\.response_time\.file: .*line 2: not a number"):
