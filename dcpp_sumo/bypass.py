@@ -32,7 +32,7 @@ from shapely.geometry import LineString, box
 from shapely.geometry.base import BaseGeometry
 
 from dcpp_sumo.network.geometry import cumulative_length, dedupe
-from dcpp_sumo.planning import PlannedPath, PlannerSettings, Pose, Vehicle
+from dcpp_sumo.planning import PlannedPath, PlannerSettings, Pose, Vehicle, footprints
 
 REFERENCE_SPACING = 0.25
 """Spacing of the reference line's points [m]."""
@@ -222,18 +222,11 @@ class ExactChecker:
         shapely.prepare(self.outside)
         if not self.blockers.is_empty:
             shapely.prepare(self.blockers)
-        half = np.array([[1, 1], [-1, 1], [-1, -1], [1, -1]]) * [vehicle.length, vehicle.width]
-        self.body = half / 2.0
-
-    def footprints(self, poses: np.ndarray) -> np.ndarray:
-        c, s = np.cos(poses[:, 2])[:, None], np.sin(poses[:, 2])[:, None]
-        x = poses[:, 0:1] + c * self.body[:, 0] - s * self.body[:, 1]
-        y = poses[:, 1:2] + s * self.body[:, 0] + c * self.body[:, 1]
-        return shapely.polygons(np.stack([x, y], axis=-1))
+        self.vehicle = vehicle
 
     def valid(self, poses: np.ndarray) -> np.ndarray:
         """Per pose: the footprint is allowed."""
-        prints = self.footprints(poses)
+        prints = footprints(poses, self.vehicle)
         bad = shapely.intersects(prints, self.outside)
         if not self.blockers.is_empty:
             bad |= shapely.intersects(prints, self.blockers)

@@ -45,7 +45,7 @@ from dcpp_sumo.occupancy import (
     longitudinal_buffer,
 )
 from dcpp_sumo.odd import AREA_PARAMETERS, OddProfile
-from dcpp_sumo.planning import PlannedPath, PlannerSettings, Pose, Vehicle
+from dcpp_sumo.planning import PlannedPath, PlannerSettings, Pose, Vehicle, footprints
 from dcpp_sumo.routing import OPPOSITE, Location, Route
 
 log = logging.getLogger(__name__)
@@ -112,16 +112,6 @@ def _pose_on(segment_map: SegmentMap, segment: str, s: float, reverse: bool) -> 
     p = line.interpolate(d)
     yaw = math.atan2(b.y - a.y, b.x - a.x) + (math.pi if reverse else 0.0)
     return Pose(p.x, p.y, math.atan2(math.sin(yaw), math.cos(yaw)))
-
-
-def footprints(poses: np.ndarray, vehicle: Vehicle) -> np.ndarray:
-    """Footprint rectangles (shapely polygons) at poses (N, ≥3)."""
-    hl, hw = vehicle.length / 2.0, vehicle.width / 2.0
-    body = np.array([[hl, hw], [-hl, hw], [-hl, -hw], [hl, -hw]])
-    c, s = np.cos(poses[:, 2])[:, None], np.sin(poses[:, 2])[:, None]
-    x = poses[:, 0:1] + c * body[:, 0] - s * body[:, 1]
-    y = poses[:, 1:2] + s * body[:, 0] + c * body[:, 1]
-    return shapely.polygons(np.stack([x, y], axis=-1))
 
 
 ESCALATIONS = 2

@@ -20,6 +20,7 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
+import shapely
 
 from dcpp_sumo.errors import InputError, Unfeasible
 from dcpp_sumo.occupancy import GridFrame
@@ -131,6 +132,16 @@ def seed(value: int) -> int:
 def seed_in_effect() -> int | None:
     """The seed OMPL's RNG was given in this process (None before the first plan)."""
     return _seeded
+
+
+def footprints(poses: np.ndarray, vehicle: Vehicle) -> np.ndarray:
+    """Footprint rectangles (shapely polygons) of the vehicle at centre poses (N, ≥3)."""
+    hl, hw = vehicle.length / 2.0, vehicle.width / 2.0
+    body = np.array([[hl, hw], [-hl, hw], [-hl, -hw], [hl, -hw]])
+    c, s = np.cos(poses[:, 2])[:, None], np.sin(poses[:, 2])[:, None]
+    x = poses[:, 0:1] + c * body[:, 0] - s * body[:, 1]
+    y = poses[:, 1:2] + s * body[:, 0] + c * body[:, 1]
+    return shapely.polygons(np.stack([x, y], axis=-1))
 
 
 def footprint_offsets(vehicle: Vehicle, count: int = FOOTPRINT_CIRCLES) -> tuple[np.ndarray, float]:

@@ -34,7 +34,7 @@ from dcpp_sumo.drivable import Obstacle, update_map
 from dcpp_sumo.errors import InputError, NoCandidates
 from dcpp_sumo.network.segments import Segment, SegmentMap
 from dcpp_sumo.odd import OddProfile
-from dcpp_sumo.planning import PlannerSettings, Pose, Vehicle
+from dcpp_sumo.planning import PlannerSettings, Pose, Vehicle, footprints
 
 log = logging.getLogger(__name__)
 
@@ -102,16 +102,6 @@ def open_nominal_lanes(session: SumoSession, segment_map: SegmentMap, profile: O
     lanes = [lane for lane, cls in classes.items() if cls == odd.NOMINAL_CLASS]
     return session.restrict_class(AV_CLASS, profile.vehicle_class,
                                   [*lanes, *segment_map.skipped])  # fmt: skip
-
-
-def footprints(poses: np.ndarray, vehicle: Vehicle) -> np.ndarray:
-    """Footprint rectangles (shapely polygons) of the vehicle at centre poses (N, ≥3)."""
-    hl, hw = vehicle.length / 2.0, vehicle.width / 2.0
-    body = np.array([[hl, hw], [-hl, hw], [-hl, -hw], [hl, -hw]])
-    c, s = np.cos(poses[:, 2])[:, None], np.sin(poses[:, 2])[:, None]
-    x = poses[:, 0:1] + c * body[:, 0] - s * body[:, 1]
-    y = poses[:, 1:2] + s * body[:, 0] + c * body[:, 1]
-    return shapely.polygons(np.stack([x, y], axis=-1))
 
 
 def arrival_time(distance: float, speed: float, top: float, accel: float = OTHERS_ACCEL) -> float:
