@@ -50,7 +50,9 @@ OFFSET_STEP = 0.1
 REACH = 8.0
 """Largest lateral offset from the reference considered [m]."""
 LAYOUT_STEP = 1.0
-"""Step of the shift-out and shift-back search along the reference [m]."""
+"""Resolution of the shift-out and shift-back search along the reference [m]."""
+SCAN_STEPS = 3
+"""The search first strides this many resolution steps at a time."""
 REVERSE = (1.0, 2.0, 3.0, 4.5, 6.0, 8.0, 10.0)
 """Straight reversing distances tried when no forward pull-out fits [m]."""
 GAP_CLOSING = 0.3
@@ -59,6 +61,13 @@ lanes of two opposite edges of an OSM import rarely touch exactly)."""
 LANE_GAP = 1.0
 """Longitudinal room [m] kept between the ego and an obstacle on the lane SUMO maps the
 ego's front to (one simulation step at manoeuvre speed, and some)."""
+SETTLED_OFFSET = 0.15
+"""A path is back on the reference within this offset [m] ..."""
+SETTLED_SLOPE = 0.05
+"""... and this slope (≈ 3° off the lane's heading)."""
+SETTLE = 2.0
+"""A path that cannot reach its goal along the reference ends no sooner than this [m] after
+it is back on it."""
 LENGTH_GROWTH = 1.15
 SHALLOWER = (1.0, 1.4, 2.0)
 """Shift lengths tried, as multiples of the shortest: a longer shift turns less and sweeps a
@@ -397,14 +406,18 @@ def _hold_offsets(scene: _Scene, extra: float) -> list[float]:
 
 def _through(scene: _Scene, hold: float | None) -> np.ndarray | None:
     """Poses of a path holding offset ``hold`` [m] over the blocked stretch (None: nothing
-    is in the way), with shift lengths grown until the curvature bound holds."""
+    is in the way). The shifts are designed for the curvature bound of the manoeuvre speed
+    (``scene.curvature``) on top of the lane's own; where a lane bends, their lengths grow until
+    the path's curvature stays within the turning radius (the speed profile slows for the
+    rest)."""
     growth = 1.0
     for _ in range(4):
         poses = _layout(scene, hold, growth)
         if poses is None:
             return None
         forward = poses[poses[:, 3] > 0]
-        if len(forward) < 2 or path_curvature(forward[:, :3]).max() <= scene.curvature * 1.02:
+        turning = 1.0 / scene.vehicle.min_turning_radius
+        if len(forward) < 2 or path_curvature(forward[:, :3]).max() <= turning * 1.02:
             return poses
         growth *= LENGTH_GROWTH
     return None
@@ -421,8 +434,8 @@ def _layout(scene: _Scene, hold: float | None, growth: float) -> np.ndarray | No
     if hold is None:  # only settle back onto the reference
         length = shift_length(scene.dg - scene.d0, bound) * growth
         knots = [Knot(scene.s0, scene.d0, scene.slope0), Knot(scene.s0 + length, scene.dg)]
-        poses = _forward(scene, scene.s0, knots, scene.sg)
-        return poses if scene.checker.all_valid(poses[:, :3]) else None
+        end = _settled_end(scene, knots, scene.s0)
+        return None if end is None else _joined(scene, np.empty((0, 4)), knots, end)
     lo, hi = scene.blocked
     half = scene.vehicle.length / 2.0
     out_len = shift_length(hold - scene.d0, bound) * growth
@@ -437,35 +450,68 @@ def _layout(scene: _Scene, hold: float | None, growth: float) -> np.ndarray | No
     for f in SHALLOWER:
         length = back_len * f
 
-        def back_at(s2: float, length=length) -> list[Knot] | None:
+        def back_at(s2: float, length=length) -> tuple[list[Knot], float] | None:
             tail = [Knot(s2, hold), Knot(s2 + length, scene.dg)]
-            poses = _forward(scene, s2, tail, scene.sg)
-            return tail if scene.checker.all_valid(poses[:, :3]) else None
+            end = _settled_end(scene, tail, s2, past=hi + half)
+            return None if end is None else (tail, end)
 
         earliest = max(hi + half - 0.7 * length, knots[-1].s)
-        found = _extreme(back_at, scene.sg - length, earliest)
+        found = _nearest(back_at, earliest, scene.sg - length)
         if found is not None:
-            return _joined(scene, reverse, [*knots, *found])
+            return _joined(scene, reverse, [*knots, *found[0]], found[1])
     return None
 
 
-def _extreme(attempt, roomy: float, tight: float, step: float = LAYOUT_STEP):
-    """The result of ``attempt(x)`` for the ``x`` nearest ``tight`` (within ``step``; an
-    integer step bisects integers) between ``roomy`` and ``tight`` whose attempt succeeds,
-    assuming success is monotone (more room never hurts); None when ``roomy`` fails."""
-    best = attempt(roomy)
-    if best is None or roomy == tight:
-        return best
-    if (found := attempt(tight)) is not None:
-        return found
-    good, bad = roomy, tight
-    while abs(good - bad) > step:
-        mid = (good + bad) // 2 if isinstance(step, int) else (good + bad) / 2.0
-        if (found := attempt(mid)) is None:
-            bad = mid
+def _settled_end(scene: _Scene, knots: list[Knot], s_from: float,
+                 past: float = -math.inf) -> float | None:  # fmt: skip
+    """Where a path along ``knots`` from ``s_from`` ends [m]: at the goal when it is valid
+    all the way, else at its last valid pose once it is back on the reference (within
+    :data:`SETTLED_OFFSET` and :data:`SETTLED_SLOPE`) and its centre beyond ``past`` [m] plus
+    :data:`SETTLE` — from there on it drives its own lanes, which SUMO
+    takes over (a footprint may sweep past a lane's edge in a junction, and a lane may bend
+    more sharply than a bypass may, as SUMO's cars drive them); None when it is invalid
+    before that."""
+    poses = _forward(scene, s_from, knots, scene.sg)
+    s = np.linspace(s_from, scene.sg, len(poses))
+    d, slope = profile(knots, s)
+    settled = (np.abs(d - knots[-1].d) <= SETTLED_OFFSET) & (np.abs(slope) <= SETTLED_SLOPE)
+    settled &= s >= knots[-2].s if len(knots) > 1 else True
+    ok = np.ones(len(poses), dtype=bool)  # and where the lane bends more than a bypass may:
+    turning = 1.0 / scene.vehicle.min_turning_radius
+    ok[1:][settled[1:]] = path_curvature(poses[:, :3])[settled[1:]] <= turning
+    if ok.all() and scene.checker.all_valid(poses[:, :3]):
+        return scene.sg
+    ok &= scene.checker.valid(poses[:, :3])
+    first = int(np.argmin(ok))
+    if first == 0 or not settled[first - 1]:
+        return None
+    end = s[first - 1]
+    return end if end >= past + SETTLE else None
+
+
+def _nearest(attempt, tight: float, roomy: float, step: float = LAYOUT_STEP):
+    """The result of ``attempt(x)`` for the ``x`` nearest ``tight`` (to within ``step``) on the
+    way to ``roomy`` whose attempt succeeds; None when none does. Scanned in steps of
+    ``SCAN_STEPS × step`` from ``tight``, then bisected back towards the last failure (room
+    can run out at both ends: the obstacle at one, the corridor's end at the other)."""
+    stride = SCAN_STEPS * step * (1.0 if roomy >= tight else -1.0)
+    failed, x = None, tight
+    while (roomy - x) * stride >= -1e-9:
+        found = attempt(x)
+        if found is not None:
+            break
+        failed, x = x, x + stride
+    else:
+        if failed == roomy or (found := attempt(roomy)) is None:
+            return None
+        x = roomy
+    while failed is not None and abs(x - failed) > step:
+        mid = (x + failed) / 2.0
+        if (better := attempt(mid)) is None:
+            failed = mid
         else:
-            good, best = mid, found
-    return best
+            x, found = mid, better
+    return found
 
 
 def _pull_out(scene: _Scene, hold: float, length: float, hold_from: float,
@@ -483,7 +529,7 @@ def _pull_out(scene: _Scene, hold: float, length: float, hold_from: float,
         return knots if scene.checker.all_valid(poses[:, :3]) else None
 
     latest = hold_from - 0.3 * length
-    found = _extreme(out_at, here, latest) if aligned and latest > here else out_at(here)
+    found = _nearest(out_at, latest, here) if aligned and latest > here else out_at(here)
     if found is not None:
         return np.empty((0, 4)), found
     longest = _reverse(scene, REVERSE[-1])
@@ -493,8 +539,8 @@ def _pull_out(scene: _Scene, hold: float, length: float, hold_from: float,
     if not free:
         return None
 
-    def out_after(i: float) -> tuple[np.ndarray, list[Knot]] | None:
-        back = _reverse(scene, free[round(i)])
+    def out_after(distance: float) -> tuple[np.ndarray, list[Knot]] | None:
+        back = _reverse(scene, distance)
         x, y, _, _ = back[-1]
         s, d, th = scene.ref.project(x, y)
         (_, _, (k,)) = scene.ref.frame(np.array([s]))
@@ -503,7 +549,7 @@ def _pull_out(scene: _Scene, hold: float, length: float, hold_from: float,
         poses = _forward(scene, s, knots, max(hold_to, s + length))
         return (back, knots) if scene.checker.all_valid(poses[:, :3]) else None
 
-    return _extreme(out_after, len(free) - 1, 0, step=1)
+    return next((found for d in free if (found := out_after(d)) is not None), None)
 
 
 def _reverse(scene: _Scene, distance: float) -> np.ndarray:
@@ -522,9 +568,10 @@ def _forward(scene: _Scene, s_from: float, knots: list[Knot], s_to: float) -> np
     return np.column_stack([scene.ref.poses(s, d, slope), np.ones(n)])
 
 
-def _joined(scene: _Scene, reverse: np.ndarray, knots: list[Knot]) -> np.ndarray | None:
-    """The whole path: reverse poses, then forward to the goal; None when invalid."""
-    forward = _forward(scene, knots[0].s, knots, scene.sg)
+def _joined(scene: _Scene, reverse: np.ndarray, knots: list[Knot],
+            end: float) -> np.ndarray | None:  # fmt: skip
+    """The whole path: reverse poses, then forward to ``end`` [m]; None when invalid."""
+    forward = _forward(scene, knots[0].s, knots, end)
     if len(reverse):
         forward[0, :3] = reverse[-1, :3]  # the cusp: one pose, the reversed one
         poses = np.vstack([reverse[:-1], forward])

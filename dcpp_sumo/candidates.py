@@ -114,6 +114,11 @@ def _pose_on(segment_map: SegmentMap, segment: str, s: float, reverse: bool) -> 
     return Pose(p.x, p.y, math.atan2(math.sin(yaw), math.cos(yaw)))
 
 
+ROUTE_COST_RATIO = 5.0
+"""Phase I routes costing more than this times the best are not planned (the routes command
+offers up to 10 times). The O+ options of one obstacle lie within it (a solid-line crossing
+at p = 1 costs about 3.3 times a sidewalk at p = 3 past a parked car); proving that no
+cheaper one exists farther away would otherwise search much of a city per request."""
 ESCALATIONS = 2
 """When none of the k best routes can be planned, the 2k, then the 4k best are tried."""
 
@@ -165,7 +170,7 @@ def find_path_candidates(
     phase1 = 0.0
     for more in range(ESCALATIONS + 1):  # none of the k best planned: look further down
         t = time.perf_counter()
-        routes = routing.find_routes(area, ego, target, k=k * 2**more)
+        routes = routing.find_routes(area, ego, target, k=k * 2**more, max_ratio=ROUTE_COST_RATIO)
         phase1 += time.perf_counter() - t
         fresh = [r for r in routes if r.segments not in tried]
         for route in fresh:

@@ -452,8 +452,10 @@ def find_routes(
     distinct: bool = True,
     share: float | None = None,
     window_margin: float | None = WINDOW_MARGIN,
+    max_ratio: float = MAX_COST_RATIO,
 ) -> list[Route]:
-    """The k best loopless routes from ``start`` to ``target``, by cost.
+    """The k best loopless routes from ``start`` to ``target``, by cost, none costing more
+    than ``max_ratio`` times the best.
 
     The routes come from :func:`dcpp_sumo.ksp.shortest_simple_paths`: the same sequence as
     Yen's algorithm, for about the price of one Dijkstra. They are the whole drivable area's
@@ -473,7 +475,8 @@ def find_routes(
     NoRoute
         No route exists ("Zero candidates found").
     """
-    return list(route_search(area, start, target, k, distinct, share, window_margin).routes)
+    search = route_search(area, start, target, k, distinct, share, window_margin, max_ratio)
+    return list(search.routes)
 
 
 def route_search(
@@ -484,6 +487,7 @@ def route_search(
     distinct: bool = True,
     share: float | None = None,
     window_margin: float | None = WINDOW_MARGIN,
+    max_ratio: float = MAX_COST_RATIO,
 ) -> RouteSearch:
     """:func:`find_routes` with the cost graph and the window it was proved in.
 
@@ -500,7 +504,7 @@ def route_search(
             break  # cheaper to search everything than to build most of it and prove
         cg = build_cost_graph(area, window)
         graphs += 1
-        found = _search(cg, start, target, k, distinct, share)
+        found = _search(cg, start, target, k, distinct, share, max_ratio)
         bound = leave_bound(cg, found.source, found.sink, found.horizon)
         if bound == math.inf or found.horizon < bound:  # inf: no path can leave the window
             return _result(found, cg, window, graphs, start, target)
@@ -510,7 +514,7 @@ def route_search(
         log.debug("window %d not proved (horizon %.1f): reach %.0f m", graphs, found.horizon, reach)
         window = reach_window(area, start, target, reach)
     cg = build_cost_graph(area)
-    found = _search(cg, start, target, k, distinct, share)
+    found = _search(cg, start, target, k, distinct, share, max_ratio)
     return _result(found, cg, None, graphs + 1, start, target)
 
 
@@ -668,6 +672,7 @@ def _search(
     k: int | None,
     distinct: bool,
     share: float | None,
+    max_ratio: float = MAX_COST_RATIO,
 ) -> _Found:
     area = cg.area
     k = area.profile.k if k is None else k
@@ -688,11 +693,11 @@ def _search(
     horizon = math.inf  # no path at all: nothing is proved inside a window
     try:
         paths = ksp.shortest_simple_paths(
-            cg.graph, source, sink, weight="weight", max_ratio=MAX_COST_RATIO
+            cg.graph, source, sink, weight="weight", max_ratio=max_ratio
         )
         for examined, (cost, path) in enumerate(paths):
             if examined == 0:  # if the paths run out: those up to where the ratio ends them
-                horizon = MAX_COST_RATIO * cost if cost > 0 else math.inf
+                horizon = max_ratio * cost if cost > 0 else math.inf
             signature = _signature(cg, path)
             if not distinct or _distinct(signature, accepted, share):
                 accepted.append(signature)

@@ -35,7 +35,7 @@ from dcpp_sumo.cosim import clearance
 from dcpp_sumo.cosim.assistance import AssistanceLoop, Event, Mode, Phase
 from dcpp_sumo.cosim.ego import AV_CLASS, AutomatedEgo, open_nominal_lanes
 from dcpp_sumo.cosim.session import EGO_ID, SumoSession, sumo_command
-from dcpp_sumo.drivable import default_width
+from dcpp_sumo.drivable import calculate_drivable_area, default_width, update_map
 from dcpp_sumo.errors import DcppError
 from dcpp_sumo.fileio import atomic_dir, write_json, write_text
 from dcpp_sumo.network.netconvert import run_tool, sumo_binary
@@ -616,6 +616,8 @@ def run_strategy(scenario: Scenario, strategy: str, folder: Path, command: Seque
     net = net_for(scenario)
     routes = _demand_files(scenario, net, folder)
     segment_map = load_segment_map(net, scenario.network.additional)
+    if plan.mode == Mode.ASSIST:  # what the profile makes of the map, once, before the clock
+        calculate_drivable_area(segment_map, update_map(segment_map, ()), scenario.odd)
     placed = scenario.obstacles if plan.obstacles else ()
     rec = RunRecord()
     types = _types(scenario, segment_map)

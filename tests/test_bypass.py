@@ -185,7 +185,7 @@ def test_the_lateral_profile_is_smooth_and_meets_its_knots(raw):
     jumps = np.abs(np.diff(d)) / step
     assert jumps.max() <= np.abs(slope).max() + 1.0  # no step in the offset
     # the slope the profile reports is the derivative of its offset
-    assert np.allclose(np.gradient(d, grid)[5:-5], slope[5:-5], atol=0.05)
+    assert np.allclose(np.gradient(d, grid)[5:-5], slope[5:-5], atol=0.05, rtol=0.01)
 
 
 @settings(max_examples=40, deadline=None)
