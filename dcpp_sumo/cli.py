@@ -542,8 +542,10 @@ def cmd_run(args: argparse.Namespace) -> int:
         summary = runner.run_isolated(scenario, strategies[0], out, command, replace=args.force)
         print(f"run: {strategies[0]}: {summary['status']}" + (
             f" ({summary['error']})" if summary["status"] == "failed" else ""))  # fmt: skip
+        if summary["status"] == "failed":
+            return _report_failed(out, _ok_run(out))
         print(f"run: wrote {out}/")
-        return 3 if summary["status"] == "failed" else 0
+        return 0
 
     def progress(strategy: str, summary: dict) -> None:
         print(f"run: {strategy}: {summary['status']}", flush=True)
@@ -552,9 +554,49 @@ def cmd_run(args: argparse.Namespace) -> int:
                                replace=args.force, progress=progress)  # fmt: skip
     for line in paired_table(paired):
         print(line)
-    print(f"run: wrote {out}/ ({', '.join(strategies)}, paired.json)")
     failed = sum(1 for e in paired["strategies"].values() if e["status"] == "failed")
-    return 3 if failed else 0
+    if failed:
+        return _report_failed(out, _ok_paired(out))
+    print(f"run: wrote {out}/ ({', '.join(strategies)}, paired.json)")
+    return 0
+
+
+FAILED_RUN_EXIT = 3
+"""``run`` exits with this when a run failed (its summary.json has status "failed")."""
+
+
+def _ok_run(folder: Path) -> bool:
+    """True when ``folder`` holds a run whose summary is not "failed"."""
+    from dcpp_sumo import runs
+
+    try:
+        return runs.read_summary(folder).get("status") != "failed"
+    except (ValueError, AttributeError):
+        return False
+
+
+def _ok_paired(folder: Path) -> bool:
+    """True when ``folder`` holds paired runs none of which failed."""
+    from dcpp_sumo import runs
+
+    try:
+        entries = runs.read_json(folder / runs.PAIRED)["strategies"].values()
+        return all(e["status"] != "failed" for e in entries)
+    except (ValueError, KeyError, TypeError, AttributeError):
+        return False
+
+
+def _report_failed(out: Path, kept: bool) -> int:
+    """One line on stderr on where a failed run went: ``out``, or ``<out>.failed`` beside the
+    complete run ``out`` held (``kept``: --force never replaces a complete run with a failed
+    one)."""
+    if kept:
+        print(f"dcpp-sumo: {out}: the run failed; the complete run there is kept, the failed "
+              f"one is in {out.with_name(out.name + '.failed')}/", file=sys.stderr)  # fmt: skip
+    else:
+        print(f"dcpp-sumo: {out}: the run failed (status \"failed\" in its summary.json)",
+              file=sys.stderr)  # fmt: skip
+    return FAILED_RUN_EXIT
 
 
 FAILED_RUNS_EXIT = 100

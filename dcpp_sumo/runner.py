@@ -898,8 +898,19 @@ def simulate_in_process(scenario: Scenario, strategy: str, folder: Path,
 def run_isolated(scenario: Scenario, strategy: str, out: Path, command: Sequence[str] = (),
                  replace: bool = False) -> dict[str, Any]:  # fmt: skip
     """One run in its own process, written to ``out`` atomically (temp folder, then rename);
-    an existing ``out`` is an error unless ``replace``."""
-    with atomic_dir(out, replace=replace) as tmp:
+    an existing ``out`` is an error unless ``replace``. A failed run never replaces a
+    complete one: it is written to ``<out>.failed`` and ``out`` stays as it was."""
+
+    def failed(folder: Path) -> bool:
+        try:
+            return runs.read_summary(folder).get("status") == "failed"
+        except (OSError, ValueError, AttributeError):
+            return True  # an unreadable summary is no complete run
+
+    def keep_old(tmp: Path) -> bool:
+        return failed(tmp) and not failed(out)
+
+    with atomic_dir(out, replace=replace, keep_old_if=keep_old) as tmp:
         return simulate_in_process(scenario, strategy, tmp, command)
 
 
@@ -936,9 +947,22 @@ def run_paired(scenario: Scenario, out: Path, command: Sequence[str] = (), worke
                replace: bool = False, progress=None) -> dict[str, Any]:  # fmt: skip
     """Every strategy of the scenario (same seed and demand), one subfolder and process each,
     ``workers`` at a time, and ``paired.json``; ``out`` is written atomically (an existing one
-    is an error unless ``replace``). ``progress(strategy, summary)`` after each run."""
+    is an error unless ``replace``). ``progress(strategy, summary)`` after each run. When a
+    strategy failed, a complete ``out`` (every strategy ok) is not replaced: the new folder
+    is written to ``<out>.failed`` instead."""
     strategies = scenario.simulation.strategies
-    with atomic_dir(out, replace=replace) as tmp:
+
+    def failed(folder: Path) -> bool:
+        try:
+            paired = runs.read_json(folder / runs.PAIRED)
+            return any(e["status"] == "failed" for e in paired["strategies"].values())
+        except (OSError, ValueError, KeyError, TypeError, AttributeError):
+            return True  # an unreadable paired.json is no complete run
+
+    def keep_old(tmp: Path) -> bool:
+        return failed(tmp) and not failed(out)
+
+    with atomic_dir(out, replace=replace, keep_old_if=keep_old) as tmp:
 
         def one(strategy: str) -> None:
             summary = simulate_in_process(scenario, strategy, tmp / strategy, command)
