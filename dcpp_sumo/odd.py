@@ -43,6 +43,7 @@ from typing import Any
 
 from shapely.geometry import Polygon
 
+from dcpp_sumo import fileio
 from dcpp_sumo.errors import InputError, located
 from dcpp_sumo.network.segments import ATTRIBUTES, SegmentMap
 
@@ -170,9 +171,20 @@ def _check_keys(table: Mapping[str, Any], valid: set[str], source: str, where: s
         )
 
 
+MAX_NUMBER = 1e15
+"""Numbers in profiles, scenarios and sweeps are at most this large in magnitude (SUMO keeps
+times as 64-bit milliseconds; an integer beyond a float's range must not crash the reader)."""
+
+
 def _number(value: Any, source: str, key: str, *, positive: bool = False) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+    if isinstance(value, bool) or not isinstance(value, int | float):
         raise _fail(source, key, f"expected a number, got {value!r}")
+    if isinstance(value, int) and abs(value) > MAX_NUMBER:
+        raise _fail(source, key, f"too large (at most {MAX_NUMBER:g})")
+    if not math.isfinite(value):
+        raise _fail(source, key, f"expected a number, got {value!r}")
+    if abs(value) > MAX_NUMBER:
+        raise _fail(source, key, f"too large (at most {MAX_NUMBER:g}), got {value:g}")
     if positive and value <= 0:
         raise _fail(source, key, f"must be > 0, got {value:g}")
     if not positive and value < 0:
@@ -240,11 +252,9 @@ def _zone(i: int, table: Any, source: str) -> Zone:
 
 
 def _read_toml(path: Path) -> dict[str, Any]:
+    text = fileio.read_input_text(path)  # a regular file of bounded size (untrusted input)
     try:
-        with path.open("rb") as fh:
-            return tomllib.load(fh)
-    except FileNotFoundError as exc:
-        raise InputError(located(path, None, "file not found")) from exc
+        return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise InputError(located(path, None, f"not valid TOML ({exc})")) from exc
 

@@ -33,6 +33,7 @@ from __future__ import annotations
 import difflib
 import itertools
 import math
+import re
 from collections import defaultdict, deque
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass, fields, replace
@@ -247,7 +248,7 @@ class Scenario:
         source = f"{self.source} (override)"
         sim = self.simulation
         if seed is not None:
-            sim = replace(sim, seed=_integer(seed, source, "simulation.seed"))
+            sim = replace(sim, seed=_seed(seed, source, "simulation.seed"))
         if strategies is not None:
             names = [strategies] if isinstance(strategies, str) else list(strategies)
             sim = replace(sim, strategies=_strategies(names, source, "simulation.strategies"))
@@ -351,6 +352,31 @@ def _integer(value: Any, source: str, key: str) -> int:
     return value
 
 
+EGO_SUMO_ID = "ego"
+"""The ego's id in SUMO during a run (``cosim.session.EGO_ID``): no obstacle may take it."""
+MAX_SEED = 2**31 - 1
+"""SUMO's ``--seed`` is a signed 32-bit integer."""
+UNSAFE_ID = re.compile(r"[<>&\"'\s\x00-\x1f\x7f]")
+"""Characters a vehicle id may not hold: XML markup, quotes, whitespace and control
+characters (SUMO's ids and the route files the run writes)."""
+
+
+def _seed(value: Any, source: str, key: str) -> int:
+    seed = _integer(value, source, key)
+    if seed > MAX_SEED:
+        raise _fail(source, key, f"must be <= {MAX_SEED} (SUMO's seed), got {seed}")
+    return seed
+
+
+def _vehicle_id(value: Any, source: str, key: str) -> str:
+    name = _string(value, source, key)
+    bad = UNSAFE_ID.search(name)
+    if bad:
+        reason = f"{name!r} holds {bad.group()!r} (no <, >, &, quotes, spaces or control "
+        raise _fail(source, key, reason + "characters in a SUMO id)")
+    return name
+
+
 def _string(value: Any, source: str, key: str) -> str:
     if not isinstance(value, str) or not value:
         raise _fail(source, key, f"expected a non-empty string, got {value!r}")
@@ -384,14 +410,28 @@ def _required(table: Mapping[str, Any], name: str, source: str, where: str, hint
 def _file(value: Any, base: Path, source: str, key: str) -> Path:
     path = (base / Path(_string(value, source, key)).expanduser()).resolve()
     if not path.is_file():
-        reason = "is a folder, not a file" if path.is_dir() else "file not found"
+        reason = (
+            "is a folder, not a file"
+            if path.is_dir()
+            else "not a regular file"
+            if path.exists()
+            else "file not found"
+        )
         raise _fail(source, key, f"{reason}: {path}")
+    return path
+
+
+def _sumo_file(value: Any, base: Path, source: str, key: str) -> Path:
+    """:func:`_file` of a file that SUMO gets in a comma-separated list (no comma in it)."""
+    path = _file(value, base, source, key)
+    if "," in str(path):
+        raise _fail(source, key, f"SUMO cannot load a file whose path holds a comma: {path}")
     return path
 
 
 def _files(value: Any, base: Path, source: str, key: str) -> tuple[Path, ...]:
     items = _list(value, source, key)
-    return tuple(_file(v, base, source, f"{key}[{i}]") for i, v in enumerate(items))
+    return tuple(_sumo_file(v, base, source, f"{key}[{i}]") for i, v in enumerate(items))
 
 
 def _strategies(value: Any, source: str, key: str) -> tuple[str, ...]:
@@ -461,7 +501,7 @@ def reachable(graph: Mapping[str, frozenset[str]], start: str) -> set[str]:
 
 def _network(data: Mapping[str, Any], base: Path, source: str) -> tuple[NetworkSpec, NetRecord]:
     table = _section(data, "network", _NETWORK_KEYS, source)
-    net_path = _file(
+    net_path = _sumo_file(
         _required(table, "net", source, "network", "required: the SUMO .net.xml"),
         base,
         source,
@@ -609,7 +649,7 @@ def _ego(data: Mapping[str, Any], net: NetRecord, vclass: str, end: float, sourc
         depart=depart,
         depart_lane=_depart_lane(table.get("depart_lane", "best"), net, start, vclass, source),
         vtype=_vtype(table.get("vtype", {}), source),
-        id=_string(table.get("id", "ego"), source, "ego.id"),
+        id=_vehicle_id(table.get("id", "ego"), source, "ego.id"),
     )
 
 
@@ -633,7 +673,9 @@ def _duration(value: Any, source: str, key: str) -> float:
         raise _fail(source, key, f"expected a number, got {value!r}")
     if value == UNTIL_END:
         return UNTIL_END
-    if not math.isfinite(value) or value <= 0:
+    if isinstance(value, int) and abs(value) > odd.MAX_NUMBER:
+        raise _fail(source, key, f"too large (at most {odd.MAX_NUMBER:g})")
+    if not math.isfinite(value) or value <= 0 or value > odd.MAX_NUMBER:
         raise _fail(source, key, f"must be > 0 or -1 (until the end), got {value:g}")
     return float(value)
 
@@ -666,7 +708,7 @@ def _obstacle(i: int, value: Any, net: NetRecord, end: float, source: str) -> Ob
         raise _fail(source, f"{key}.begin", f"must be < simulation.end ({end:g} s), got {begin:g}")
     width = table.get("width")
     return ObstacleSpec(
-        id=_string(table.get("id", f"obstacle{i}"), source, f"{key}.id"),
+        id=_vehicle_id(table.get("id", f"obstacle{i}"), source, f"{key}.id"),
         lane=lane,
         pos=pos,
         length=length,
@@ -686,7 +728,7 @@ def _obstacles(
             source, "obstacle", f"expected an array of tables ([[obstacle]]), got {items!r}"
         )
     obstacles = tuple(_obstacle(i, t, net, end, source) for i, t in enumerate(items))
-    taken = [ego.id]
+    taken = list(dict.fromkeys([EGO_SUMO_ID, ego.id]))  # the run's ego is "ego" in SUMO
     for i, o in enumerate(obstacles):
         if o.id in taken:
             raise _fail(source, f"obstacle[{i}].id", f"{o.id!r} is already the id of a vehicle")
@@ -748,7 +790,7 @@ def _simulation(data: Mapping[str, Any], source: str) -> SimulationSpec:
         step_length=_num(
             table.get("step_length", 0.1), source, "simulation.step_length", positive=True
         ),
-        seed=_integer(table.get("seed", 42), source, "simulation.seed"),
+        seed=_seed(table.get("seed", 42), source, "simulation.seed"),
         strategies=_strategies(
             table.get("strategies", list(DEFAULT_STRATEGIES)), source, "simulation.strategies"
         ),

@@ -6,6 +6,8 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import pytest
+
 from dcpp_sumo import runner, runs
 from dcpp_sumo.cli import main
 
@@ -76,3 +78,144 @@ def test_force_keeps_complete_paired_runs(capsys, tmp_path, monkeypatch):
     paired = json.loads((out / runs.PAIRED).read_text())
     assert {e["status"] for e in paired["strategies"].values()} == {"ok"}
     assert (tmp_path / "paired.failed" / runs.PAIRED).is_file()
+
+
+# --- helpers for bad files ------------------------------------------------------------------
+
+
+def scenario_file(tmp_path: Path, *edits: tuple[str, str], extra: str = "") -> Path:
+    """The smallest bundled scenario with its paths made absolute, ``edits`` (old, new) applied
+    to its text and ``extra`` appended."""
+    text = SMALL.read_text().replace('"../', f'"{REPO}/')
+    for old, new in edits:
+        assert old in text, old
+        text = text.replace(old, new)
+    path = tmp_path / "scenario.toml"
+    path.write_text(text + extra)
+    return path
+
+
+def snapshot(folder: Path) -> dict[str, bytes]:
+    return {str(p.relative_to(folder)): p.read_bytes() for p in folder.rglob("*") if p.is_file()}
+
+
+def assert_bad_input(capsys, tmp_path: Path, argv, *parts: str) -> str:
+    """Run ``argv``: exit 2, one stderr line holding every one of ``parts``, no file in
+    ``tmp_path`` written or changed."""
+    before = snapshot(tmp_path)
+    code, _, err = run(capsys, *argv)
+    line = one_line(err)
+    assert code == 2, err
+    for part in parts:
+        assert str(part) in line, (part, line)
+    assert "Traceback" not in err
+    assert snapshot(tmp_path) == before
+    return line
+
+
+# --- item 3: every input read through the bounded regular-file reader -----------------------
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["network", "info", "/dev/zero"],
+        ["run", "/dev/zero", "--out", "{tmp}/out"],
+        ["sweep", "/dev/zero", "--dry-run"],
+        ["network", "info", "{tmp}"],
+        ["run", "{tmp}", "--out", "{tmp}/out"],
+    ],
+)
+def test_devices_and_folders_are_refused(capsys, tmp_path, argv):
+    argv = [a.format(tmp=tmp_path) for a in argv]
+    target = argv[2] if argv[0] == "network" else argv[1]
+    assert_bad_input(capsys, tmp_path, argv, target)
+
+
+def test_profile_from_a_device_is_refused(capsys, tmp_path):
+    path = scenario_file(tmp_path, ('profile = "', 'profile = "/dev/zero" # "'))
+    assert_bad_input(capsys, tmp_path, ["run", path, "--out", tmp_path / "out"], "/dev/zero",
+                     "not a regular file")  # fmt: skip
+
+
+def test_gzip_bomb_is_bounded_after_decompression(capsys, tmp_path, monkeypatch):
+    import gzip
+
+    from dcpp_sumo.network import sumo_reader
+
+    net = tmp_path / "bomb.net.xml.gz"
+    net.write_bytes(gzip.compress(b"<net>" + b" " * 100_000 + b"</net>"))
+    monkeypatch.setattr(sumo_reader, "MAX_XML_BYTES", 10_000)
+    assert_bad_input(capsys, tmp_path, ["network", "info", net], net, "decompressed")
+
+
+def test_binary_toml_is_refused(capsys, tmp_path):
+    path = tmp_path / "scenario.toml"
+    path.write_bytes(bytes(range(256)))
+    assert_bad_input(capsys, tmp_path, ["run", path, "--out", tmp_path / "out"], path)
+
+
+# --- item 5: what SUMO would misread is refused before it runs ------------------------------
+
+
+@pytest.mark.parametrize(
+    ("obstacle_id", "reason"),
+    [
+        ("a<b", "'<'"),
+        ("a&b", "'&'"),
+        ("a'b", '"\'"'),
+        ('a\\"b', "'\"'"),
+        ("a>b", "'>'"),
+        ("a b", "' '"),
+        ("a\\tb", "'\\t'"),
+        ("a\\u0001b", "'\\x01'"),
+        ("ego", "already the id of a vehicle"),
+    ],
+)
+def test_obstacle_ids_sumo_accepts(capsys, tmp_path, obstacle_id, reason):
+    path = scenario_file(tmp_path, ('id = "parked_car"', f'id = "{obstacle_id}"'))
+    argv = ["run", path, "--out", tmp_path / "out"]
+    assert_bad_input(capsys, tmp_path, argv, path, "obstacle[0].id", reason)
+
+
+def test_obstacle_id_equal_to_the_ego_id(capsys, tmp_path):
+    path = scenario_file(tmp_path, ("[ego]\n", '[ego]\nid = "parked_car"\n'))
+    argv = ["run", path, "--out", tmp_path / "out"]
+    assert_bad_input(capsys, tmp_path, argv, path, "obstacle[0].id", "already the id")
+
+
+def test_ego_id_sumo_accepts(capsys, tmp_path):
+    path = scenario_file(tmp_path, ("[ego]\n", '[ego]\nid = "a&b"\n'))
+    assert_bad_input(capsys, tmp_path, ["run", path, "--out", tmp_path / "out"], "ego.id")
+
+
+@pytest.mark.parametrize("key", ["net", "additional"])
+def test_no_comma_in_sumo_file_paths(capsys, tmp_path, key):
+    folder = tmp_path / "a,b"
+    folder.mkdir()
+    source = REPO / "networks" / "two_way_single"
+    name = "net.net.xml" if key == "net" else "two_way_single.add.xml"
+    (folder / name).write_bytes((source / name).read_bytes())
+    old = f'"{REPO}/networks/two_way_single/{name}"'
+    path = scenario_file(tmp_path, (old, f'"{folder / name}"'))
+    argv = ["run", path, "--out", tmp_path / "out"]
+    assert_bad_input(capsys, tmp_path, argv, path, f"network.{key}", "comma")
+
+
+def test_no_comma_in_route_files(capsys, tmp_path):
+    routes = tmp_path / "a,b.rou.xml"
+    routes.write_text("<routes/>\n")
+    path = scenario_file(tmp_path, ("[demand]\n", f'[demand]\nroute_files = ["{routes}"]\n'))
+    argv = ["run", path, "--out", tmp_path / "out"]
+    assert_bad_input(capsys, tmp_path, argv, path, "demand.route_files[0]", "comma")
+
+
+@pytest.mark.parametrize("where", ["file", "cli"])
+def test_seed_fits_sumo(capsys, tmp_path, where):
+    if where == "file":
+        path = scenario_file(tmp_path, ("seed = 42", "seed = 2147483648"))
+        argv = ["run", path, "--out", tmp_path / "out"]
+    else:
+        path = scenario_file(tmp_path)
+        argv = ["run", path, "--seed", "2147483648", "--out", tmp_path / "out"]
+    assert_bad_input(capsys, tmp_path, argv, "simulation.seed", "2147483647")

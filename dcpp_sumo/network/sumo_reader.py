@@ -19,7 +19,8 @@ from pathlib import Path
 import numpy as np
 from sumolib.net.lane import SUMO_VEHICLE_CLASSES, get_allowed
 
-from dcpp_sumo.errors import NetworkFileError, located
+from dcpp_sumo import fileio
+from dcpp_sumo.errors import InputError, NetworkFileError, located
 
 ALL_CLASSES = frozenset(SUMO_VEHICLE_CLASSES)
 DEFAULT_LANE_WIDTH = 3.2
@@ -145,19 +146,31 @@ class AdditionalRecord:
     polygons: tuple[PolygonRecord, ...] = field(default_factory=tuple)
 
 
-def _open_xml(path: Path) -> bytes:
-    """Read an XML file (plain or gzip) into bytes, raising NetworkFileError."""
-    if not path.exists():
-        raise NetworkFileError(located(path, None, "file not found"))
-    if path.is_dir():
-        raise NetworkFileError(located(path, None, "is a folder, not a file"))
+MAX_XML_BYTES = 2 * 1024 * 1024 * 1024
+"""Network and additional files larger than this (after gzip decompression too) are refused:
+an untrusted file (or ``/dev/zero``, or a gzip bomb) must not fill the memory."""
+
+
+def _open_xml(path: Path, limit: int | None = None) -> bytes:
+    """Read an XML file (plain or gzip, a regular file of at most ``limit`` bytes, decompressed
+    as well; default :data:`MAX_XML_BYTES`) into bytes, raising NetworkFileError."""
+    limit = MAX_XML_BYTES if limit is None else limit
     try:
-        raw = path.read_bytes()
-        if raw[:2] == b"\x1f\x8b":
-            raw = gzip.decompress(raw)
+        raw = fileio.read_input_bytes(path, limit)
+    except InputError as exc:
+        raise NetworkFileError(str(exc)) from exc
+    if raw[:2] != b"\x1f\x8b":
+        return raw
+    try:
+        with gzip.GzipFile(fileobj=io.BytesIO(raw)) as fh:
+            data = fh.read(limit + 1)
     except (OSError, EOFError, zlib.error) as exc:
         raise NetworkFileError(located(path, None, f"cannot read: {exc}")) from exc
-    return raw
+    if len(data) > limit:
+        raise NetworkFileError(
+            located(path, None, f"larger than {limit / (1024 * 1024):g} MiB decompressed")
+        )
+    return data
 
 
 def _parse(path: Path, root_tag: str, aliases: tuple[str, ...] = ()) -> ET.Element:
