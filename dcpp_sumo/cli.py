@@ -17,7 +17,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from dcpp_sumo import __version__
-from dcpp_sumo.errors import DcppError, InputError
+from dcpp_sumo.errors import DcppError, InputError, located
 
 log = logging.getLogger("dcpp_sumo")
 
@@ -137,7 +137,19 @@ def convert(segment_map, out_dir: Path, lanelet2: bool, force: bool) -> list[Pat
     return written
 
 
+def _check_out_folder(path: Path | None, option: str) -> None:
+    """An output folder option must not name an existing file (nor a folder in a file)."""
+    if path is None:
+        return
+    for p in (path, *path.parents):
+        if p.exists() and not p.is_dir():
+            raise InputError(located(p, option, "is a file, expected a folder"))
+        if p.exists():
+            return
+
+
 def cmd_convert(args: argparse.Namespace) -> int:
+    _check_out_folder(args.output, "-o")
     for path in convert(_load(args), args.output, args.lanelet2, args.force):
         print(path)
     return 0
@@ -534,6 +546,7 @@ def cmd_run(args: argparse.Namespace) -> int:
 
     scenario = _scenario_for_run(args)
     out: Path = args.out
+    _check_out_folder(out, "--out")
     if out.exists() and not args.force:
         raise InputError(f"{out}: exists already (choose another --out or use --force)")
     command = ["dcpp-sumo", *sys.argv[1:]]
@@ -628,6 +641,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         return 0
     if args.out is None:
         raise InputError(f"{args.sweep}: --out is required unless --dry-run")
+    _check_out_folder(args.out, "--out")
     outcome = execute.run_sweep(
         sweep, args.out, backend=args.backend, workers=args.workers,
         ray_address=args.ray_address, force=args.force, retry_failed=args.retry_failed,
@@ -886,6 +900,10 @@ def _run(argv: Sequence[str] | None) -> int:
         return args.func(args)
     except InputError as exc:
         print(f"dcpp-sumo: error: {exc}", file=sys.stderr)
+        return 2
+    except (PermissionError, NotADirectoryError, IsADirectoryError) as exc:
+        where = exc.filename if exc.filename is not None else "a file"
+        print(f"dcpp-sumo: error: {where}: {(exc.strerror or str(exc)).lower()}", file=sys.stderr)
         return 2
     except DcppError as exc:
         print(f"dcpp-sumo: {exc}", file=sys.stderr)

@@ -33,6 +33,7 @@ Segment attributes map one to one onto the area parameters (:data:`AREA_PARAMETE
 
 from __future__ import annotations
 
+import difflib
 import math
 import tomllib
 from collections.abc import Mapping
@@ -46,6 +47,7 @@ from shapely.geometry import Polygon
 from dcpp_sumo import fileio
 from dcpp_sumo.errors import InputError, located
 from dcpp_sumo.network.segments import ATTRIBUTES, SegmentMap
+from dcpp_sumo.network.sumo_reader import ALL_CLASSES
 
 AREA_PARAMETERS = (
     "bus_lane",
@@ -282,12 +284,24 @@ def load_profile(path: str | Path, _seen: tuple[Path, ...] = ()) -> OddProfile:
     return _apply(base, data, source)
 
 
+def _vehicle_class(value: Any, source: str) -> str:
+    if not isinstance(value, str) or value not in ALL_CLASSES:
+        close = difflib.get_close_matches(str(value), sorted(ALL_CLASSES), n=3)
+        hint = f"did you mean {', '.join(close)}?" if close else "see SUMO's vehicle classes"
+        raise _fail(source, "nominal.vehicle_class", f"unknown SUMO class {value!r} ({hint})")
+    return value
+
+
 def _apply(base: OddProfile, data: Mapping[str, Any], source: str) -> OddProfile:
     nominal = data.get("nominal", {})
     routing = data.get("routing", {})
     _check_keys(nominal, _NOMINAL_KEYS, source, "nominal")
     _check_keys(routing, _ROUTING_KEYS, source, "routing")
     params = dict(base.parameters)
+    for key in ("remove", "parameters", "zones"):
+        if key in data and not isinstance(data[key], list if key != "parameters" else Mapping):
+            kind = "a table ([parameters.<name>])" if key == "parameters" else "a list"
+            raise _fail(source, key, f"expected {kind}, got {data[key]!r}")
     for name in data.get("remove", []):
         if name not in params:
             raise _fail(source, "remove", f"{name!r} is not a parameter of the base profile")
@@ -301,7 +315,7 @@ def _apply(base: OddProfile, data: Mapping[str, Any], source: str) -> OddProfile
         "parameters": MappingProxyType(params),
     }
     if "vehicle_class" in nominal:
-        changes["vehicle_class"] = str(nominal["vehicle_class"])
+        changes["vehicle_class"] = _vehicle_class(nominal["vehicle_class"], source)
     if "attributes" in nominal:
         attrs = frozenset(nominal["attributes"])
         if not attrs <= set(ATTRIBUTES):

@@ -219,3 +219,127 @@ def test_seed_fits_sumo(capsys, tmp_path, where):
         path = scenario_file(tmp_path)
         argv = ["run", path, "--seed", "2147483648", "--out", tmp_path / "out"]
     assert_bad_input(capsys, tmp_path, argv, "simulation.seed", "2147483647")
+
+
+# --- item 6: exit 2 instead of an internal error --------------------------------------------
+
+TINY = REPO / "tests" / "data" / "tiny.net.xml"
+TINY_ADD = REPO / "tests" / "data" / "tiny.add.xml"
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "key"),
+    [
+        ('index="1" disallow', 'index="x" disallow', "lane E0_1 index"),
+        ('shape="0.00,-4.80 98.00,-4.80"', 'shape="0,0 abc"', "lane E0_1 shape"),
+        ('netOffset="0.00,0.00"', 'netOffset="a,b"', "location netOffset"),
+        ('length="98.00" shape="0.00,-4.80', 'length="nan" shape="0.00,-4.80', "lane E0_1 length"),
+    ],
+)
+def test_net_attributes_that_are_not_numbers(capsys, tmp_path, old, new, key):
+    net = tmp_path / "bad.net.xml"
+    net.write_text(TINY.read_text().replace(old, new, 1))
+    assert_bad_input(capsys, tmp_path, ["network", "info", net], net, key, new.split('"')[1])
+
+
+def test_parking_area_width_that_is_not_a_number(capsys, tmp_path):
+    add = tmp_path / "bad.add.xml"
+    add.write_text(TINY_ADD.read_text().replace('width="2.5"', 'width="wide"'))
+    argv = ["network", "info", TINY, "-a", add]
+    assert_bad_input(capsys, tmp_path, argv, add, "parkingArea pa0 width", "'wide'")
+
+
+BIG = "1" + "0" * 400
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "key"),
+    [
+        ("end = 1200.0", f"end = {BIG}", "simulation.end"),
+        ("duration = -1 ", f"duration = {BIG} ", "obstacle[0].duration"),
+        ("[ego]\n", f"[ego]\nvtype = {{ length = {BIG} }}\n", "ego.vtype.length"),
+    ],
+)
+def test_integers_too_large(capsys, tmp_path, old, new, key):
+    path = scenario_file(tmp_path, (old, new))
+    argv = ["run", path, "--out", tmp_path / "out"]
+    assert_bad_input(capsys, tmp_path, argv, path, key, "too large")
+
+
+def profile_file(tmp_path: Path, extra: str = "", *edits: tuple[str, str]) -> Path:
+    text = (REPO / "odd_profiles" / "nominal.toml").read_text()
+    for old, new in edits:
+        text = text.replace(old, new)
+    path = tmp_path / "profile.toml"
+    path.write_text(extra + text)
+    return path
+
+
+@pytest.mark.parametrize(
+    ("extra", "edit", "key", "reason"),
+    [
+        ("parameters = 5\n", ("", ""), "parameters", "expected a table"),
+        ("", ("preference = 10.0", f"preference = {BIG}"), "nominal.preference", "too large"),
+        ("", ('"passenger"', '"spaceship"'), "nominal.vehicle_class", "'spaceship'"),
+    ],
+)
+def test_bad_profiles(capsys, tmp_path, extra, edit, key, reason):
+    path = profile_file(tmp_path, extra, edit)
+    argv = ["network", "plot", TINY, "--odd", path, "--out", tmp_path / "a.png"]
+    assert_bad_input(capsys, tmp_path, argv, path, key, reason)
+
+
+def sweep_file(tmp_path: Path, grid: str) -> Path:
+    text = (REPO / "sweeps" / "smoke.toml").read_text().replace('"../', f'"{REPO}/')
+    text = text.replace('"simulation.seed" = [1, 2]', grid)
+    path = tmp_path / "sweep.toml"
+    path.write_text(text)
+    return path
+
+
+@pytest.mark.parametrize(
+    ("grid", "key", "reason"),
+    [
+        ('"odd.profile" = [1, 2]', "grid.odd.profile", "expected a non-empty string"),
+        (f'"simulation.end" = [{BIG}]', "grid.simulation.end", "too large"),
+        ('"obstacle.duration" = [1e300]', "grid.obstacle.duration", "1e+300"),
+    ],
+)
+def test_bad_sweeps(capsys, tmp_path, grid, key, reason):
+    path = sweep_file(tmp_path, grid)
+    assert_bad_input(capsys, tmp_path, ["sweep", path, "--dry-run"], path, key, reason)
+
+
+def test_binary_sweep(capsys, tmp_path):
+    path = tmp_path / "sweep.toml"
+    path.write_bytes(b"\x00\xff\xfe" * 10)
+    assert_bad_input(capsys, tmp_path, ["sweep", path, "--dry-run"], path)
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["network", "convert", TINY, "-o", "{file}"],
+        ["network", "convert", TINY, "-o", "{file}/sub"],
+        ["sweep", REPO / "sweeps" / "smoke.toml", "--out", "{file}"],
+        ["run", SMALL, "--out", "{file}", "--force"],
+    ],
+)
+def test_out_names_a_file(capsys, tmp_path, argv):
+    file = tmp_path / "FILE"
+    file.write_text("the user's\n")
+    argv = [str(a).format(file=file) for a in argv]
+    option = "-o" if "-o" in argv else "--out"
+    assert_bad_input(capsys, tmp_path, argv, file, option, "is a file, expected a folder")
+
+
+def test_out_parent_not_writable(capsys, tmp_path, monkeypatch):
+    import os
+
+    def refuse(path, *args, **kwargs):
+        raise PermissionError(13, "Permission denied", str(path))
+
+    monkeypatch.setattr(os, "mkdir", refuse)
+    out = tmp_path / "ro" / "x"
+    argv = ["network", "convert", TINY, "-o", out]
+    assert_bad_input(capsys, tmp_path, argv, tmp_path / "ro", "permission denied")

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import gzip
 import io
+import math
 import xml.etree.ElementTree as ET
 import zlib
 from collections.abc import Iterable, Iterator
@@ -209,23 +210,68 @@ def _classes(text: str | None) -> frozenset[str] | None:
     return frozenset(tokens)
 
 
+def _where(elem: ET.Element, key: str = "") -> str:
+    """``"<tag> <id> <attribute>"`` of an element for error messages."""
+    return " ".join(v for v in (elem.tag, elem.get("id", ""), key) if v)
+
+
 def _float(elem: ET.Element, key: str, default: float | None, path: Path) -> float:
     value = elem.get(key)
     if value is None:
         if default is None:
-            raise NetworkFileError(
-                located(path, f"{elem.tag} {elem.get('id', '')}".strip(), f"missing '{key}'")
-            )
+            raise NetworkFileError(located(path, _where(elem), f"missing '{key}'"))
         return default
     try:
-        return float(value)
+        number = float(value)
     except ValueError as exc:
-        where = f"{elem.tag} {elem.get('id', '')} {key}".strip()
-        raise NetworkFileError(located(path, where, f"not a number: {value!r}")) from exc
+        raise NetworkFileError(
+            located(path, _where(elem, key), f"not a number: {value!r}")
+        ) from exc
+    if not math.isfinite(number):
+        raise NetworkFileError(located(path, _where(elem, key), f"not a finite number: {value!r}"))
+    return number
+
+
+def _int(elem: ET.Element, key: str, default: int, path: Path) -> int:
+    value = elem.get(key)
+    if value is None:
+        return default
+    try:
+        return int(value)
+    except ValueError as exc:
+        reason = f"not an integer: {value!r}"
+        raise NetworkFileError(located(path, _where(elem, key), reason)) from exc
+
+
+def _shape(elem: ET.Element, key: str, path: Path) -> np.ndarray:
+    """:func:`parse_shape` of an attribute; NetworkFileError naming it when not numbers."""
+    text = elem.get(key)
+    try:
+        shape = parse_shape(text)
+    except ValueError as exc:
+        reason = f"not a list of x,y points: {text!r}"
+        raise NetworkFileError(located(path, _where(elem, key), reason)) from exc
+    if not np.isfinite(shape).all():
+        reason = f"not finite x,y points: {text!r}"
+        raise NetworkFileError(located(path, _where(elem, key), reason))
+    return shape
+
+
+def _numbers(elem: ET.Element, key: str, default: str, count: int, path: Path) -> tuple:
+    """A comma-separated attribute of ``count`` finite numbers (netOffset, convBoundary)."""
+    text = elem.get(key, default)
+    try:
+        values = tuple(float(v) for v in text.split(","))
+    except ValueError:
+        values = ()
+    if len(values) != count or not all(math.isfinite(v) for v in values):
+        reason = f"expected {count} comma-separated numbers, got {text!r}"
+        raise NetworkFileError(located(path, _where(elem, key), reason))
+    return values
 
 
 def _lane(elem: ET.Element, edge: ET.Element, edge_types: list[str], path: Path) -> LaneRecord:
-    index = int(elem.get("index", "0"))
+    index = _int(elem, "index", 0, path)
     neigh = elem.find("neigh")
     lane_type = elem.get("type")
     if lane_type is None and len(edge_types) > index:
@@ -236,7 +282,7 @@ def _lane(elem: ET.Element, edge: ET.Element, edge_types: list[str], path: Path)
         edge=edge.get("id", ""),
         index=index,
         function=edge.get("function", "normal"),
-        shape=parse_shape(elem.get("shape")),
+        shape=_shape(elem, "shape", path),
         length=_float(elem, "length", None, path),
         width=_float(elem, "width", DEFAULT_LANE_WIDTH, path),
         speed=_float(elem, "speed", 13.89, path),
@@ -245,16 +291,16 @@ def _lane(elem: ET.Element, edge: ET.Element, edge_types: list[str], path: Path)
         change_right=_classes(elem.get("changeRight")),
         lane_type=lane_type,
         opposite=neigh.get("lane") if neigh is not None else None,
-        outline=parse_shape(outline) if outline else None,
+        outline=_shape(elem, "outlineShape", path) if outline else None,
     )
 
 
-def _location(root: ET.Element) -> Location:
+def _location(root: ET.Element, path: Path) -> Location:
     loc = root.find("location")
     if loc is None:
         return Location()
-    off = tuple(float(v) for v in loc.get("netOffset", "0,0").split(","))
-    conv = tuple(float(v) for v in loc.get("convBoundary", "0,0,0,0").split(","))
+    off = _numbers(loc, "netOffset", "0,0", 2, path)
+    conv = _numbers(loc, "convBoundary", "0,0,0,0", 4, path)
     proj = loc.get("projParameter", "!")
     return Location(net_offset=off, conv_boundary=conv, proj=None if proj == "!" else proj)  # type: ignore[arg-type]
 
@@ -299,11 +345,11 @@ def read_net(path: str | Path) -> NetRecord:
     connections = tuple(_connections(root.iter("connection")))
     junctions = {
         j.get("id", ""): JunctionRecord(
-            j.get("id", ""), j.get("type", ""), parse_shape(j.get("shape"))
+            j.get("id", ""), j.get("type", ""), _shape(j, "shape", path)
         )
         for j in root.iter("junction")
     }
-    return NetRecord(str(path), _location(root), edges, lanes, connections, junctions)
+    return NetRecord(str(path), _location(root, path), edges, lanes, connections, junctions)
 
 
 def _connections(elems: Iterable[ET.Element]) -> Iterator[ConnectionRecord]:
@@ -369,7 +415,7 @@ def _stopping_place(elem: ET.Element, net: NetRecord, path: Path) -> StoppingPla
         lane=lane_id,
         start=start,
         end=min(end, lane.length),
-        width=float(width) if width else None,
+        width=_float(elem, "width", None, path) if width else None,
         on_road=elem.get("onRoad", "false").lower() in ("1", "true", "yes"),
         spaces=spaces,
         file=str(path),
@@ -377,7 +423,7 @@ def _stopping_place(elem: ET.Element, net: NetRecord, path: Path) -> StoppingPla
 
 
 def _polygon(elem: ET.Element, path: Path) -> PolygonRecord:
-    shape = parse_shape(elem.get("shape"))
+    shape = _shape(elem, "shape", path)
     if len(shape) < 3:
         raise NetworkFileError(
             located(path, f"poly {elem.get('id', '?')}", "needs 3 or more points")

@@ -113,9 +113,9 @@ def _set(doc: dict[str, Any], key: str, value: Any) -> None:
 def _absolute(key: str, value: Any, folder: Path) -> Any:
     if key not in PATH_KEYS:
         return value
-    if isinstance(value, list):
-        return [str((folder / v).resolve()) for v in value]
-    return str((folder / value).resolve())
+    if isinstance(value, list):  # values that are no strings are left for the scenario's checks
+        return [str((folder / v).resolve()) if isinstance(v, str) else v for v in value]
+    return str((folder / value).resolve()) if isinstance(value, str) else value
 
 
 def _place(doc: dict[str, Any], placement: Placement) -> None:
