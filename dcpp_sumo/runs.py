@@ -194,7 +194,11 @@ def read_tripinfo(path: Path) -> pd.DataFrame:
         row = {"id": trip.get("id")}
         for key, kind in TRIPINFO_COLUMNS.items():
             value = trip.get(key)
-            row[key] = kind(value) if value is not None else (np.nan if kind is float else "")
+            try:
+                row[key] = kind(value) if value is not None else (np.nan if kind is float else "")
+            except ValueError as exc:
+                where = f"tripinfo {row['id']} {key}"
+                raise InputError(located(path, where, f"not a number: {value!r}")) from exc
         rows.append(row)
     frame = pd.DataFrame(rows, columns=["id", *TRIPINFO_COLUMNS])
     frame["arrived"] = frame["arrival"] >= 0

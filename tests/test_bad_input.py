@@ -4,6 +4,8 @@ naming the file, the key and the reason, nothing written, nothing the user had c
 from __future__ import annotations
 
 import json
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -343,3 +345,121 @@ def test_out_parent_not_writable(capsys, tmp_path, monkeypatch):
     out = tmp_path / "ro" / "x"
     argv = ["network", "convert", TINY, "-o", out]
     assert_bad_input(capsys, tmp_path, argv, tmp_path / "ro", "permission denied")
+
+
+# --- item 7: report skips a corrupt run with one warning, or exits 2 ------------------------
+
+TRIPS = ('<tripinfos>\n    <tripinfo id="car{i}" depart="0" arrival="60" duration="60" '
+         'routeLength="500" waitingTime="0" timeLoss="{loss}" departDelay="0" vType="t"/>\n'
+         "</tripinfos>\n")  # fmt: skip
+
+
+def fake_run(folder: Path, strategy: str, loss: float = 2.0) -> Path:
+    """A hand-made complete run folder: what the report reads of one."""
+    folder.mkdir(parents=True)
+    (folder / runs.MANIFEST).write_text(json.dumps({"scenario": {
+        "name": "fake", "simulation": {"end": 100.0}, "obstacle": [],
+    }}))  # fmt: skip
+    (folder / runs.TRIPINFO).write_text(
+        "".join(TRIPS.format(i=i, loss=loss) for i in range(1)).replace(
+            "</tripinfos>\n<tripinfos>\n", ""
+        )
+    )
+    runs.write_summary(folder, {
+        "schema": 1, "status": "ok", "strategy": strategy, "seed": 1,
+        "ego": {"arrived": True, "time_loss_s": 1.0, "odd_modifications": []},
+        "traffic": {"time_loss_s": loss, "vehicles": 1},
+        "timing": {"simulated_s": 100.0},
+    })  # fmt: skip
+    return folder
+
+
+def fake_paired(root: Path, strategies=("baseline", "wait", "human")) -> Path:
+    folder = root / "paired"
+    for s in strategies:
+        fake_run(folder / s, s)
+    (folder / runs.PAIRED).write_text(json.dumps({
+        "baseline": "baseline", "strategies": {s: {"status": "ok"} for s in strategies},
+    }))  # fmt: skip
+    return folder
+
+
+def test_report_of_hand_made_runs(capsys, tmp_path):
+    folder = fake_paired(tmp_path)
+    code, _, err = run(capsys, "report", folder, "--out", tmp_path / "report", "--format", "md")
+    assert code == 0, err
+    assert err == ""
+
+
+def write_corrupt(folder: Path, what: str) -> None:
+    if what == "summary []":
+        (folder / runs.SUMMARY).write_text("[]")
+    elif what == "summary {}":
+        (folder / runs.SUMMARY).write_text("{}")
+    elif what == "no ego":
+        summary = json.loads((folder / runs.SUMMARY).read_text())
+        del summary["ego"]
+        (folder / runs.SUMMARY).write_text(json.dumps(summary))
+    elif what == "timeLoss":
+        (folder / runs.TRIPINFO).write_text(TRIPS.format(i=0, loss="abc"))
+    elif what == "parquet":
+        (folder / runs.EDGE_SAMPLES).write_bytes(b"PAR1 not really parquet")
+    elif what == "trajectory":
+        (folder / runs.TRAJECTORY).write_bytes(b"PAR1 not really parquet")
+    elif what == "candidates":
+        (folder / runs.CANDIDATES).mkdir()
+        (folder / runs.CANDIDATES / "round-1.json").write_text("{not json")
+    elif what == "manifest":
+        (folder / runs.MANIFEST).write_text(json.dumps({"scenario": 5}))
+
+
+CORRUPTIONS = ["summary []", "summary {}", "no ego", "timeLoss", "parquet", "trajectory",
+               "candidates", "manifest"]  # fmt: skip
+
+
+def warnings_of(caplog) -> list[str]:
+    return [r.getMessage() for r in caplog.records if r.levelname == "WARNING"]
+
+
+@pytest.mark.parametrize("what", CORRUPTIONS)
+def test_report_skips_a_corrupt_run(capsys, caplog, tmp_path, what):
+    folder = fake_paired(tmp_path)
+    write_corrupt(folder / "wait", what)
+    out = tmp_path / "report"
+    code, _, err = run(capsys, "report", folder, "--out", out, "--format", "md")
+    assert code == 0, err
+    (line,) = warnings_of(caplog)
+    assert str(folder / "wait") in line and "skipped" in line
+    table = (out / "tables" / "runs.csv").read_text()
+    assert "unreadable" in table
+    assert "1 of them could not be read and count as failed" in (out / "report.md").read_text()
+
+
+@pytest.mark.parametrize("what", CORRUPTIONS)
+def test_report_of_nothing_readable_exits_2(capsys, caplog, tmp_path, what):
+    folder = fake_paired(tmp_path, strategies=("baseline",))
+    write_corrupt(folder / "baseline", what)
+    out = tmp_path / "report"
+    line = assert_bad_input(capsys, tmp_path, ["report", folder, "--out", out], folder)
+    assert "no readable run (1 skipped" in line
+    assert len(warnings_of(caplog)) == 1 and not out.exists()
+
+
+def test_report_warning_is_one_stderr_line(tmp_path):
+    folder = fake_paired(tmp_path)
+    write_corrupt(folder / "human", "timeLoss")
+    out = tmp_path / "report"
+    argv = ["report", str(folder), "--out", str(out), "--format", "md"]
+    done = subprocess.run([sys.executable, "-m", "dcpp_sumo.cli", *argv], capture_output=True,
+                          text=True, timeout=120)  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    line = one_line(done.stderr)
+    assert line.startswith("WARNING") and str(folder / "human") in line and "timeLoss" in line
+
+
+@pytest.mark.parametrize("content", ["[]", "{}", '{"ego": 1}'])
+def test_report_of_a_corrupt_single_run_exits_2(capsys, tmp_path, content):
+    folder = fake_run(tmp_path / "one", "wait")
+    (folder / runs.SUMMARY).write_text(content)
+    argv = ["report", folder, "--out", tmp_path / "report"]
+    assert_bad_input(capsys, tmp_path, argv, folder / runs.SUMMARY, "not a run summary")

@@ -9,6 +9,9 @@ differences, throughput on the obstacles' edges, SSM conflicts).
 
 from __future__ import annotations
 
+import json
+import logging
+import xml.etree.ElementTree as ET
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -16,11 +19,17 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
+import pyarrow as pa
 
 from dcpp_sumo import runs
 from dcpp_sumo.errors import InputError, located
 
+log = logging.getLogger(__name__)
+
 EGO_ID = "ego"
+READ_ERRORS = (ValueError, TypeError, KeyError, AttributeError, IndexError, OSError,
+               ET.ParseError, pa.ArrowException)  # fmt: skip
+"""What reading a corrupt run folder raises (InputError is a ValueError): the run is skipped."""
 TTC_THRESHOLD = 3.0
 """SSM conflicts with a minimum time to collision below this [s] count."""
 NEAR_WINDOW = 30.0
@@ -48,7 +57,8 @@ class Collected:
     table: pd.DataFrame
     delays: pd.DataFrame  # run_id, strategy, combination, vehicle, extra_delay_s
     params: list[str]
-    refs: list[RunRef] = field(default_factory=list)
+    refs: list[RunRef] = field(default_factory=list)  # the readable runs
+    skipped: list[tuple[RunRef, str]] = field(default_factory=list)  # unreadable: the reason
 
 
 def _inside(folder: Path, name: object, source: Path) -> Path:
@@ -85,10 +95,15 @@ def discover(folder: Path) -> tuple[str, list[RunRef], list[str]]:
     if (folder / runs.PAIRED).is_file():
         paired = runs.read_json(folder / runs.PAIRED)
         where = folder / runs.PAIRED
+        if not isinstance(paired, dict) or not isinstance(paired.get("strategies"), dict):
+            raise InputError(located(where, "strategies", "missing or not a table"))
         refs = [RunRef(s, s, 0, {}, _inside(folder, s, where)) for s in paired["strategies"]]
         return "paired", refs, []
     if runs.is_complete(folder):
         summary = runs.read_summary(folder)
+        if not isinstance(summary, dict) or not isinstance(summary.get("strategy"), str):
+            reason = "not a run summary (no strategy)"
+            raise InputError(located(folder / runs.SUMMARY, None, reason))
         return "run", [RunRef(folder.name, summary["strategy"], 0, {}, folder)], []
     raise InputError(
         located(
@@ -164,6 +179,31 @@ def _run_row(ref: RunRef) -> dict[str, Any]:
     return row
 
 
+def _readable(ref: RunRef, row: dict[str, Any]) -> pd.DataFrame | None:
+    """Read what the report and its figures read of a complete run besides its summary
+    (tripinfo, trajectory, candidates) so that a corrupt file skips the run here; the
+    run's tripinfo (None for a failed run)."""
+    if row["status"] == "failed":
+        return None
+    trips = runs.read_tripinfo(ref.folder / runs.TRIPINFO)
+    runs.excluded_ids(ref.folder, EGO_ID)
+    if (ref.folder / runs.TRAJECTORY).is_file():
+        runs.read_trajectory(ref.folder)
+    for path in (ref.folder / runs.CANDIDATES).glob("round-*.json"):
+        int(path.stem.split("-")[1])
+        if not isinstance(json.loads(path.read_text(encoding="utf-8")), dict):
+            raise ValueError(f"{path.name}: not a candidates document")
+    return trips
+
+
+def _read_run(ref: RunRef) -> tuple[dict[str, Any], pd.DataFrame | None]:
+    """:func:`_run_row` and the run's tripinfo; READ_ERRORS when the folder is corrupt."""
+    row = _run_row(ref)
+    if not isinstance(row["status"], str):
+        raise ValueError(f"summary.json: status: expected a string, got {row['status']!r}")
+    return row, _readable(ref, row)
+
+
 def _exposed(folder: Path) -> set[str]:
     samples = _edge_samples(folder)
     return set(samples["vehicle"]) if len(samples) else set()
@@ -173,12 +213,24 @@ def collect(folder: Path, baseline: str = "baseline") -> Collected:
     """Read every run under ``folder`` into the report's table."""
     kind, refs, params = discover(folder)
     unique = {r.run_id: r for r in refs}
-    rows = {rid: _run_row(r) for rid, r in unique.items()}
-    trips: dict[str, pd.DataFrame] = {}
+    rows: dict[str, dict[str, Any]] = {}
+    trips: dict[str, pd.DataFrame | None] = {}
+    skipped: dict[str, str] = {}
+    for rid, ref in unique.items():
+        try:
+            rows[rid], trips[rid] = _read_run(ref)
+        except READ_ERRORS as exc:
+            plain = isinstance(exc, InputError)
+            skipped[rid] = str(exc) if plain else f"{type(exc).__name__}: {exc}"
+            log.warning("%s: skipped, cannot be read: %s", ref.folder, skipped[rid])
+    if not rows:
+        reason = f"no readable run ({len(skipped)} skipped: see the warnings)"
+        raise InputError(located(folder, None, reason))
+    for rid in skipped:
+        rows[rid] = {"run_id": rid, "strategy": unique[rid].strategy, "status": "failed",
+                     "error": f"unreadable: {skipped[rid]}"}  # fmt: skip
 
     def tripinfo(rid: str) -> pd.DataFrame:
-        if rid not in trips:
-            trips[rid] = runs.read_tripinfo(unique[rid].folder / runs.TRIPINFO)
         return trips[rid]
 
     base_of = {r.combination: r.run_id for r in refs if r.strategy == baseline}
@@ -215,7 +267,9 @@ def collect(folder: Path, baseline: str = "baseline") -> Collected:
     frame = pd.DataFrame(
         delays, columns=["run_id", "strategy", "combination", "vehicle", "extra_delay_s"]
     )
-    return Collected(kind, Path(folder), table, frame, params, refs)
+    readable = [r for r in refs if r.run_id not in skipped]
+    lost = [(unique[rid], reason) for rid, reason in skipped.items()]
+    return Collected(kind, Path(folder), table, frame, params, readable, lost)
 
 
 def strategies_in(table: pd.DataFrame, order: Sequence[str]) -> list[str]:

@@ -146,10 +146,17 @@ def _sections(data: Collected, folder: Path) -> tuple[str, list[Section]]:
                 figures.sensitivity_plot(key, frame, folder / f"{name}.png"),
             )
         )
-    sections.append(
-        Section("Runs", f"{len(data.table)} runs read from {data.source}.", data.table, "runs")
-    )
+    sections.append(Section("Runs", _runs_text(data), data.table, "runs"))
     return tables.headline(summary), sections
+
+
+def _runs_text(data: Collected) -> str:
+    text = f"{len(data.table)} runs read from {data.source}."
+    if data.skipped:
+        names = ", ".join(ref.run_id for ref, _ in data.skipped)
+        text += (f" {len(data.skipped)} of them could not be read and count as failed "
+                 f"(status \"failed\", error \"unreadable: ...\"): {names}.")  # fmt: skip
+    return text
 
 
 def _showcase(data: Collected):
