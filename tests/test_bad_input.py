@@ -463,3 +463,52 @@ def test_report_of_a_corrupt_single_run_exits_2(capsys, tmp_path, content):
     (folder / runs.SUMMARY).write_text(content)
     argv = ["report", folder, "--out", tmp_path / "report"]
     assert_bad_input(capsys, tmp_path, argv, folder / runs.SUMMARY, "not a run summary")
+
+
+# --- items 1, 3 and 4 (done before): the lock, the empirical file, report confinement -----
+
+
+def test_empirical_file_content_is_not_echoed(capsys, tmp_path):
+    secret = tmp_path / "shadow"
+    secret.write_text("root:$6$s3cr3tHash:19000:0:99999:7:::\n")
+    table = f'response_time = {{ dist = "empirical", file = "{secret}" }}'
+    path = scenario_file(
+        tmp_path, ('response_time = { dist = "lognormal", median = 8.0, sigma = 0.5 }', table)
+    )
+    argv = ["run", path, "--out", tmp_path / "out"]
+    line = assert_bad_input(capsys, tmp_path, argv, path, "response_time.file", secret)
+    assert "s3cr3t" not in line and "root:" not in line
+
+
+def test_paired_strategy_key_cannot_leave_the_folder(capsys, tmp_path):
+    folder = fake_paired(tmp_path)
+    paired = json.loads((folder / runs.PAIRED).read_text())
+    paired["strategies"]["../../x"] = {"status": "ok"}
+    (folder / runs.PAIRED).write_text(json.dumps(paired))
+    argv = ["report", folder, "--out", tmp_path / "report"]
+    assert_bad_input(capsys, tmp_path, argv, folder / runs.PAIRED, "'../../x'", "not a folder")
+
+
+@pytest.mark.slow
+def test_two_runs_into_the_same_out(tmp_path):
+    """The second run fails at once (exit 2, one line); the first one's result survives."""
+    import time
+
+    path = scenario_file(tmp_path, ("end = 1200.0", "end = 150.0"), ("end = 1200 }", "end = 150 }"))
+    out = tmp_path / "out"
+    argv = [sys.executable, "-m", "dcpp_sumo.cli", "run", str(path), "--strategy", "baseline",
+            "--out", str(out)]  # fmt: skip
+    first = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    lock = tmp_path / ".out.lock"
+    deadline = time.monotonic() + 60
+    while not lock.exists() and first.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert lock.exists(), first.communicate()
+    second = subprocess.run(argv, capture_output=True, text=True, timeout=120)
+    assert second.returncode == 2
+    line = one_line(second.stderr)
+    assert str(out) in line and "is being written by another run" in line
+    _, err = first.communicate(timeout=300)
+    assert first.returncode == 0, err
+    assert runs.read_summary(out)["status"] != "failed"
+    assert not lock.exists()
