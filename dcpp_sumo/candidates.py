@@ -186,12 +186,31 @@ def find_path_candidates(
             f"Zero candidates found: none of {len(tried)} routes from {ego.segment}:{ego.pos:g} "
             f"could be planned under profile {profile.name}"
         )
-    found.sort(key=lambda c: c.cost)
+    found = _distinct_paths(sorted(found, key=lambda c: c.cost))
     ranked = tuple(replace(c, rank=i + 1, recommended=i == 0) for i, c in enumerate(found))
     timing = {"map_update": t1 - t0, "phase1": phase1, "phase2": t3 - t1 - phase1, "total": t3 - t0}
     return CandidateSet(
         vehicle, overlay.obstacles, ranked, {k: round(v * 1000, 3) for k, v in timing.items()}, seed
     )
+
+
+SAME_PATH = 0.05
+"""Two candidates whose poses all lie within this [m] of each other are one option."""
+
+
+def _distinct_paths(ranked: list[Candidate]) -> list[Candidate]:
+    """The candidates, cheapest first, without those that drive the same path as a cheaper
+    one (two routes that part only beyond where their paths end)."""
+    kept: list[Candidate] = []
+    for c in ranked:
+        same = any(
+            k.path.poses.shape == c.path.poses.shape
+            and np.abs(k.path.poses[:, :2] - c.path.poses[:, :2]).max() <= SAME_PATH
+            for k in kept
+        )
+        if not same:
+            kept.append(c)
+    return kept
 
 
 def _scene(start: Pose, goal: Pose, obstacles: Iterable[Obstacle]) -> Polygon:

@@ -259,3 +259,20 @@ def test_time_on_a_parameter_at_its_speed_cap():
     mod = {m.parameter: m for m in result.recommended.odd_modifications}["opposite_lane"]
     cap = profile.parameters["opposite_lane"].max_speed
     assert mod.duration_s == pytest.approx(mod.length_m / cap, abs=0.01)
+
+
+def test_routes_that_drive_the_same_path_are_one_option():
+    """Two routes that part only beyond where their paths end are offered once, the cheaper."""
+    from dcpp_sumo.planning import PlannedPath
+
+    poses = np.column_stack([np.linspace(0, 20, 51), np.zeros(51), np.zeros(51), np.ones(51)])
+    other = poses.copy()
+    other[20:30, 1] = 1.0  # a different path
+
+    def cand(p, cost, name):
+        route = candidates.routing.Route((name,), (name,), cost, cost, 0.0, 20.0, ())
+        return candidates.Candidate(route, PlannedPath(p, 20.0, 0, 1.0), (), {}, cost, 1.0)
+
+    kept = candidates._distinct_paths([cand(poses, 1.0, "a"), cand(poses + 0.01, 2.0, "b"),
+                                       cand(other, 3.0, "c")])  # fmt: skip
+    assert [c.route.nodes for c in kept] == [("a",), ("c",)]
