@@ -303,7 +303,7 @@ def _apply(base: OddProfile, data: Mapping[str, Any], source: str) -> OddProfile
             kind = "a table ([parameters.<name>])" if key == "parameters" else "a list"
             raise _fail(source, key, f"expected {kind}, got {data[key]!r}")
     for name in data.get("remove", []):
-        if name not in params:
+        if not isinstance(name, str) or name not in params:
             raise _fail(source, "remove", f"{name!r} is not a parameter of the base profile")
         del params[name]
     for name, table in data.get("parameters", {}).items():
@@ -317,7 +317,10 @@ def _apply(base: OddProfile, data: Mapping[str, Any], source: str) -> OddProfile
     if "vehicle_class" in nominal:
         changes["vehicle_class"] = _vehicle_class(nominal["vehicle_class"], source)
     if "attributes" in nominal:
-        attrs = frozenset(nominal["attributes"])
+        given = nominal["attributes"]
+        if not isinstance(given, list) or not all(isinstance(a, str) for a in given):
+            raise _fail(source, "nominal.attributes", f"expected a list of names, got {given!r}")
+        attrs = frozenset(given)
         if not attrs <= set(ATTRIBUTES):
             raise _fail(
                 source, "nominal.attributes", f"unknown attribute (valid: {', '.join(ATTRIBUTES)})"

@@ -318,6 +318,10 @@ def _check_keys(table: Mapping[str, Any], valid: tuple[str, ...], where: str = "
         raise _fail(f"{prefix}{unknown[0]}", f"unknown key (valid: {', '.join(sorted(valid))})")
 
 
+MAX_NUMBER = 1e15
+"""Response times and latencies [s] are at most this large (as ``odd.MAX_NUMBER``)."""
+
+
 def _number(table: Mapping[str, Any], key: str, where: str, *, positive: bool = False) -> float:
     full = f"{where}.{key}" if where else key
     if key not in table:
@@ -325,8 +329,12 @@ def _number(table: Mapping[str, Any], key: str, where: str, *, positive: bool = 
     value = table[key]
     if isinstance(value, bool) or not isinstance(value, int | float):
         raise _fail(full, f"expected a number, got {value!r}")
+    if isinstance(value, int) and abs(value) > MAX_NUMBER:
+        raise _fail(full, f"too large (at most {MAX_NUMBER:g})")
     if not math.isfinite(value):
         raise _fail(full, f"must be finite, got {value!r}")
+    if abs(value) > MAX_NUMBER:
+        raise _fail(full, f"too large (at most {MAX_NUMBER:g}), got {value:g}")
     if positive and value <= 0:
         raise _fail(full, f"must be > 0, got {value:g}")
     if value < 0:

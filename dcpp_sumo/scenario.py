@@ -364,7 +364,7 @@ characters (SUMO's ids and the route files the run writes)."""
 def _seed(value: Any, source: str, key: str) -> int:
     seed = _integer(value, source, key)
     if seed > MAX_SEED:
-        raise _fail(source, key, f"must be <= {MAX_SEED} (SUMO's seed), got {seed}")
+        raise _fail(source, key, f"too large: must be <= {MAX_SEED} (SUMO's seed)")
     return seed
 
 

@@ -260,6 +260,9 @@ BIG = "1" + "0" * 400
         ("end = 1200.0", f"end = {BIG}", "simulation.end"),
         ("duration = -1 ", f"duration = {BIG} ", "obstacle[0].duration"),
         ("[ego]\n", f"[ego]\nvtype = {{ length = {BIG} }}\n", "ego.vtype.length"),
+        ("latency = 0.1", f"latency = {BIG}", "latency"),
+        ("median = 8.0", f"median = {BIG}", "response_time.median"),
+        ("seed = 42", f"seed = {BIG}", "simulation.seed"),
     ],
 )
 def test_integers_too_large(capsys, tmp_path, old, new, key):
@@ -283,6 +286,9 @@ def profile_file(tmp_path: Path, extra: str = "", *edits: tuple[str, str]) -> Pa
         ("parameters = 5\n", ("", ""), "parameters", "expected a table"),
         ("", ("preference = 10.0", f"preference = {BIG}"), "nominal.preference", "too large"),
         ("", ('"passenger"', '"spaceship"'), "nominal.vehicle_class", "'spaceship'"),
+        ("", ('["driving", "junction"]', "5"), "nominal.attributes", "expected a list"),
+        ("", ('["driving", "junction"]', "[[1]]"), "nominal.attributes", "expected a list"),
+        ("remove = [[1]]\n", ("", ""), "remove", "is not a parameter"),
     ],
 )
 def test_bad_profiles(capsys, tmp_path, extra, edit, key, reason):
@@ -310,6 +316,13 @@ def sweep_file(tmp_path: Path, grid: str) -> Path:
 def test_bad_sweeps(capsys, tmp_path, grid, key, reason):
     path = sweep_file(tmp_path, grid)
     assert_bad_input(capsys, tmp_path, ["sweep", path, "--dry-run"], path, key, reason)
+
+
+def test_sweep_strategy_that_is_no_name(capsys, tmp_path):
+    path = sweep_file(tmp_path, '"simulation.seed" = [1, 2]')
+    path.write_text(path.read_text().replace('strategies = ["baseline"', 'strategies = [["x"]'))
+    argv = ["sweep", path, "--dry-run"]
+    assert_bad_input(capsys, tmp_path, argv, path, "strategies", "unknown strategy")
 
 
 def test_binary_sweep(capsys, tmp_path):

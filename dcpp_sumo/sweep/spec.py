@@ -347,7 +347,7 @@ def _strategies(value: Any, base: Scenario, source: Path) -> tuple[str, ...]:
     if not isinstance(value, list) or not value:
         raise _fail(source, "strategies", "must be a non-empty list")
     for name in value:
-        if name not in STRATEGIES:
+        if not isinstance(name, str) or name not in STRATEGIES:
             raise _fail(source, "strategies", f"unknown strategy {name!r} (valid: "
                         f"{', '.join(STRATEGIES)})")  # fmt: skip
     if len(set(value)) != len(value):
