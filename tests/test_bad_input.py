@@ -236,6 +236,8 @@ TINY_ADD = REPO / "tests" / "data" / "tiny.add.xml"
         ('shape="0.00,-4.80 98.00,-4.80"', 'shape="0,0 abc"', "lane E0_1 shape"),
         ('netOffset="0.00,0.00"', 'netOffset="a,b"', "location netOffset"),
         ('length="98.00" shape="0.00,-4.80', 'length="nan" shape="0.00,-4.80', "lane E0_1 length"),
+        ('index="1" disallow', 'index="-5" disallow', "lane E0_1 index"),
+        ('encoding="UTF-8"', 'encoding="abc"', "malformed XML"),
     ],
 )
 def test_net_attributes_that_are_not_numbers(capsys, tmp_path, old, new, key):

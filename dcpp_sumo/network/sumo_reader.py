@@ -178,7 +178,7 @@ def _parse(path: Path, root_tag: str, aliases: tuple[str, ...] = ()) -> ET.Eleme
     raw = _open_xml(path)
     try:
         root = ET.parse(io.BytesIO(raw)).getroot()
-    except ET.ParseError as exc:
+    except (ET.ParseError, LookupError) as exc:  # LookupError: an unknown encoding
         raise NetworkFileError(located(path, None, f"malformed XML ({exc})")) from exc
     if root.tag != root_tag and root.tag not in aliases:
         raise NetworkFileError(
@@ -237,10 +237,13 @@ def _int(elem: ET.Element, key: str, default: int, path: Path) -> int:
     if value is None:
         return default
     try:
-        return int(value)
+        number = int(value)
     except ValueError as exc:
         reason = f"not an integer: {value!r}"
         raise NetworkFileError(located(path, _where(elem, key), reason)) from exc
+    if number < 0:
+        raise NetworkFileError(located(path, _where(elem, key), f"must be >= 0, got {number}"))
+    return number
 
 
 def _shape(elem: ET.Element, key: str, path: Path) -> np.ndarray:
