@@ -527,3 +527,23 @@ def test_two_runs_into_the_same_out(tmp_path):
     assert first.returncode == 0, err
     assert runs.read_summary(out)["status"] != "failed"
     assert not lock.exists()
+
+
+@pytest.mark.slow
+def test_force_keeps_a_complete_run_when_sumo_fails(capsys, tmp_path):
+    """In real SUMO: a complete run, then ``--force`` with a run that SUMO cannot start."""
+    short = (("end = 1200.0", "end = 150.0"), ("end = 1200 }", "end = 150 }"))
+    good = scenario_file(tmp_path, *short)
+    out = tmp_path / "out"
+    argv = ["run", good, "--strategy", "baseline", "--out", out]
+    assert run(capsys, *argv)[0] == 0
+    before = snapshot(out)
+    bad_add = tmp_path / "bad.add.xml"
+    bad_add.write_text('<additional><vType id="broken" accel="fast"/></additional>\n')
+    add = f'"{REPO}/networks/two_way_single/two_way_single.add.xml"'
+    bad = scenario_file(tmp_path, *short, (f"[{add}]", f'[{add}, "{bad_add}"]'))
+    code, _, err = run(capsys, "run", bad, "--strategy", "baseline", "--out", out, "--force")
+    assert code == 3
+    assert "kept" in one_line(err) and "out.failed" in one_line(err)
+    assert snapshot(out) == before
+    assert runs.read_summary(tmp_path / "out.failed")["status"] == "failed"
