@@ -667,6 +667,7 @@ def cmd_report(args: argparse.Namespace) -> int:
     from dcpp_sumo.report.document import build_report
 
     formats = [f.strip() for f in args.format.split(",") if f.strip()]
+    _check_out_folder(args.out, "--out")
     out = build_report(args.runs, args.out, formats, args.baseline, args.force)
     written = [name for name, f in (("report.html", "html"), ("report.md", "md")) if f in formats]
     print(f"report: wrote {out}/ ({', '.join(written)}, PNGs, tables/*.csv and .parquet)")

@@ -15,6 +15,8 @@ from dcpp_sumo.cli import main
 
 REPO = Path(__file__).resolve().parents[1]
 SMALL = REPO / "scenarios" / "two_way_single.toml"
+TINY = REPO / "tests" / "data" / "tiny.net.xml"
+TINY_ADD = REPO / "tests" / "data" / "tiny.add.xml"
 
 
 def run(capsys, *argv):
@@ -125,12 +127,13 @@ def assert_bad_input(capsys, tmp_path: Path, argv, *parts: str) -> str:
         ["run", "/dev/zero", "--out", "{tmp}/out"],
         ["sweep", "/dev/zero", "--dry-run"],
         ["network", "info", "{tmp}"],
+        ["network", "plot", TINY, "--odd", "{tmp}", "--out", "{tmp}/a.png"],
         ["run", "{tmp}", "--out", "{tmp}/out"],
     ],
 )
 def test_devices_and_folders_are_refused(capsys, tmp_path, argv):
-    argv = [a.format(tmp=tmp_path) for a in argv]
-    target = argv[2] if argv[0] == "network" else argv[1]
+    argv = [str(a).format(tmp=tmp_path) for a in argv]
+    target = argv[4] if "--odd" in argv else argv[2] if argv[0] == "network" else argv[1]
     assert_bad_input(capsys, tmp_path, argv, target)
 
 
@@ -224,9 +227,6 @@ def test_seed_fits_sumo(capsys, tmp_path, where):
 
 
 # --- item 6: exit 2 instead of an internal error --------------------------------------------
-
-TINY = REPO / "tests" / "data" / "tiny.net.xml"
-TINY_ADD = REPO / "tests" / "data" / "tiny.add.xml"
 
 
 @pytest.mark.parametrize(
@@ -340,6 +340,7 @@ def test_binary_sweep(capsys, tmp_path):
         ["network", "convert", TINY, "-o", "{file}/sub"],
         ["sweep", REPO / "sweeps" / "smoke.toml", "--out", "{file}"],
         ["run", SMALL, "--out", "{file}", "--force"],
+        ["report", REPO / "runs", "--out", "{file}", "--force"],
     ],
 )
 def test_out_names_a_file(capsys, tmp_path, argv):
