@@ -548,3 +548,24 @@ def test_force_keeps_a_complete_run_when_sumo_fails(capsys, tmp_path):
     assert "kept" in one_line(err) and "out.failed" in one_line(err)
     assert snapshot(out) == before
     assert runs.read_summary(tmp_path / "out.failed")["status"] == "failed"
+
+
+@pytest.mark.parametrize(
+    ("sweep_json", "table"),
+    [("{}", b"PAR1 broken"), ("[]", None), ("{}", "no run_id")],
+)
+def test_report_of_a_sweep_with_a_corrupt_index_exits_2(capsys, tmp_path, sweep_json, table):
+    import pandas as pd
+
+    folder = tmp_path / "sweep"
+    fake_run(folder / "runs" / "r1", "baseline")
+    (folder / "sweep.json").write_text(sweep_json)
+    frame = pd.DataFrame({"run_id": ["r1"], "strategy": ["baseline"], "combination": [0]})
+    if table == "no run_id":
+        frame = frame.drop(columns="run_id")
+    if isinstance(table, bytes):
+        (folder / "runs.parquet").write_bytes(table)
+    else:
+        frame.to_parquet(folder / "runs.parquet")
+    argv = ["report", folder, "--out", tmp_path / "report"]
+    assert_bad_input(capsys, tmp_path, argv, folder)

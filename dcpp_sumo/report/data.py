@@ -72,8 +72,21 @@ def _inside(folder: Path, name: object, source: Path) -> Path:
 
 
 def discover(folder: Path) -> tuple[str, list[RunRef], list[str]]:
-    """The runs under ``folder`` (a run, a paired or a sweep folder) and the swept keys."""
+    """The runs under ``folder`` (a run, a paired or a sweep folder) and the swept keys;
+    InputError naming the file when the folder's own index cannot be read."""
     folder = Path(folder)
+    try:
+        return _discover(folder)
+    except InputError:
+        raise
+    except READ_ERRORS as exc:
+        index = next((folder / n for n in (SWEEP_TABLE, runs.PAIRED, runs.SUMMARY)
+                      if (folder / n).is_file()), folder)  # fmt: skip
+        reason = f"cannot be read ({type(exc).__name__}: {exc})"
+        raise InputError(located(index, None, reason)) from exc
+
+
+def _discover(folder: Path) -> tuple[str, list[RunRef], list[str]]:
     if (folder / SWEEP_FILE).is_file():
         if not (folder / SWEEP_TABLE).is_file():
             reason = "missing: the sweep is not finished (run it again)"
