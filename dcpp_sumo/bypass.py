@@ -27,6 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import shapely
+import shapely.ops
 from scipy.ndimage import gaussian_filter1d
 from shapely.geometry import LineString, box
 from shapely.geometry.base import BaseGeometry
@@ -58,6 +59,9 @@ REVERSE = (1.0, 2.0, 3.0, 4.5, 6.0, 8.0, 10.0)
 GAP_CLOSING = 0.3
 """Gaps narrower than twice this [m] between the segments of a corridor are closed (the
 lanes of two opposite edges of an OSM import rarely touch exactly)."""
+ZONE_WIDTH = 10.0
+"""Half the width of the band around a lane's centre line within which its lane rule is
+checked [m] (wider than any lane)."""
 LANE_GAP = 1.0
 """Longitudinal room [m] kept between the ego and an obstacle on the lane SUMO maps the
 ego's front to (one simulation step at manoeuvre speed, and some)."""
@@ -209,6 +213,15 @@ class LaneRule:
     s1: float
 
 
+def _zone(rule: LaneRule, length: float) -> BaseGeometry:
+    """The part of the rule's lane where a front centre can conflict (prepared)."""
+    a, b = rule.s0 - LANE_GAP - 1.0, rule.s1 + LANE_GAP + length + 1.0
+    piece = shapely.ops.substring(rule.centerline, max(a, 0.0), b)
+    zone = rule.polygon.intersection(piece.buffer(ZONE_WIDTH, cap_style="flat"))
+    shapely.prepare(zone)
+    return zone
+
+
 class ExactChecker:
     """The footprint rectangle against exact geometry: inside ``allowed`` by ``edge_margin``,
     ``margin`` [m] clear of ``blockers``, and never where a :class:`LaneRule` would see an
@@ -219,9 +232,7 @@ class ExactChecker:
                  lane_rules: tuple[LaneRule, ...] = ()) -> None:  # fmt: skip
         """``window``: where the footprints will be (the geometry is clipped to it)."""
         self.length = vehicle.length
-        self.lane_rules = lane_rules
-        for rule in lane_rules:
-            shapely.prepare(rule.polygon)
+        self.lane_rules = tuple((rule, _zone(rule, vehicle.length)) for rule in lane_rules)
         outer = window.buffer(GAP_CLOSING + edge_margin + 1.0, join_style="mitre")
         inner = allowed.intersection(outer).buffer(GAP_CLOSING, join_style="mitre")
         inner = inner.buffer(-GAP_CLOSING - edge_margin, join_style="mitre")
@@ -248,8 +259,8 @@ class ExactChecker:
         front = poses[:, :2] + half * np.column_stack([np.cos(poses[:, 2]), np.sin(poses[:, 2])])
         points = shapely.points(front)
         bad = np.zeros(len(poses), dtype=bool)
-        for rule in self.lane_rules:
-            on = np.flatnonzero(shapely.contains(rule.polygon, points))
+        for rule, zone in self.lane_rules:
+            on = np.flatnonzero(shapely.contains(zone, points))
             if not len(on):
                 continue
             s = shapely.line_locate_point(rule.centerline, points[on])
@@ -440,10 +451,11 @@ def _layout(scene: _Scene, hold: float | None, growth: float) -> np.ndarray | No
     half = scene.vehicle.length / 2.0
     out_len = shift_length(hold - scene.d0, bound) * growth
     back_len = shift_length(hold - scene.dg, bound) * growth
-    prefix = next(
-        (p for f in SHALLOWER if (p := _pull_out(scene, hold, out_len * f, lo - half, hi + half))),
-        None,
-    )
+    prefix = None
+    for back, f in itertools.product((False, True), SHALLOWER):  # every forward try first
+        prefix = _pull_out(scene, hold, out_len * f, lo - half, hi + half, back)
+        if prefix is not None:
+            break
     if prefix is None:
         return None
     reverse, knots = prefix
@@ -476,6 +488,9 @@ def _settled_end(scene: _Scene, knots: list[Knot], s_from: float,
     d, slope = profile(knots, s)
     settled = (np.abs(d - knots[-1].d) <= SETTLED_OFFSET) & (np.abs(slope) <= SETTLED_SLOPE)
     settled &= s >= knots[-2].s if len(knots) > 1 else True
+    until = int(np.argmax(settled)) if settled.any() else len(poses)
+    if not scene.checker.all_valid(poses[:until, :3]):
+        return None  # invalid before it is back on its lanes (most layouts tried)
     ok = np.ones(len(poses), dtype=bool)  # and where the lane bends more than a bypass may:
     turning = 1.0 / scene.vehicle.min_turning_radius
     ok[1:][settled[1:]] = path_curvature(poses[:, :3])[settled[1:]] <= turning
@@ -514,10 +529,13 @@ def _nearest(attempt, tight: float, roomy: float, step: float = LAYOUT_STEP):
     return found
 
 
-def _pull_out(scene: _Scene, hold: float, length: float, hold_from: float,
-              hold_to: float) -> tuple[np.ndarray, list[Knot]] | None:  # fmt: skip
-    """The latest forward shift-out that is valid through the blocked stretch, else the
-    shortest straight reverse after which one is: (reverse poses, knots up to the hold)."""
+def _pull_out(scene: _Scene, hold: float, length: float, hold_from: float, hold_to: float,
+              reverse: bool) -> tuple[np.ndarray, list[Knot]] | None:  # fmt: skip
+    """The latest forward shift-out that is valid through the blocked stretch, or with
+    ``reverse`` the shortest straight reverse after which one is: (reverse poses, knots up
+    to the hold)."""
+    if reverse:
+        return _reverse_out(scene, hold, length, hold_to)
     here, aligned = scene.s0, abs(scene.slope0) < 0.02
 
     def out_at(s1: float) -> list[Knot] | None:
@@ -530,8 +548,13 @@ def _pull_out(scene: _Scene, hold: float, length: float, hold_from: float,
 
     latest = hold_from - 0.3 * length
     found = _nearest(out_at, latest, here) if aligned and latest > here else out_at(here)
-    if found is not None:
-        return np.empty((0, 4)), found
+    return None if found is None else (np.empty((0, 4)), found)
+
+
+def _reverse_out(scene: _Scene, hold: float, length: float,
+                 hold_to: float) -> tuple[np.ndarray, list[Knot]] | None:  # fmt: skip
+    """The shortest straight reverse (as far as the space behind is free) after which a
+    shift-out starting at once is valid through the blocked stretch."""
     longest = _reverse(scene, REVERSE[-1])
     ok = scene.checker.valid(longest[:, :3])
     room = REVERSE[-1] if ok.all() else PATH_SPACING * (int(np.argmin(ok)) - 1)
