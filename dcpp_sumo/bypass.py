@@ -59,6 +59,8 @@ REVERSE = (1.0, 2.0, 3.0, 4.5, 6.0, 8.0, 10.0)
 GAP_CLOSING = 0.3
 """Gaps narrower than twice this [m] between the segments of a corridor are closed (the
 lanes of two opposite edges of an OSM import rarely touch exactly)."""
+CORNERS = np.array([[1.0, 1.0], [-1.0, 1.0], [-1.0, -1.0], [1.0, -1.0]])
+"""The footprint's corners in units of half its length and half its width."""
 ZONE_WIDTH = 10.0
 """Half the width of the band around a lane's centre line within which its lane rule is
 checked [m] (wider than any lane)."""
@@ -242,16 +244,26 @@ class ExactChecker:
         shapely.prepare(self.outside)
         if not self.blockers.is_empty:
             shapely.prepare(self.blockers)
+        self._forbidden = [g for g in (self.outside, self.blockers) if not g.is_empty]
         self.vehicle = vehicle
 
     def valid(self, poses: np.ndarray) -> np.ndarray:
-        """Per pose: the footprint is allowed."""
-        prints = footprints(poses, self.vehicle)
-        bad = shapely.intersects(prints, self.outside)
-        if not self.blockers.is_empty:
-            bad |= shapely.intersects(prints, self.blockers)
-        if self.lane_rules:
-            bad |= self._lane_overlap(poses)
+        """Per pose: the footprint is allowed. A corner in a forbidden area decides at once
+        (point tests are cheap); the rest get the exact rectangle test."""
+        bad = self._lane_overlap(poses) if self.lane_rules else np.zeros(len(poses), bool)
+        c, s = np.cos(poses[:, 2:3]), np.sin(poses[:, 2:3])
+        hl, hw = self.vehicle.length / 2.0, self.vehicle.width / 2.0
+        x = poses[:, 0:1] + c * (hl * CORNERS[:, 0]) - s * (hw * CORNERS[:, 1])
+        y = poses[:, 1:2] + s * (hl * CORNERS[:, 0]) + c * (hw * CORNERS[:, 1])
+        for area in self._forbidden:
+            bad |= shapely.contains_xy(area, x, y).any(axis=1)
+        rest = np.flatnonzero(~bad)
+        if len(rest):
+            prints = footprints(poses[rest], self.vehicle)
+            hit = np.zeros(len(rest), dtype=bool)
+            for area in self._forbidden:
+                hit |= shapely.intersects(prints, area)
+            bad[rest] = hit
         return ~bad
 
     def _lane_overlap(self, poses: np.ndarray) -> np.ndarray:
@@ -572,7 +584,16 @@ def _reverse_out(scene: _Scene, hold: float, length: float,
         poses = _forward(scene, s, knots, max(hold_to, s + length))
         return (back, knots) if scene.checker.all_valid(poses[:, :3]) else None
 
-    return next((found for d in free if (found := out_after(d)) is not None), None)
+    tried: set[int] = set()
+    for i in [*range(0, len(free), 2), len(free) - 1]:  # every other distance, then the one
+        if i in tried:  # before the first that works
+            continue
+        tried.add(i)
+        if (found := out_after(free[i])) is not None:
+            before = i - 1 if i > 0 and i - 1 not in tried else None
+            shorter = out_after(free[before]) if before is not None else None
+            return shorter or found
+    return None
 
 
 def _reverse(scene: _Scene, distance: float) -> np.ndarray:
