@@ -35,6 +35,8 @@ def _bbox(text: str) -> tuple[float, float, float, float]:
         x0, y0, x1, y1 = (float(v) for v in text.split(","))
     except ValueError as exc:
         raise argparse.ArgumentTypeError(f"expected x0,y0,x1,y1 in metres, got {text!r}") from exc
+    if not all(math.isfinite(v) for v in (x0, y0, x1, y1)):
+        raise argparse.ArgumentTypeError(f"expected finite numbers, got {text!r}")
     if x1 <= x0 or y1 <= y0:
         raise argparse.ArgumentTypeError(f"empty box {text!r} (need x0 < x1 and y0 < y1)")
     return x0, y0, x1, y1
@@ -85,8 +87,8 @@ def _add_scene_args(p: argparse.ArgumentParser) -> None:
 def _load(args: argparse.Namespace):
     from dcpp_sumo.network.segments import load_segment_map
 
-    if args.off_road_width < 0:
-        raise InputError(f"--off-road-width: must be >= 0, got {args.off_road_width:g}")
+    if not 0 <= args.off_road_width < math.inf:  # also rejects nan
+        raise InputError(f"--off-road-width: must be a number >= 0, got {args.off_road_width:g}")
     return load_segment_map(args.net, args.additional, off_road_width=args.off_road_width)
 
 
@@ -897,6 +899,8 @@ def _run(argv: Sequence[str] | None) -> int:
     args = build_parser().parse_args(argv)
     level = logging.WARNING - 10 * min(args.verbose, 2)
     logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s")
+    logging.captureWarnings(True)  # library warnings (shapely, matplotlib) only with -v
+    logging.getLogger("py.warnings").setLevel(logging.WARNING if args.verbose else logging.ERROR)
     try:
         return args.func(args)
     except InputError as exc:

@@ -67,28 +67,48 @@ def read_input_text(path: str | Path, limit: int = MAX_INPUT_BYTES) -> str:
 
 
 def check_writable(path: Path, force: bool) -> None:
-    """Refuse to replace an existing file unless ``force``; create the parent folder."""
+    """Refuse to replace an existing file unless ``force`` (the parent folder is made only
+    when the file is written)."""
     if path.exists() and not force:
         raise InputError(f"{path}: exists already (use --force to replace it)")
     if path.exists() and path.is_dir():
         raise InputError(f"{path}: is a folder, expected a file path")
+    for parent in path.parents:
+        if parent.exists():
+            if not parent.is_dir():
+                raise InputError(f"{parent}: is a file, expected a folder")
+            break
+
+
+@contextlib.contextmanager
+def _parents(path: Path) -> Iterator[None]:
+    """Make the missing parent folders of ``path``; remove those still empty if the block
+    fails (a failed command leaves no folders behind)."""
+    made = [p for p in reversed(path.parents) if not p.exists()]
     path.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        yield
+    except BaseException:
+        for folder in reversed(made):
+            with contextlib.suppress(OSError):
+                folder.rmdir()  # only when empty
+        raise
 
 
 @contextlib.contextmanager
 def atomic_path(path: str | Path) -> Iterator[Path]:
     """Yield a temporary path beside ``path``; rename it onto ``path`` when the block succeeds."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    tmp_path = Path(tmp)
-    try:
-        yield tmp_path
-        os.chmod(tmp_path, 0o666 & ~_umask())  # mkstemp makes 0600 files
-        os.replace(tmp_path, path)
-    finally:
-        tmp_path.unlink(missing_ok=True)
+    with _parents(path):
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+        os.close(fd)
+        tmp_path = Path(tmp)
+        try:
+            yield tmp_path
+            os.chmod(tmp_path, 0o666 & ~_umask())  # mkstemp makes 0600 files
+            os.replace(tmp_path, path)
+        finally:
+            tmp_path.unlink(missing_ok=True)
 
 
 def write_text(path: str | Path, text: str) -> Path:
@@ -115,10 +135,10 @@ def atomic_dir(path: str | Path, replace: bool = False,
     existing ``path`` is kept and the new folder is put beside it as ``<path>.failed``.
     """
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with _locked(path):
+    with _parents(path), _locked(path):
         if path.exists() and not replace:
             raise InputError(f"{path}: exists already (choose another --out or remove it)")
+        _remove_stale(path)
         tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent))
         try:
             yield tmp
@@ -129,6 +149,15 @@ def atomic_dir(path: str | Path, replace: bool = False,
                 _swap_in(tmp, path)
         finally:
             shutil.rmtree(tmp, ignore_errors=True)
+
+
+def _remove_stale(path: Path) -> None:
+    """Remove the temporary folders of earlier writers of ``path`` that were killed (only
+    called while holding ``path``'s lock: no live writer owns one)."""
+    prefix = f".{path.name}."
+    for stale in path.parent.iterdir():
+        if stale.name.startswith(prefix) and stale.name.endswith(".tmp") and stale.is_dir():
+            shutil.rmtree(stale, ignore_errors=True)
 
 
 def _swap_in(new: Path, path: Path) -> None:

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from dcpp_sumo import runner, runs
+from dcpp_sumo import cli, runner, runs
 from dcpp_sumo.cli import main
 
 REPO = Path(__file__).resolve().parents[1]
@@ -569,3 +569,25 @@ def test_report_of_a_sweep_with_a_corrupt_index_exits_2(capsys, tmp_path, sweep_
         frame.to_parquet(folder / "runs.parquet")
     argv = ["report", folder, "--out", tmp_path / "report"]
     assert_bad_input(capsys, tmp_path, argv, folder)
+
+
+@pytest.mark.parametrize(
+    "args",
+    [
+        ["network", "plot", "NET", "--out", "OUT/p.png", "--bbox=nan,0,10,10"],
+        ["network", "info", "NET", "--off-road-width", "inf"],
+        ["network", "info", "NET", "--off-road-width", "nan"],
+    ],
+)
+def test_non_finite_options_give_one_line(tmp_path, capsys, args):
+    net = str(REPO / "networks" / "urban_street" / "net.net.xml")
+    argv = [a.replace("NET", net).replace("OUT", str(tmp_path / "new")) for a in args]
+    try:
+        code = cli.main(argv)
+    except SystemExit as exc:  # argparse's usage error: usage, then the one error line
+        code = exc.code
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2
+    assert args[-1].split("=")[0] in err[-1] or args[-2] in err[-1], err
+    assert sum("error" in line for line in err) == 1, err  # one line says what is wrong
+    assert not (tmp_path / "new").exists()  # no folder left behind

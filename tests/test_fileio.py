@@ -98,3 +98,33 @@ def test_report_does_not_follow_a_link_out_of_the_folder(tmp_path):
     (paired / "paired.json").write_text(json.dumps({"strategies": {"wait": {}}}))
     with pytest.raises(InputError, match="is not a folder inside"):
         data.discover(paired)
+
+
+def test_a_failed_write_leaves_no_new_folders(tmp_path):
+    from dcpp_sumo.fileio import atomic_path
+
+    target = tmp_path / "a" / "b" / "out.json"
+    with pytest.raises(RuntimeError), atomic_path(target):
+        raise RuntimeError("boom")
+    assert not (tmp_path / "a").exists()
+    with atomic_path(target) as tmp:
+        tmp.write_text("{}")
+    assert target.read_text() == "{}"
+
+
+def test_stale_temporary_folders_of_killed_writers_are_removed(tmp_path):
+    stale = tmp_path / ".run.abc123.tmp"
+    stale.mkdir()
+    (stale / "partial").write_text("x")
+    other = tmp_path / ".runs.def.tmp"  # another target's: not touched
+    other.mkdir()
+    with atomic_dir(tmp_path / "run") as tmp:
+        (tmp / "x").write_text("1")
+    assert not stale.exists() and other.exists()
+
+
+def test_markdown_cells_are_escaped():
+    from dcpp_sumo.report.document import _md_escape
+
+    assert _md_escape("a|b*c_d[e]<f>`g\\") == "a\\|b\\*c\\_d\\[e\\]\\<f\\>\\`g\\\\"
+    assert _md_escape("lane 34[1][1]_0") == "lane 34\\[1\\]\\[1\\]\\_0"

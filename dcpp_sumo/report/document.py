@@ -6,6 +6,7 @@ from __future__ import annotations
 import base64
 import html
 import math
+import re
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -71,13 +72,22 @@ def _html_table(frame: pd.DataFrame, table_id: str) -> str:
     )
 
 
+MD_SPECIAL = re.compile(r"([\\`*_\[\]<>|])")
+"""Characters that change the meaning of inline markdown (ids may hold any of them)."""
+
+
+def _md_escape(text: str) -> str:
+    """``text`` with markdown's inline specials backslash-escaped."""
+    return MD_SPECIAL.sub(r"\\\1", text)
+
+
 def _md_table(frame: pd.DataFrame) -> str:
     lines = [
         "| " + " | ".join(str(c) for c in frame.columns) + " |",
         "|" + "---|" * len(frame.columns),
     ]
     for row in frame.itertuples(index=False):
-        lines.append("| " + " | ".join(_cell(v).replace("|", "\\|") for v in row) + " |")
+        lines.append("| " + " | ".join(_md_escape(_cell(v)) for v in row) + " |")
     return "\n".join(lines)
 
 
