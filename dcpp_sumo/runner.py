@@ -881,6 +881,7 @@ def simulate_document(document: Mapping, source: str, strategy: str, folder: Pat
     if proc.exitcode == 0 and runs.is_complete(folder):
         summary = runs.read_summary(folder)
         summary["timing"]["process_s"] = round(time.perf_counter() - started, 3)
+        runs.relative_headers(folder)  # SUMO recorded the temporary folder's name
         runs.write_summary(folder, summary)  # still in the temporary folder
         return summary
     if CANCELLED.is_set():

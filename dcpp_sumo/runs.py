@@ -10,6 +10,7 @@ reports) reads runs through the functions here.
 from __future__ import annotations
 
 import json
+import os
 import shutil
 import xml.etree.ElementTree as ET
 from collections.abc import Iterable, Mapping, Sequence
@@ -287,3 +288,26 @@ def _na(text: str) -> float:
         return float(text)
     except ValueError:
         return float("nan")
+
+
+HEADER_BYTES = 64 * 1024
+"""SUMO writes the options of the run into the comment at the top of each output file."""
+
+
+def relative_headers(folder: Path) -> int:
+    """Make the paths into ``folder`` in the option comments of SUMO's outputs relative to it
+    (SUMO wrote them while the folder had its temporary name). Returns the files changed."""
+    forms = {str(Path(folder).resolve()), str(folder)}  # as given, and absolute
+    prefixes = sorted(((f + os.sep).encode() for f in forms), key=len, reverse=True)
+    changed = 0
+    for path in sorted(Path(folder).glob("*.xml")):
+        data = path.read_bytes()
+        head = data[:HEADER_BYTES]
+        if not any(p in head for p in prefixes):
+            continue
+        for p in prefixes:
+            head = head.replace(p, b"")
+        with atomic_path(path) as tmp:
+            tmp.write_bytes(head + data[HEADER_BYTES:])
+        changed += 1
+    return changed

@@ -182,3 +182,14 @@ def test_cli_run_bad_scenario_is_one_line(tmp_path, capsys):
     err = capsys.readouterr().err
     assert code == 2 and "obstacle[0].lane" in err and "Traceback" not in err
     assert not (tmp_path / "out").exists()
+
+
+def test_sumo_outputs_name_no_temporary_folder(paired):
+    """SUMO records its options (the output files) at the top of each output; the run folder
+    was written under a temporary name, which must not survive in them."""
+    out, _ = paired
+    outputs = sorted((out / "wait").glob("*.xml"))
+    assert any(p.name == runs.TRIPINFO for p in outputs)
+    for path in outputs:
+        head = path.read_bytes()[:65536].decode("utf-8", "replace")
+        assert ".tmp" not in head, path.name
