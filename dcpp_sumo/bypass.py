@@ -42,8 +42,11 @@ SMOOTHING = 1.5
 kinks at the vertices of SUMO's lane shapes."""
 EXTENSION = 15.0
 """The reference line is extended straight beyond both ends by this much [m]."""
-PATH_SPACING = 0.3
-"""Spacing of the path's poses along the reference [m] (≤ 0.4 m along the path)."""
+PATH_SPACING = 0.4
+"""Spacing of the path's poses along the reference [m]; closer where an offset on the outside
+of a bend would space them more than :data:`MAX_STEP` along the path."""
+MAX_STEP = 0.45
+"""Largest distance between two poses of a path [m] (the candidates JSON promises 0.5)."""
 QUINTIC_PEAK = 10.0 / math.sqrt(3.0)
 """Peak of the second derivative of the quintic shift of unit height over unit length."""
 OFFSET_STEP = 0.1
@@ -604,9 +607,10 @@ def _reverse(scene: _Scene, distance: float) -> np.ndarray:
     return np.column_stack([x, y, np.full(len(t), st.yaw), -np.ones(len(t))])
 
 
-def _forward(scene: _Scene, s_from: float, knots: list[Knot], s_to: float) -> np.ndarray:
+def _forward(scene: _Scene, s_from: float, knots: list[Knot], s_to: float,
+             spacing: float = PATH_SPACING) -> np.ndarray:  # fmt: skip
     """Forward poses (N, 4) along the reference from ``s_from`` to ``s_to`` [m]."""
-    n = max(2, math.ceil((s_to - s_from) / PATH_SPACING) + 1)
+    n = max(2, math.ceil((s_to - s_from) / spacing) + 1)
     s = np.linspace(s_from, s_to, n)
     d, slope = profile(knots, s)
     return np.column_stack([scene.ref.poses(s, d, slope), np.ones(n)])
@@ -616,6 +620,9 @@ def _joined(scene: _Scene, reverse: np.ndarray, knots: list[Knot],
             end: float) -> np.ndarray | None:  # fmt: skip
     """The whole path: reverse poses, then forward to ``end`` [m]; None when invalid."""
     forward = _forward(scene, knots[0].s, knots, end)
+    step = float(np.linalg.norm(np.diff(forward[:, :2], axis=0), axis=1).max(initial=0.0))
+    if step > MAX_STEP:
+        forward = _forward(scene, knots[0].s, knots, end, PATH_SPACING * MAX_STEP / step)
     if len(reverse):
         forward[0, :3] = reverse[-1, :3]  # the cusp: one pose, the reversed one
         poses = np.vstack([reverse[:-1], forward])
