@@ -20,6 +20,7 @@ fits (the caller falls back to RRT*).
 
 from __future__ import annotations
 
+import functools
 import itertools
 import math
 import time
@@ -32,7 +33,7 @@ from scipy.ndimage import gaussian_filter1d
 from shapely.geometry import LineString, box
 from shapely.geometry.base import BaseGeometry
 
-from dcpp_sumo.network.geometry import cumulative_length, dedupe
+from dcpp_sumo.network.geometry import cumulative_length, dedupe, locate
 from dcpp_sumo.planning import PlannedPath, PlannerSettings, Pose, Vehicle, footprints
 
 REFERENCE_SPACING = 0.25
@@ -42,6 +43,9 @@ SMOOTHING = 1.5
 kinks at the vertices of SUMO's lane shapes."""
 EXTENSION = 15.0
 """The reference line is extended straight beyond both ends by this much [m]."""
+BAND_SPACING = 0.25
+"""Length [m] of the pieces of the band the vehicle sweeps along the reference that are
+tested against the blockers."""
 PATH_SPACING = 0.4
 """Spacing of the path's poses along the reference [m]; closer where an offset on the outside
 of a bend would space them more than :data:`MAX_STEP` along the path."""
@@ -51,6 +55,8 @@ QUINTIC_PEAK = 10.0 / math.sqrt(3.0)
 """Peak of the second derivative of the quintic shift of unit height over unit length."""
 OFFSET_STEP = 0.1
 """Lateral resolution of the hold-offset search [m]."""
+CLEAR_BATCH = 4
+"""Hold offsets checked over the whole blocked stretch in one batch."""
 REACH = 8.0
 """Largest lateral offset from the reference considered [m]."""
 LAYOUT_STEP = 1.0
@@ -114,6 +120,11 @@ class ReferenceLine:
     def length(self) -> float:
         return float(self.s[-1])
 
+    @functools.cached_property
+    def line(self) -> LineString:
+        """The points as one line string (for projections)."""
+        return LineString(self.xy)
+
     def frame(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Points (N, 2), headings and curvatures at arc lengths ``s``."""
         x = np.interp(s, self.s, self.xy[:, 0])
@@ -126,7 +137,7 @@ class ReferenceLine:
 
     def project(self, x: float, y: float) -> tuple[float, float, float]:
         """Arc length [m], signed lateral offset [m, left positive] and heading there [rad]."""
-        s = float(shapely.line_locate_point(LineString(self.xy), shapely.Point(x, y)))
+        s = float(shapely.line_locate_point(self.line, shapely.Point(x, y)))
         (p,), (th,), _ = self.frame(np.array([s]))
         d = -(x - p[0]) * math.sin(th) + (y - p[1]) * math.cos(th)
         return s, float(d), float(th)
@@ -171,22 +182,27 @@ class Knot:
 def profile(knots: list[Knot], s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Offset and slope at ``s`` of the quintic Hermite pieces between ``knots`` (second
     derivative zero at every knot); constant before the first and after the last."""
-    d = np.full(len(s), knots[0].d, dtype=float)
+    at = np.array([k.s for k in knots])
+    offset = np.array([k.d for k in knots])
+    rate = np.array([k.slope for k in knots])
+    piece = np.searchsorted(at, s, side="right") - 1  # at[piece] <= s < at[piece + 1]
+    d = np.where(piece < 0, offset[0], offset[-1])
     slope = np.zeros(len(s))
-    d[s >= knots[-1].s] = knots[-1].d
-    for a, b in itertools.pairwise(knots):
-        h = b.s - a.s
-        inside = (s >= a.s) & (s < b.s)
-        if h <= 0 or not inside.any():
-            continue
-        t = (s[inside] - a.s) / h
-        t2, t3, t4, t5 = t * t, t**3, t**4, t**5
+    inside = (piece >= 0) & (piece < len(knots) - 1)
+    if inside.any():
+        i = piece[inside]
+        h = at[i + 1] - at[i]
+        t = (s[inside] - at[i]) / h
+        t2 = t * t
+        t3 = t2 * t
+        t4, t5 = t3 * t, t3 * t2
         h0, h1 = 1 - 10 * t3 + 15 * t4 - 6 * t5, t - 6 * t3 + 8 * t4 - 3 * t5
         h4, h5 = 10 * t3 - 15 * t4 + 6 * t5, -4 * t3 + 7 * t4 - 3 * t5
         g0, g1 = -30 * t2 + 60 * t3 - 30 * t4, 1 - 18 * t2 + 32 * t3 - 15 * t4
         g4, g5 = 30 * t2 - 60 * t3 + 30 * t4, -12 * t2 + 28 * t3 - 15 * t4
-        d[inside] = a.d * h0 + h * a.slope * h1 + b.d * h4 + h * b.slope * h5
-        slope[inside] = (a.d * g0 + h * a.slope * g1 + b.d * g4 + h * b.slope * g5) / h
+        a, b, ma, mb = offset[i], offset[i + 1], h * rate[i], h * rate[i + 1]
+        d[inside] = a * h0 + ma * h1 + b * h4 + mb * h5
+        slope[inside] = (a * g0 + ma * g1 + b * g4 + mb * g5) / h
     return d, slope
 
 
@@ -237,17 +253,21 @@ class ExactChecker:
                  lane_rules: tuple[LaneRule, ...] = ()) -> None:  # fmt: skip
         """``window``: where the footprints will be (the geometry is clipped to it)."""
         self.length = vehicle.length
-        self.lane_rules = tuple((rule, _zone(rule, vehicle.length)) for rule in lane_rules)
+        zones = [_zone(rule, vehicle.length) for rule in lane_rules]
+        self.lane_rules = tuple((r, z, z.bounds) for r, z in zip(lane_rules, zones, strict=True))
         outer = window.buffer(GAP_CLOSING + edge_margin + 1.0, join_style="mitre")
-        inner = allowed.intersection(outer).buffer(GAP_CLOSING, join_style="mitre")
+        inner = shapely.clip_by_rect(allowed, *outer.bounds)  # outer is a rectangle
+        inner = inner.buffer(GAP_CLOSING, join_style="mitre")
         inner = inner.buffer(-GAP_CLOSING - edge_margin, join_style="mitre")
-        self.outside = window.buffer(50.0, join_style="mitre").difference(inner)
         blockers = blockers.intersection(window)
         self.blockers = blockers.buffer(margin) if not blockers.is_empty else blockers
-        shapely.prepare(self.outside)
+        free = inner.difference(self.blockers) if not self.blockers.is_empty else inner
+        self.forbidden = window.buffer(50.0, join_style="mitre").difference(free)
+        """Where no part of a footprint may be: one prepared geometry (every test of a
+        batch of poses is one call)."""
+        shapely.prepare(self.forbidden)
         if not self.blockers.is_empty:
             shapely.prepare(self.blockers)
-        self._forbidden = [g for g in (self.outside, self.blockers) if not g.is_empty]
         self.vehicle = vehicle
 
     def valid(self, poses: np.ndarray) -> np.ndarray:
@@ -258,28 +278,27 @@ class ExactChecker:
         hl, hw = self.vehicle.length / 2.0, self.vehicle.width / 2.0
         x = poses[:, 0:1] + c * (hl * CORNERS[:, 0]) - s * (hw * CORNERS[:, 1])
         y = poses[:, 1:2] + s * (hl * CORNERS[:, 0]) + c * (hw * CORNERS[:, 1])
-        for area in self._forbidden:
-            bad |= shapely.contains_xy(area, x, y).any(axis=1)
+        bad |= shapely.contains_xy(self.forbidden, x, y).any(axis=1)
         rest = np.flatnonzero(~bad)
         if len(rest):
-            prints = footprints(poses[rest], self.vehicle)
-            hit = np.zeros(len(rest), dtype=bool)
-            for area in self._forbidden:
-                hit |= shapely.intersects(prints, area)
-            bad[rest] = hit
+            bad[rest] = shapely.intersects(footprints(poses[rest], self.vehicle), self.forbidden)
         return ~bad
 
     def _lane_overlap(self, poses: np.ndarray) -> np.ndarray:
         half = self.length / 2.0
         front = poses[:, :2] + half * np.column_stack([np.cos(poses[:, 2]), np.sin(poses[:, 2])])
-        points = shapely.points(front)
         bad = np.zeros(len(poses), dtype=bool)
-        for rule, zone in self.lane_rules:
-            on = np.flatnonzero(shapely.contains(zone, points))
-            if not len(on):
+        for rule, zone, (x0, y0, x1, y1) in self.lane_rules:
+            x, y = front[:, 0], front[:, 1]
+            near = np.flatnonzero((x >= x0) & (x <= x1) & (y >= y0) & (y <= y1))
+            if not len(near):
                 continue
-            s = shapely.line_locate_point(rule.centerline, points[on])
-            bad[on] |= (s > rule.s0 - LANE_GAP) & (s - self.length < rule.s1 + LANE_GAP)
+            points = shapely.points(front[near])
+            inside = shapely.contains(zone, points)
+            if not inside.any():
+                continue
+            s = shapely.line_locate_point(rule.centerline, points[inside])
+            bad[near[inside]] |= (s > rule.s0 - LANE_GAP) & (s - self.length < rule.s1 + LANE_GAP)
         return bad
 
     def all_valid(self, poses: np.ndarray) -> bool:
@@ -308,6 +327,13 @@ class _Scene:
     sg: float
     dg: float
     blocked: tuple[float, float] | None  # arc-length interval of what is in the way
+
+    @functools.cached_property
+    def room_behind(self) -> float:
+        """How far [m] the vehicle can reverse straight from its start (up to the longest of
+        :data:`REVERSE`)."""
+        ok = self.checker.valid(_reverse(self, REVERSE[-1])[:, :3])
+        return REVERSE[-1] if ok.all() else PATH_SPACING * (int(np.argmin(ok)) - 1)
 
 
 def max_curvature(vehicle: Vehicle, settings: PlannerSettings) -> float:
@@ -368,18 +394,27 @@ def _scene(ref: ReferenceLine, checker: ExactChecker, vehicle: Vehicle, curvatur
 def _blocked_interval(ref: ReferenceLine, checker: ExactChecker, vehicle: Vehicle,
                       s0: float, sg: float) -> tuple[float, float] | None:  # fmt: skip
     """Arc-length interval [m] of the blockers in the band the ego sweeps along the
-    reference ahead of its rear, up to the goal."""
+    reference ahead of its rear, up to the goal: the band is cut into pieces
+    :data:`BAND_SPACING` long; the first and the last piece that meets a blocker give the
+    ends (their overlap projected onto the reference)."""
     if checker.blockers.is_empty:
         return None
-    s = np.arange(s0 - vehicle.length / 2.0, sg + vehicle.length / 2.0, REFERENCE_SPACING)
-    p, _, _ = ref.frame(s)
-    band = LineString(p).buffer(vehicle.width / 2.0, cap_style="flat")
-    hit = checker.blockers.intersection(band)
-    if hit.is_empty:
+    count = max(2, math.ceil((sg - s0 + vehicle.length) / BAND_SPACING) + 1)
+    s = np.linspace(s0 - vehicle.length / 2.0, sg + vehicle.length / 2.0, count)
+    p, th, _ = ref.frame(s)
+    side = (vehicle.width / 2.0) * np.column_stack([-np.sin(th), np.cos(th)])
+    left, right = p + side, p - side
+    rings = np.stack([left[:-1], left[1:], right[1:], right[:-1], left[:-1]], axis=1)
+    pieces = shapely.polygons(rings)
+    hit = np.flatnonzero(shapely.intersects(pieces, checker.blockers))
+    if not len(hit):
         return None
-    coords = shapely.get_coordinates(hit)
-    along = shapely.line_locate_point(LineString(ref.xy), shapely.points(coords))
-    return float(along.min()), float(along.max())
+    ends = []
+    for i, pick in ((hit[0], np.min), (hit[-1], np.max)):
+        coords = shapely.get_coordinates(pieces[i].intersection(checker.blockers))
+        local = (ref.s >= s[i] - 1.0) & (ref.s <= s[i + 1] + 1.0)
+        ends.append(float(pick(locate(ref.xy[local], coords, ref.s[local]))))
+    return ends[0], ends[1]
 
 
 def _search(scene: _Scene, extra: float) -> np.ndarray | None:
@@ -410,20 +445,34 @@ def _hold_offsets(scene: _Scene, extra: float) -> list[float]:
     poses = scene.ref.poses(ss.ravel(), dd.ravel(), np.zeros(ss.size))
     survivors = offsets[scene.checker.valid(poses).reshape(dd.shape).all(axis=1)]
 
-    def clear(d: float) -> bool:
-        at = scene.ref.poses(stretch, np.full(len(stretch), d), np.zeros(len(stretch)))
-        return scene.checker.all_valid(at)
+    def clear(ds: list[float]) -> list[bool]:
+        """Per offset: valid over the whole stretch (all offsets in one batch)."""
+        if not ds:
+            return []
+        ss, dd = np.meshgrid(stretch, ds)
+        at = scene.ref.poses(ss.ravel(), dd.ravel(), np.zeros(ss.size))
+        return scene.checker.valid(at).reshape(dd.shape).all(axis=1).tolist()
 
     sides = []
     for side in (1.0, -1.0):
         mine = sorted((d for d in survivors if d * side >= 0.0), key=abs)
-        nearest = next((d for d in mine if clear(d)), None)
+        nearest = None
+        for i in range(0, len(mine), CLEAR_BATCH):  # nearest first, a few at a time
+            batch = mine[i : i + CLEAR_BATCH]
+            nearest = next((d for d, ok in zip(batch, clear(batch), strict=True) if ok), None)
+            if nearest is not None:
+                break
         if nearest is None:
             continue
-        out, further = nearest, set(mine)
-        while abs(out - nearest) < extra - 1e-9:
-            step = round(out + side * OFFSET_STEP, 3)
-            if step not in further or not clear(step):
+        further, steps = set(mine), []  # moved out while every offset on the way is clear
+        while len(steps) * OFFSET_STEP < extra - 1e-9:
+            step = round(nearest + side * OFFSET_STEP * (len(steps) + 1), 3)
+            if step not in further:
+                break
+            steps.append(step)
+        out = nearest
+        for step, ok in zip(steps, clear(steps), strict=True):
+            if not ok:
                 break
             out = step
         sides.append((abs(nearest), [out, nearest] if out != nearest else [nearest]))
@@ -509,9 +558,9 @@ def _settled_end(scene: _Scene, knots: list[Knot], s_from: float,
     ok = np.ones(len(poses), dtype=bool)  # and where the lane bends more than a bypass may:
     turning = 1.0 / scene.vehicle.min_turning_radius
     ok[1:][settled[1:]] = path_curvature(poses[:, :3])[settled[1:]] <= turning
-    if ok.all() and scene.checker.all_valid(poses[:, :3]):
+    ok[until:] &= scene.checker.valid(poses[until:, :3])
+    if ok.all():
         return scene.sg
-    ok &= scene.checker.valid(poses[:, :3])
     first = int(np.argmin(ok))
     if first == 0 or not settled[first - 1]:
         return None
@@ -570,10 +619,7 @@ def _reverse_out(scene: _Scene, hold: float, length: float,
                  hold_to: float) -> tuple[np.ndarray, list[Knot]] | None:  # fmt: skip
     """The shortest straight reverse (as far as the space behind is free) after which a
     shift-out starting at once is valid through the blocked stretch."""
-    longest = _reverse(scene, REVERSE[-1])
-    ok = scene.checker.valid(longest[:, :3])
-    room = REVERSE[-1] if ok.all() else PATH_SPACING * (int(np.argmin(ok)) - 1)
-    free = [d for d in REVERSE if d <= room + 1e-9]
+    free = [d for d in REVERSE if d <= scene.room_behind + 1e-9]
     if not free:
         return None
 

@@ -476,7 +476,7 @@ def _modifications(
         )
         if region.is_empty:
             continue
-        touched = shapely.area(shapely.intersection(prints, region)) > TOUCH_AREA
+        touched = _touched(prints, region)
         if touched.any():
             out.append(routing.OddModification(name, round(float(ds[touched].sum()), 2), 0))
     centre = LineString(poses[:, :2])
@@ -495,6 +495,17 @@ def _modifications(
             routing.OddModification("opposite_lane", round(float(ds[oncoming].sum()), 2), entries)
         )
     return tuple(sorted((_timed(area.profile, mod) for mod in out), key=lambda mod: mod.parameter))
+
+
+def _touched(prints: np.ndarray, region) -> np.ndarray:
+    """Per footprint: it overlaps ``region`` by more than :data:`TOUCH_AREA` [m²]. Only the
+    footprints on the region's edge need the overlap's area."""
+    shapely.prepare(region)
+    touched = shapely.intersects(prints, region)
+    edge = np.flatnonzero(touched & ~shapely.contains_properly(region, prints))
+    if len(edge):
+        touched[edge] = shapely.area(shapely.intersection(prints[edge], region)) > TOUCH_AREA
+    return touched
 
 
 def _timed(profile: OddProfile, mod: routing.OddModification) -> routing.OddModification:

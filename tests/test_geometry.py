@@ -3,9 +3,10 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from shapely.geometry import LineString
+from shapely.geometry import LineString, Point
 
 from dcpp_sumo.network import geometry as geom
 
@@ -53,3 +54,19 @@ def test_substring_length(points, a, b):
     piece = geom.substring(points, start, end)
     assert np.isclose(LineString(piece).length if end > start else 0.0, end - start, atol=1e-6)
     assert np.allclose(piece[0], LineString(points).interpolate(start).coords[0], atol=1e-6)
+
+
+@settings(max_examples=200, deadline=None)
+@given(polylines, st.lists(st.tuples(coords, coords), min_size=1, max_size=6).map(np.array))
+def test_locate_is_shapelys_line_locate_point(points, queries):
+    """The nearest point's distance along the line, for many queries at once: shapely's, where
+    the nearest point is unique (a tie may pick either segment, both at the same distance)."""
+    line = LineString(points)
+    expected = np.array([line.project(Point(q)) for q in queries])
+    got = geom.locate(points, queries)
+    on_line = [line.interpolate(s) for s in got]
+    for q, s_got, s_exp, p in zip(queries, got, expected, on_line, strict=True):
+        nearest = line.distance(Point(q))
+        assert Point(q).distance(p) == pytest.approx(nearest, abs=1e-6)
+        if abs(s_got - s_exp) > 1e-6:  # a tie: the other candidate is just as near
+            assert Point(q).distance(line.interpolate(s_exp)) == pytest.approx(nearest, abs=1e-6)

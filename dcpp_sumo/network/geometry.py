@@ -48,6 +48,23 @@ def cumulative_length(points: np.ndarray) -> np.ndarray:
     return np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(points, axis=0), axis=1))])
 
 
+def locate(points: np.ndarray, queries: np.ndarray, along: np.ndarray | None = None) -> np.ndarray:
+    """Distance [m] along the polyline ``points`` (N, 2) of the point on it nearest each of
+    ``queries`` (Q, 2), as shapely's ``line_locate_point`` (the first segment on a tie), for
+    many queries at once. ``along``: :func:`cumulative_length` of ``points`` when known."""
+    along = cumulative_length(points) if along is None else along
+    ax, ay = points[:-1, 0], points[:-1, 1]
+    bx, by = np.diff(points[:, 0]), np.diff(points[:, 1])
+    length2 = np.maximum(bx * bx + by * by, 1e-18)
+    rx = queries[:, 0:1] - ax
+    ry = queries[:, 1:2] - ay
+    t = np.clip((rx * bx + ry * by) / length2, 0.0, 1.0)
+    gx, gy = rx - t * bx, ry - t * by
+    j = np.argmin(gx * gx + gy * gy, axis=1)
+    q = np.arange(len(queries))
+    return along[j] + t[q, j] * np.sqrt(length2[j])
+
+
 def substring(points: np.ndarray, start: float, end: float) -> np.ndarray:
     """The piece of a polyline between distances ``start`` and ``end`` [m] along it."""
     s = cumulative_length(points)
