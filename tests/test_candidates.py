@@ -111,21 +111,29 @@ def test_candidates_clear_the_obstacle_and_stay_in_their_routes(network, profile
 
 
 def test_candidate_cost_is_the_documented_sum():
+    """The cost recomputed from the path itself (length from the poses, clearance from
+    shapely rectangles, direction changes from the pose directions); only the preference term
+    is taken from the candidate."""
     segment_map = load("urban_street")
-    result, profile, _ = plan(segment_map, "urban", "E2_1", 60.0)
+    result, profile, obstacle = plan(segment_map, "urban", "E2_1", 60.0)
     s = candidates.Scoring()
+    assert result.candidates
     for c in result.candidates:
-        t = c.cost_terms
+        poses = c.path.poses
+        length = float(np.linalg.norm(np.diff(poses[:, :2], axis=0), axis=1).sum())
+        clearance = min(rectangle(x, y, yaw).distance(obstacle.polygon) for x, y, yaw, _ in poses)
+        turns = int(np.count_nonzero(np.diff(np.sign(poses[:, 3]))))
+        penalty = max(0.0, s.clearance_ref - clearance)
         expected = (
-            t["distance"]
-            + t["preference"]
-            + s.w_modifications * t["modifications"]
-            + s.w_clearance * t["clearance_penalty"]
-            + s.w_direction * t["direction_changes"]
+            profile.w1 * length
+            + c.cost_terms["preference"]
+            + s.w_modifications * len(c.odd_modifications)
+            + s.w_clearance * penalty
+            + s.w_direction * turns
         )
-        assert c.cost == pytest.approx(expected, abs=1e-3)
-        assert t["distance"] == pytest.approx(profile.w1 * t["length"], abs=1e-3)
-        assert t["modifications"] == len(c.odd_modifications)
+        assert c.cost == pytest.approx(expected, abs=2e-3)
+        assert c.min_clearance == pytest.approx(clearance, abs=2e-3)
+        assert c.cost_terms["length"] == pytest.approx(length, abs=2e-3)
 
 
 def test_solid_line_crossings_are_counted():
@@ -224,12 +232,10 @@ def _real_scene(segment_map):
             and seg.length > 70
             and nb
             and "driving" in segment_map[nb.segment].attributes
-            and seg.centerline.length
-            > 0.98
-            * shapely.distance(
+            and shapely.distance(  # straight: the chord is (almost) the whole length
                 shapely.Point(seg.centerline.coords[0]), shapely.Point(seg.centerline.coords[-1])
             )
-            * 0.99
+            > 0.99 * seg.centerline.length
         ):
             return seg.id
     pytest.skip("no suitable lane")

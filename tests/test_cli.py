@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import json
 import re
 import shutil
@@ -74,18 +75,28 @@ def test_console_script_bad_input_no_traceback(tmp_path):
     assert proc.stderr.strip() == f"dcpp-sumo: error: {tmp_path / 'x.net.xml'}: file not found"
 
 
+def _commands(parser: argparse.ArgumentParser, prefix: tuple[str, ...] = ()):
+    """Every command path of the parser (``("network", "info")``, ...), read from argparse."""
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for name, sub in action.choices.items():
+                yield (*prefix, name)
+                yield from _commands(sub, (*prefix, name))
+
+
 def test_every_command_has_help(capsys):
     parser = build_parser()
-    commands = [
-        ["demo"],
-        ["network"],
-        *(["network", a] for a in ("info", "convert", "plot", "prepare")),
-    ]
-    for command in [[], *commands]:
+    commands = list(_commands(parser))
+    expected = {"demo", "run", "sweep", "report", "routes", "plan", "network"}
+    assert expected <= {c[0] for c in commands}
+    assert {("network", a) for a in ("info", "convert", "plot", "prepare")} <= set(commands)
+    for command in [(), *commands]:
         with pytest.raises(SystemExit) as info:
             parser.parse_args([*command, "--help"])
         assert info.value.code == 0
-    assert "usage: dcpp-sumo" in capsys.readouterr().out
+        text = capsys.readouterr().out
+        assert text.startswith(f"usage: dcpp-sumo {' '.join(command)}".rstrip()), command
+        assert "options:" in text, command
 
 
 def test_bad_bbox_is_a_usage_error(capsys, tiny_net, tmp_path):

@@ -8,6 +8,7 @@ import json
 import math
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -172,33 +173,44 @@ def test_blocked_one_lane_street_has_zero_candidates(tmp_path):
     assert not out.exists()
 
 
+SLALOM = [*NET_ODD, "--ego", "E1_3:40", "--obstacle", "E1_3:50", "--obstacle", "E1_2:80",
+          "--target", "E1_2:110"]  # fmt: skip
+"""One lane-aligned shift cannot pass both cars: RRT* samples a path (it depends on the seed)."""
+
+
+def _plan_json(tmp_path: Path, scene: list, seed: int, name: str) -> dict:
+    out = tmp_path / f"{name}.json"
+    argv = [str(a) for a in (*scene, "--seed", str(seed), "--out", out)]
+    proc = subprocess.run(
+        [sys.executable, "-m", "dcpp_sumo.cli", "plan", *argv],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        timeout=300,
+        check=False,
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert "leaked" not in proc.stderr and "nanobind" not in proc.stderr
+    data = json.loads(out.read_text())
+    data.pop("timing_ms")
+    return data
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize(
-    "scene",
-    [
-        # analytic Reeds-Shepp curves only
-        [*SCENE, *OBSTACLE],
-        # RRT* samples (its paths depend on the seed)
-        [*NET_ODD, "--ego", "E1_3:40", "--obstacle", "E1_3:50"],
-    ],
-    ids=["analytic", "rrt"],
-)
+    "scene", [[*SCENE, *OBSTACLE], SLALOM], ids=["bypass", "rrt"]
+)  # fmt: skip
 def test_same_seed_same_json_in_two_processes(tmp_path, scene):
-    results = []
-    for i in range(2):
-        out = tmp_path / f"c{i}.json"
-        argv = [str(a) for a in (*scene, "--seed", "7", "--out", out)]
-        proc = subprocess.run(
-            [sys.executable, "-m", "dcpp_sumo.cli", "plan", *argv],
-            capture_output=True,
-            text=True,
-            cwd=ROOT,
-            timeout=300,
-            check=False,
-        )
-        assert proc.returncode == 0, proc.stderr
-        assert "leaked" not in proc.stderr and "nanobind" not in proc.stderr
-        data = json.loads(out.read_text())
-        data.pop("timing_ms")
-        results.append(json.dumps(data, sort_keys=True))
-    assert results[0] == results[1]
+    first, second = (_plan_json(tmp_path, scene, 7, f"c{i}") for i in range(2))
+    assert first["seed"] == 7
+    assert json.dumps(first, sort_keys=True) == json.dumps(second, sort_keys=True)
+
+
+@pytest.mark.slow
+def test_the_seed_reaches_rrt_star(tmp_path):
+    """Another seed samples other RRT* paths: --seed is not ignored."""
+    runs = {seed: _plan_json(tmp_path, SLALOM, seed, f"s{seed}") for seed in (7, 8, 9)}
+    assert any(c["planner"] == "rrt_star" for d in runs.values() for c in d["candidates"])
+    assert [d["seed"] for d in runs.values()] == [7, 8, 9]
+    paths = {json.dumps([c["path"] for c in d["candidates"]]) for d in runs.values()}
+    assert len(paths) > 1

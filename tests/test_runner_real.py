@@ -43,6 +43,7 @@ def test_dcpp_beats_waiting_on_a_real_network(name, tmp_path):
     listed = {m["parameter"] for m in summary["ego"]["odd_modifications"]}
     trajectory = runs.read_trajectory(tmp_path / name / "dcpp")
     used = set(trajectory.loc[trajectory["assisted"], "odd_parameter"]) - {""}
+    assert used, "the assisted bypass entered no O+ area (it passed the obstacle in its ODD?)"
     assert used <= listed, f"entered {used - listed} that the chosen candidate did not list"
     # outside the assisted manoeuvre the automated ego stays in its nominal ODD
     assert not set(trajectory.loc[~trajectory["assisted"], "odd_parameter"]) - {""}
