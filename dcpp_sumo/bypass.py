@@ -33,7 +33,7 @@ from scipy.ndimage import gaussian_filter1d
 from shapely.geometry import LineString, box
 from shapely.geometry.base import BaseGeometry
 
-from dcpp_sumo.network.geometry import cumulative_length, dedupe, locate
+from dcpp_sumo.network.geometry import cumulative_length, dedupe, locate, steps
 from dcpp_sumo.planning import PlannedPath, PlannerSettings, Pose, Vehicle, footprints
 
 REFERENCE_SPACING = 0.25
@@ -213,7 +213,7 @@ def shift_length(shift: float, curvature: float) -> float:
 
 def path_curvature(poses: np.ndarray) -> np.ndarray:
     """Heading change per metre between consecutive poses [1/m]."""
-    ds = np.linalg.norm(np.diff(poses[:, :2], axis=0), axis=1)
+    ds = steps(poses)
     dyaw = np.abs(np.angle(np.exp(1j * np.diff(poses[:, 2]))))
     return dyaw / np.maximum(ds, 1e-6)
 
@@ -374,7 +374,7 @@ def plan_bypass(
     poses = _search(scene, extra)
     if poses is None:
         return None
-    length = float(np.linalg.norm(np.diff(poses[:, :2], axis=0), axis=1).sum())
+    length = float(steps(poses).sum())
     return PlannedPath(poses, length, 0, (time.perf_counter() - t0) * 1000.0, "bypass")
 
 
@@ -464,14 +464,14 @@ def _hold_offsets(scene: _Scene, extra: float) -> list[float]:
                 break
         if nearest is None:
             continue
-        further, steps = set(mine), []  # moved out while every offset on the way is clear
-        while len(steps) * OFFSET_STEP < extra - 1e-9:
-            step = round(nearest + side * OFFSET_STEP * (len(steps) + 1), 3)
+        further, outward = set(mine), []  # moved out while every offset on the way is clear
+        while len(outward) * OFFSET_STEP < extra - 1e-9:
+            step = round(nearest + side * OFFSET_STEP * (len(outward) + 1), 3)
             if step not in further:
                 break
-            steps.append(step)
+            outward.append(step)
         out = nearest
-        for step, ok in zip(steps, clear(steps), strict=True):
+        for step, ok in zip(outward, clear(outward), strict=True):
             if not ok:
                 break
             out = step
@@ -666,7 +666,7 @@ def _joined(scene: _Scene, reverse: np.ndarray, knots: list[Knot],
             end: float) -> np.ndarray | None:  # fmt: skip
     """The whole path: reverse poses, then forward to ``end`` [m]; None when invalid."""
     forward = _forward(scene, knots[0].s, knots, end)
-    step = float(np.linalg.norm(np.diff(forward[:, :2], axis=0), axis=1).max(initial=0.0))
+    step = float(steps(forward).max(initial=0.0))
     if step > MAX_STEP:
         forward = _forward(scene, knots[0].s, knots, end, PATH_SPACING * MAX_STEP / step)
     if len(reverse):

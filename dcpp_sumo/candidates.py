@@ -36,6 +36,7 @@ from dcpp_sumo.drivable import (
     update_map,
 )
 from dcpp_sumo.errors import NoCandidates
+from dcpp_sumo.network.geometry import steps
 from dcpp_sumo.network.segments import SegmentMap
 from dcpp_sumo.occupancy import (
     DEFAULT_RESOLUTION,
@@ -385,10 +386,10 @@ def _waypoints(m: SegmentMap, route: Route, checker, vehicle: Vehicle) -> list[P
         reverse = node.endswith(OPPOSITE)
         half = vehicle.length / 2.0 * (1.0 if b >= a else -1.0)
         ends = (a - half, b + half) if abs(b - a) > 1.0 else ((a + b) / 2.0,)
-        steps = max(2, math.ceil(abs(ends[-1] - ends[0]) / 1.0) + 1)
+        count = max(2, math.ceil(abs(ends[-1] - ends[0]) / 1.0) + 1)
         stretch = [
             _pose_on(m, segment, min(max(s, 0.0), m[segment].length), reverse)
-            for s in np.linspace(ends[0], ends[-1], steps)
+            for s in np.linspace(ends[0], ends[-1], count)
         ]
         shifted = _shift_to_valid(stretch, checker, home)
         if shifted is None:
@@ -424,7 +425,7 @@ def _candidate(
 ) -> Candidate:
     poses = path.poses
     prints = footprints(poses, vehicle)
-    ds = np.linalg.norm(np.diff(poses[:, :2], axis=0), axis=1)
+    ds = steps(poses)
     ds = np.append(ds, 0.0)
     mods = _modifications(area, route, poses, prints, ds)
     obstacles = [o.polygon for o in area.overlay.obstacles] + list(road_users)

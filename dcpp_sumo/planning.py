@@ -23,6 +23,7 @@ import numpy as np
 import shapely
 
 from dcpp_sumo.errors import InputError, Unfeasible
+from dcpp_sumo.network.geometry import cumulative_length, steps
 from dcpp_sumo.occupancy import GridFrame
 
 log = logging.getLogger(__name__)
@@ -335,7 +336,7 @@ def heading_rate(poses: np.ndarray, over: float = HEADING_WINDOW) -> float:
         if len(run) < 2:
             continue
         part = poses[run]
-        s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(part[:, :2], axis=0), axis=1))])
+        s = cumulative_length(part)
         j = np.searchsorted(s, s + over)
         ok = j < len(part)
         if not ok.any():
@@ -403,7 +404,7 @@ def _direct(space, a: Pose, b: Pose, checker: FootprintChecker) -> np.ndarray | 
 
 
 def _length(poses: np.ndarray) -> float:
-    return float(np.linalg.norm(np.diff(poses[:, :2], axis=0), axis=1).sum())
+    return float(steps(poses).sum())
 
 
 def _state(space, pose: Pose):

@@ -43,9 +43,15 @@ def offset_polyline(points: np.ndarray, distance: float) -> np.ndarray:
     return points + distance * vertex_normal
 
 
+def steps(points: np.ndarray) -> np.ndarray:
+    """Lengths [m] of the polyline's pieces (N - 1): between consecutive points, from their
+    first two columns (x, y; a pose's yaw and direction are ignored)."""
+    return np.linalg.norm(np.diff(points[:, :2], axis=0), axis=1)
+
+
 def cumulative_length(points: np.ndarray) -> np.ndarray:
-    """Distance along the polyline at each point [m], starting at 0."""
-    return np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(points, axis=0), axis=1))])
+    """Distance along the polyline at each point [m], starting at 0 (x, y columns)."""
+    return np.concatenate([[0.0], np.cumsum(steps(points))])
 
 
 def locate(points: np.ndarray, queries: np.ndarray, along: np.ndarray | None = None) -> np.ndarray:
