@@ -34,8 +34,6 @@ Segment attributes map one to one onto the area parameters (:data:`AREA_PARAMETE
 from __future__ import annotations
 
 import difflib
-import math
-import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -44,7 +42,7 @@ from typing import Any
 
 from shapely.geometry import Polygon
 
-from dcpp_sumo import fileio
+from dcpp_sumo import validate
 from dcpp_sumo.errors import InputError, located
 from dcpp_sumo.network.segments import ATTRIBUTES, SegmentMap
 from dcpp_sumo.network.sumo_reader import ALL_CLASSES
@@ -158,107 +156,57 @@ def classify(segment_map: SegmentMap, profile: OddProfile) -> dict[str, str]:
     return out
 
 
-def _fail(source: str, key: str, reason: str) -> InputError:
-    return InputError(located(source, key, reason))
-
-
-def _check_keys(table: Mapping[str, Any], valid: set[str], source: str, where: str) -> None:
-    if not isinstance(table, Mapping):
-        raise _fail(source, where or "(top level)", f"expected a table, got {table!r}")
-    unknown = sorted(set(table) - valid)
-    if unknown:
-        prefix = f"{where}." if where else ""
-        raise _fail(
-            source, f"{prefix}{unknown[0]}", f"unknown key (valid: {', '.join(sorted(valid))})"
-        )
-
-
-MAX_NUMBER = 1e15
-"""Numbers in profiles, scenarios and sweeps are at most this large in magnitude (SUMO keeps
-times as 64-bit milliseconds; an integer beyond a float's range must not crash the reader)."""
-
-
-def _number(value: Any, source: str, key: str, *, positive: bool = False) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        raise _fail(source, key, f"expected a number, got {value!r}")
-    if isinstance(value, int) and abs(value) > MAX_NUMBER:
-        raise _fail(source, key, f"too large (at most {MAX_NUMBER:g})")
-    if not math.isfinite(value):
-        raise _fail(source, key, f"expected a number, got {value!r}")
-    if abs(value) > MAX_NUMBER:
-        raise _fail(source, key, f"too large (at most {MAX_NUMBER:g}), got {value:g}")
-    if positive and value <= 0:
-        raise _fail(source, key, f"must be > 0, got {value:g}")
-    if not positive and value < 0:
-        raise _fail(source, key, f"must be >= 0, got {value:g}")
-    return float(value)
-
-
 def _parameter(name: str, table: Any, source: str) -> OddParameter:
     key = f"parameters.{name}"
     if name not in PARAMETERS:
-        raise _fail(source, key, f"unknown parameter (valid: {', '.join(PARAMETERS)})")
-    if not isinstance(table, Mapping):
-        raise _fail(source, key, "expected a table")
-    _check_keys(table, _PARAM_KEYS, source, key)
-    category = table.get("category", "physical_infrastructure")
-    if category not in CATEGORIES:
-        raise _fail(source, f"{key}.category", f"unknown category (valid: {', '.join(CATEGORIES)})")
-    if "preference" not in table:
-        raise _fail(source, f"{key}.preference", "missing (a preference p > 0 is required)")
+        raise validate.fail(source, key, f"unknown parameter (valid: {', '.join(PARAMETERS)})")
+    validate.check_keys(table, _PARAM_KEYS, source, key)
+    category = validate.choice(table.get("category", "physical_infrastructure"), CATEGORIES,
+                               source, f"{key}.category", "category")  # fmt: skip
+    pref = validate.required(table, "preference", source, key, "a preference p > 0 is required")
     optional = {
-        k: _number(table[k], source, f"{key}.{k}", positive=k == "max_speed")
+        k: validate.number(table[k], source, f"{key}.{k}", positive=k == "max_speed")
         for k in ("max_speed", "lateral_clearance")
         if k in table
     }
     return OddParameter(
         name,
         category,
-        _number(table["preference"], source, f"{key}.preference", positive=True),
+        validate.number(pref, source, f"{key}.preference", positive=True),
         **optional,
     )
 
 
 def _zone(i: int, table: Any, source: str) -> Zone:
     key = f"zones[{i}]"
-    if not isinstance(table, Mapping):
-        raise _fail(source, key, "expected a table")
-    _check_keys(table, _ZONE_KEYS, source, key)
-    name = str(table.get("name", f"zone{i}"))
-    crs = table.get("crs", "net_xy")
-    if crs not in ("lonlat", "net_xy"):
-        raise _fail(source, f"{key}.crs", f"expected 'lonlat' or 'net_xy', got {crs!r}")
-    try:
-        points = [(float(x), float(y)) for x, y in table.get("polygon", [])]
-    except (TypeError, ValueError) as exc:
-        raise _fail(source, f"{key}.polygon", "expected a list of [x, y] pairs") from exc
+    validate.check_keys(table, _ZONE_KEYS, source, key)
+    name = validate.string(table.get("name", f"zone{i}"), source, f"{key}.name")
+    crs = validate.choice(table.get("crs", "net_xy"), ("lonlat", "net_xy"), source, f"{key}.crs",
+                          "coordinate system")  # fmt: skip
+    points = []
+    for j, point in enumerate(validate.array(table.get("polygon", []), source, f"{key}.polygon")):
+        where = f"{key}.polygon[{j}]"
+        if not isinstance(point, list | tuple) or len(point) != 2:
+            raise validate.fail(source, where, f"expected an [x, y] pair, got {point!r}")
+        points.append(tuple(validate.number(c, source, where, signed=True) for c in point))
     polygon = Polygon(points) if len(points) >= 3 else Polygon()
     if polygon.is_empty or not polygon.is_valid or polygon.area <= 0:
-        raise _fail(
-            source, f"{key}.polygon", "not a valid polygon (3+ points, no self-intersection)"
-        )
-    forbidden = bool(table.get("forbidden", False))
+        reason = "not a valid polygon (3+ points, no self-intersection)"
+        raise validate.fail(source, f"{key}.polygon", reason)
+    forbidden = validate.boolean(table.get("forbidden", False), source, f"{key}.forbidden")
     pref = table.get("preference")
     if forbidden == (pref is not None):
-        raise _fail(source, key, "give either forbidden = true or a preference > 0")
+        raise validate.fail(source, key, "give either forbidden = true or a preference > 0")
     return Zone(
         name,
         crs,
         polygon,
         forbidden,
-        None if pref is None else _number(pref, source, f"{key}.preference", positive=True),
-        _number(table["max_speed"], source, f"{key}.max_speed", positive=True)
+        None if pref is None else validate.number(pref, source, f"{key}.preference", positive=True),
+        validate.number(table["max_speed"], source, f"{key}.max_speed", positive=True)
         if "max_speed" in table
         else None,
     )
-
-
-def _read_toml(path: Path) -> dict[str, Any]:
-    text = fileio.read_input_text(path)  # a regular file of bounded size (untrusted input)
-    try:
-        return tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise InputError(located(path, None, f"not valid TOML ({exc})")) from exc
 
 
 def load_profile(path: str | Path, _seen: tuple[Path, ...] = ()) -> OddProfile:
@@ -273,11 +221,13 @@ def load_profile(path: str | Path, _seen: tuple[Path, ...] = ()) -> OddProfile:
     path = Path(path).resolve()
     if path in _seen:
         raise InputError(located(path, "extends", "cycle of profiles extending each other"))
-    data = _read_toml(path)
+    data = validate.read_toml(path)
     source = str(path)
-    _check_keys(data, _TOP_KEYS, source, "")
+    validate.check_keys(data, _TOP_KEYS, source, "")
     base = (
-        load_profile(path.parent / data["extends"], (*_seen, path))
+        load_profile(
+            path.parent / validate.string(data["extends"], source, "extends"), (*_seen, path)
+        )
         if "extends" in data
         else NOMINAL
     )
@@ -288,30 +238,34 @@ def _vehicle_class(value: Any, source: str) -> str:
     if not isinstance(value, str) or value not in ALL_CLASSES:
         close = difflib.get_close_matches(str(value), sorted(ALL_CLASSES), n=3)
         hint = f"did you mean {', '.join(close)}?" if close else "see SUMO's vehicle classes"
-        raise _fail(source, "nominal.vehicle_class", f"unknown SUMO class {value!r} ({hint})")
+        reason = f"unknown SUMO class {value!r} ({hint})"
+        raise validate.fail(source, "nominal.vehicle_class", reason)
     return value
 
 
 def _apply(base: OddProfile, data: Mapping[str, Any], source: str) -> OddProfile:
     nominal = data.get("nominal", {})
     routing = data.get("routing", {})
-    _check_keys(nominal, _NOMINAL_KEYS, source, "nominal")
-    _check_keys(routing, _ROUTING_KEYS, source, "routing")
+    validate.check_keys(nominal, _NOMINAL_KEYS, source, "nominal")
+    validate.check_keys(routing, _ROUTING_KEYS, source, "routing")
     params = dict(base.parameters)
     for key in ("remove", "parameters", "zones"):
         if key in data and not isinstance(data[key], list if key != "parameters" else Mapping):
             kind = "a table ([parameters.<name>])" if key == "parameters" else "a list"
-            raise _fail(source, key, f"expected {kind}, got {data[key]!r}")
+            raise validate.fail(source, key, f"expected {kind}, got {data[key]!r}")
     for name in data.get("remove", []):
         if not isinstance(name, str) or name not in params:
-            raise _fail(source, "remove", f"{name!r} is not a parameter of the base profile")
+            reason = f"{name!r} is not a parameter of the base profile"
+            raise validate.fail(source, "remove", reason)
         del params[name]
     for name, table in data.get("parameters", {}).items():
         params[name] = _parameter(name, table, source)
     changes: dict[str, Any] = {
-        "name": str(data.get("name", Path(source).stem)),
+        "name": validate.string(data.get("name", Path(source).stem), source, "name"),
         "source": source,
-        "description": str(data.get("description", base.description)),
+        "description": validate.string(
+            data.get("description", base.description), source, "description", empty=True
+        ),
         "parameters": MappingProxyType(params),
     }
     if "vehicle_class" in nominal:
@@ -319,30 +273,26 @@ def _apply(base: OddProfile, data: Mapping[str, Any], source: str) -> OddProfile
     if "attributes" in nominal:
         given = nominal["attributes"]
         if not isinstance(given, list) or not all(isinstance(a, str) for a in given):
-            raise _fail(source, "nominal.attributes", f"expected a list of names, got {given!r}")
+            reason = f"expected a list of names, got {given!r}"
+            raise validate.fail(source, "nominal.attributes", reason)
         attrs = frozenset(given)
         if not attrs <= set(ATTRIBUTES):
-            raise _fail(
-                source, "nominal.attributes", f"unknown attribute (valid: {', '.join(ATTRIBUTES)})"
-            )
+            reason = f"unknown attribute (valid: {', '.join(ATTRIBUTES)})"
+            raise validate.fail(source, "nominal.attributes", reason)
         changes["nominal_attributes"] = attrs
     if "preference" in nominal:
-        changes["nominal_preference"] = _number(
+        changes["nominal_preference"] = validate.number(
             nominal["preference"], source, "nominal.preference", positive=True
         )
     for key in ("w1", "w2", "target_distance"):
         if key in routing:
-            changes[key] = _number(routing[key], source, f"routing.{key}")
+            changes[key] = validate.number(routing[key], source, f"routing.{key}")
     if "distinct_share" in routing:
-        share = _number(routing["distinct_share"], source, "routing.distinct_share")
-        if share > 1.0:
-            raise _fail(source, "routing.distinct_share", f"must be within 0..1, got {share:g}")
-        changes["distinct_share"] = share
+        changes["distinct_share"] = validate.number(
+            routing["distinct_share"], source, "routing.distinct_share", at_most=1.0
+        )
     if "k" in routing:
-        k = routing["k"]
-        if isinstance(k, bool) or not isinstance(k, int) or k < 1:
-            raise _fail(source, "routing.k", f"must be an integer >= 1, got {k!r}")
-        changes["k"] = k
+        changes["k"] = validate.integer(routing["k"], source, "routing.k", minimum=1, maximum=100)
     if "zones" in data:
         changes["zones"] = base.zones + tuple(
             _zone(i, z, source) for i, z in enumerate(data["zones"])

@@ -32,6 +32,7 @@ from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
+from dcpp_sumo import validate
 from dcpp_sumo.errors import InputError
 from dcpp_sumo.fileio import read_input_text
 
@@ -308,38 +309,18 @@ _KEYS = ("policy", "response_time", "latency", "preference_order")
 
 
 def _fail(key: str, reason: str) -> InputError:
-    return InputError(f"{PREFIX}.{key}: {reason}")
+    return validate.fail(None, f"{PREFIX}.{key}", reason)
 
 
 def _check_keys(table: Mapping[str, Any], valid: tuple[str, ...], where: str = "") -> None:
-    unknown = sorted(set(table) - set(valid))
-    if unknown:
-        prefix = f"{where}." if where else ""
-        raise _fail(f"{prefix}{unknown[0]}", f"unknown key (valid: {', '.join(sorted(valid))})")
-
-
-MAX_NUMBER = 1e15
-"""Response times and latencies [s] are at most this large (as ``odd.MAX_NUMBER``)."""
+    validate.check_keys(table, valid, None, f"{PREFIX}.{where}" if where else PREFIX)
 
 
 def _number(table: Mapping[str, Any], key: str, where: str, *, positive: bool = False) -> float:
     full = f"{where}.{key}" if where else key
     if key not in table:
         raise _fail(full, "missing")
-    value = table[key]
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        raise _fail(full, f"expected a number, got {value!r}")
-    if isinstance(value, int) and abs(value) > MAX_NUMBER:
-        raise _fail(full, f"too large (at most {MAX_NUMBER:g})")
-    if not math.isfinite(value):
-        raise _fail(full, f"must be finite, got {value!r}")
-    if abs(value) > MAX_NUMBER:
-        raise _fail(full, f"too large (at most {MAX_NUMBER:g}), got {value:g}")
-    if positive and value <= 0:
-        raise _fail(full, f"must be > 0, got {value:g}")
-    if value < 0:
-        raise _fail(full, f"must be >= 0, got {value:g}")
-    return float(value)
+    return validate.number(table[key], None, f"{PREFIX}.{full}", positive=positive)
 
 
 def _fixed(table: Mapping[str, Any], base_dir: Path) -> Fixed:

@@ -32,7 +32,6 @@ from __future__ import annotations
 
 import difflib
 import itertools
-import math
 import re
 from collections import defaultdict, deque
 from collections.abc import Mapping, Sequence
@@ -40,12 +39,11 @@ from dataclasses import asdict, dataclass, fields, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from dcpp_sumo import odd
+from dcpp_sumo import odd, validate
 from dcpp_sumo import remote_operator as ro
 from dcpp_sumo.cosim.assistance import AssistanceConfig
 from dcpp_sumo.errors import InputError, located
 from dcpp_sumo.network.sumo_reader import NetRecord, read_additional, read_net
-from dcpp_sumo.odd import _check_keys, _fail, _number, _read_toml
 
 if TYPE_CHECKING:
     from dcpp_sumo.planning import Vehicle
@@ -327,30 +325,7 @@ def _resolved_operator(op: OperatorSpec) -> dict[str, Any]:
     return out
 
 
-# --- small validators (on top of odd's _check_keys, _number, _fail) --------------------------
-
-
-def _table(value: Any, source: str, key: str) -> Mapping[str, Any]:
-    if not isinstance(value, Mapping):
-        raise _fail(source, key, f"expected a table, got {value!r}")
-    return value
-
-
-def _section(data: Mapping[str, Any], name: str, valid: set[str], source: str) -> Mapping:
-    table = _table(data.get(name, {}), source, name)
-    _check_keys(table, valid, source, name)
-    return table
-
-
-def _num(value: Any, source: str, key: str, *, positive: bool = False) -> float:
-    return _number(value, source, key, positive=positive)  # finite, and > 0 or >= 0
-
-
-def _integer(value: Any, source: str, key: str) -> int:
-    if isinstance(value, bool) or not isinstance(value, int) or value < 0:
-        raise _fail(source, key, f"expected an integer >= 0, got {value!r}")
-    return value
-
+# --- the scenario's own value rules (on top of dcpp_sumo.validate) ---------------------------
 
 EGO_SUMO_ID = "ego"
 """The ego's id in SUMO during a run (``cosim.session.EGO_ID``): no obstacle may take it."""
@@ -362,53 +337,20 @@ characters (SUMO's ids and the route files the run writes)."""
 
 
 def _seed(value: Any, source: str, key: str) -> int:
-    seed = _integer(value, source, key)
-    if seed > MAX_SEED:
-        raise _fail(source, key, f"too large: must be <= {MAX_SEED} (SUMO's seed)")
-    return seed
+    return validate.integer(value, source, key, maximum=MAX_SEED)  # SUMO's seed
 
 
 def _vehicle_id(value: Any, source: str, key: str) -> str:
-    name = _string(value, source, key)
+    name = validate.string(value, source, key)
     bad = UNSAFE_ID.search(name)
     if bad:
         reason = f"{name!r} holds {bad.group()!r} (no <, >, &, quotes, spaces or control "
-        raise _fail(source, key, reason + "characters in a SUMO id)")
+        raise validate.fail(source, key, reason + "characters in a SUMO id)")
     return name
 
 
-def _string(value: Any, source: str, key: str) -> str:
-    if not isinstance(value, str) or not value:
-        raise _fail(source, key, f"expected a non-empty string, got {value!r}")
-    return value
-
-
-def _text(value: Any, source: str, key: str) -> str:
-    if not isinstance(value, str):
-        raise _fail(source, key, f"expected a string, got {value!r}")
-    return value
-
-
-def _list(value: Any, source: str, key: str) -> list[Any]:
-    if not isinstance(value, list | tuple):
-        raise _fail(source, key, f"expected a list, got {value!r}")
-    return list(value)
-
-
-def _bool(value: Any, source: str, key: str) -> bool:
-    if not isinstance(value, bool):
-        raise _fail(source, key, f"expected true or false, got {value!r}")
-    return value
-
-
-def _required(table: Mapping[str, Any], name: str, source: str, where: str, hint: str) -> Any:
-    if name not in table:
-        raise _fail(source, f"{where}.{name}", f"missing ({hint})")
-    return table[name]
-
-
 def _file(value: Any, base: Path, source: str, key: str) -> Path:
-    path = (base / Path(_string(value, source, key)).expanduser()).resolve()
+    path = (base / Path(validate.string(value, source, key)).expanduser()).resolve()
     if not path.is_file():
         reason = (
             "is a folder, not a file"
@@ -417,7 +359,7 @@ def _file(value: Any, base: Path, source: str, key: str) -> Path:
             if path.exists()
             else "file not found"
         )
-        raise _fail(source, key, f"{reason}: {path}")
+        raise validate.fail(source, key, f"{reason}: {path}")
     return path
 
 
@@ -425,26 +367,22 @@ def _sumo_file(value: Any, base: Path, source: str, key: str) -> Path:
     """:func:`_file` of a file that SUMO gets in a comma-separated list (no comma in it)."""
     path = _file(value, base, source, key)
     if "," in str(path):
-        raise _fail(source, key, f"SUMO cannot load a file whose path holds a comma: {path}")
+        raise validate.fail(
+            source, key, f"SUMO cannot load a file whose path holds a comma: {path}"
+        )
     return path
 
 
 def _files(value: Any, base: Path, source: str, key: str) -> tuple[Path, ...]:
-    items = _list(value, source, key)
+    items = validate.array(value, source, key)
     return tuple(_sumo_file(v, base, source, f"{key}[{i}]") for i, v in enumerate(items))
 
 
 def _strategies(value: Any, source: str, key: str) -> tuple[str, ...]:
-    names = _list(value, source, key)
+    names = validate.names(value, source, key, STRATEGIES, "strategy")
     if not names:
-        raise _fail(source, key, f"empty (give one or more of: {', '.join(STRATEGIES)})")
-    for i, name in enumerate(names):
-        if not isinstance(name, str) or name not in STRATEGIES:
-            valid = ", ".join(STRATEGIES)
-            raise _fail(source, f"{key}[{i}]", f"unknown strategy {name!r} (valid: {valid})")
-        if name in names[:i]:
-            raise _fail(source, f"{key}[{i}]", f"{name!r} listed twice")
-    return tuple(names)
+        raise validate.fail(source, key, f"empty (give one or more of: {', '.join(STRATEGIES)})")
+    return names
 
 
 # --- the net ---------------------------------------------------------------------------------
@@ -457,15 +395,17 @@ def _not_in_net(kind: str, name: str, candidates: Sequence[str], net: NetRecord)
 
 
 def _edge(value: Any, net: NetRecord, vclass: str, source: str, key: str) -> str:
-    edge_id = _string(value, source, key)
+    edge_id = validate.string(value, source, key)
     edge = net.edges.get(edge_id)
     if edge is None:
         normal = [e.id for e in net.edges.values() if e.function == "normal"]
-        raise _fail(source, key, _not_in_net("edge", edge_id, normal, net))
+        raise validate.fail(source, key, _not_in_net("edge", edge_id, normal, net))
     if edge.function != "normal":
-        raise _fail(source, key, f"edge {edge_id} is {edge.function}, not a normal edge")
+        raise validate.fail(source, key, f"edge {edge_id} is {edge.function}, not a normal edge")
     if not any(vclass in net.lanes[lane].allowed for lane in edge.lanes):
-        raise _fail(source, key, f"edge {edge_id} has no lane that vehicle class {vclass} may use")
+        raise validate.fail(
+            source, key, f"edge {edge_id} has no lane that vehicle class {vclass} may use"
+        )
     return edge_id
 
 
@@ -500,15 +440,15 @@ def reachable(graph: Mapping[str, frozenset[str]], start: str) -> set[str]:
 
 
 def _network(data: Mapping[str, Any], base: Path, source: str) -> tuple[NetworkSpec, NetRecord]:
-    table = _section(data, "network", _NETWORK_KEYS, source)
+    table = validate.section(data, "network", _NETWORK_KEYS, source)
     net_path = _sumo_file(
-        _required(table, "net", source, "network", "required: the SUMO .net.xml"),
+        validate.required(table, "net", source, "network", "required: the SUMO .net.xml"),
         base,
         source,
         "network.net",
     )
     additional = _files(table.get("additional", []), base, source, "network.additional")
-    prepare = _bool(table.get("prepare", True), source, "network.prepare")
+    prepare = validate.boolean(table.get("prepare", True), source, "network.prepare")
     net = _cached_net(net_path)
     for path in additional:  # lanes of stops and parking areas exist in the net
         _checked_additional(path, net_path)
@@ -545,40 +485,44 @@ def _checked_additional(path: Path, net_path: Path) -> None:
 
 def _random_trips(value: Any, end: float, source: str) -> RandomTrips:
     key = "demand.random_trips"
-    table = _table(value, source, key)
-    _check_keys(table, _TRIPS_KEYS, source, key)
-    period = _required(table, "period", source, key, "a trip every period seconds")
+    table = validate.table(value, source, key)
+    validate.check_keys(table, _TRIPS_KEYS, source, key)
+    period = validate.required(table, "period", source, key, "a trip every period seconds")
     fringe = table.get("fringe_factor", 1.0)
     if fringe != "max":
-        fringe = _num(fringe, source, f"{key}.fringe_factor", positive=True)
+        fringe = validate.number(fringe, source, f"{key}.fringe_factor", positive=True)
     trips = RandomTrips(
-        period=_num(period, source, f"{key}.period", positive=True),
+        period=validate.number(period, source, f"{key}.period", positive=True),
         fringe_factor=fringe,
-        begin=_num(table.get("begin", 0.0), source, f"{key}.begin"),
-        end=_num(table.get("end", end), source, f"{key}.end"),
-        min_distance=_num(table.get("min_distance", 0.0), source, f"{key}.min_distance"),
+        begin=validate.number(table.get("begin", 0.0), source, f"{key}.begin"),
+        end=validate.number(table.get("end", end), source, f"{key}.end"),
+        min_distance=validate.number(table.get("min_distance", 0.0), source, f"{key}.min_distance"),
     )
     if trips.end <= trips.begin:
-        raise _fail(source, f"{key}.end", f"must be > begin ({trips.begin:g} s), got {trips.end:g}")
+        raise validate.fail(
+            source, f"{key}.end", f"must be > begin ({trips.begin:g} s), got {trips.end:g}"
+        )
     return trips
 
 
 def _demand(data: Mapping[str, Any], base: Path, end: float, source: str) -> DemandSpec:
-    table = _section(data, "demand", _DEMAND_KEYS, source)
+    table = validate.section(data, "demand", _DEMAND_KEYS, source)
     trips = table.get("random_trips")
     return DemandSpec(
         route_files=_files(table.get("route_files", []), base, source, "demand.route_files"),
         random_trips=None if trips is None else _random_trips(trips, end, source),
-        scale=_num(table.get("scale", 1.0), source, "demand.scale", positive=True),
+        scale=validate.number(table.get("scale", 1.0), source, "demand.scale", positive=True),
     )
 
 
 def _vtype(value: Any, source: str) -> VehicleType:
-    table = _table(value, source, "ego.vtype")
-    _check_keys(table, _VTYPE_KEYS, source, "ego.vtype")
+    table = validate.table(value, source, "ego.vtype")
+    validate.check_keys(table, _VTYPE_KEYS, source, "ego.vtype")
     return replace(
         VehicleType(),
-        **{k: _num(v, source, f"ego.vtype.{k}", positive=True) for k, v in table.items()},
+        **{
+            k: validate.number(v, source, f"ego.vtype.{k}", positive=True) for k, v in table.items()
+        },
     )
 
 
@@ -589,30 +533,32 @@ def _route(
     graph = edge_graph(net, vclass)
     if "route" in table:
         if "from" in table or "to" in table:
-            raise _fail(source, "ego.route", "give either ego.route or ego.from and ego.to")
-        items = _list(table["route"], source, "ego.route")
+            raise validate.fail(source, "ego.route", "give either ego.route or ego.from and ego.to")
+        items = validate.array(table["route"], source, "ego.route")
         if not items:
-            raise _fail(source, "ego.route", "empty (list the edges the ego drives)")
+            raise validate.fail(source, "ego.route", "empty (list the edges the ego drives)")
         route = tuple(_edge(e, net, vclass, source, f"ego.route[{i}]") for i, e in enumerate(items))
         for i, (a, b) in enumerate(itertools.pairwise(route), 1):
             if b not in graph.get(a, ()):
-                raise _fail(
+                raise validate.fail(
                     source,
                     f"ego.route[{i}]",
                     f"no connection from {a} to {b} for vehicle class {vclass}",
                 )
         return route[0], route[-1], route
-    start = _required(table, "from", source, "ego", "give ego.from and ego.to, or ego.route")
+    start = validate.required(
+        table, "from", source, "ego", "give ego.from and ego.to, or ego.route"
+    )
     start = _edge(start, net, vclass, source, "ego.from")
     goal = _edge(
-        _required(table, "to", source, "ego", "required with ego.from"),
+        validate.required(table, "to", source, "ego", "required with ego.from"),
         net,
         vclass,
         source,
         "ego.to",
     )
     if goal not in reachable(graph, start):
-        raise _fail(
+        raise validate.fail(
             source,
             "ego.to",
             f"edge {goal} is not reachable from {start} for vehicle class {vclass}",
@@ -625,23 +571,29 @@ def _depart_lane(value: Any, net: NetRecord, edge: str, vclass: str, source: str
     if isinstance(value, str):
         if value not in DEPART_LANES:
             valid = ", ".join(DEPART_LANES)
-            raise _fail(source, key, f"unknown value {value!r} (valid: {valid} or a lane index)")
+            raise validate.fail(
+                source, key, f"unknown value {value!r} (valid: {valid} or a lane index)"
+            )
         return value
-    index = _integer(value, source, key)
+    index = validate.integer(value, source, key)
     lanes = net.edges[edge].lanes
     if index >= len(lanes):
-        raise _fail(source, key, f"edge {edge} has lanes 0..{len(lanes) - 1}, got {index}")
+        raise validate.fail(source, key, f"edge {edge} has lanes 0..{len(lanes) - 1}, got {index}")
     if vclass not in net.lanes[lanes[index]].allowed:
-        raise _fail(source, key, f"lane {lanes[index]} does not allow vehicle class {vclass}")
+        raise validate.fail(
+            source, key, f"lane {lanes[index]} does not allow vehicle class {vclass}"
+        )
     return index
 
 
 def _ego(data: Mapping[str, Any], net: NetRecord, vclass: str, end: float, source: str) -> EgoSpec:
-    table = _section(data, "ego", _EGO_KEYS, source)
+    table = validate.section(data, "ego", _EGO_KEYS, source)
     start, goal, route = _route(table, net, vclass, source)
-    depart = _num(table.get("depart", 0.0), source, "ego.depart")
+    depart = validate.number(table.get("depart", 0.0), source, "ego.depart")
     if depart >= end:
-        raise _fail(source, "ego.depart", f"must be < simulation.end ({end:g} s), got {depart:g}")
+        raise validate.fail(
+            source, "ego.depart", f"must be < simulation.end ({end:g} s), got {depart:g}"
+        )
     return EgoSpec(
         from_edge=start,
         to_edge=goal,
@@ -654,65 +606,76 @@ def _ego(data: Mapping[str, Any], net: NetRecord, vclass: str, end: float, sourc
 
 
 def _obstacle_lane(value: Any, net: NetRecord, source: str, key: str) -> str:
-    lane_id = _string(value, source, key)
+    lane_id = validate.string(value, source, key)
     lane = net.lanes.get(lane_id)
     if lane is None:
         edge = net.edges.get(lane_id.rsplit("_", 1)[0])
         if edge is not None:
             reason = f"lane {lane_id!r} is not in {net.path} (edge {edge.id} has lanes "
-            raise _fail(source, key, reason + f"{', '.join(edge.lanes)})")
+            raise validate.fail(source, key, reason + f"{', '.join(edge.lanes)})")
         normal = [n for n, rec in net.lanes.items() if rec.function == "normal"]
-        raise _fail(source, key, _not_in_net("lane", lane_id, normal, net))
+        raise validate.fail(source, key, _not_in_net("lane", lane_id, normal, net))
     if lane.function != "normal":
-        raise _fail(source, key, f"lane {lane_id} is {lane.function}, not on a normal edge")
+        raise validate.fail(source, key, f"lane {lane_id} is {lane.function}, not on a normal edge")
     return lane_id
 
 
 def _duration(value: Any, source: str, key: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        raise _fail(source, key, f"expected a number, got {value!r}")
-    if value == UNTIL_END:
+    """A duration > 0 [s], or :data:`UNTIL_END` (-1)."""
+    if not isinstance(value, bool) and value == UNTIL_END:
         return UNTIL_END
-    if isinstance(value, int) and abs(value) > odd.MAX_NUMBER:
-        raise _fail(source, key, f"too large (at most {odd.MAX_NUMBER:g})")
-    if not math.isfinite(value) or value <= 0 or value > odd.MAX_NUMBER:
-        raise _fail(source, key, f"must be > 0 or -1 (until the end), got {value:g}")
-    return float(value)
+    try:
+        return validate.number(value, source, key, positive=True)
+    except InputError as exc:
+        if "must be > 0" not in str(exc):
+            raise
+        raise validate.fail(
+            source, key, f"must be > 0 or -1 (until the end), got {value:g}"
+        ) from exc
 
 
 def _obstacle(i: int, value: Any, net: NetRecord, end: float, source: str) -> ObstacleSpec:
     key = f"obstacle[{i}]"
-    table = _table(value, source, key)
-    _check_keys(table, _OBSTACLE_KEYS, source, key)
+    table = validate.table(value, source, key)
+    validate.check_keys(table, _OBSTACLE_KEYS, source, key)
     lane = _obstacle_lane(
-        _required(table, "lane", source, key, "required: the lane id"), net, source, f"{key}.lane"
+        validate.required(table, "lane", source, key, "required: the lane id"),
+        net,
+        source,
+        f"{key}.lane",
     )
-    pos = _num(
-        _required(table, "pos", source, key, "required: front position [m]"), source, f"{key}.pos"
+    pos = validate.number(
+        validate.required(table, "pos", source, key, "required: front position [m]"),
+        source,
+        f"{key}.pos",
     )
-    length = _num(table.get("length", 5.0), source, f"{key}.length", positive=True)
+    length = validate.number(table.get("length", 5.0), source, f"{key}.length", positive=True)
     lane_length = net.lanes[lane].length
     if pos > lane_length:
-        raise _fail(
+        raise validate.fail(
             source, f"{key}.pos", f"{pos:g} m is beyond lane {lane} (length {lane_length:g} m)"
         )
     if pos - length < 0:
         reason = f"{pos:g} m minus length {length:g} m is before the start of lane {lane}"
-        raise _fail(source, f"{key}.pos", reason)
+        raise validate.fail(source, f"{key}.pos", reason)
     kind = table.get("kind", "parked_vehicle")
     if not isinstance(kind, str) or kind not in OBSTACLE_KINDS:
         valid = ", ".join(OBSTACLE_KINDS)
-        raise _fail(source, f"{key}.kind", f"unknown kind {kind!r} (valid: {valid})")
-    begin = _num(table.get("begin", 0.0), source, f"{key}.begin")
+        raise validate.fail(source, f"{key}.kind", f"unknown kind {kind!r} (valid: {valid})")
+    begin = validate.number(table.get("begin", 0.0), source, f"{key}.begin")
     if begin >= end:
-        raise _fail(source, f"{key}.begin", f"must be < simulation.end ({end:g} s), got {begin:g}")
+        raise validate.fail(
+            source, f"{key}.begin", f"must be < simulation.end ({end:g} s), got {begin:g}"
+        )
     width = table.get("width")
     return ObstacleSpec(
         id=_vehicle_id(table.get("id", f"obstacle{i}"), source, f"{key}.id"),
         lane=lane,
         pos=pos,
         length=length,
-        width=None if width is None else _num(width, source, f"{key}.width", positive=True),
+        width=None
+        if width is None
+        else validate.number(width, source, f"{key}.width", positive=True),
         begin=begin,
         duration=_duration(table.get("duration", UNTIL_END), source, f"{key}.duration"),
         kind=kind,
@@ -724,41 +687,43 @@ def _obstacles(
 ) -> tuple[ObstacleSpec, ...]:
     items = data.get("obstacle", [])
     if not isinstance(items, list):
-        raise _fail(
+        raise validate.fail(
             source, "obstacle", f"expected an array of tables ([[obstacle]]), got {items!r}"
         )
     obstacles = tuple(_obstacle(i, t, net, end, source) for i, t in enumerate(items))
     taken = list(dict.fromkeys([EGO_SUMO_ID, ego.id]))  # the run's ego is "ego" in SUMO
     for i, o in enumerate(obstacles):
         if o.id in taken:
-            raise _fail(source, f"obstacle[{i}].id", f"{o.id!r} is already the id of a vehicle")
+            raise validate.fail(
+                source, f"obstacle[{i}].id", f"{o.id!r} is already the id of a vehicle"
+            )
         taken.append(o.id)
     return obstacles
 
 
 def _assistance(data: Mapping[str, Any], source: str) -> AssistanceConfig:
-    table = _section(data, "assistance", _ASSISTANCE_KEYS, source)
+    table = validate.section(data, "assistance", _ASSISTANCE_KEYS, source)
     values: dict[str, Any] = {}
     for name, v in table.items():
         key = f"assistance.{name}"
         if name == "max_rejections":
-            values[name] = _integer(v, source, key)
+            values[name] = validate.integer(v, source, key)
         elif name == "hold_traffic":
-            values[name] = _bool(v, source, key)
+            values[name] = validate.boolean(v, source, key)
         else:
-            values[name] = _num(v, source, key, positive=name != "retry_after")
+            values[name] = validate.number(v, source, key, positive=name != "retry_after")
     return AssistanceConfig(**values)
 
 
 def _profile(data: Mapping[str, Any], base: Path, source: str) -> odd.OddProfile:
-    table = _section(data, "odd", _ODD_KEYS, source)
+    table = validate.section(data, "odd", _ODD_KEYS, source)
     if "profile" not in table:
         return odd.load_profile(DEFAULT_PROFILE)
     return odd.load_profile(_file(table["profile"], base, source, "odd.profile"))
 
 
 def _operator(data: Mapping[str, Any], base: Path, source: str) -> OperatorSpec:
-    table = dict(_table(data.get("operator", {}), source, "operator"))
+    table = dict(validate.table(data.get("operator", {}), source, "operator"))
     table.setdefault("policy", DEFAULT_POLICY)
     table.setdefault("response_time", _resolved_response_time(DEFAULT_LOGNORMAL))
     rt = table["response_time"]
@@ -778,16 +743,16 @@ def _operator(data: Mapping[str, Any], base: Path, source: str) -> OperatorSpec:
         if name not in odd.PARAMETERS:
             valid = ", ".join(odd.PARAMETERS)
             key = f"operator.preference_order[{i}]"
-            raise _fail(source, key, f"unknown O+ parameter {name!r} (valid: {valid})")
+            raise validate.fail(source, key, f"unknown O+ parameter {name!r} (valid: {valid})")
     return OperatorSpec(operator.policy, operator.response_time, operator.latency, tuple(order))
 
 
 def _simulation(data: Mapping[str, Any], source: str) -> SimulationSpec:
-    table = _section(data, "simulation", _SIMULATION_KEYS, source)
-    end = _required(table, "end", source, "simulation", "required: the end time [s]")
+    table = validate.section(data, "simulation", _SIMULATION_KEYS, source)
+    end = validate.required(table, "end", source, "simulation", "required: the end time [s]")
     return SimulationSpec(
-        end=_num(end, source, "simulation.end", positive=True),
-        step_length=_num(
+        end=validate.number(end, source, "simulation.end", positive=True),
+        step_length=validate.number(
             table.get("step_length", 0.1), source, "simulation.step_length", positive=True
         ),
         seed=_seed(table.get("seed", 42), source, "simulation.seed"),
@@ -812,7 +777,7 @@ def parse_scenario(data: Mapping[str, Any], source: str | Path) -> Scenario:
     """
     path = Path(source).resolve()
     src, base = str(path), path.parent
-    _check_keys(_table(data, src, "scenario"), _TOP_KEYS, src, "")
+    validate.check_keys(validate.table(data, src, "scenario"), _TOP_KEYS, src, "")
     simulation = _simulation(data, src)
     end = simulation.end
     network, net = _network(data, base, src)
@@ -820,8 +785,8 @@ def parse_scenario(data: Mapping[str, Any], source: str | Path) -> Scenario:
     ego = _ego(data, net, profile.vehicle_class, end, src)
     return Scenario(
         source=path,
-        name=_string(data.get("name", path.stem), src, "name"),
-        description=_text(data.get("description", ""), src, "description"),
+        name=validate.string(data.get("name", path.stem), src, "name"),
+        description=validate.string(data.get("description", ""), src, "description", empty=True),
         network=network,
         demand=_demand(data, base, end, src),
         ego=ego,
@@ -843,4 +808,4 @@ def load_scenario(path: str | Path) -> Scenario:
         names the file, the key path and the reason.
     """
     path = Path(path).resolve()
-    return parse_scenario(_read_toml(path), path)
+    return parse_scenario(validate.read_toml(path), path)

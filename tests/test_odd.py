@@ -91,7 +91,7 @@ def test_profiles_are_immutable():
         ("[routing]\nw1 = nan\n", "routing.w1", "expected a number, got nan"),
         ("nominal = 5\n", "nominal", "expected a table"),
         ("[routing]\nk = 0\n", "routing.k", "integer >= 1"),
-        ("[routing]\ndistinct_share = 1.5\n", "routing.distinct_share", "within 0..1"),
+        ("[routing]\ndistinct_share = 1.5\n", "routing.distinct_share", "must be <= 1, got 1.5"),
         ("[routing]\nk = 1.5\n", "routing.k", "integer >= 1"),
         ("[nominal]\nattributes = ['flying']\n", "nominal.attributes", "unknown attribute"),
         ("remove = ['sidewalk']\n", "remove", "not a parameter of the base"),
@@ -113,7 +113,7 @@ def test_profiles_are_immutable():
         (
             "[[zones]]\npolygon = [[0, 0], [1, 0], [1, 1]]\ncrs = 'utm'\nforbidden = true\n",
             "zones[0].crs",
-            "expected 'lonlat' or 'net_xy'",
+            "unknown coordinate system 'utm' (valid: lonlat, net_xy)",
         ),
         ("name = \n", None, "not valid TOML"),
     ],

@@ -360,7 +360,7 @@ FIXED = {"dist": "fixed", "value": 1.0}
         ),
         (
             {"policy": "recommended", "response_time": {"dist": "fixed", "value": math.inf}},
-            "operator.response_time.value: must be finite",
+            "operator.response_time.value: expected a number, got inf",
         ),
         (
             {"policy": "recommended", "response_time": {"dist": "lognormal", "sigma": 0.5}},
