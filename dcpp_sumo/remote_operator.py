@@ -317,40 +317,39 @@ def _check_keys(table: Mapping[str, Any], valid: tuple[str, ...], where: str = "
 
 
 def _number(table: Mapping[str, Any], key: str, where: str, *, positive: bool = False) -> float:
+    """``table[key]`` as a number >= 0 (> 0 with ``positive``); ``where`` is the table's full
+    key path (``operator.response_time``)."""
     full = f"{where}.{key}" if where else key
     if key not in table:
-        raise _fail(full, "missing")
-    return validate.number(table[key], None, f"{PREFIX}.{full}", positive=positive)
+        raise validate.fail(None, full, "missing")
+    return validate.number(table[key], None, full, positive=positive)
 
 
-def _fixed(table: Mapping[str, Any], base_dir: Path) -> Fixed:
-    return Fixed(_number(table, "value", "response_time"))
+def _fixed(table: Mapping[str, Any], base_dir: Path, where: str) -> Fixed:
+    return Fixed(_number(table, "value", where))
 
 
-def _lognormal(table: Mapping[str, Any], base_dir: Path) -> LogNormal:
-    return LogNormal(
-        _number(table, "median", "response_time", positive=True),
-        _number(table, "sigma", "response_time"),
-    )
+def _lognormal(table: Mapping[str, Any], base_dir: Path, where: str) -> LogNormal:
+    return LogNormal(_number(table, "median", where, positive=True), _number(table, "sigma", where))
 
 
-def _empirical(table: Mapping[str, Any], base_dir: Path) -> Empirical:
-    key = "response_time.file"
+def _empirical(table: Mapping[str, Any], base_dir: Path, where: str) -> Empirical:
+    key = f"{where}.file"
     if "file" not in table:
-        raise _fail(key, "missing (a CSV file with one column of seconds)")
+        raise validate.fail(None, key, "missing (a CSV file with one column of seconds)")
     if not isinstance(table["file"], str | Path) or not str(table["file"]):
-        raise _fail(key, f"expected a file path, got {table['file']!r}")
+        raise validate.fail(None, key, f"expected a file path, got {table['file']!r}")
     path = Path(base_dir) / Path(table["file"]).expanduser()
     try:
         text = read_input_text(path, MAX_EMPIRICAL_BYTES)
     except InputError as exc:
-        raise _fail(key, str(exc)) from exc
-    return Empirical(_read_seconds(text, path), path)
+        raise validate.fail(None, key, str(exc)) from exc
+    return Empirical(_read_seconds(text, path, key), path)
 
 
-def _read_seconds(text: str, path: Path) -> tuple[float, ...]:
-    """Values of a one-column CSV [s], with or without the ``response_time_s`` header."""
-    key = "response_time.file"
+def _read_seconds(text: str, path: Path, key: str) -> tuple[float, ...]:
+    """Values of a one-column CSV [s], with or without the ``response_time_s`` header; ``key``
+    names the file's key in messages."""
     rows = [
         (n, row)
         for n, row in enumerate(csv.reader(text.splitlines()), 1)
@@ -362,26 +361,26 @@ def _read_seconds(text: str, path: Path) -> tuple[float, ...]:
     values = []
     for n, row in rows:
         if len(row) != 1:
-            raise _fail(key, f"{path}: line {n}: expected one column, got {len(row)}")
+            raise validate.fail(None, key, f"{path}: line {n}: expected one column, got {len(row)}")
         try:
             value = float(row[0])
         except ValueError as exc:
             hint = f" (the only header allowed is {EMPIRICAL_HEADER})" if n == first else ""
-            raise _fail(key, f"{path}: line {n}: not a number{hint}") from exc
+            raise validate.fail(None, key, f"{path}: line {n}: not a number{hint}") from exc
         if not math.isfinite(value) or value < 0:
-            raise _fail(key, f"{path}: line {n}: expected seconds >= 0")
+            raise validate.fail(None, key, f"{path}: line {n}: expected seconds >= 0")
         values.append(value)
     if not values:
-        raise _fail(key, f"{path}: no response times in the file")
+        raise validate.fail(None, key, f"{path}: no response times in the file")
     return tuple(values)
 
 
-DISTRIBUTIONS: dict[str, Callable[[Mapping[str, Any], Path], ResponseTime]] = {
+DISTRIBUTIONS: dict[str, Callable[[Mapping[str, Any], Path, str], ResponseTime]] = {
     "fixed": _fixed,
     "lognormal": _lognormal,
     "empirical": _empirical,
 }
-"""Distribution name (``response_time.dist``) → builder from its table and the base folder."""
+"""Distribution name (``dist``) → builder from its table, the base folder and its key path."""
 DISTRIBUTION_KEYS: dict[str, tuple[str, ...]] = {
     "fixed": ("value",),
     "lognormal": ("median", "sigma"),
@@ -390,24 +389,28 @@ DISTRIBUTION_KEYS: dict[str, tuple[str, ...]] = {
 """Distribution name → its parameter keys (besides ``dist``)."""
 
 
-def response_time_from_config(table: Any, base_dir: Path) -> ResponseTime:
-    """The response-time distribution of an ``operator.response_time`` table.
+def distribution_from_config(table: Any, base_dir: Path, where: str) -> ResponseTime:
+    """The distribution [s] of a ``{ dist = ..., ... }`` table at key path ``where``
+    (``operator.response_time``, ``link.latency``, ...).
 
     Raises
     ------
     InputError
-        ``"operator.response_time[.<key>]: <reason>"``.
+        ``"<where>[.<key>]: <reason>"`` (the caller prefixes the file).
     """
     if not isinstance(table, Mapping):
-        raise _fail("response_time", f"expected a table with 'dist', got {table!r}")
+        raise validate.fail(None, where, f"expected a table with 'dist', got {table!r}")
     valid = ", ".join(DISTRIBUTIONS)
     if "dist" not in table:
-        raise _fail("response_time.dist", f"missing (one of: {valid})")
-    dist = table["dist"]
-    if not isinstance(dist, str) or dist not in DISTRIBUTIONS:
-        raise _fail("response_time.dist", f"unknown distribution {dist!r} (valid: {valid})")
-    _check_keys(table, ("dist", *DISTRIBUTION_KEYS[dist]), "response_time")
-    return DISTRIBUTIONS[dist](table, Path(base_dir))
+        raise validate.fail(None, f"{where}.dist", f"missing (one of: {valid})")
+    dist = validate.choice(table["dist"], DISTRIBUTIONS, None, f"{where}.dist", "distribution")
+    validate.check_keys(table, ("dist", *DISTRIBUTION_KEYS[dist]), None, where)
+    return DISTRIBUTIONS[dist](table, Path(base_dir), where)
+
+
+def response_time_from_config(table: Any, base_dir: Path) -> ResponseTime:
+    """The response-time distribution of an ``operator.response_time`` table."""
+    return distribution_from_config(table, base_dir, f"{PREFIX}.response_time")
 
 
 def _policy(config: Mapping[str, Any]) -> str:
@@ -467,5 +470,5 @@ def operator_from_config(config: Mapping[str, Any], seed: int, base_dir: Path) -
     if "response_time" not in config:
         raise _fail("response_time", f"missing (a table with dist = {', '.join(DISTRIBUTIONS)})")
     response_time = response_time_from_config(config["response_time"], base_dir)
-    latency = _number(config, "latency", "") if "latency" in config else 0.0
+    latency = _number(config, "latency", PREFIX) if "latency" in config else 0.0
     return RemoteOperator(policy, response_time, int(seed), latency, params)
