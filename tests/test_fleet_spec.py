@@ -1,0 +1,94 @@
+"""Fleet-scale scenario keys: validation with key paths, and obstacles over the day."""
+
+from __future__ import annotations
+
+import itertools
+from pathlib import Path
+
+import pytest
+
+from dcpp_sumo import fleet
+from dcpp_sumo.errors import InputError
+from dcpp_sumo.network.sumo_reader import read_net
+from dcpp_sumo.remote_operator import Fixed, LogNormal
+from dcpp_sumo.sweep.placement import qualifying_lanes
+from tests.conftest import NETWORKS
+
+SRC = "s.toml"
+
+
+@pytest.fixture(scope="module")
+def net():
+    return read_net(NETWORKS / "grid_town" / "net.net.xml")
+
+
+def test_a_full_fleet_table_reads(net):
+    data = {
+        "fleet": {"automated_share": 0.2},
+        "operators": {"count": 3, "discipline": "most_blocked_first"},
+        "obstacle_process": [
+            {"rate_per_h": 60.0, "duration": {"dist": "lognormal", "median": 240.0, "sigma": 0.5}}
+        ],
+        "link": {
+            "latency": {"dist": "fixed", "value": 0.1},
+            "outage": {"rate_per_h": 0.5, "duration": {"dist": "fixed", "value": 20.0}},
+        },
+    }
+    assert fleet.read_fleet(data, SRC).automated_share == 0.2
+    assert fleet.read_operators(data, SRC) == fleet.OperatorsSpec(3, "most_blocked_first")
+    (process,) = fleet.read_processes(data, Path("."), net, SRC)
+    assert process.where == "single_lane_roads" and process.duration == LogNormal(240.0, 0.5)
+    link = fleet.read_link(data, Path("."), SRC)
+    assert link.latency == Fixed(0.1) and link.outage_rate_per_h == 0.5
+    assert fleet.read_operators({}, SRC) == fleet.OperatorsSpec(1, "fifo")
+
+
+@pytest.mark.parametrize(
+    "data, message",
+    [
+        ({"fleet": {"automated_share": 1.5}}, "fleet.automated_share: must be <= 1, got 1.5"),
+        ({"fleet": {"share": 0.2}}, "fleet.share: unknown key (valid: automated_share)"),
+        ({"operators": {"count": 0}}, "operators.count: expected an integer >= 1, got 0"),
+        ({"operators": {"count": True}}, "operators.count: expected an integer >= 1, got True"),
+        ({"operators": {"count": 10**30}}, "operators.count: too large"),
+        ({"operators": {"discipline": "lifo"}}, "operators.discipline: unknown discipline 'lifo'"),
+        ({"obstacle_process": [{"duration": {"dist": "fixed", "value": 1}}]},
+         "obstacle_process[0].rate_per_h: missing"),
+        ({"obstacle_process": [{"rate_per_h": 5, "duration": {"dist": "normal"}}]},
+         "obstacle_process[0].duration.dist: unknown distribution 'normal'"),
+        ({"obstacle_process": [{"rate_per_h": 5, "duration": {"dist": "fixed", "value": 1},
+                                "where": ["nope_0"]}]},
+         "obstacle_process[0].where: lanes not in"),
+        ({"obstacle_process": {"rate_per_h": 5}}, "obstacle_process: expected an array of tables"),
+        ({"link": {"outage": {"rate_per_h": 1.0}}}, "link.outage.duration: missing"),
+        ({"link": {"latency": {"dist": "fixed", "value": "1s"}}},
+         "link.latency.value: expected a number, got '1s'"),
+    ],
+)  # fmt: skip
+def test_bad_fleet_keys_name_file_key_and_reason(net, data, message):
+    with pytest.raises(InputError) as info:
+        fleet.read_fleet(data, SRC)
+        fleet.read_operators(data, SRC)
+        fleet.read_processes(data, Path("."), net, SRC)
+        fleet.read_link(data, Path("."), SRC)
+    assert str(info.value).startswith(f"{SRC}: {message}")
+
+
+def test_obstacles_over_the_day(net):
+    process = fleet.ObstacleProcess(rate_per_h=30.0, where="single_lane_roads",
+                                    duration=Fixed(600.0))  # fmt: skip
+    horizon = 36_000.0
+    events = fleet.obstacle_events(process, 0, net, "passenger", horizon, seed=4)
+    assert events == fleet.obstacle_events(process, 0, net, "passenger", horizon, seed=4)
+    assert events != fleet.obstacle_events(process, 0, net, "passenger", horizon, seed=5)
+    qualifying = {p.lane for p in qualifying_lanes(net, "passenger", "single_lane_roads", 5.0)}
+    assert {e.lane for e in events} <= qualifying
+    assert 240 <= len(events) <= 360  # 300 expected in 10 h (some skipped when all are busy)
+    by_lane: dict[str, list] = {}
+    for e in events:
+        by_lane.setdefault(e.lane, []).append(e)
+    for items in by_lane.values():  # one obstacle at a time per lane
+        for a, b in itertools.pairwise(items):
+            assert b.begin >= a.begin + a.duration - 0.1
+    assert len({e.id for e in events}) == len(events)
+    assert all(0 < e.begin < horizon for e in events)
