@@ -39,7 +39,7 @@ from dataclasses import asdict, dataclass, fields, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from dcpp_sumo import odd, validate
+from dcpp_sumo import odd, resources, validate
 from dcpp_sumo import remote_operator as ro
 from dcpp_sumo.cosim.assistance import AssistanceConfig
 from dcpp_sumo.errors import InputError, located
@@ -49,7 +49,9 @@ if TYPE_CHECKING:
     from dcpp_sumo.planning import Vehicle
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
-DEFAULT_PROFILE = REPO_ROOT / "odd_profiles" / "paper.toml"
+"""The folder above the package (the repository in a clone, site-packages when installed);
+``runner.git_commit`` runs git there. Bundled files are found through :mod:`dcpp_sumo.resources`."""
+DEFAULT_PROFILE = resources.folder("odd_profiles") / "paper.toml"
 """The ODD profile of a scenario without ``[odd] profile``: the paper's proof of concept."""
 UNTIL_END = -1.0
 """``obstacle.duration`` for an obstacle that stays until the end of the simulation."""
