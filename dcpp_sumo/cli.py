@@ -21,10 +21,9 @@ from dcpp_sumo.errors import DcppError, InputError, located
 
 log = logging.getLogger("dcpp_sumo")
 
-REPO_ROOT = Path(__file__).resolve().parents[1]
-BUNDLED_NETWORKS = REPO_ROOT / "networks"
-DEMO_NETWORK = "urban_street"
-DEMO_SCENARIO = REPO_ROOT / "scenarios" / "urban_street.toml"
+DEMO_SCENARIO = "two_way_single"
+"""The bundled scenario of ``demo`` (:func:`dcpp_sumo.resources.scenario`): a car parked in the
+only eastbound lane of a two-way street, where the drivers behind a waiting ego cannot pass."""
 MIN_RESOLUTION, MAX_RESOLUTION = 0.05, 1.0
 """Occupancy grid cell sizes ``plan --resolution`` accepts [m]."""
 MAX_SEED = 2**32 - 1
@@ -415,72 +414,116 @@ def cmd_prepare(args: argparse.Namespace) -> int:
     return 0
 
 
-DEMO_PROFILE = REPO_ROOT / "odd_profiles" / "urban.toml"
-DEMO_EGO, DEMO_OBSTACLE = ("E0_1", 72.5), ("E0_1", 80.0)
-"""The demo scene: a car parked on E0_1 (solid line on its left), the ego 2.5 m behind it."""
+DEMO_STANDSTILL_GAP = 2.5
+"""[m] between the ego's front and the obstacle in the demo's candidates picture when the
+simulated ego never asked for assistance (SUMO's default minGap)."""
 
 
-def _demo_candidates(segment_map):
-    """FindPathCandidates for the demo scene."""
-    from dcpp_sumo import candidates, drivable, odd, routing
+def _demo_start(dcpp_run: Path):
+    """Where the simulated ego stood when it asked for candidates (the first round): its
+    front on its lane and its centre pose; None when it never asked."""
+    from dcpp_sumo import routing, runs
+    from dcpp_sumo.planning import Pose
 
-    profile = odd.load_profile(DEMO_PROFILE)
-    obstacle = drivable.lane_obstacle(segment_map, *DEMO_OBSTACLE, length=5.0)
-    target = routing.Location(DEMO_OBSTACLE[0], DEMO_OBSTACLE[1] + profile.target_distance)
-    result = candidates.find_path_candidates(
-        segment_map, [obstacle], profile, routing.Location(*DEMO_EGO), target, seed=1
+    events = runs.read_events(dcpp_run)
+    asked = events[events["kind"] == "candidates_ready"]["time"]
+    if asked.empty:
+        return None
+    track = runs.read_trajectory(dcpp_run)
+    row = track.iloc[(track["time"] - asked.iloc[0]).abs().argmin()]
+    return routing.Location(row["lane"], float(row["pos"])), Pose(row["x"], row["y"], row["yaw"])
+
+
+def _demo_candidates(segment_map, scenario, dcpp_run: Path):
+    """FindPathCandidates for the demo scenario's own scene: its obstacles, its ego's vehicle
+    type and ODD profile, the ego where the dcpp run stopped it; without the traffic around."""
+    from dcpp_sumo import candidates, drivable, routing
+
+    profile = scenario.odd
+    obstacles = [
+        drivable.lane_obstacle(segment_map, o.lane, o.pos, o.length, o.width, o.kind)
+        for o in scenario.obstacles
+    ]
+    first = scenario.obstacles[0]
+    start = _demo_start(dcpp_run)
+    ego, pose = start or (
+        routing.Location(first.lane, first.pos - first.length - DEMO_STANDSTILL_GAP),
+        None,
     )
-    return profile, result
+    lanes = routing.straight_ahead(segment_map, first.lane, first.pos + profile.target_distance)
+    target = routing.target_past(segment_map, lanes, first.lane, first.pos, profile.target_distance)
+    vehicle = scenario.ego.vtype.planning_vehicle()
+    return candidates.find_path_candidates(
+        segment_map, obstacles, profile, ego, target, vehicle=vehicle,
+        seed=scenario.simulation.seed, start_pose=pose,
+    )  # fmt: skip
+
+
+def _demo_report(out: Path) -> tuple[Path, str]:
+    """The traffic-impact report of the demo's runs, its files in ``out`` beside the demo's
+    own; (the path of report.html, the headline). Written once the runs are in place, so that
+    the report names their folder as it stays."""
+    from dcpp_sumo.report.document import build_report
+
+    folder = build_report(out / "runs", out / "report", ("html", "md"))
+    for item in sorted(folder.iterdir()):
+        if (out / item.name).exists():
+            raise DcppError(f"{out / item.name}: the report would replace a file of the demo")
+        item.rename(out / item.name)
+    folder.rmdir()
+    lines = (out / "report.md").read_text(encoding="utf-8").splitlines()
+    headline = next(line for line in lines if line.strip() and not line.startswith("#"))
+    return out / "report.html", headline
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
-    from dcpp_sumo import candidates, odd, runner
+    from dcpp_sumo import candidates, odd, resources, runner
     from dcpp_sumo.fileio import atomic_dir, write_json
     from dcpp_sumo.network.segments import load_segment_map
     from dcpp_sumo.plotting import modification_label, plot_candidates, plot_odd_map
     from dcpp_sumo.scenario import load_scenario
 
-    folder = BUNDLED_NETWORKS / DEMO_NETWORK
-    net = folder / "net.net.xml"
-    if not net.exists():
-        raise InputError(
-            f"{net}: bundled network not found (run the demo from a clone of the repository)"
-        )
     out: Path = args.out
     if out.exists() and not (out / "demo.json").exists():
         raise InputError(f"{out}: exists and is not a demo folder (choose another --out)")
-    segment_map = load_segment_map(net, sorted(folder.glob("*.add.xml")))
+    scenario = load_scenario(resources.scenario(DEMO_SCENARIO))
+    network = scenario.network.net.parent.name
+    segment_map = load_segment_map(scenario.network.net, scenario.network.additional)
     with atomic_dir(out, replace=True) as tmp:
         convert(segment_map, tmp, lanelet2=True, force=False)
         plot_odd_map(
             segment_map,
             odd_classes(segment_map, None),
             tmp / "nominal_odd.png",
-            title=f"{DEMO_NETWORK} — nominal ODD",
+            title=f"{network} — nominal ODD",
         )
-        profile, result = _demo_candidates(segment_map)
-        write_json(tmp / "candidates.json", candidates.to_json(result))
-        plot_candidates(
-            segment_map,
-            odd.classify(segment_map, profile),
-            result,
-            tmp / "candidates.png",
-            title=f"{DEMO_NETWORK} — DCPP candidates around a parked car ({profile.name} ODD)",
-        )
-        print(f"demo: simulating {DEMO_SCENARIO.name} with every strategy in SUMO ...", flush=True)
-        scenario = load_scenario(DEMO_SCENARIO)
+        print(f"demo: simulating {DEMO_SCENARIO} with every strategy in SUMO ...", flush=True)
         paired = runner.run_paired(
             scenario, tmp / "runs", ["dcpp-sumo", "demo"], workers=os.cpu_count() or 1
         )
-        write_json(
-            tmp / "demo.json", {"command": "demo", "network": DEMO_NETWORK, "version": __version__}
+        print("demo: the operator's candidates where the simulated ego stopped ...", flush=True)
+        result = _demo_candidates(segment_map, scenario, tmp / "runs" / "dcpp")
+        write_json(tmp / "candidates.json", candidates.to_json(result))
+        plot_candidates(
+            segment_map,
+            odd.classify(segment_map, scenario.odd),
+            result,
+            tmp / "candidates.png",
+            title=f"{DEMO_SCENARIO} — the operator's candidates ({scenario.odd.name} ODD)",
         )
+        write_json(
+            tmp / "demo.json",
+            {"command": "demo", "scenario": DEMO_SCENARIO, "network": network,
+             "version": __version__},
+        )  # fmt: skip
+    print("demo: the traffic-impact report of the runs ...", flush=True)
+    report, headline = _demo_report(out)
     info = network_info(segment_map)
     print(
-        f"demo: {DEMO_NETWORK}: {info['segments']} segments "
+        f"demo: {network}: {info['segments']} segments "
         f"({info['by_attribute']['sidewalk']} sidewalk, "
-        f"{info['by_attribute']['bus_lane']} bus lane, "
-        f"{info['by_attribute']['parking']} parking), {info['solid_line_sides']} solid line sides"
+        f"{info['by_attribute']['bus_stop']} bus stop, "
+        f"{info['by_attribute']['parking']} parking), {info['opposite_lanes']} opposite lanes"
     )
     for c in result.candidates:
         mods = ", ".join(modification_label(m) for m in c.odd_modifications) or "nominal ODD"
@@ -492,8 +535,11 @@ def cmd_demo(args: argparse.Namespace) -> int:
         print(f"demo: {line}")
     print(
         f"demo: wrote {out}/ (segments.geojson, lanelet2.osm, info.json, nominal_odd.png, "
-        "candidates.json, candidates.png, runs/ with one run folder per strategy and paired.json)"
+        "candidates.json, candidates.png, runs/ with one run folder per strategy and "
+        "paired.json, the report: report.html, report.md, PNGs, tables/)"
     )
+    print(f"demo: report: {report}")
+    print(f"demo: {headline}")
     failed = sum(1 for e in paired["strategies"].values() if e["status"] == "failed")
     return 3 if failed else 0
 
@@ -676,18 +722,59 @@ def cmd_report(args: argparse.Namespace) -> int:
     return 0
 
 
+def version_text() -> str:
+    """``--version``: ours, the libsumo of the co-simulation and the ``sumo`` binary whose
+    installation runs netconvert, duarouter and randomTrips."""
+    import subprocess
+    from importlib import metadata
+
+    from dcpp_sumo.errors import ToolError
+    from dcpp_sumo.network.netconvert import sumo_binary
+
+    lines = [f"dcpp-sumo {__version__}"]
+    try:
+        lines.append(f"libsumo {metadata.version('libsumo')} (the co-simulation)")
+    except metadata.PackageNotFoundError:
+        lines.append("libsumo: not installed")
+    try:
+        sumo = sumo_binary("sumo")
+        proc = subprocess.run([sumo, "--version"], capture_output=True, text=True, timeout=60)
+        first = (proc.stdout.splitlines() or ["?"])[0]
+        lines.append(f"sumo {first.split()[-1]} ({sumo})")
+    except (ToolError, OSError, subprocess.SubprocessError) as exc:
+        lines.append(f"sumo: {exc}")
+    return "\n".join(lines)
+
+
+class _Version(argparse.Action):
+    """``--version``, which runs ``sumo --version`` only when asked."""
+
+    def __init__(self, option_strings, dest=argparse.SUPPRESS, help=None):
+        super().__init__(option_strings, dest, nargs=0, default=argparse.SUPPRESS, help=help)
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        print(version_text())
+        parser.exit()
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser with every sub-command."""
     parser = argparse.ArgumentParser(
         prog="dcpp-sumo",
         description="Dynamic Collaborative Path Planning for remote assistance, in SUMO.",
     )
-    parser.add_argument("--version", action="version", version=f"dcpp-sumo {__version__}")
+    parser.add_argument(
+        "--version", action=_Version, help="show our version and the SUMO in use, and exit"
+    )
     parser.add_argument("-v", "--verbose", action="count", default=0, help="more log output")
     parser.add_argument("--debug", action="store_true", help="show tracebacks of internal errors")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
-    demo = sub.add_parser("demo", help="convert and plot the bundled urban_street network")
+    demo = sub.add_parser(
+        "demo",
+        help="the bundled two_way_single scenario: network, candidates, the strategies in "
+        "SUMO and their traffic-impact report",
+    )
     demo.add_argument(
         "--out", type=Path, default=Path("runs/demo"), help="output folder (default runs/demo)"
     )

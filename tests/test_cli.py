@@ -172,7 +172,7 @@ def test_prepared_net_is_cached_by_content(tmp_path):
 def test_demo_writes_its_folder_and_refuses_a_foreign_one(capsys, tmp_path):
     out = tmp_path / "demo"
     code, stdout, _ = run(capsys, "demo", "--out", out)
-    assert code == 0 and "urban_street" in stdout
+    assert code == 0 and "two_way_single" in stdout
     names = (
         "segments.geojson",
         "lanelet2.osm",
@@ -181,14 +181,17 @@ def test_demo_writes_its_folder_and_refuses_a_foreign_one(capsys, tmp_path):
         "demo.json",
         "candidates.json",
         "candidates.png",
+        "report.html",
+        "report.md",
+        "runs/paired.json",
     )
     for name in names:
         assert (out / name).stat().st_size > 0, name
+    assert not (out / "report").exists()  # the report's files sit beside the demo's
     info = json.loads((out / "info.json").read_text())
-    assert info["by_attribute"]["bus_lane"] >= 1 and info["solid_line_sides"] >= 2
-    plan = json.loads((out / "candidates.json").read_text())
-    assert plan["schema"] == 1 and plan["candidates"][0]["recommended"]
+    assert info["by_attribute"]["sidewalk"] >= 1 and info["opposite_lanes"] >= 2
     assert "candidate 1 (recommended)" in stdout
+    _check_demo_story(out, stdout)
     assert run(capsys, "demo", "--out", out)[0] == 0  # its own folder: replaced
     foreign = tmp_path / "mine"
     foreign.mkdir()
@@ -196,6 +199,39 @@ def test_demo_writes_its_folder_and_refuses_a_foreign_one(capsys, tmp_path):
     code, _, err = run(capsys, "demo", "--out", foreign)
     assert code == 2 and "not a demo folder" in err
     assert (foreign / "notes.txt").read_text() == "keep"
+
+
+def test_version_names_ours_and_the_sumo_in_use(capsys):
+    from importlib import metadata
+
+    from dcpp_sumo import __version__
+
+    with pytest.raises(SystemExit) as info:
+        build_parser().parse_args(["--version"])
+    assert info.value.code == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0] == f"dcpp-sumo {__version__}"
+    assert lines[1] == f"libsumo {metadata.version('libsumo')} (the co-simulation)"
+    assert re.fullmatch(r"sumo 1\.\d+\.\d+ \(.*sumo\)", lines[2]), lines[2]
+
+
+def _check_demo_story(out, stdout):
+    """The demo's point: waiting holds the traffic up, DCPP much less; the operator chooses
+    among distinct ODD modifications; the run's own scene is pictured; the report is named."""
+    plan = json.loads((out / "candidates.json").read_text())
+    assert plan["schema"] == 1 and plan["candidates"][0]["recommended"]
+    used = [{m["parameter"] for m in c["odd_modifications"]} for c in plan["candidates"]]
+    assert len(used) >= 2 and len({frozenset(u) for u in used}) == len(used), used
+    offered = json.loads((out / "runs" / "dcpp" / "candidates" / "round-1.json").read_text())
+    assert plan["obstacles"] == offered["obstacles"]  # the scenario's own obstacle
+    assert plan["candidates"][0]["path"][0] == offered["candidates"][0]["path"][0]  # and ego
+    paired = json.loads((out / "runs" / "paired.json").read_text())["strategies"]
+    wait, dcpp = (paired[s]["vs_baseline"]["time_loss_diff_s"] for s in ("wait", "dcpp"))
+    assert paired["dcpp"]["status"] == "resolved" and dcpp < wait / 5, (wait, dcpp)
+    lines = stdout.splitlines()
+    assert lines[-2] == f"demo: report: {out / 'report.html'}"
+    headline = next(x for x in (out / "report.md").read_text().splitlines()[1:] if x.strip())
+    assert lines[-1] == f"demo: {headline}" and "waits behind the obstacle" in headline
 
 
 def _routes_args(net="urban_street", profile="paper", *extra):

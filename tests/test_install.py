@@ -176,3 +176,17 @@ def test_an_installed_wheel_finds_every_bundled_scenario(installed, tmp_path):
             assert net.startswith("error: ") and "file not found" in net, net
         else:
             assert Path(net).is_relative_to(data / "networks"), net
+
+
+@pytest.mark.slow
+def test_an_installed_wheel_runs_the_demo_from_another_folder(installed, tmp_path):
+    script = (
+        "import sys; sys.path.insert(0, sys.argv[1]); from dcpp_sumo.cli import main; "
+        "sys.exit(main(['demo', '--out', 'demo_out']))"
+    )
+    proc = subprocess.run([sys.executable, "-c", script, str(installed)], cwd=tmp_path,
+                          capture_output=True, text=True, timeout=600)  # fmt: skip
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert (tmp_path / "demo_out" / "report.html").stat().st_size > 0
+    assert "demo: report: demo_out/report.html" in proc.stdout
+    assert not any(installed.rglob("demo_out"))  # nothing written into the package
