@@ -98,6 +98,77 @@ class LinkSpec:
         return Link(self.latency, outages)
 
 
+TABLES = ("fleet", "operators", "obstacle_process", "link")
+"""The scenario's top-level keys this module reads."""
+
+
+@dataclass(frozen=True)
+class FleetSetup:
+    """The fleet tables of a scenario; ``given``: which of :data:`TABLES` the file has (a
+    scenario without any is the single-ego study: its own operator, no shared centre)."""
+
+    fleet: FleetSpec = FleetSpec()
+    operators: OperatorsSpec = OperatorsSpec()
+    processes: tuple[ObstacleProcess, ...] = ()
+    link: LinkSpec = LinkSpec()
+    given: frozenset[str] = frozenset()
+
+    @property
+    def shared_centre(self) -> bool:
+        """Requests go to a control centre (``[operators]``, ``[link]`` or automated vehicles
+        besides the ego), not to the ego's own operator."""
+        return bool(self.given & {"operators", "link"}) or self.fleet.automated_share > 0
+
+    def resolved(self) -> dict[str, Any]:
+        """The given tables after defaults (plain data: the scenario's ``resolved``)."""
+        out: dict[str, Any] = {}
+        if "fleet" in self.given:
+            out["fleet"] = {"automated_share": self.fleet.automated_share}
+        if "operators" in self.given:
+            out["operators"] = {"count": self.operators.count,
+                                "discipline": self.operators.discipline}  # fmt: skip
+        if self.processes:
+            out["obstacle_process"] = [_resolved_process(p) for p in self.processes]
+        if "link" in self.given:
+            link: dict[str, Any] = {}
+            if self.link.latency is not None:
+                link["latency"] = ro.distribution_to_config(self.link.latency)
+            if self.link.outage_rate_per_h > 0:
+                link["outage"] = {
+                    "rate_per_h": self.link.outage_rate_per_h,
+                    "duration": ro.distribution_to_config(self.link.outage_duration),
+                }
+            out["link"] = link
+        return out
+
+
+def _resolved_process(p: ObstacleProcess) -> dict[str, Any]:
+    out = {
+        "rate_per_h": p.rate_per_h,
+        "where": p.where if isinstance(p.where, str) else list(p.where),
+        "duration": ro.distribution_to_config(p.duration),
+        "length": p.length,
+        "kind": p.kind,
+    }
+    if p.width is not None:
+        out["width"] = p.width
+    return out
+
+
+NO_FLEET = FleetSetup()
+
+
+def read_setup(data: Mapping[str, Any], base: Path, net: NetRecord, source: str) -> FleetSetup:
+    """The fleet tables of a scenario document."""
+    return FleetSetup(
+        read_fleet(data, source),
+        read_operators(data, source),
+        read_processes(data, base, net, source),
+        read_link(data, base, source),
+        frozenset(k for k in TABLES if k in data),
+    )
+
+
 def _distribution(value: Any, base: Path, source: str, key: str) -> ro.ResponseTime:
     try:
         return ro.distribution_from_config(value, base, key)

@@ -408,6 +408,18 @@ def distribution_from_config(table: Any, base_dir: Path, where: str) -> Response
     return DISTRIBUTIONS[dist](table, Path(base_dir), where)
 
 
+def distribution_to_config(rt: ResponseTime) -> dict[str, Any]:
+    """The ``{ dist = ..., ... }`` table of a distribution (the inverse of
+    :func:`distribution_from_config`; an empirical file as its absolute path)."""
+    if isinstance(rt, Fixed):
+        return {"dist": "fixed", "value": rt.value}
+    if isinstance(rt, LogNormal):
+        return {"dist": "lognormal", "median": rt.median, "sigma": rt.sigma}
+    if isinstance(rt, Empirical):
+        return {"dist": "empirical", "file": str(rt.source)}
+    raise TypeError(f"unknown distribution {rt!r}")
+
+
 def response_time_from_config(table: Any, base_dir: Path) -> ResponseTime:
     """The response-time distribution of an ``operator.response_time`` table."""
     return distribution_from_config(table, base_dir, f"{PREFIX}.response_time")

@@ -39,7 +39,7 @@ from dataclasses import asdict, dataclass, fields, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from dcpp_sumo import odd, resources, validate
+from dcpp_sumo import fleet, odd, resources, validate
 from dcpp_sumo import remote_operator as ro
 from dcpp_sumo.cosim.assistance import AssistanceConfig
 from dcpp_sumo.errors import InputError, located
@@ -89,6 +89,7 @@ _TOP_KEYS = {
     "odd",
     "operator",
     "simulation",
+    *fleet.TABLES,
 }
 _NETWORK_KEYS = {"net", "additional", "prepare"}
 _DEMAND_KEYS = {"route_files", "random_trips", "scale"}
@@ -181,6 +182,8 @@ class ObstacleSpec:
     begin: float = 0.0
     duration: float = UNTIL_END
     kind: str = "parked_vehicle"
+    process: int | None = None
+    """The index of the ``[[obstacle_process]]`` that placed it (None: listed in the file)."""
 
     @property
     def edge(self) -> str:
@@ -239,6 +242,7 @@ class Scenario:
     odd: odd.OddProfile
     operator: OperatorSpec
     simulation: SimulationSpec
+    fleet: fleet.FleetSetup = fleet.NO_FLEET
 
     def with_overrides(
         self, *, seed: int | None = None, strategies: Sequence[str] | None = None
@@ -247,12 +251,19 @@ class Scenario:
         ``--strategy``), validated like the file's values; ``self`` is unchanged."""
         source = f"{self.source} (override)"
         sim = self.simulation
+        obstacles = self.obstacles
         if seed is not None:
             sim = replace(sim, seed=_seed(seed, source, "simulation.seed"))
+        if seed is not None and self.fleet.processes:  # the processes draw with the seed
+            listed = tuple(o for o in obstacles if o.process is None)
+            obstacles = listed + _process_obstacles(
+                self.fleet, _cached_net(self.network.net), self.odd.vehicle_class,
+                sim, [EGO_SUMO_ID, self.ego.id, *(o.id for o in listed)],
+            )  # fmt: skip
         if strategies is not None:
             names = [strategies] if isinstance(strategies, str) else list(strategies)
             sim = replace(sim, strategies=_strategies(names, source, "simulation.strategies"))
-        return replace(self, simulation=sim)
+        return replace(self, simulation=sim, obstacles=obstacles)
 
     def resolved(self) -> dict[str, Any]:
         """Every value after defaults as plain JSON-able data (paths as absolute strings).
@@ -271,7 +282,11 @@ class Scenario:
             },
             "demand": _resolved_demand(self.demand),
             "ego": _resolved_ego(self.ego),
-            "obstacle": [_drop_none(asdict(o)) for o in self.obstacles],
+            "obstacle": [
+                _drop_none({k: v for k, v in asdict(o).items() if k != "process"})
+                for o in self.obstacles
+                if o.process is None
+            ],
             "assistance": asdict(self.assistance),
             "odd": {"profile": self.odd.source},
             "operator": _resolved_operator(self.operator),
@@ -281,6 +296,7 @@ class Scenario:
                 "seed": self.simulation.seed,
                 "strategies": list(self.simulation.strategies),
             },
+            **self.fleet.resolved(),
         }
 
 
@@ -306,20 +322,10 @@ def _resolved_ego(ego: EgoSpec) -> dict[str, Any]:
     return out
 
 
-def _resolved_response_time(rt: ro.ResponseTime) -> dict[str, Any]:
-    if isinstance(rt, ro.Fixed):
-        return {"dist": "fixed", "value": rt.value}
-    if isinstance(rt, ro.LogNormal):
-        return {"dist": "lognormal", "median": rt.median, "sigma": rt.sigma}
-    if isinstance(rt, ro.Empirical):
-        return {"dist": "empirical", "file": str(rt.source)}
-    raise TypeError(f"unknown response-time distribution {rt!r}")
-
-
 def _resolved_operator(op: OperatorSpec) -> dict[str, Any]:
     out: dict[str, Any] = {
         "policy": op.policy,
-        "response_time": _resolved_response_time(op.response_time),
+        "response_time": ro.distribution_to_config(op.response_time),
         "latency": op.latency,
     }
     if op.preference_order:
@@ -703,6 +709,20 @@ def _obstacles(
     return obstacles
 
 
+def _process_obstacles(setup: fleet.FleetSetup, net: NetRecord, vclass: str,
+                       simulation: SimulationSpec,
+                       taken: Sequence[str]) -> tuple[ObstacleSpec, ...]:  # fmt: skip
+    """The obstacles the ``[[obstacle_process]]`` tables put into a run (seeded with the
+    simulation's seed)."""
+    out = []
+    for i, process in enumerate(setup.processes):
+        for e in fleet.obstacle_events(process, i, net, vclass, simulation.end,
+                                       simulation.seed, taken):  # fmt: skip
+            out.append(ObstacleSpec(e.id, e.lane, e.pos, e.length, e.width, e.begin,
+                                    e.duration, e.kind, process=i))  # fmt: skip
+    return tuple(out)
+
+
 def _assistance(data: Mapping[str, Any], source: str) -> AssistanceConfig:
     table = validate.section(data, "assistance", _ASSISTANCE_KEYS, source)
     values: dict[str, Any] = {}
@@ -727,7 +747,7 @@ def _profile(data: Mapping[str, Any], base: Path, source: str) -> odd.OddProfile
 def _operator(data: Mapping[str, Any], base: Path, source: str) -> OperatorSpec:
     table = dict(validate.table(data.get("operator", {}), source, "operator"))
     table.setdefault("policy", DEFAULT_POLICY)
-    table.setdefault("response_time", _resolved_response_time(DEFAULT_LOGNORMAL))
+    table.setdefault("response_time", ro.distribution_to_config(DEFAULT_LOGNORMAL))
     rt = table["response_time"]
     if (
         isinstance(rt, Mapping)
@@ -785,6 +805,9 @@ def parse_scenario(data: Mapping[str, Any], source: str | Path) -> Scenario:
     network, net = _network(data, base, src)
     profile = _profile(data, base, src)
     ego = _ego(data, net, profile.vehicle_class, end, src)
+    listed = _obstacles(data, net, ego, end, src)
+    setup = fleet.read_setup(data, base, net, src)
+    taken = [EGO_SUMO_ID, ego.id, *(o.id for o in listed)]
     return Scenario(
         source=path,
         name=validate.string(data.get("name", path.stem), src, "name"),
@@ -792,11 +815,12 @@ def parse_scenario(data: Mapping[str, Any], source: str | Path) -> Scenario:
         network=network,
         demand=_demand(data, base, end, src),
         ego=ego,
-        obstacles=_obstacles(data, net, ego, end, src),
+        obstacles=listed + _process_obstacles(setup, net, profile.vehicle_class, simulation, taken),
         assistance=_assistance(data, src),
         odd=profile,
         operator=_operator(data, base, src),
         simulation=simulation,
+        fleet=setup,
     )
 
 

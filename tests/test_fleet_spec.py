@@ -92,3 +92,47 @@ def test_obstacles_over_the_day(net):
             assert b.begin >= a.begin + a.duration - 0.1
     assert len({e.id for e in events}) == len(events)
     assert all(0 < e.begin < horizon for e in events)
+
+
+def _grid_town_with_fleet(tmp_path):
+    import tomllib
+
+    from tests.conftest import ROOT
+
+    source = ROOT / "scenarios" / "grid_town.toml"
+    data = tomllib.loads(source.read_text())
+    data["network"]["net"] = str((source.parent / data["network"]["net"]).resolve())
+    data["network"]["additional"] = [
+        str((source.parent / a).resolve()) for a in data["network"].get("additional", [])
+    ]
+    data["odd"] = {"profile": str(ROOT / "odd_profiles" / "urban.toml")}
+    data["fleet"] = {"automated_share": 0.3}
+    data["operators"] = {"count": 2, "discipline": "most_blocked_first"}
+    data["obstacle_process"] = [
+        {"rate_per_h": 120.0, "duration": {"dist": "fixed", "value": 90.0}, "length": 6.0}
+    ]
+    data["link"] = {"latency": {"dist": "fixed", "value": 0.2}}
+    return data, tmp_path / "fleet.toml"
+
+
+def test_a_scenario_with_fleet_tables(tmp_path):
+    from dcpp_sumo.scenario import parse_scenario
+
+    data, path = _grid_town_with_fleet(tmp_path)
+    s = parse_scenario(data, path)
+    placed = [o for o in s.obstacles if o.process == 0]
+    listed = [o for o in s.obstacles if o.process is None]
+    assert placed and len(listed) == len(data.get("obstacle", []))
+    assert all(o.length == 6.0 and o.duration == 90.0 for o in placed)
+    assert s.fleet.shared_centre and s.fleet.operators.count == 2
+    again = parse_scenario(s.resolved(), path)
+    assert again.resolved() == s.resolved() and again.obstacles == s.obstacles
+    other = s.with_overrides(seed=s.simulation.seed + 1)
+    assert [o for o in other.obstacles if o.process is None] == listed
+    assert [o.begin for o in other.obstacles if o.process == 0] != [o.begin for o in placed]
+    assert (
+        "obstacle_process"
+        not in parse_scenario(
+            {k: v for k, v in data.items() if k not in fleet.TABLES}, path
+        ).resolved()
+    )

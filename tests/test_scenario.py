@@ -229,7 +229,10 @@ def test_scenarios_are_frozen(tmp_path):
 
 # --- validation --------------------------------------------------------------------------------
 
-TOP = "assistance, demand, description, ego, name, network, obstacle, odd, operator, simulation"
+TOP = (
+    "assistance, demand, description, ego, fleet, link, name, network, obstacle, "
+    "obstacle_process, odd, operator, operators, simulation"
+)
 OBSTACLE_KEYS = "begin, duration, id, kind, lane, length, pos, width"
 STRATEGY_LIST = "baseline, nominal_reroute, human, wait, dcpp"
 
