@@ -103,7 +103,7 @@ def test_most_blocked_first_serves_the_longest_queue_first():
     fifo = ControlCentre(1, "recommended", Fixed(10.0), seed=1)
     a, b, c = (fifo.port(v).request(_Set(), t) for v, t in (("a", 0.0), ("b", 1.0), ("c", 2.0)))
     fifo.advance(100.0)
-    assert (b.assigned, c.assigned) == (10.0, 20.0)
+    assert (a.assigned, b.assigned, c.assigned) == (0.0, 10.0, 20.0)
 
 
 def test_a_rejection_and_the_retry_queue_again():
