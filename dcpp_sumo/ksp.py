@@ -1,12 +1,26 @@
-"""K shortest loopless paths by sidetracks (Eppstein's enumeration, with a plain heap).
+"""K shortest loopless paths by sidetracks (Eppstein's heaps, made loopless Lawler/Yen-style).
 
 One reverse Dijkstra from the target gives every node's distance to it and the shortest-path
 tree. Every s–t walk is then the tree path with a sequence of *sidetracks* (edges off the
-tree); a sidetrack (u, v) costs ``w(u, v) + dist[v] - dist[u] >= 0`` on top of the walk it
-extends. Walks are popped from a heap in cost order and the ones that repeat a node are
-skipped, so the loopless paths come out in exact cost order — the same sequence as Yen's
-algorithm — for about the price of one Dijkstra plus a little work per path.
-(Eppstein 1998, "Finding the k shortest paths"; Hoffman & Pavley 1959.)
+tree); a sidetrack (u, v) costs ``delta(u, v) = w(u, v) + dist[v] - dist[u] >= 0`` on top of
+the walk it extends. Eppstein's heap H_T(v) holds the best sidetrack of every node on v's tree
+path (persistent: it shares H_T of the next hop), so the sidetracks off a path come out of a
+heap in cost order with a constant number of pushes each. Walks with loops are never
+extended: a walk whose tree path runs back into the part it keeps is replaced by its cheapest
+loopless continuation (A*, the tree's distances a consistent heuristic). So the loopless paths
+come out in exact cost order, the same sequence as Yen's algorithm, for about the price of one
+Dijkstra plus a little work per path. (Eppstein 1998, "Finding the k shortest paths"; Lawler
+1972; Kurz & Mutzel 2016 for sidetracks made simple.)
+
+The order is canonical: equal distances settle the smaller node first and keep the smaller
+next hop, sidetracks of equal cost are ordered by their node ids, and heap entries of equal
+cost by their walk's sidetracks. The paths are therefore a function of the weights and node
+ids alone, not of the order in which a graph lists its edges: two builds of the same graph
+give the same paths, ties included. Nodes must be orderable (strings, numbers).
+
+Graphs are a networkx ``DiGraph`` (weights read from the edge attribute ``weight``) or a
+:class:`Weighted`: plain dicts of weights both ways, which is what Phase I searches (no
+conversion, no attribute look-ups in the hot loops).
 """
 
 from __future__ import annotations
@@ -14,51 +28,81 @@ from __future__ import annotations
 import heapq
 import itertools
 import math
-from collections.abc import Iterator
+from collections.abc import Iterator, Mapping
+from typing import NamedTuple
 
 import networkx as nx
 
 MAX_POPS = 50_000
 """Walks examined at most before the enumeration gives up (a guard, never hit on road graphs)."""
 
+_INF = math.inf
+
+
+class Weighted(NamedTuple):
+    """A directed graph as dicts of edge weights: ``succ[u][v]`` and ``pred[v][u]`` (the same
+    edges both ways; every node has an entry in both)."""
+
+    succ: Mapping
+    pred: Mapping
+
+
+def weighted(graph: nx.DiGraph | Weighted, weight: str = "weight") -> Weighted:
+    """``graph`` as a :class:`Weighted` (a networkx graph is converted: O(edges))."""
+    if isinstance(graph, Weighted):
+        return graph
+    # networkx's adjacency dicts: the fast path, read only
+    succ = {u: {v: d[weight] for v, d in nbrs.items()} for u, nbrs in graph._succ.items()}
+    pred = {v: {u: d[weight] for u, d in nbrs.items()} for v, nbrs in graph._pred.items()}
+    return Weighted(succ, pred)
+
 
 class LazyDijkstra:
     """Distances from (or, ``reverse``, to) ``origin`` and next hops, settled lazily: only as
-    far as a query needs."""
+    far as a query needs. Of two nodes at the same distance the smaller is settled first, and
+    of two equally short hops the one to the smaller node is kept."""
 
-    def __init__(self, graph: nx.DiGraph, origin, weight: str = "weight", reverse: bool = False):
-        # networkx's adjacency dicts: the fast path, read only
-        self._adjacent = graph._pred if reverse else graph._succ
-        self._weight = weight
+    def __init__(
+        self,
+        graph: nx.DiGraph | Weighted,
+        origin,
+        weight: str = "weight",
+        reverse: bool = False,
+    ):
+        adjacency = weighted(graph, weight)
+        self._adjacent = adjacency.pred if reverse else adjacency.succ
         self.dist: dict = {}  # settled nodes only
         self.nxt: dict = {}  # reverse: the next hop towards the origin; else the previous one
         self._best = {origin: 0.0}
         self._hop: dict = {}
-        self._counter = itertools.count()
-        self._heap = [(0.0, next(self._counter), origin)]
+        self._heap = [(0.0, origin)]
 
     @property
     def radius(self) -> float:
         """Every node not settled yet is at least this far from the origin."""
-        return self._heap[0][0] if self._heap else float("inf")
+        return self._heap[0][0] if self._heap else _INF
 
-    def settle(self, node, limit: float = float("inf")) -> bool:
+    def settle(self, node, limit: float = _INF) -> bool:
         """Run until ``node`` is settled (True) or the radius passes ``limit`` (False)."""
-        heap, best, weight = self._heap, self._best, self._weight
-        while node not in self.dist and heap and heap[0][0] <= limit:
-            d, _, v = heapq.heappop(heap)
-            if v in self.dist:
+        heap, best, dist, nxt, hop = self._heap, self._best, self.dist, self.nxt, self._hop
+        adjacent, pop, push = self._adjacent, heapq.heappop, heapq.heappush
+        while node not in dist and heap and heap[0][0] <= limit:
+            d, v = pop(heap)
+            if v in dist:
                 continue
-            self.dist[v] = d
-            if v in self._hop:
-                self.nxt[v] = self._hop[v]
-            for u, data in self._adjacent[v].items():
-                du = d + data[weight]
-                if du < best.get(u, float("inf")):
+            dist[v] = d
+            if v in hop:
+                nxt[v] = hop[v]
+            for u, w in adjacent[v].items():
+                du = d + w
+                bu = best.get(u, _INF)
+                if du < bu:
                     best[u] = du
-                    self._hop[u] = v
-                    heapq.heappush(heap, (du, next(self._counter), u))
-        return node in self.dist
+                    hop[u] = v
+                    push(heap, (du, u))
+                elif du == bu and u not in dist and v < hop[u]:
+                    hop[u] = v  # as short: the smaller hop
+        return node in dist
 
     def settle_within(self, limit: float) -> None:
         """Settle every node at most ``limit`` away; :attr:`radius` is then above it."""
@@ -72,103 +116,328 @@ _NEVER = object()
 class ReverseDijkstra(LazyDijkstra):
     """Distances to ``target`` and next hops towards it, settled lazily."""
 
-    def __init__(self, graph: nx.DiGraph, target, weight: str = "weight") -> None:
+    def __init__(self, graph: nx.DiGraph | Weighted, target, weight: str = "weight") -> None:
         super().__init__(graph, target, weight, reverse=True)
 
 
-def reverse_dijkstra(graph: nx.DiGraph, target, weight: str = "weight") -> tuple[dict, dict]:
+def reverse_dijkstra(
+    graph: nx.DiGraph | Weighted, target, weight: str = "weight"
+) -> tuple[dict, dict]:
     """Distance of every node to ``target`` and its next hop on a shortest path there."""
     tree = ReverseDijkstra(graph, target, weight)
-    tree.settle_within(float("inf"))
+    tree.settle_within(_INF)
     return tree.dist, tree.nxt
 
 
-def _walk(source, target, sidetracks: tuple, nxt: dict) -> tuple[list, int]:
-    """Nodes of the walk (tree path from ``source``, leaving the tree at each sidetrack) and
-    the index of the last sidetrack's head (0 without sidetracks)."""
-    nodes = [source]
-    node = source
-    head = 0
-    for u, v in sidetracks:
-        while node != u:
+class _TreePaths:
+    """Tree paths to the target, as tuples, memoised: every node's shares its tail's."""
+
+    def __init__(self, nxt: dict, target) -> None:
+        self._nxt, self._paths = nxt, {target: (target,)}
+
+    def __call__(self, node) -> tuple:
+        paths = self._paths
+        found = paths.get(node)
+        if found is not None:
+            return found
+        chain, nxt = [], self._nxt
+        while node not in paths:
+            chain.append(node)
             node = nxt[node]
-            nodes.append(node)
-        node = v
-        nodes.append(v)
-        head = len(nodes) - 1
-    while node != target:
-        node = nxt[node]
-        nodes.append(node)
-    return nodes, head
+        tail = paths[node]
+        for node in reversed(chain):
+            tail = (node, *tail)
+            paths[node] = tail
+        return tail
 
 
-def _first_repeat(nodes: list) -> int:
-    """Index of the first node that occurs a second time (``len(nodes)`` when none does)."""
-    seen = set()
-    for i, node in enumerate(nodes):
-        if node in seen:
-            return i
-        seen.add(node)
-    return len(nodes)
+class _Detours:
+    """The shortest path from a node to the target that avoids a set of nodes (A* on the
+    tree's exact distances to the target, a consistent heuristic), remembered by the avoided
+    nodes the search met (``reason``): a search that failed reached only nodes whose every
+    way on runs into those, so they are dead whenever they are avoided again; a path found
+    is the answer again wherever they are avoided and the path is not."""
+
+    def __init__(self, tree: LazyDijkstra, succ: Mapping, target) -> None:
+        self._tree, self._succ, self._target = tree, succ, target
+        self._dead: list[tuple[frozenset, set]] = []  # (reason, the nodes the search reached)
+        self._found: dict = {}  # start -> [(reason, cost, nodes)]
+
+    def __call__(self, start, banned: set) -> tuple[float, tuple] | None:
+        for reason, cost, nodes in self._found.get(start, ()):
+            if reason <= banned and banned.isdisjoint(nodes):
+                return cost, nodes
+        dead: set = set()
+        reasons: set = set()
+        for reason, reached in self._dead:
+            if reason <= banned:
+                if start in reached:
+                    return None
+                dead |= reached
+                reasons |= reason
+        found, reached, met, met_dead = self._search(start, banned, dead)
+        if met_dead:
+            met |= reasons
+        if found is None:
+            self._dead.append((frozenset(met), reached))
+        else:
+            self._found.setdefault(start, []).append((frozenset(met), *found))
+        return found
+
+    def _search(self, start, banned: set, dead: set):
+        """(cost and nodes or None, nodes reached, avoided nodes met, whether dead ones were)."""
+        tree, succ, target = self._tree, self._succ, self._target
+        dist, pop, push = tree.dist, heapq.heappop, heapq.heappush
+        cost = {start: 0.0}
+        came: dict = {}
+        closed: set = set()
+        met: set = set()
+        met_dead = False
+        heap = [(dist[start], start)]
+        while heap:
+            _, a = pop(heap)
+            if a in closed:
+                continue
+            if a == target:
+                nodes = [a]
+                while a != start:
+                    a = came[a]
+                    nodes.append(a)
+                return (cost[target], tuple(reversed(nodes))), closed, met, met_dead
+            closed.add(a)
+            ca = cost[a]
+            for b, w in succ[a].items():
+                if b in closed:
+                    continue
+                if b in banned:
+                    met.add(b)
+                    continue
+                if b in dead:
+                    met_dead = True
+                    continue
+                if b not in dist and not tree.settle(b):
+                    continue  # no way from b to the target at all
+                cb = ca + w
+                cost_b = cost.get(b, _INF)
+                if cb < cost_b:
+                    cost[b], came[b] = cb, a
+                    push(heap, (cb + dist[b], b))
+                elif cb == cost_b and a < came[b]:
+                    came[b] = a  # as short: the smaller predecessor
+        return None, closed, met, met_dead
+
+
+def _insert(heap: tuple | None, node: tuple) -> tuple:
+    """A persistent leftist heap with ``node`` added (nodes: key, rank, item, left, right)."""
+    if heap is None:
+        return node
+    if node[0] < heap[0]:
+        return (node[0], 1, node[2], heap, None)
+    key, _, item, left, right = heap
+    right = _insert(right, node)
+    if left is None or left[1] < right[1]:
+        left, right = right, left
+    return (key, (right[1] if right is not None else 0) + 1, item, left, right)
+
+
+class _Sidetracks:
+    """Per node u, its sidetracks ``(delta, v, w, exact)`` sorted by ``delta = w + dist[v] -
+    dist[u]`` and v (a lower bound of delta where v is not settled yet: ``w + radius -
+    dist[u]``, ``exact`` False); and Eppstein's heap H_T(u) of the best sidetrack of every
+    node on u's tree path, keyed ``(delta, u)``, persistent (it shares H_T of the next hop),
+    both built when first asked for."""
+
+    def __init__(self, tree: LazyDijkstra, succ: Mapping, target) -> None:
+        self._tree, self._succ = tree, succ
+        self._sorted: dict = {}
+        self._heaps: dict = {target: None}
+
+    def of(self, u) -> list:
+        found = self._sorted.get(u)
+        if found is None:
+            tree = self._tree
+            dist, on_tree, radius = tree.dist, tree.nxt.get(u, _NEVER), tree.radius
+            base = dist[u]
+            found = []
+            for v, w in self._succ[u].items():
+                if v == on_tree:
+                    continue
+                dv = dist.get(v)
+                if dv is None:
+                    found.append((w + radius - base, v, w, False))
+                else:
+                    found.append((w + dv - base, v, w, True))
+            found.sort()  # by delta, then v (unique)
+            self._sorted[u] = found
+        return found
+
+    def heap(self, v) -> tuple | None:
+        heaps = self._heaps
+        if v in heaps:
+            return heaps[v]
+        chain, nxt = [], self._tree.nxt
+        while v not in heaps:
+            chain.append(v)
+            v = nxt[v]
+        heap = heaps[v]
+        for u in reversed(chain):
+            best = self.of(u)
+            if best:
+                heap = _insert(heap, ((best[0][0], u), 1, u, None, None))
+            heaps[u] = heap
+        return heap
+
+
+_HEAP, _CHAIN, _SIDE, _PENDING, _DETOUR = range(5)
 
 
 def shortest_simple_paths(
-    graph: nx.DiGraph, source, target, weight: str = "weight", max_ratio: float = math.inf
+    graph: nx.DiGraph | Weighted,
+    source,
+    target,
+    weight: str = "weight",
+    max_ratio: float = _INF,
 ) -> Iterator[tuple[float, list]]:
     """Yield ``(cost, nodes)`` of the loopless source–target paths in increasing cost.
 
+    A heap entry stands for the walks that begin with a loopless path's nodes up to u and a
+    sidetrack (u, v), u on that path's tree part; its key, ``cost(path) + delta(u, v)``, is
+    their cost when v's tree path avoids the kept nodes. The sidetracks off a path come out
+    of the heap H_T where its tree part begins (each popped heap node pushes its two heap
+    children and the next sidetrack of its u), so a popped walk costs O(1) pushes instead of
+    one per sidetrack along the path. A walk whose v lies before u is dropped (no loopless
+    path begins so); one whose tree path runs back into the kept nodes is replaced by the
+    cheapest continuation from v that avoids them (:class:`_Detours`), pushed back under its
+    true cost, and the sidetracks off that detour are pushed one by one. Every loopless path
+    is reached from exactly one popped walk (Lawler's partition of Yen's algorithm), so they
+    come out in Yen's order, and walks with loops are never extended.
+
     ``max_ratio`` ends the enumeration at the first path costing more than that many times the
-    shortest: where few loopless paths exist, the walks with loops would otherwise go on and
-    on. The reverse Dijkstra is settled lazily: a sidetrack into a node not settled yet waits in the
-    heap under a lower bound of its cost until the search has to look at it.
+    shortest. The reverse Dijkstra is settled lazily: a sidetrack into a node not settled yet
+    waits in the heap under a lower bound of its cost until the search has to look at it.
 
     Raises
     ------
     networkx.NetworkXNoPath
         When the target cannot be reached from the source.
     """
-    tree = ReverseDijkstra(graph, target, weight)
+    adjacency = weighted(graph, weight)
+    tree = ReverseDijkstra(adjacency, target)
     if not tree.settle(source):
         raise nx.NetworkXNoPath(f"no path from {source} to {target}")
-    dist, nxt, succ = tree.dist, tree.nxt, graph._succ
+    dist, succ = tree.dist, adjacency.succ
+    tree_path = _TreePaths(tree.nxt, target)
+    sidetracks = _Sidetracks(tree, succ, target)
+    detours = _Detours(tree, succ, target)
     counter = itertools.count()
-    heap: list = [(dist[source], next(counter), (), None)]
+    pop, push = heapq.heappop, heapq.heappush
+    # (key, the walk's sidetracks, tie, kind, path, item); a path: (nodes, index, cost, sidetracks)
+    heap: list = []
+
+    def walk(nodes: tuple, cost: float, tree_from: int, seq: tuple) -> tuple | None:
+        """The path (nodes, positions, cost, sidetracks) with its heap of sidetracks pushed;
+        None when ``nodes`` has a loop. From ``tree_from`` on, ``nodes`` is a tree path."""
+        index = dict(zip(nodes, range(len(nodes)), strict=True))
+        if len(index) < len(nodes):
+            return None
+        path = (nodes, index, cost, seq)
+        first = sidetracks.heap(nodes[tree_from])
+        if first is not None:
+            u = first[2]
+            tag = (*seq, (u, sidetracks.of(u)[0][1]))
+            push(heap, (cost + first[0][0], tag, next(counter), _HEAP, path, first))
+        return path
+
+    def sidetrack(path: tuple, u, v, w: float, cost: float, tag: tuple) -> tuple | None:
+        """The path up to u, then v's tree path, when loopless (else a detour is pushed)."""
+        nodes, index, _, _ = path
+        at = index[u]
+        if index.get(v, at + 1) <= at:
+            return None  # v lies before u: every path beginning so has a loop
+        prefix = nodes[: at + 1]
+        found = walk(prefix + tree_path(v), cost, at + 1, tag)
+        if found is None:  # v's tree path runs back into the prefix
+            detour = detours(v, set(prefix))
+            if detour is not None:
+                base = cost - dist[v]  # the prefix and the move to v
+                item = (base, detour[1])
+                push(heap, (base + detour[0], tag, next(counter), _DETOUR, prefix, item))
+        return found
+
+    def detoured(prefix: tuple, base: float, detour: tuple, cost: float, tag: tuple) -> tuple:
+        """The prefix and the detour (up to where a tree path avoids both), with its
+        sidetracks: off the detour one by one, then from the heap where the tree path begins."""
+        banned, seen, m = set(prefix), set(), 0
+        for m, x in enumerate(detour):  # noqa: B007 - m is used after the loop
+            rest = tree_path(x)
+            if banned.isdisjoint(rest) and seen.isdisjoint(rest):
+                break
+            seen.add(x)
+        nodes = prefix + detour[:m] + tree_path(detour[m])
+        path = walk(nodes, cost, len(prefix) + m, tag)
+        assert path is not None
+        index, end, radius, reached = path[1], len(nodes), tree.radius, base
+        for i in range(len(prefix), len(prefix) + m):
+            u, on_path = nodes[i], nodes[i + 1]
+            for v, w in succ[u].items():
+                if v == on_path or index.get(v, end) <= i:
+                    continue  # the path's own move, or back into it
+                dv, t = dist.get(v), (*tag, (u, v))
+                if dv is not None:
+                    push(heap, (reached + w + dv, t, next(counter), _SIDE, path, (u, v, w)))
+                else:
+                    item = (u, v, w, reached + w, radius)
+                    push(heap, (reached + w + radius, t, next(counter), _PENDING, path, item))
+            reached += succ[u][on_path]
+        return nodes
+
+    max_cost = max_ratio * dist[source] if dist[source] > 0 else _INF
+    if dist[source] > max_cost:
+        return
+    first = walk(tree_path(source), dist[source], 0, ())
+    yield dist[source], list(first[0])
     pops = 0
-    max_cost = max_ratio * dist[source] if dist[source] > 0 else math.inf
     while heap and pops < MAX_POPS:
-        cost, _, sidetracks, pending = heapq.heappop(heap)
+        cost, tag, _, kind, path, item = pop(heap)
         if cost > max_cost:
             return
-        if pending is not None:  # v's distance is needed now; it is at least `radius`
-            u, v, w, parent, radius = pending
+        if kind == _PENDING:  # v's distance is needed now; it is at least `radius`
+            u, v, w, base, radius = item
             if tree.settle(v, limit=radius):
-                heapq.heappush(
-                    heap,
-                    (parent + w + dist[v] - dist[u], next(counter), (*sidetracks, (u, v)), None),
-                )
-            elif tree.radius < float("inf"):
-                bound = parent + w + tree.radius - dist[u]
-                pending = (u, v, w, parent, tree.radius)
-                heapq.heappush(heap, (bound, next(counter), sidetracks, pending))
+                push(heap, (base + dist[v], tag, next(counter), _SIDE, path, (u, v, w)))
+            elif tree.radius < _INF:
+                item = (u, v, w, base, tree.radius)
+                push(heap, (base + tree.radius, tag, next(counter), _PENDING, path, item))
             continue
         pops += 1
-        nodes, start = _walk(source, target, sidetracks, nxt)
-        repeat = _first_repeat(nodes)
-        if repeat <= start:
-            continue  # every extension keeps this repeated node
-        if repeat == len(nodes):
-            yield cost, nodes
-        for u in nodes[start : min(repeat, len(nodes) - 1)]:  # deviating later keeps the repeat
-            for v, data in succ[u].items():
-                if v == nxt[u]:
-                    continue
-                w = data[weight]
-                if v in dist:
-                    heapq.heappush(
-                        heap,
-                        (cost + w + dist[v] - dist[u], next(counter), (*sidetracks, (u, v)), None),
-                    )
-                else:
-                    bound = cost + w + tree.radius - dist[u]
-                    pending = (u, v, w, cost, tree.radius)
-                    heapq.heappush(heap, (bound, next(counter), sidetracks, pending))
+        if kind == _DETOUR:
+            yield cost, list(detoured(path, *item, cost, tag))
+            continue
+        if kind == _SIDE:  # one sidetrack, at its exact cost
+            found = sidetrack(path, *item, cost, tag)
+            if found is not None:
+                yield cost, list(found[0])
+            continue
+        seq, reached = path[3], path[2]
+        if kind == _HEAP:  # a node of a heap H_T: its children, its u's best sidetrack
+            for child in item[3:]:
+                if child is not None:
+                    u = child[2]
+                    t = (*seq, (u, sidetracks.of(u)[0][1]))
+                    push(heap, (reached + child[0][0], t, next(counter), _HEAP, path, child))
+            u, r = item[2], 0
+        else:  # _CHAIN: the r-th best sidetrack of u
+            u, r = item
+        options = sidetracks.of(u)
+        if r + 1 < len(options):
+            t = (*seq, (u, options[r + 1][1]))
+            push(heap, (reached + options[r + 1][0], t, next(counter), _CHAIN, path, (u, r + 1)))
+        _, v, w, exact = options[r]
+        if not exact:  # its cost was a lower bound: settle v first
+            base = reached - dist[u] + w
+            item = (u, v, w, base, cost - base)
+            push(heap, (cost, tag, next(counter), _PENDING, path, item))
+            continue
+        found = sidetrack(path, u, v, w, cost, tag)
+        if found is not None:
+            yield cost, list(found[0])

@@ -21,16 +21,17 @@ Edge cost, the paper's formula: ``c(i, j) = w1 d(i, j) + w2 / p(i)`` with
 preference). A route's cost is the sum over its edges plus ``w1`` times the distance into
 the target node; distances out of the start node count from the start position.
 
-Windows, exactly: :func:`find_routes` builds the graph only over a window around start, target
-and obstacles (:data:`WINDOW_MARGIN` first) and returns its routes only when they are provably
-those of the whole drivable area. The enumeration examined the window's loopless paths up to a
-cost, its *horizon* (the last path examined, or ``MAX_COST_RATIO`` × the best when it ran out);
-a path of the whole graph that leaves the window costs at least the cheapest way from the start
-to a move out of the window plus the cheapest way from a move into it to the target (two
-disjoint parts of it, both inside the window: :func:`leave_bound`). When that bound exceeds the
-horizon, the whole graph's enumeration examines the same paths (up to the order of equal
-costs); otherwise the window grows, and after :data:`MAX_WINDOWS` windows, or once a window
-would cover :data:`WHOLE_SHARE` of the map, the whole graph is searched.
+The whole graph, exactly, at any distance: :func:`find_routes` always searches the whole
+drivable area. What the profile makes of the map does not depend on the obstacles, so the
+graph without obstacles is built once per segment map and profile and kept as long as the map
+(cached like :func:`dcpp_sumo.drivable.calculate_drivable_area`, keyed on the map, the profile
+object and the drivable area's preference mappings; plain dicts, no networkx). A request then
+changes copies of only the few adjacency entries it touches: the blocked segments (split into
+their pieces) with their neighbours, and the start node's successor moves (counted from the
+start position). The enumeration's reverse Dijkstra from the target settles nodes only as far
+as the routes need, so a DCPP request 30 m past an obstacle looks at a few dozen nodes and a
+request across the city at what lies between. :func:`build_cost_graph` builds the same graph
+as a networkx ``DiGraph`` (also over a window only), for inspection and as the reference.
 """
 
 from __future__ import annotations
@@ -38,17 +39,20 @@ from __future__ import annotations
 import itertools
 import logging
 import math
+import threading
 import weakref
 from collections import defaultdict
 from collections.abc import Iterator, Mapping, Sequence
-from dataclasses import dataclass, replace
+from contextlib import contextmanager, nullcontext
+from dataclasses import dataclass, field, replace
+from functools import cached_property
+from types import MappingProxyType
 
 import networkx as nx
-from shapely import affinity
-from shapely.geometry import MultiPoint, Point, Polygon, box
+from shapely.geometry import MultiPoint, Polygon
 
 from dcpp_sumo import ksp
-from dcpp_sumo.drivable import DrivableArea
+from dcpp_sumo.drivable import DrivableArea, MapOverlay
 from dcpp_sumo.errors import InputError, NoCandidates
 
 log = logging.getLogger(__name__)
@@ -60,13 +64,7 @@ MAX_EXAMINED = 60
 MAX_COST_RATIO = 10.0
 """Routes costing more than this times the best one are not offered."""
 WINDOW_MARGIN = 150.0
-"""Margin [m] of the first window around start, target and obstacles."""
-MAX_WINDOWS = 4
-"""Windows tried, each larger, before the whole graph is searched."""
-WHOLE_SHARE = 0.5
-"""A window covering this share of the map's bounding box is not built: the whole graph is."""
-WINDOW_SLACK = 50.0
-"""[m] of slack on each side of a grown window (:func:`reach_window`)."""
+"""Margin [m] of :func:`window_around` (the one window Phase I searched before it was exact)."""
 
 
 OPPOSITE = "~opposite"
@@ -84,7 +82,7 @@ def node_segment(node: str) -> str:
 class NoRoute(NoCandidates):
     """Zero candidates found: no route from start to target in the drivable area.
 
-    ``graphs``: the cost graphs :func:`route_search` built to know it (``whole_graph``: the
+    ``graphs``: the cost graphs :func:`route_search` searched to know it (``whole_graph``: the
     last was the whole drivable area's); 0 when raised elsewhere.
     """
 
@@ -131,6 +129,17 @@ class Route:
         return frozenset(m.parameter for m in self.odd_modifications)
 
 
+def _node_at(pieces: Mapping, attrs: Mapping, loc: Location, where: str) -> str:
+    nodes = pieces.get(loc.segment)
+    if not nodes:
+        raise InputError(f"location {loc.segment}:{loc.pos:g}: not a usable segment of {where}")
+    for node in nodes:
+        data = attrs[node]
+        if data["s0"] - 1e-6 <= loc.pos <= data["s1"] + 1e-6:
+            return node
+    raise InputError(f"location {loc.segment}:{loc.pos:g}: inside the blocked part of the segment")
+
+
 @dataclass(frozen=True, eq=False)
 class CostGraph:
     """The directed cost graph; node attributes ``segment``, ``s0``, ``s1`` [m].
@@ -145,18 +154,84 @@ class CostGraph:
 
     def node_at(self, loc: Location) -> str:
         """The node containing ``loc``; InputError when not in the drivable area."""
-        nodes = self.pieces.get(loc.segment)
-        if not nodes:
-            raise InputError(
-                f"location {loc.segment}:{loc.pos:g}: not a usable segment of the window"
-            )
-        for node in nodes:
-            data = self.graph.nodes[node]
-            if data["s0"] - 1e-6 <= loc.pos <= data["s1"] + 1e-6:
-                return node
-        raise InputError(
-            f"location {loc.segment}:{loc.pos:g}: inside the blocked part of the segment"
-        )
+        return _node_at(self.pieces, self.graph._node, loc, "the window")
+
+
+@dataclass(frozen=True, eq=False)
+class _Graph:
+    """A cost graph as plain dicts: what the search runs on.
+
+    ``node[n]``: the node's attributes (``segment``, ``s0``, ``s1``, ``params``, ``pref``);
+    ``data[u][v]``: the edge's (``weight``, ``d``, ``move``, ``transition``, lateral moves also
+    ``frame``); ``succ[u][v]`` and ``pred[v][u]``: its weight; ``pieces[segment]``: its nodes.
+    (The search's order does not depend on the order of these dicts: :mod:`dcpp_sumo.ksp`.)
+
+    For building routes quickly: ``segment[n]``; ``params_at[n]`` (only the nodes with O+
+    parameters); ``transitions[u][v]`` (only the moves with a transition); ``special``: the
+    nodes whose id is not their segment's (pieces, oncoming lanes); ``spans[n]``: ``s0`` and
+    ``s1`` rounded as :attr:`Route.intervals` holds them. ``lock``: held while a search
+    re-weights the start node's moves in place (views of a cached graph share its lock: they
+    share its inner dicts).
+    """
+
+    node: Mapping[str, dict]
+    data: Mapping[str, dict[str, dict]]
+    succ: Mapping[str, dict[str, float]]
+    pred: Mapping[str, dict[str, float]]
+    pieces: Mapping[str, tuple[str, ...]]
+    segment: Mapping[str, str]
+    params_at: Mapping[str, frozenset[str]]
+    transitions: Mapping[str, dict[str, str]]
+    special: frozenset[str]
+    spans: Mapping[str, tuple[float, float]]
+    lock: threading.Lock = field(default_factory=threading.Lock, repr=False)
+
+    def node_at(self, loc: Location) -> str:
+        return _node_at(self.pieces, self.node, loc, "the drivable area")
+
+    @cached_property
+    def param_nodes(self) -> frozenset[str]:
+        return frozenset(self.params_at)
+
+    @cached_property
+    def transition_nodes(self) -> frozenset[str]:
+        return frozenset(self.transitions)
+
+    def to_cost_graph(self, area: DrivableArea) -> CostGraph:
+        """The same graph as a networkx :class:`CostGraph` (its own copies of the data)."""
+        g = nx.DiGraph()
+        with self.lock:
+            g.add_nodes_from(self.node.items())
+            g.add_edges_from((u, v, e) for u, nbrs in self.data.items() for v, e in nbrs.items())
+        return CostGraph(g, area, dict(self.pieces), None)
+
+    @staticmethod
+    def of(cg: CostGraph) -> _Graph:
+        """A networkx cost graph's dicts (read, not copied; the weights converted)."""
+        g = cg.graph
+        succ, pred = ksp.weighted(g)
+        return _Graph(g._node, g._succ, succ, pred, cg.pieces, *_labels(g._node, g._succ))
+
+
+def _labels(node: Mapping[str, dict], data: Mapping[str, dict[str, dict]]) -> tuple:
+    """``segment``, ``params_at``, ``transitions``, ``special`` and ``spans`` of a graph."""
+    transitions: dict[str, dict[str, str]] = {}
+    for u, nbrs in data.items():
+        moves = {v: e["transition"] for v, e in nbrs.items() if e["transition"]}
+        if moves:
+            transitions[u] = moves
+    segment = {n: a["segment"] for n, a in node.items()}
+    return (
+        segment,
+        {n: a["params"] for n, a in node.items() if a["params"]},
+        transitions,
+        frozenset(n for n, sid in segment.items() if n != sid),
+        {n: _span(a) for n, a in node.items()},
+    )
+
+
+def _span(attrs: Mapping) -> tuple[float, float]:
+    return round(attrs["s0"], 3), round(attrs["s1"], 3)
 
 
 def _pieces(area: DrivableArea, segment_ids) -> Iterator[tuple[str, str, float, float]]:
@@ -180,7 +255,7 @@ def _lateral_pairs(
     """(a, b, transition, frame) for every lateral move between usable segments."""
     m = area.segment_map
     on_road = {sid for sid in usable if "junction" not in m[sid].attributes}  # no lane changes
-    for a in on_road:  # inside junctions, as in SUMO
+    for a in sorted(on_road):  # inside junctions, as in SUMO
         for side in (m.left, m.right):
             nb = side.get(a)
             if nb is not None and nb.segment in on_road:
@@ -206,11 +281,9 @@ def _to_frame(area: DrivableArea, a: str, b: str, frame: str, s: float) -> float
     return (s - h0) * lb / (h1 - h0) if h1 > h0 else 0.0
 
 
-def build_cost_graph(area: DrivableArea, window=None) -> CostGraph:
-    """The Phase I graph over D, restricted to segments meeting ``window`` (a shapely geometry)."""
-    m, profile = area.segment_map, area.profile
-    ids = [s.id for s in m.query(window)] if window is not None else list(m.segments)
-    usable = {sid for sid in ids if area.usable(sid)}
+def _parts(area: DrivableArea, usable: set[str]) -> tuple[dict, dict[str, list[str]], list]:
+    """Nodes (with attributes), pieces and edges ``(u, v, data)`` of the graph over ``usable``."""
+    profile = area.profile
     nodes: dict[str, dict] = {}
     pieces: dict[str, list[str]] = defaultdict(list)
     for node, sid, s0, s1 in _pieces(area, sorted(usable)):
@@ -220,10 +293,22 @@ def build_cost_graph(area: DrivableArea, window=None) -> CostGraph:
     lateral = list(_lateral_pairs(area, usable))
     if profile.allows("opposite_lane"):
         lateral += _opposite_nodes(nodes, area, usable, pieces)
+    edges = list(_successor_edges(area, usable, nodes, pieces))
+    edges += _lateral_edges(area, lateral, nodes, pieces)
+    return nodes, pieces, edges
+
+
+def build_cost_graph(area: DrivableArea, window=None) -> CostGraph:
+    """The Phase I graph over D as a networkx graph, restricted to the segments meeting
+    ``window`` (a shapely geometry; None: the whole drivable area). The same graph as the one
+    :func:`find_routes` searches (from its cache), nodes and edges in the same order."""
+    m = area.segment_map
+    ids = [s.id for s in m.query(window)] if window is not None else list(m.segments)
+    usable = {sid for sid in ids if area.usable(sid)}
+    nodes, pieces, edges = _parts(area, usable)
     g = nx.DiGraph()
     g.add_nodes_from(nodes.items())
-    g.add_edges_from(_successor_edges(area, usable, nodes, pieces))
-    g.add_edges_from(_lateral_edges(area, lateral, nodes, pieces))
+    g.add_edges_from(edges)
     inside = frozenset(usable) if window is not None else None
     return CostGraph(g, area, {k: tuple(v) for k, v in pieces.items()}, inside)
 
@@ -231,7 +316,7 @@ def build_cost_graph(area: DrivableArea, window=None) -> CostGraph:
 def _successor_edges(area: DrivableArea, usable: set[str], nodes: dict, pieces: dict) -> Iterator:
     """(u, v, data) for the moves along SUMO connections, end of one node to start of next."""
     m, w1, w2 = area.segment_map, area.profile.w1, area.profile.w2
-    for sid in usable:
+    for sid in sorted(usable):
         own = pieces.get(sid)
         if not own or nodes[own[-1]]["s1"] < m[sid].length - 1e-6:
             continue
@@ -315,15 +400,202 @@ def window_around(
     return MultiPoint(points).convex_hull.buffer(margin)
 
 
-def _route(cg: CostGraph, nodes: list[str], start: Location, target: Location) -> Route:
-    """The Route along ``nodes``: costs from the edge data, metres and ODD modifications.
+def _points(area: DrivableArea, start: Location, target: Location):
+    m = area.segment_map
+    return [
+        m[loc.segment].centerline.interpolate(min(loc.pos, m[loc.segment].length))
+        for loc in (start, target)
+    ]
 
-    These helpers read networkx's adjacency dicts (``_node``, ``_succ``) directly: the views
-    cost more than the work here.
+
+# --- the cached graph and what a request changes in it ------------------------------------
+
+_NO_OBSTACLES = MapOverlay((), MappingProxyType({}))
+
+_BASES: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+"""SegmentMap → id(profile) → (profile, params, preference, the graph without obstacles)."""
+
+
+def _graph_of(nodes: dict, pieces: Mapping, edges: list) -> _Graph:
+    """A :class:`_Graph` of nodes and edges; an edge given twice merges its data into the
+    first, as networkx's ``add_edges_from`` does."""
+    data: dict[str, dict] = {n: {} for n in nodes}
+    for u, v, e in edges:
+        old = data[u].get(v)
+        if old is None:
+            data[u][v] = e
+        else:
+            old.update(e)
+    succ = {u: {v: e["weight"] for v, e in nbrs.items()} for u, nbrs in data.items()}
+    pred: dict[str, dict[str, float]] = {n: {} for n in nodes}
+    for u, nbrs in succ.items():
+        for v, w in nbrs.items():
+            pred[v][u] = w
+    pieces = {k: tuple(v) for k, v in pieces.items()}
+    return _Graph(nodes, data, succ, pred, pieces, *_labels(nodes, data))
+
+
+def _free_graph(area: DrivableArea) -> _Graph:
+    """The graph of the whole drivable area without obstacles, cached per map and profile."""
+    m, profile = area.segment_map, area.profile
+    per_map = _BASES.setdefault(m, {})
+    cached = per_map.get(id(profile))
+    if (
+        cached is None
+        or cached[0] is not profile
+        or cached[1] is not area.params
+        or cached[2] is not area.preference
+    ):
+        free = replace(area, overlay=_NO_OBSTACLES)
+        usable = {sid for sid in m.segments if area.usable(sid)}
+        cached = (profile, area.params, area.preference, _graph_of(*_parts(free, usable)))
+        per_map[id(profile)] = cached
+    return cached[3]
+
+
+def _drivable_graph(area: DrivableArea) -> _Graph:
+    """The whole graph of ``area``: the cached free graph with the blocked segments split.
+
+    The blocked segments and every segment a move may join them to (successors, predecessors,
+    neighbours, opposite and host lanes, areas along them) are built as a small graph; its
+    moves to and from the pieces replace those of the blocked segments' nodes (and of their
+    ``~opposite`` nodes, which a blocked lane has none of). Only the adjacency entries that
+    change are copied.
     """
-    g, w1 = cg.graph, cg.area.profile.w1
-    edges = [g._succ[u][v] for u, v in itertools.pairwise(nodes)]
-    intervals = _intervals(cg, nodes, start, target)
+    base = _free_graph(area)
+    m = area.segment_map
+    blocked = sorted(sid for sid in area.overlay.blocked if area.usable(sid))
+    if not blocked:
+        return base
+    beside = _beside(m)
+    near = set(blocked)
+    for sid in blocked:
+        near.update(m.successors.get(sid, ()), m.predecessors.get(sid, ()), beside.get(sid, ()))
+    nodes, pieces, edges = _parts(area, {sid for sid in near if area.usable(sid)})
+    new = [n for sid in blocked for n in pieces.get(sid, ())]
+    fresh = set(new)
+    gone = {n for sid in blocked for n in (sid, sid + OPPOSITE) if n in base.node}
+    node, data, succ, pred = dict(base.node), dict(base.data), dict(base.succ), dict(base.pred)
+    segment, params_at, spans = dict(base.segment), dict(base.params_at), dict(base.spans)
+    transitions = dict(base.transitions)
+    outs, ins = set(), set()  # surviving nodes that lose moves to / from a removed one
+    for r in gone:
+        ins.update(base.succ[r])
+        outs.update(base.pred[r])
+        del node[r], data[r], succ[r], pred[r], segment[r], spans[r]
+        params_at.pop(r, None)
+        transitions.pop(r, None)
+    outs -= gone
+    ins -= gone
+    for u in outs:
+        data[u] = {v: e for v, e in base.data[u].items() if v not in gone}
+        succ[u] = {v: w for v, w in base.succ[u].items() if v not in gone}
+        if u in transitions:
+            transitions[u] = {v: t for v, t in transitions[u].items() if v not in gone}
+    for v in ins:
+        pred[v] = {u: w for u, w in base.pred[v].items() if u not in gone}
+    for n in new:
+        node[n], data[n], succ[n], pred[n] = nodes[n], {}, {}, {}
+        segment[n], spans[n] = nodes[n]["segment"], _span(nodes[n])
+        if nodes[n]["params"]:
+            params_at[n] = nodes[n]["params"]
+    copied = outs | fresh
+    added: dict[str, list[str]] = defaultdict(list)
+    for u, v, e in edges:
+        if u not in fresh and v not in fresh:
+            continue  # a move between two unchanged nodes: the cached graph has it
+        if u not in copied:
+            data[u], succ[u] = dict(data[u]), dict(succ[u])
+            copied.add(u)
+        old = data[u].get(v)
+        if old is None:
+            data[u][v] = e
+        else:
+            old.update(e)
+        succ[u][v] = data[u][v]["weight"]
+        added[v].append(u)
+    for v, us in added.items():
+        for u in us:
+            moves = dict(transitions.get(u, {}))
+            moves.pop(v, None)
+            if data[u][v]["transition"]:
+                moves[v] = data[u][v]["transition"]
+            transitions[u] = moves
+    for v, us in added.items():
+        if v not in fresh and v not in ins:
+            pred[v] = dict(pred[v])
+        for u in us:
+            pred[v][u] = succ[u][v]
+    all_pieces = dict(base.pieces)
+    for sid in blocked:
+        all_pieces.pop(sid + OPPOSITE, None)
+        if pieces.get(sid):
+            all_pieces[sid] = tuple(pieces[sid])
+        else:
+            all_pieces.pop(sid, None)
+    transitions = {u: moves for u, moves in transitions.items() if moves}
+    special = (base.special - gone) | {n for n in new if n != segment[n]}
+    return _Graph(node, data, succ, pred, all_pieces, segment, params_at, transitions, special,
+                  spans, base.lock)  # fmt: skip
+
+
+@contextmanager
+def _started(g: _Graph, source: str, start: Location, area: DrivableArea) -> Iterator[None]:
+    """``g`` with the successor moves out of ``source`` counted from ``start``, in place and
+    under ``g.lock``; restored on leaving."""
+    profile, attrs, out = area.profile, g.node[source], g.data[source]
+    d = attrs["s1"] - start.pos
+    weight = profile.w1 * d + profile.w2 / attrs["pref"]
+    with g.lock:
+        moves = [v for v, e in out.items() if e["move"] == "successor"]
+        saved = [(v, out[v], g.succ[source][v], g.pred[v][source]) for v in moves]
+        try:
+            for v in moves:
+                out[v] = {**out[v], "d": d, "weight": weight}
+                g.succ[source][v] = g.pred[v][source] = weight
+            yield
+        finally:
+            for v, e, ws, wp in saved:
+                out[v], g.succ[source][v], g.pred[v][source] = e, ws, wp
+
+
+def _start_at(cg: CostGraph, source: str, start: Location) -> None:
+    """Let the successor moves out of the start node count only the distance from ``start``
+    (on a networkx cost graph, in place)."""
+    profile, node = cg.area.profile, cg.graph._node[source]
+    for data in cg.graph.succ[source].values():
+        if data["move"] == "successor":
+            data["d"] = node["s1"] - start.pos
+            data["weight"] = profile.w1 * data["d"] + profile.w2 / node["pref"]
+
+
+_BESIDE: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def _beside(m) -> Mapping[str, tuple[str, ...]]:
+    """Segment → the segments a sideways move may lead to or come from (neighbours, opposite
+    lanes both ways, host lane and the areas along a lane); cached per map."""
+    cached = _BESIDE.get(m)
+    if cached is None:
+        near: dict[str, set[str]] = defaultdict(set)
+        pairs = [(a, n.segment) for side in (m.left, m.right) for a, n in side.items()]
+        pairs += list(m.opposite.items())
+        pairs += [(s.id, s.host_lane) for s in m if s.host_lane]
+        for a, b in pairs:
+            near[a].add(b)
+            near[b].add(a)
+        cached = _BESIDE[m] = {k: tuple(sorted(v)) for k, v in near.items()}
+    return cached
+
+
+# --- routes -----------------------------------------------------------------------------------
+
+
+def _route(g: _Graph, area: DrivableArea, nodes: list[str], start: Location, target: Location):
+    """The Route along ``nodes``: costs from the edge data, metres and ODD modifications."""
+    w1, data = area.profile.w1, g.data
+    edges = [data[u][v] for u, v in itertools.pairwise(nodes)]
+    intervals, rounded = _intervals(g, area, nodes, edges, start, target)
     on = [
         abs(b - a) if n.endswith(OPPOSITE) else max(b - a, 0.0)
         for n, (a, b) in zip(nodes, intervals, strict=True)
@@ -331,15 +603,16 @@ def _route(cg: CostGraph, nodes: list[str], start: Location, target: Location) -
     tail = on[-1]
     dist_cost = w1 * (sum(e["d"] for e in edges) + tail)
     pref_cost = sum(e["weight"] - w1 * e["d"] for e in edges)
-    used: dict[str, list[float]] = defaultdict(lambda: [0.0, 0])
+    used: dict[str, list[float]] = {}
     for e in edges:
         if e["transition"]:
-            used[e["transition"]][1] += 1
+            used.setdefault(e["transition"], [0.0, 0])[1] += 1
+    params_at = g.params_at
     for node, metres in zip(nodes, on, strict=True):
-        for param in g._node[node]["params"]:
-            used[param][0] += metres
+        for param in params_at.get(node, ()):
+            used.setdefault(param, [0.0, 0])[0] += metres
     mods = tuple(OddModification(p, round(v[0], 2), int(v[1])) for p, v in sorted(used.items()))
-    segments = tuple(dict.fromkeys(g._node[n]["segment"] for n in nodes))
+    segments = tuple(dict.fromkeys(map(g.segment.__getitem__, nodes)))
     return Route(
         tuple(nodes),
         segments,
@@ -348,20 +621,44 @@ def _route(cg: CostGraph, nodes: list[str], start: Location, target: Location) -
         pref_cost,
         round(sum(on), 2),
         mods,
-        tuple((round(a, 3), round(b, 3)) for a, b in intervals),
+        tuple(rounded),
     )
 
 
-def _signature(cg: CostGraph, nodes: list[str]) -> tuple[frozenset[str], frozenset[str]]:
+def _signature(g: _Graph, nodes: list[str]) -> tuple[frozenset[str], frozenset[str]]:
     """Segments and O+ parameters of a path: what an operator tells options apart by."""
-    g = cg.graph
-    params = {p for n in nodes for p in g._node[n]["params"]}
-    params |= {g._succ[u][v]["transition"] for u, v in itertools.pairwise(nodes)} - {None}
-    return frozenset(g._node[n]["segment"] for n in nodes), frozenset(params)
+    if g.special.isdisjoint(nodes):
+        segments = frozenset(nodes)
+    else:
+        segments = frozenset(map(g.segment.__getitem__, nodes))
+    params: set[str] = set()
+    hits = g.param_nodes.intersection(nodes)
+    if hits:
+        params_at = g.params_at
+        params = params.union(*[params_at[n] for n in hits])
+    hits = g.transition_nodes.intersection(nodes)
+    if hits:
+        following, transitions = dict(itertools.pairwise(nodes)), g.transitions
+        for u in hits:
+            t = transitions[u].get(following.get(u))
+            if t:
+                params.add(t)
+    return segments, frozenset(params)
 
 
-def _intervals(cg: CostGraph, nodes: list[str], start: Location, target: Location) -> list:
-    """Where each node is entered and left [m along its segment], in driving order.
+_BACK = {"same": "same", "reverse": "reverse", "to_host": "from_host", "from_host": "to_host"}
+
+
+def _intervals(
+    g: _Graph,
+    area: DrivableArea,
+    nodes: list[str],
+    edges: list[dict],
+    start: Location,
+    target: Location,
+) -> tuple[list, list]:
+    """Where each node is entered and left [m along its segment], in driving order, and the
+    same rounded to mm.
 
     A successor move leaves a node at its end and enters the next at its start. A sideways
     move happens where both nodes lie side by side: as early as possible into a node that is
@@ -369,23 +666,20 @@ def _intervals(cg: CostGraph, nodes: list[str], start: Location, target: Locatio
     as possible into a less preferred one (stay in the lane until the obstacle), so the O+
     metres are the ones the bypass needs.
     """
-    g = cg.graph
+    attrs, spans = g.node, g.spans
     entry = start.pos
-    out = []
-    for u, v in itertools.pairwise(nodes):
-        du, dv, e = g._node[u], g._node[v], g._succ[u][v]
+    whole = False  # entered at its start by a successor move
+    out, rounded = [], []
+    for u, v, e in zip(nodes, nodes[1:], edges):  # noqa: B905 - one edge fewer than nodes
+        du = attrs[u]
         if e["move"] == "successor":
             out.append((entry, du["s1"]))
-            entry = dv["s0"]
+            rounded.append(spans[u] if whole else (round(entry, 3), spans[u][1]))
+            entry, whole = attrs[v]["s0"], True
             continue
+        dv = attrs[v]
         su, sv = du["segment"], dv["segment"]
-        back = {
-            "same": "same",
-            "reverse": "reverse",
-            "to_host": "from_host",
-            "from_host": "to_host",
-        }
-        ends = sorted(_to_frame(cg.area, sv, su, back[e["frame"]], s) for s in (dv["s0"], dv["s1"]))
+        ends = sorted(_to_frame(area, sv, su, _BACK[e["frame"]], s) for s in (dv["s0"], dv["s1"]))
         lo, hi = max(ends[0], du["s0"]), min(ends[1], du["s1"])
         forward = not u.endswith(OPPOSITE)
         early = dv["pref"] >= du["pref"]
@@ -396,21 +690,13 @@ def _intervals(cg: CostGraph, nodes: list[str], start: Location, target: Locatio
             leave = min(hi, max(entry, lo)) if early else lo
             leave = min(leave, entry) if entry >= lo else lo
         out.append((entry, leave))
-        entry = _to_frame(cg.area, su, sv, e["frame"], leave)
-    last = g._node[nodes[-1]]["s0"] if len(nodes) > 1 else start.pos
-    out.append(
-        (entry if len(nodes) > 1 else last, max(target.pos, entry if len(nodes) > 1 else last))
-    )
-    return out
-
-
-def _start_at(cg: CostGraph, source: str, start: Location) -> None:
-    """Let the successor moves out of the start node count only the distance from ``start``."""
-    profile, node = cg.area.profile, cg.graph._node[source]
-    for data in cg.graph.succ[source].values():
-        if data["move"] == "successor":
-            data["d"] = node["s1"] - start.pos
-            data["weight"] = profile.w1 * data["d"] + profile.w2 / node["pref"]
+        rounded.append((round(entry, 3), round(leave, 3)))
+        entry, whole = _to_frame(area, su, sv, e["frame"], leave), False
+    last = attrs[nodes[-1]]["s0"] if len(nodes) > 1 else start.pos
+    first = entry if len(nodes) > 1 else last
+    out.append((first, max(target.pos, first)))
+    rounded.append((round(out[-1][0], 3), round(out[-1][1], 3)))
+    return out, rounded
 
 
 def _distinct(
@@ -432,16 +718,28 @@ def _distinct(
 
 @dataclass(frozen=True, eq=False)
 class RouteSearch:
-    """A Phase I search: the routes, the cost graph they come from, and how it was found.
+    """A Phase I search: the routes and the cost graph they come from.
 
-    ``window``: the polygon (net XY) in which the routes were proved to be the whole drivable
-    area's (None: the whole graph was searched); ``graphs``: cost graphs built on the way.
+    ``graph``: the whole drivable area's cost graph as the search saw it (the start node's
+    successor moves counted from the start), as a networkx :class:`CostGraph` built when first
+    asked for; ``window``: None (the routes are the whole graph's; kept for the callers of the
+    windowed search of before); ``graphs``: cost graphs searched (1).
     """
 
     routes: tuple[Route, ...]
-    graph: CostGraph
     window: Polygon | None
     graphs: int
+    searched: _Graph = field(repr=False)
+    area: DrivableArea = field(repr=False)
+    start: Location | None = field(default=None, repr=False)
+
+    @cached_property
+    def graph(self) -> CostGraph:
+        cg = self.searched.to_cost_graph(self.area)
+        source = cg.node_at(self.start)
+        if len(self.routes[0].nodes) > 1:
+            _start_at(cg, source, self.start)
+        return cg
 
 
 def find_routes(
@@ -459,9 +757,13 @@ def find_routes(
 
     The routes come from :func:`dcpp_sumo.ksp.shortest_simple_paths`: the same sequence as
     Yen's algorithm, for about the price of one Dijkstra. They are the whole drivable area's
-    best, at any distance: the search starts in a window of ``window_margin`` [m] around the
-    scene and grows it until the routes provably lie inside (module docstring);
-    ``window_margin=None`` searches the whole graph at once.
+    best, at any distance: the search runs on the whole graph (module docstring).
+
+    Cached across calls, keyed on the segment map (weakly), the profile object and the
+    drivable area's ``params``/``preference`` mappings: the cost graph without obstacles.
+    Everything that depends on the request (the overlay's blocked segments, the start
+    position, the search) is computed per call. ``window_margin`` is accepted for the callers
+    of the windowed search of before and no longer used.
 
     With ``distinct``, routes that an operator would not see as different (same O+
     parameters, more than ``share`` of their segments in common; default: the profile's
@@ -489,164 +791,11 @@ def route_search(
     window_margin: float | None = WINDOW_MARGIN,
     max_ratio: float = MAX_COST_RATIO,
 ) -> RouteSearch:
-    """:func:`find_routes` with the cost graph and the window it was proved in.
-
-    The first window is :func:`window_around` with ``window_margin``; a larger one is the
-    ellipse around start and target that holds every point a path costing the horizon could
-    reach (:func:`reach_window`, ``horizon / w1`` plus :data:`WINDOW_SLACK` each side), at
-    least 1.5 times the last one's reach (3 times when the last window had no route at all).
-    """
-    graphs, whole = 0, box(*area.segment_map.bounds)
-    window = window_around(area, start, target, window_margin) if window_margin else None
-    reach = _distance(area, start, target) + 2.0 * (window_margin or 0.0)
-    while window is not None and graphs < MAX_WINDOWS:
-        if window.intersection(whole).area >= WHOLE_SHARE * whole.area:
-            break  # cheaper to search everything than to build most of it and prove
-        cg = build_cost_graph(area, window)
-        graphs += 1
-        found = _search(cg, start, target, k, distinct, share, max_ratio)
-        bound = leave_bound(cg, found.source, found.sink, found.horizon)
-        if bound == math.inf or found.horizon < bound:  # inf: no path can leave the window
-            return _result(found, cg, window, graphs, start, target)
-        w1 = area.profile.w1
-        need = found.horizon / w1 + 2.0 * WINDOW_SLACK if w1 > 0 else math.inf
-        reach = max(1.5 * reach, need) if math.isfinite(need) else 3.0 * reach
-        log.debug("window %d not proved (horizon %.1f): reach %.0f m", graphs, found.horizon, reach)
-        window = reach_window(area, start, target, reach)
-    cg = build_cost_graph(area)
-    found = _search(cg, start, target, k, distinct, share, max_ratio)
-    return _result(found, cg, None, graphs + 1, start, target)
-
-
-def _points(area: DrivableArea, start: Location, target: Location):
-    m = area.segment_map
-    return [
-        m[loc.segment].centerline.interpolate(min(loc.pos, m[loc.segment].length))
-        for loc in (start, target)
-    ]
-
-
-def _distance(area: DrivableArea, start: Location, target: Location) -> float:
-    a, b = _points(area, start, target)
-    return a.distance(b)
-
-
-def reach_window(area: DrivableArea, start: Location, target: Location, reach: float):
-    """The ellipse of the points p with ``|p - start| + |p - target| <= reach`` [m] (start and
-    target as points of the net): all that a path of that length could touch, if the lanes are
-    at least as long as the straight line; with the obstacles' centroids."""
-    a_pt, b_pt = _points(area, start, target)
-    d = a_pt.distance(b_pt)
-    major = max(reach, d + 1.0) / 2.0
-    minor = math.sqrt(max(major**2 - (d / 2.0) ** 2, 1.0))
-    angle = math.degrees(math.atan2(b_pt.y - a_pt.y, b_pt.x - a_pt.x))
-    ellipse = affinity.scale(Point(0.0, 0.0).buffer(1.0, quad_segs=16), major, minor)
-    ellipse = affinity.rotate(ellipse, angle, origin=(0.0, 0.0))
-    ellipse = affinity.translate(ellipse, (a_pt.x + b_pt.x) / 2.0, (a_pt.y + b_pt.y) / 2.0)
-    obstacles = [o.polygon.centroid for o in area.overlay.obstacles]
-    return ellipse.union(MultiPoint(obstacles).buffer(WINDOW_SLACK)) if obstacles else ellipse
-
-
-def _result(
-    found: _Found, cg: CostGraph, window, graphs: int, start: Location, target: Location
-) -> RouteSearch:
-    if not found.routes:
-        error = NoRoute(
-            f"Zero candidates found: no route from {start.segment}:{start.pos:g} to "
-            f"{target.segment}:{target.pos:g} under profile {cg.area.profile.name}"
-        )
-        error.graphs, error.whole_graph = graphs, window is None
-        raise error
-    return RouteSearch(tuple(found.routes), cg, window, graphs)
-
-
-@dataclass(frozen=True)
-class _Found:
-    """The routes of one graph; ``horizon``: every loopless path of the graph cheaper than it
-    (in edge weight, as the enumeration orders them) was examined."""
-
-    routes: list[Route]
-    horizon: float
-    source: str
-    sink: str
-
-
-def leave_bound(cg: CostGraph, source: str, sink: str, limit: float = math.inf) -> float:
-    """A lower bound on the edge weight of every ``source``–``sink`` path of the whole graph
-    that leaves the window of ``cg`` (inf: none can; always inf on a whole graph).
-
-    Such a path is inside the window up to its first move out, u → x, and again from its
-    last move in, y → v: it costs at least ``dist(source, u) + c(u, x)`` plus
-    ``c(y, v) + dist(v, sink)``, two disjoint parts of it, with both distances within the
-    window and the moves' costs bounded from the map (:func:`_exit_cost`,
-    :func:`_entry_cost`). The distances are settled only up to ``limit``: a bound above it is
-    returned as soon as it is known.
-    """
-    if cg.window is None:
-        return math.inf
-    forward = ksp.LazyDijkstra(cg.graph, source)
-    forward.settle_within(limit)
-    exits = (d + _exit_cost(cg, u, u == source) for u, d in forward.dist.items())
-    out = min(min(exits, default=math.inf), forward.radius)
-    if out > limit:
-        return out
-    back = ksp.LazyDijkstra(cg.graph, sink, reverse=True)
-    back.settle_within(limit - out)
-    entries = (d + _entry_cost(cg, v) for v, d in back.dist.items())
-    return out + min(min(entries, default=math.inf), back.radius)
-
-
-def _outside(cg: CostGraph, segments) -> list[str]:
-    """The drivable ``segments`` that are not in the window of ``cg``."""
-    inside, area = cg.window, cg.area
-    return [s for s in segments if s not in inside and area.usable(s)]
-
-
-def _exit_cost(cg: CostGraph, node: str, is_source: bool) -> float:
-    """Least cost of a move from ``node`` out of the window (inf: none): a successor move
-    costs at least the node's length (from the start position on the start node: >= 0) and a
-    sideways move the lateral gap, each plus ``w2 / p(node)``."""
-    m, profile, data = cg.area.segment_map, cg.area.profile, cg.graph._node[node]
-    sid = data["segment"]
-    gaps = [(m[sid].width + m[x].width) / 2.0 for x in _outside(cg, _beside(m).get(sid, ()))]
-    if not node.endswith(OPPOSITE) and _outside(cg, m.successors.get(sid, ())):
-        gaps.append(0.0 if is_source else data["s1"] - data["s0"])
-    return profile.w1 * min(gaps, default=math.inf) + profile.w2 / data["pref"]
-
-
-def _entry_cost(cg: CostGraph, node: str) -> float:
-    """Least cost of a move into the window onto ``node`` (inf: none): from a predecessor at
-    least its length (its last piece when blocked) plus ``w2 / p`` of it, sideways at least the
-    lateral gap."""
-    m, area, profile = cg.area.segment_map, cg.area, cg.area.profile
-    sid = cg.graph._node[node]["segment"]
-    gaps = [(m[sid].width + m[y].width) / 2.0 for y in _outside(cg, _beside(m).get(sid, ()))]
-    costs = [profile.w1 * g for g in gaps]
-    if not node.endswith(OPPOSITE):
-        blocked = area.overlay.blocked
-        for y in _outside(cg, m.predecessors.get(sid, ())):
-            length = m[y].length - (blocked[y][1] if y in blocked else 0.0)
-            costs.append(profile.w1 * length + profile.w2 / area.preference[y])
-    return min(costs, default=math.inf)
-
-
-_BESIDE: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
-
-
-def _beside(m) -> Mapping[str, tuple[str, ...]]:
-    """Segment → the segments a sideways move may lead to or come from (neighbours, opposite
-    lanes both ways, host lane and the areas along a lane); cached per map."""
-    cached = _BESIDE.get(m)
-    if cached is None:
-        near: dict[str, set[str]] = defaultdict(set)
-        pairs = [(a, n.segment) for side in (m.left, m.right) for a, n in side.items()]
-        pairs += list(m.opposite.items())
-        pairs += [(s.id, s.host_lane) for s in m if s.host_lane]
-        for a, b in pairs:
-            near[a].add(b)
-            near[b].add(a)
-        cached = _BESIDE[m] = {k: tuple(sorted(v)) for k, v in near.items()}
-    return cached
+    """:func:`find_routes` with the cost graph the routes come from (``window_margin``: unused)."""
+    del window_margin  # the whole graph is searched: nothing to prove
+    g = _drivable_graph(area)
+    routes = _search(g, area, start, target, k, distinct, share, max_ratio)
+    return RouteSearch(tuple(_result(routes, area, start, target)), None, 1, g, area, start)
 
 
 def search_routes(
@@ -657,58 +806,71 @@ def search_routes(
     distinct: bool = True,
     share: float | None = None,
 ) -> list[Route]:
-    """:func:`find_routes` on a cost graph built already (its routes, whatever the window).
-
-    The successor moves out of the start node are re-weighted for ``start`` in place.
+    """:func:`find_routes` on a networkx cost graph built already (its routes, whatever the
+    window). The successor moves out of the start node are re-weighted for ``start`` in place.
     """
-    found = _search(cg, start, target, k, distinct, share)
-    return list(_result(found, cg, None, 0, start, target).routes)
+    source, sink = cg.node_at(start), cg.node_at(target)
+    if source != sink:
+        _start_at(cg, source, start)
+    routes = _search(_Graph.of(cg), cg.area, start, target, k, distinct, share, at_start=False)
+    return _result(routes, cg.area, start, target)
+
+
+def _result(routes: list[Route], area: DrivableArea, start: Location, target: Location):
+    if not routes:
+        error = NoRoute(
+            f"Zero candidates found: no route from {start.segment}:{start.pos:g} to "
+            f"{target.segment}:{target.pos:g} under profile {area.profile.name}"
+        )
+        error.graphs, error.whole_graph = 1, True
+        raise error
+    return routes
 
 
 def _search(
-    cg: CostGraph,
+    g: _Graph,
+    area: DrivableArea,
     start: Location,
     target: Location,
     k: int | None,
     distinct: bool,
     share: float | None,
     max_ratio: float = MAX_COST_RATIO,
-) -> _Found:
-    area = cg.area
+    at_start: bool = True,
+) -> list[Route]:
+    """The routes on ``g`` (``at_start``: the start node's moves re-weighted meanwhile)."""
     k = area.profile.k if k is None else k
     share = area.profile.distinct_share if share is None else share
     if k < 1:
         raise InputError(f"k: must be >= 1, got {k}")
-    source, sink = cg.node_at(start), cg.node_at(target)
+    source, sink = g.node_at(start), g.node_at(target)
     if source == sink:
         if target.pos < start.pos:
             raise NoRoute(
                 f"Zero candidates found: target {target.segment}:{target.pos:g} "
                 "lies behind the start"
             )
-        return _Found([_route(cg, [source], start, target)], -math.inf, source, sink)
-    _start_at(cg, source, start)
+        return [_route(g, area, [source], start, target)]
     routes: list[Route] = []
     accepted: list[tuple[frozenset[str], frozenset[str]]] = []
-    horizon = math.inf  # no path at all: nothing is proved inside a window
-    try:
+    with _started(g, source, start, area) if at_start else nullcontext():
         paths = ksp.shortest_simple_paths(
-            cg.graph, source, sink, weight="weight", max_ratio=max_ratio
+            ksp.Weighted(g.succ, g.pred), source, sink, max_ratio=max_ratio
         )
-        for examined, (cost, path) in enumerate(paths):
-            if examined == 0:  # if the paths run out: those up to where the ratio ends them
-                horizon = max_ratio * cost if cost > 0 else math.inf
-            signature = _signature(cg, path)
-            if not distinct or _distinct(signature, accepted, share):
-                accepted.append(signature)
-                routes.append(_route(cg, path, start, target))
-            if len(routes) == k or examined + 1 >= MAX_EXAMINED:
-                horizon = cost
-                break
-    except nx.NetworkXNoPath:
-        pass
+        try:
+            for examined, (_, path) in enumerate(paths):
+                signature = _signature(g, path)
+                if not distinct or _distinct(signature, accepted, share):
+                    accepted.append(signature)
+                    routes.append(_route(g, area, path, start, target))
+                if len(routes) == k or examined + 1 >= MAX_EXAMINED:
+                    break
+        except nx.NetworkXNoPath:
+            pass
+        finally:
+            paths.close()
     routes.sort(key=lambda r: r.cost)
-    return _Found([replace(r, rank=i + 1) for i, r in enumerate(routes)], horizon, source, sink)
+    return [replace(r, rank=i + 1) for i, r in enumerate(routes)]
 
 
 def target_past(segment_map, lanes: list[str], lane: str, pos: float, distance: float) -> Location:

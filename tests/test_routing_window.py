@@ -1,21 +1,20 @@
-"""Phase I is exact at any distance: the routes found in a window are the whole graph's.
+"""Phase I is exact at any distance: the routes are the whole graph's.
+
+Phase I once searched a window around start and target; it now searches the whole drivable
+area's graph (cached per map and profile). These are the cases a window got wrong:
 
 - a hand-made net (built with netconvert) where the first window around start and target cuts
   the only route (the old result: zero candidates) and hides a shorter route behind a lane
-  whose SUMO length is far longer than its geometry (the window's shape is only a heuristic;
-  the proof is on the graph);
-- the bound itself: no path of the whole graph that leaves the window is cheaper;
+  whose SUMO length is far longer than its geometry;
 - the shared real networks (slow): seeded random pairs near and far and DCPP-like requests,
-  nominal and urban profiles: the same outcome, costs and nodes (up to equal-cost ties) as a
-  search of the whole graph.
+  nominal and urban profiles: the same outcome, costs and nodes as a search of the whole graph
+  built from scratch with networkx.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import itertools
 
-import networkx as nx
 import pytest
 
 from dcpp_sumo import odd, routing
@@ -27,7 +26,6 @@ from dcpp_sumo.routing import (
     NoRoute,
     build_cost_graph,
     find_routes,
-    leave_bound,
     route_search,
     search_routes,
     window_around,
@@ -87,9 +85,8 @@ def test_the_first_window_cuts_the_only_route(loop_map, nominal_area):
     assert "turn_0" not in first.graph
     with pytest.raises(NoRoute):  # what Phase I used to answer
         search_routes(first, start, target)
-    assert leave_bound(first, first.node_at(start), first.node_at(target)) < float("inf")
     search = route_search(nominal_area, start, target)
-    assert search.graphs > 1
+    assert search.window is None and "turn_0" in search.graph.graph
     (route,) = search.routes[:1]
     assert "turn_0" in route.segments
     # w1 = 1, w2 = 0: the metres from 10 m on east to 690 m on west, junction lanes included
@@ -110,49 +107,29 @@ def test_a_long_lane_inside_the_window_does_not_hide_a_shorter_detour(loop_map, 
     assert [r.cost for r in whole] == pytest.approx(sorted(r.cost for r in whole))
 
 
-def test_near_requests_stay_in_the_first_window(loop_map, nominal_area, monkeypatch):
+def test_an_obstacle_request_builds_only_what_it_blocks(loop_map, nominal_area, monkeypatch):
+    """The whole graph is cached: an obstacle on the one-lane road (no sidewalk, no off-road
+    strips) builds the blocked lane and its neighbours only, and proves there is no bypass."""
     m = loop_map
-    search = route_search(nominal_area, Location("east_0", 10.0), Location("east_0", 100.0))
-    assert search.graphs == 1 and search.window is not None
-    # an obstacle on the one-lane road (no sidewalk, no off-road strips): no bypass, and that
-    # is proved in the first window (the piece past the obstacle has no way in)
-    built = []
-    monkeypatch.setattr(
-        routing, "build_cost_graph", lambda *a: built.append(a) or build_cost_graph(*a)
+    profile = odd.load_profile(PROFILES / "urban.toml")
+    find_routes(  # the cached graph of the map and profile
+        calculate_drivable_area(m, update_map(m, []), profile),
+        Location("east_0", 10.0),
+        Location("east_0", 100.0),
     )
+    built = []
+    parts = routing._parts
+    monkeypatch.setattr(routing, "_parts", lambda *a: built.append(a[1]) or parts(*a))
     overlay = update_map(m, [lane_obstacle(m, "east_0", 300.0, 5.0)])
-    area = calculate_drivable_area(m, overlay, odd.load_profile(PROFILES / "urban.toml"))
+    area = calculate_drivable_area(m, overlay, profile)
     start = Location("east_0", overlay.blocked["east_0"][0] - 2.0)
     with pytest.raises(NoRoute):
         route_search(area, start, Location("east_0", 330.0))
-    assert len(built) == 1 and len(built[0]) == 2  # one window, not the whole graph
+    assert len(built) == 1 and "east_0" in built[0] and len(built[0]) <= 4
 
 
-def test_the_bound_holds_for_every_path_that_leaves_the_window(loop_map, nominal_area):
-    """Every loopless path of the whole graph through a node outside the window costs at least
-    the bound (all paths enumerated on the small net)."""
-    whole = build_cost_graph(nominal_area)
-    for start, target in [
-        (Location("east_0", 10.0), Location("west_0", 690.0)),
-        (Location("in_0", 10.0), Location("out_0", 40.0)),
-    ]:
-        window = build_cost_graph(nominal_area, window_around(nominal_area, start, target))
-        routing._start_at(whole, whole.node_at(start), start)
-        routing._start_at(window, window.node_at(start), start)
-        bound = leave_bound(window, window.node_at(start), window.node_at(target))
-        outside = 0
-        for path in nx.all_simple_paths(whole.graph, whole.node_at(start), whole.node_at(target)):
-            if all(n in window.graph for n in path):
-                continue
-            outside += 1
-            cost = sum(whole.graph[u][v]["weight"] for u, v in itertools.pairwise(path))
-            assert cost >= bound - 1e-9
-        assert outside >= 1
-
-
-def test_w1_zero_searches_until_proved(loop_map):
-    """With no weight on distance the window cannot be sized from the horizon: it grows anyway
-    and the result is still the whole graph's."""
+def test_w1_zero_is_the_whole_graphs(loop_map):
+    """No weight on distance (what once left a window unsized): still the whole graph's."""
     profile = dataclasses.replace(odd.load_profile(PROFILES / "nominal.toml"), w1=0.0)
     area = calculate_drivable_area(loop_map, update_map(loop_map, []), profile)
     start, target = Location("in_0", 10.0), Location("out_0", 40.0)
@@ -209,7 +186,7 @@ def test_cli_routes_far_along_the_road_on_a_real_city(capsys):
          f"--from={start.segment}:{start.pos}", f"--to={target.segment}:{target.pos}"]
     )  # fmt: skip
     result = json.loads(capsys.readouterr().out)
-    assert code == 0 and result["search"]["graphs"] > 1
+    assert code == 0 and result["search"]["whole_graph"]
     net = sumolib.net.readNet(str(path), withInternal=True)
     m = area.segment_map
     edges, length = net.getShortestPath(
