@@ -675,7 +675,7 @@ def _rows_table(rows: list[dict]) -> list[str]:
 def cmd_sweep(args: argparse.Namespace) -> int:
     from dcpp_sumo.sweep import execute, spec
 
-    sweep = spec.load_sweep(args.sweep)
+    sweep = spec.load_sweep(args.sweep, args.replicates)
     if args.dry_run:
         specs = spec.expand(sweep)
         unique = spec.unique_runs(specs)
@@ -820,6 +820,8 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.add_argument(
         "--retry-failed", action="store_true", help="run failed runs again (else they count)"
     )
+    sweep.add_argument("--replicates", type=int, metavar="N",
+                       help="seeds per case (replaces the sweep file's replicates)")  # fmt: skip
     sweep.set_defaults(func=cmd_sweep)
 
     report = sub.add_parser("report", help="traffic-impact report of a run, paired or sweep folder")

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import itertools
 import logging
+import math
 import textwrap
 from collections.abc import Mapping
 from pathlib import Path
@@ -28,6 +29,8 @@ log = logging.getLogger(__name__)
 
 NOMINAL, EXTENDED, OUTSIDE = "nominal", "extended", "outside"
 COLOURS = {NOMINAL: "#3cb44b", EXTENDED: "#ffd21f", OUTSIDE: "#e6194b"}
+ONCOMING_HATCH = "#9a7b00"
+"""Hatching of the oncoming lanes in candidate pictures."""
 LABELS = {
     NOMINAL: "nominal ODD (drivable)",
     EXTENDED: "extended ODD O+ (drivable with assistance)",
@@ -209,6 +212,26 @@ def _candidate_bounds(result: CandidateSet, margin: float) -> tuple[float, float
     return x0 - margin, y0 - margin, x1 + margin, y1 + margin
 
 
+def _oncoming_lanes(segment_map: SegmentMap, view: Polygon, heading: float) -> list[str]:
+    """Driving lanes in ``view`` that run against ``heading`` [rad] (more than 120° off):
+    in the ODD map they are nominal, but driving them against their direction is the O+
+    parameter ``opposite_lane``."""
+    out = []
+    for seg in segment_map:
+        if seg.kind != "lane" or "driving" not in seg.attributes or "junction" in seg.attributes:
+            continue
+        if not seg.polygon.intersects(view):
+            continue
+        (xa, ya), (xb, yb) = seg.centerline.coords[0][:2], seg.centerline.coords[-1][:2]
+        norm = math.hypot(xb - xa, yb - ya)
+        if (
+            norm > 1e-6
+            and ((xb - xa) * math.cos(heading) + (yb - ya) * math.sin(heading)) < -0.5 * norm
+        ):
+            out.append(seg.id)
+    return out
+
+
 def plot_candidates(
     segment_map: SegmentMap,
     classes: Mapping[str, str],
@@ -248,7 +271,15 @@ def plot_candidates(
     x0, y0, x1, y1 = bbox or _candidate_bounds(result, SCENE_MARGIN)
     view = box(x0, y0, x1, y1)
     fig, ax, side = _candidate_figure(plt, (y1 - y0) / max(x1 - x0, 1e-6))
-    _draw_segments(ax, segment_map, classes, view, alpha=0.45, edge_alpha=0.6, edge_width=0.4)
+    best = result.recommended.path.poses
+    oncoming = _oncoming_lanes(segment_map, view, float(best[0, 2]))
+    shown = {**classes, **dict.fromkeys(oncoming, EXTENDED)}  # driving them is O+
+    _draw_segments(ax, segment_map, shown, view, alpha=0.45, edge_alpha=0.6, edge_width=0.4)
+    for sid in oncoming:
+        for ring in _rings(segment_map[sid].polygon):
+            patch = PolygonPatch(ring, closed=True, fill=False, hatch="//", linewidth=0,
+                                 edgecolor=ONCOMING_HATCH, zorder=1.5)  # fmt: skip
+            ax.add_patch(patch)
     solid = _solid_lines(segment_map, view)
     ax.add_collection(LineCollection(solid, colors="#111111", linewidths=1.6, zorder=3))
     for o in result.obstacles:
@@ -263,7 +294,6 @@ def plot_candidates(
                 zorder=4,
             )
         )
-    best = result.recommended.path.poses
     start, end = footprints(best[[0, -1], :3], result.vehicle)
     ax.add_patch(
         PolygonPatch(
@@ -352,6 +382,9 @@ def plot_candidates(
         handles.append(
             Line2D([], [], color=CANDIDATE_COLOURS[0], linewidth=1.8, label="other candidates")
         )
+    if oncoming:
+        handles.append(Patch(facecolor=COLOURS[EXTENDED], edgecolor=ONCOMING_HATCH, hatch="//",
+                             alpha=0.45, label="oncoming lane (O+ opposite_lane)"))  # fmt: skip
     if solid:
         handles.append(Line2D([], [], color="#111111", linewidth=1.6, label="solid line"))
     if reversing:
