@@ -49,6 +49,7 @@ def test_smoke_sweep_runs_every_run_once(smoke):
         assert (row["status"], row["strategy"]) == (summary["status"], summary["strategy"])
         assert row["traffic.time_loss_s"] == summary["traffic"]["time_loss_s"]
         assert row["traffic.collisions"] == summary["traffic"]["collisions"]
+        assert (row["replicate"], row["seed"]) == (0, summary["seed"])  # no replicates
 
 
 def test_running_again_skips_complete_runs(smoke):

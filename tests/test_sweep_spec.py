@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import socket
 
+import pandas as pd
 import pytest
 
 from dcpp_sumo import cli
@@ -154,3 +155,65 @@ def test_ids_follow_the_contents_of_the_input_files(tmp_path):
     after = {s.strategy: s.id for s in spec.expand(spec.load_sweep(write_sweep(tmp_path, body)))}
     assert before["dcpp"] != after["dcpp"]  # the profile is part of what dcpp runs
     assert before["wait"] == after["wait"]  # waiting does not read it (but its vehicle class)
+
+
+def test_replicates_add_seeds_per_case(tmp_path):
+    body = '[grid]\n"simulation.seed" = [1, 2]\n'
+    plain = spec.load_sweep(write_sweep(tmp_path, body))
+    sweep = spec.load_sweep(write_sweep(tmp_path, "replicates = 3\n" + body))
+    specs, before = spec.expand(sweep), spec.expand(plain)
+    assert sweep.replicates == 3 and len(specs) == 3 * len(before)
+    # replicate 0 is the sweep without replicates: the same ids, combinations 0 and 3
+    assert [s.id for s in specs if s.replicate == 0] == [s.id for s in before]
+    assert sorted({s.combination for s in specs}) == list(range(6))
+    assert {s.combination for s in specs if s.replicate == 0} == {0, 3}
+    seeds = {}
+    for s in specs:
+        seed = spec.scenario_of(sweep, s)["simulation"]["seed"]
+        seeds.setdefault((s.parameters()["simulation.seed"], s.replicate), set()).add(seed)
+    assert all(len(v) == 1 for v in seeds.values())  # every strategy of a replicate: one seed
+    flat = {k: v.pop() for k, v in seeds.items()}
+    assert flat[(1, 0)] == 1 and flat[(2, 0)] == 2  # replicate 0 keeps the case's seed
+    assert len(set(flat.values())) == 6 and all(0 <= v <= 2**31 - 1 for v in flat.values())
+    assert flat[(1, 1)] == spec.replicate_seed(1, 1)  # the same on every machine
+    again = spec.expand(spec.load_sweep(write_sweep(tmp_path, body), replicates=3))
+    assert [s.id for s in again] == [s.id for s in specs]  # --replicates: the same runs
+    ids = {s.id for s in specs}
+    assert len(ids) == len(spec.unique_runs(specs)) == 2 * 3 * 4  # no run shared by two seeds
+
+
+def test_replicate_rows_name_the_replicate_and_its_seed(tmp_path, capsys):
+    path = write_sweep(tmp_path, '[grid]\n"simulation.seed" = [5]\n')
+    assert cli.main(["sweep", str(path), "--dry-run", "--replicates", "2"]) == 0
+    out = capsys.readouterr().out
+    assert "8 runs (8 to simulate, 0 shared)" in out
+    header = next(line for line in out.splitlines() if line.startswith("run_id"))
+    assert header.split()[-2:] == ["replicate", "seed"]
+    seed = str(spec.replicate_seed(5, 1))
+    assert any(line.split()[-2:] == ["1", seed] for line in out.splitlines())
+
+
+def test_replicates_table_without_simulating(tmp_path):
+    from dcpp_sumo.sweep import execute
+
+    sweep = spec.load_sweep(write_sweep(tmp_path, '[grid]\n"simulation.seed" = [5]\n'), 2)
+    specs = spec.expand(sweep)
+    (tmp_path / "out" / "runs").mkdir(parents=True)
+    table = pd.read_parquet(execute.write_table(tmp_path / "out", sweep, specs))
+    assert table["replicate"].tolist() == [0] * 4 + [1] * 4
+    assert set(table["seed"]) == {5, spec.replicate_seed(5, 1)}
+    assert table["combination"].tolist() == [0] * 4 + [1] * 4
+
+
+@pytest.mark.parametrize("value", ["0", "1001", "true", '"3"', "2.0"])
+def test_bad_replicates_name_the_key(tmp_path, value):
+    with pytest.raises(InputError, match=r"replicates: must be an integer from 1 to 1000"):
+        spec.load_sweep(write_sweep(tmp_path, f"replicates = {value}\n"))
+
+
+def test_bad_replicates_option(tmp_path, capsys):
+    path = write_sweep(tmp_path, PROFILES)
+    assert cli.main(["sweep", str(path), "--dry-run", "--replicates", "0"]) == 2
+    err = capsys.readouterr().err
+    assert "--replicates: must be an integer from 1 to 1000, got 0" in err
+    assert str(path) in err and len(err.strip().splitlines()) == 1

@@ -29,7 +29,15 @@ from dcpp_sumo.errors import InputError
 from dcpp_sumo.fileio import atomic_path, write_json
 from dcpp_sumo.runner import cancel_all
 from dcpp_sumo.sweep.backends import BACKENDS, Job, check_ray
-from dcpp_sumo.sweep.spec import RunSpec, Sweep, expand, scenario_of, sweep_id, unique_runs
+from dcpp_sumo.sweep.spec import (
+    REPLICATE_KEY,
+    RunSpec,
+    Sweep,
+    expand,
+    scenario_of,
+    sweep_id,
+    unique_runs,
+)
 
 log = logging.getLogger(__name__)
 
@@ -74,7 +82,7 @@ def prepare_folder(out: Path, sweep: Sweep, specs: Sequence[RunSpec], force: boo
         "rows": len(specs), "strategies": list(sweep.strategies),
         "axes": {a.key: list(a.values) for a in sweep.axes},
         "placements": [p.lane for p in sweep.placements] if sweep.placements else None,
-        "dcpp_sumo": __version__,
+        "replicates": sweep.replicates, "dcpp_sumo": __version__,
     })  # fmt: skip
 
 
@@ -209,9 +217,10 @@ def _flatten(summary: dict[str, Any]) -> dict[str, Any]:
 
 
 def write_table(out: Path, sweep: Sweep, specs: Sequence[RunSpec]) -> Path:
-    """``runs.parquet``: one row per combination and strategy: the swept values, the run id
-    and every summary figure, and the per-vehicle time-loss difference to the combination's
-    baseline run (``vs_baseline.*``) when there is one."""
+    """``runs.parquet``: one row per combination and strategy: the swept values, the
+    replicate and the seed simulated, the run id and every summary figure, and the
+    per-vehicle time-loss difference to the combination's baseline run (``vs_baseline.*``)
+    when there is one."""
     runs_dir = out / RUNS_DIR
     summaries: dict[str, dict] = {}
     trips: dict[str, pd.DataFrame] = {}
@@ -229,7 +238,9 @@ def write_table(out: Path, sweep: Sweep, specs: Sequence[RunSpec]) -> Path:
             summaries[spec.id] = runs.read_summary(folder) if runs.is_complete(folder) else {}
         summary = summaries[spec.id]
         row = {"run_id": spec.id, "strategy": spec.strategy, "combination": spec.combination,
-               **spec.parameters(), **_flatten(summary)}  # fmt: skip
+               **spec.parameters(), REPLICATE_KEY: spec.replicate,
+               "seed": scenario_of(sweep, spec)["simulation"]["seed"],
+               **_flatten(summary)}  # fmt: skip
         base = baseline_of.get(spec.combination)
         if (base and base != spec.id and summary.get("status") not in (None, "failed")
                 and summaries.get(base, {}).get("status") not in (None, "failed")):  # fmt: skip

@@ -32,7 +32,7 @@ from dcpp_sumo.validate import check_keys as _check_keys
 from dcpp_sumo.validate import read_toml as _read_toml
 
 _TOP_KEYS = {"name", "description", "scenario", "strategies", "set", "grid", "sample",
-             "placement"}  # fmt: skip
+             "placement", "replicates"}  # fmt: skip
 _SAMPLE_KEYS = {"count", "seed"}
 _PLACEMENT_KEYS = {"mode", "count", "seed", "where"}
 PLACEMENT_KEY = "placement.lane"
@@ -51,6 +51,11 @@ INDEPENDENT: dict[str, tuple[str, ...]] = {
 class excepted: it stays part of every run's identity)."""
 VALIDATE_ALL_BELOW = 200
 """Sweeps with fewer combinations have every combination parsed before anything runs."""
+REPLICATE_KEY = "replicate"
+"""The column of a run's replicate number (0 .. replicates - 1) in listings and runs.parquet."""
+MAX_REPLICATES = 1000
+"""The most replicates a case may have."""
+MAX_SEED = 2**31 - 1
 
 
 @dataclass(frozen=True)
@@ -75,6 +80,7 @@ class Sweep:
     sample: tuple[int, int] | None  # (count, seed)
     placements: tuple[Placement, ...] | None
     vehicle_classes: Mapping[str, str]  # odd.profile value → the profile's vehicle class
+    replicates: int = 1  # seeds per case: replicate 0 has the case's seed, the others new ones
 
     @property
     def folder(self) -> Path:
@@ -83,13 +89,15 @@ class Sweep:
 
 @dataclass(frozen=True)
 class RunSpec:
-    """One run of a sweep: its id, strategy, combination number, the swept values (as written
-    in the sweep file) and the scenario document to simulate."""
+    """One run of a sweep: its id, strategy, combination number (one per case and replicate:
+    the runs of a combination are paired with its baseline), the swept values (as written in
+    the sweep file) and its replicate (0: the case's own seed)."""
 
     id: str
     strategy: str
     combination: int
     params: tuple[tuple[str, Any], ...]
+    replicate: int = 0
 
     def parameters(self) -> dict[str, Any]:
         return dict(self.params)
@@ -145,10 +153,21 @@ def _placement(sweep: Sweep, lane: str) -> Placement:
     return next(p for p in sweep.placements or () if p.lane == lane)
 
 
+def replicate_seed(seed: int, replicate: int) -> int:
+    """The seed of a case's replicate: the case's own for replicate 0, else the first 8 hex
+    digits of sha256("<seed>/<replicate>") as a number, modulo 2^31 - 1 (unrelated to the
+    seeds of the other cases and replicates, the same on every machine)."""
+    if replicate == 0:
+        return seed
+    digest = hashlib.sha256(f"{seed}/{replicate}".encode()).hexdigest()
+    return int(digest[:8], 16) % MAX_SEED
+
+
 def scenario_of(sweep: Sweep, spec: RunSpec) -> dict[str, Any]:
-    """The document to simulate for ``spec`` (its strategy only)."""
+    """The document to simulate for ``spec`` (its strategy only, its replicate's seed)."""
     doc = document(sweep, spec.params)
     doc["simulation"]["strategies"] = [spec.strategy]
+    doc["simulation"]["seed"] = replicate_seed(doc["simulation"]["seed"], spec.replicate)
     return doc
 
 
@@ -252,14 +271,18 @@ def combinations(sweep: Sweep) -> list[tuple[tuple[str, Any], ...]]:
 
 
 def expand(sweep: Sweep) -> list[RunSpec]:
-    """One RunSpec per combination and strategy (shared runs appear once per combination
-    with the same id; :func:`unique_runs` keeps one of each)."""
+    """One RunSpec per combination, replicate and strategy (shared runs appear once per
+    combination with the same id; :func:`unique_runs` keeps one of each). Replicate r of
+    combination i is combination number ``i * replicates + r``; replicate 0's ids are those
+    of the sweep without replicates."""
     bases = _identity_parts(sweep)
     out = []
     for i, params in enumerate(combinations(sweep)):
-        for strategy in sweep.strategies:
-            out.append(RunSpec(_run_id(strategy, bases[strategy], params, sweep), strategy, i,
-                               params))  # fmt: skip
+        for r in range(sweep.replicates):
+            own = (*params, (REPLICATE_KEY, r)) if r else params
+            for strategy in sweep.strategies:
+                run_id = _run_id(strategy, bases[strategy], own, sweep)
+                out.append(RunSpec(run_id, strategy, i * sweep.replicates + r, params, r))
     return out
 
 
@@ -370,8 +393,16 @@ def _sample(value: Any, source: Path) -> tuple[int, int] | None:
     return count, seed
 
 
-def load_sweep(path: str | Path) -> Sweep:
-    """Read and validate a sweep file.
+def _replicates(value: Any, source: Path, key: str = "replicates") -> int:
+    if value is None:
+        return 1
+    if not isinstance(value, int) or isinstance(value, bool) or not 1 <= value <= MAX_REPLICATES:
+        raise _fail(source, key, f"must be an integer from 1 to {MAX_REPLICATES}, got {value!r}")
+    return value
+
+
+def load_sweep(path: str | Path, replicates: int | None = None) -> Sweep:
+    """Read and validate a sweep file; ``replicates`` (``--replicates``) replaces the file's.
 
     Raises
     ------
@@ -419,8 +450,17 @@ def load_sweep(path: str | Path) -> Sweep:
         sample=_sample(data.get("sample"), source),
         placements=_placements(placement, base, source) if placement is not None else None,
         vehicle_classes={},
+        replicates=_replicates(data.get("replicates"), source),
     )
+    if replicates is not None:
+        sweep = with_replicates(sweep, replicates)
     return _validated(sweep, source)
+
+
+def with_replicates(sweep: Sweep, replicates: Any) -> Sweep:
+    """``sweep`` with ``replicates`` seeds per case (validated as ``--replicates``)."""
+    count = _replicates(replicates, sweep.source, "--replicates")
+    return Sweep(**{**sweep.__dict__, "replicates": count})
 
 
 def _validated(sweep: Sweep, source: Path) -> Sweep:
@@ -442,7 +482,12 @@ def _validated(sweep: Sweep, source: Path) -> Sweep:
 
 
 def iter_rows(sweep: Sweep, specs: Sequence[RunSpec]) -> Iterator[dict[str, Any]]:
-    """The dry-run listing: one row per run spec (id, strategy, combination, swept values)."""
+    """The dry-run listing: one row per run spec (id, strategy, combination, swept values;
+    with replicates, the replicate and its seed)."""
     for spec in specs:
-        yield {"run_id": spec.id, "strategy": spec.strategy, "combination": spec.combination,
+        row = {"run_id": spec.id, "strategy": spec.strategy, "combination": spec.combination,
                **spec.parameters()}  # fmt: skip
+        if sweep.replicates > 1:
+            row[REPLICATE_KEY] = spec.replicate
+            row["seed"] = scenario_of(sweep, spec)["simulation"]["seed"]
+        yield row
