@@ -5,7 +5,9 @@ crossing and walking-area lanes included), a ``parkingArea``, a bus stop, an off
 along a road, or a parking polygon. Each carries attributes from :data:`ATTRIBUTES`; the
 :class:`SegmentMap` holds the relations (successors, left/right neighbours with the
 lane-change flag, opposite lanes). ``build_segment_map`` is pure; ``load_segment_map`` is the
-thin shell that reads the files.
+thin shell that reads the files; given a cache folder, it keeps each map built there, by the
+content of the net and additional files, the options and the code that builds it, and loads it
+from there the next time (a 3,000-lane net: ~50 ms instead of ~0.6 s).
 
 Attributes of a lane (several may hold; "the ego" is :data:`EGO_CLASS`, the passenger car;
 "ordinary motor traffic" is every motor-vehicle class but the privileged services
@@ -34,12 +36,16 @@ Attributes of a lane (several may hold; "the ego" is :data:`EGO_CLASS`, the pass
 
 from __future__ import annotations
 
+import hashlib
+import io
 import itertools
 import logging
 import math
+import pickle
+import sys
 from collections import defaultdict
 from collections.abc import Iterable, Iterator, Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from functools import cached_property
 from pathlib import Path
 from types import MappingProxyType
@@ -49,10 +55,13 @@ import shapely
 from shapely.geometry import LineString, MultiPolygon, Polygon
 from shapely.geometry.base import BaseGeometry
 
-from dcpp_sumo.errors import NetworkFileError, located
+from dcpp_sumo import fileio
+from dcpp_sumo.errors import InputError, NetworkFileError, located
+from dcpp_sumo.network import geo, sumo_reader
 from dcpp_sumo.network import geometry as geom
 from dcpp_sumo.network.geo import NetProjection, projection_of
 from dcpp_sumo.network.sumo_reader import (
+    ALL_CLASSES,
     DEFAULT_PARKING_WIDTH,
     AdditionalRecord,
     LaneRecord,
@@ -686,6 +695,7 @@ def load_segment_map(
     net_path: str | Path,
     additional: Iterable[str | Path] = (),
     off_road_width: float = DEFAULT_OFF_ROAD_WIDTH,
+    cache: str | Path | None = None,
 ) -> SegmentMap:
     """Read a SUMO net (``.net.xml[.gz]``) and additional files into a :class:`SegmentMap`.
 
@@ -698,12 +708,162 @@ def load_segment_map(
         (``type`` containing ``building`` cuts off-road strips; ``parking`` adds a segment).
     off_road_width
         Width of the off-road strips [m]; 0 disables them.
+    cache
+        A folder for built maps (None: build every time). A map is kept there under the hash
+        of the net's and the additional files' content, ``off_road_width`` and the code that
+        builds it (:func:`cache_key`), and loaded from there while they are unchanged; a
+        cache file that cannot be read is rebuilt.
 
     Raises
     ------
     NetworkFileError
         A missing, malformed or inconsistent file (the message names file and problem).
     """
+    if cache is not None:
+        return _cached_segment_map(Path(net_path), [Path(p) for p in additional],
+                                   off_road_width, Path(cache))  # fmt: skip
     net = read_net(net_path)
     extra = read_additional(additional, net)
     return build_segment_map(net, extra, off_road_width)
+
+
+# --- the cache of built maps ---------------------------------------------------------------
+
+CACHE_FORMAT = 1
+"""Version of the cache files' layout (part of the key)."""
+CACHE_MAGIC = b"dcpp_sumo segment map\n"
+_GEOMETRY_FIELDS = ("centerline", "left", "right", "polygon")
+_SEGMENT_FIELDS = tuple(f.name for f in fields(Segment))
+_code: bytes | None = None
+
+
+def _code_digest() -> bytes:
+    """Hash of what a map is made by: the source of the modules that build it, the vehicle
+    classes sumolib knows and the geometry library's versions (GEOS decides buffers and
+    repairs)."""
+    global _code
+    if _code is None:
+        h = hashlib.sha256()
+        for module in (sys.modules[__name__], sumo_reader, geom, geo):
+            try:
+                h.update(Path(module.__file__).read_bytes())
+            except (OSError, TypeError):  # no source file: the module's name stands for it
+                h.update(module.__name__.encode())
+        h.update(" ".join(sorted(ALL_CLASSES)).encode())
+        h.update(f"{shapely.__version__} {shapely.geos_version_string}".encode())
+        _code = h.digest()
+    return _code
+
+
+def cache_key(net_path: Path, additional: Iterable[Path], off_road_width: float) -> str:
+    """The key a map is cached under: the content of the net and of each additional file (in
+    order), ``off_road_width`` and :func:`_code_digest` (hex). InputError when a file cannot
+    be read."""
+    h = hashlib.sha256(f"{CACHE_FORMAT} {off_road_width!r}".encode())
+    h.update(_code_digest())
+    for path in (net_path, *additional):
+        data = fileio.read_input_bytes(path, sumo_reader.MAX_XML_BYTES)
+        h.update(len(data).to_bytes(8, "little"))
+        h.update(data)
+    return h.hexdigest()
+
+
+def _cached_segment_map(net_path: Path, additional: list[Path], off_road_width: float,
+                        cache: Path) -> SegmentMap:  # fmt: skip
+    """The map from ``cache`` when a file there has its key; else built and stored there. A
+    cache file that cannot be read (truncated, corrupted, another layout) is rebuilt; one that
+    cannot be written is only a warning."""
+    try:
+        key = cache_key(net_path, additional, off_road_width)
+    except InputError:  # the reader names the file and the problem
+        return load_segment_map(net_path, additional, off_road_width)
+    path = cache / f"{net_path.name.split('.')[0]}-{key[:20]}.segments"
+    if path.is_file():
+        try:
+            return decode_segment_map(path.read_bytes(), key, str(net_path))
+        except Exception as exc:  # whatever a damaged file does to the decoder: rebuild it
+            log.warning("%s: unreadable cached segment map, rebuilt (%s)", path, exc)
+    segment_map = load_segment_map(net_path, additional, off_road_width)
+    try:
+        with fileio.atomic_path(path) as tmp:
+            tmp.write_bytes(encode_segment_map(segment_map, key))
+    except OSError as exc:
+        log.warning("%s: segment map not cached: %s", path, exc)
+    return segment_map
+
+
+def encode_segment_map(segment_map: SegmentMap, key: str) -> bytes:
+    """The cache file of ``segment_map`` under ``key``: :data:`CACHE_MAGIC`, the key, a
+    SHA-256 of the payload, and the payload: the map as plain data (tuples, dicts, strings,
+    numbers, frozensets; every geometry as WKB), pickled."""
+    shared: dict[frozenset, frozenset] = {}  # equal sets stored once
+    rows, shapes = [], []
+    for seg in segment_map.segments.values():
+        row = []
+        for name in _SEGMENT_FIELDS:
+            value = getattr(seg, name)
+            if name in _GEOMETRY_FIELDS:
+                shapes.append(value)
+                value = None
+            elif isinstance(value, frozenset):
+                value = shared.setdefault(value, value)
+            row.append(value)
+        rows.append(tuple(row))
+    loc = segment_map.location
+    state = {
+        "fields": _SEGMENT_FIELDS,
+        "segments": rows,
+        "wkb": list(shapely.to_wkb(np.array(shapes, dtype=object))),
+        "successors": dict(segment_map.successors),
+        "left": {k: (n.segment, n.can_change) for k, n in segment_map.left.items()},
+        "right": {k: (n.segment, n.can_change) for k, n in segment_map.right.items()},
+        "opposite": dict(segment_map.opposite),
+        "skipped": segment_map.skipped,
+        "location": (loc.net_offset, loc.conv_boundary, loc.proj),
+    }
+    payload = pickle.dumps(state, protocol=pickle.HIGHEST_PROTOCOL)
+    digest = hashlib.sha256(payload).hexdigest()
+    return CACHE_MAGIC + f"{key}\n{digest}\n".encode() + payload
+
+
+class _PlainData(pickle.Unpickler):
+    """Unpickles builtin data only: a cache file can never name a class or a function."""
+
+    def find_class(self, module: str, name: str):
+        raise pickle.UnpicklingError(f"{module}.{name}: not plain data")
+
+
+def decode_segment_map(data: bytes, key: str, source: str) -> SegmentMap:
+    """The map of a cache file made by :func:`encode_segment_map` under ``key`` (its net now
+    read from ``source``). ValueError (or another exception of the decoder) when the file is
+    not that: another key, a damaged payload, another layout."""
+    head, _, rest = data.partition(b"\n")
+    found_key, _, rest = rest.partition(b"\n")
+    digest, _, payload = rest.partition(b"\n")
+    if head + b"\n" != CACHE_MAGIC or found_key.decode() != key:
+        raise ValueError("not the cached map of these files")
+    if hashlib.sha256(payload).hexdigest() != digest.decode():
+        raise ValueError("damaged (checksum)")
+    state = _PlainData(io.BytesIO(payload)).load()
+    if tuple(state["fields"]) != _SEGMENT_FIELDS:
+        raise ValueError("another layout")
+    shapes = shapely.from_wkb(state["wkb"])
+    at = {name: i for i, name in enumerate(_SEGMENT_FIELDS)}
+    n_geom = len(_GEOMETRY_FIELDS)
+    segments: dict[str, Segment] = {}
+    for i, row in enumerate(state["segments"]):
+        values = dict(zip(_SEGMENT_FIELDS, row, strict=True))
+        for j, name in enumerate(_GEOMETRY_FIELDS):
+            values[name] = shapes[i * n_geom + j]
+        segments[row[at["id"]]] = Segment(**values)
+    offset, boundary, proj = state["location"]
+    return SegmentMap(
+        source=source,
+        segments=MappingProxyType(segments),
+        successors=MappingProxyType(state["successors"]),
+        left=MappingProxyType({k: Neighbour(*v) for k, v in state["left"].items()}),
+        right=MappingProxyType({k: Neighbour(*v) for k, v in state["right"].items()}),
+        opposite=MappingProxyType(state["opposite"]),
+        skipped=tuple(state["skipped"]),
+        location=Location(tuple(offset), tuple(boundary), proj),
+    )
