@@ -80,7 +80,22 @@ def _lanelet2_graph(segment_map, directory: Path):
     return lanelet_map, graph, export, list(errors), load_s, _ms(t0)
 
 
-def measure(name: str, path: Path, pairs: int, seed: int) -> dict:
+def _time_ours(area, start, target) -> tuple[float, list | None]:
+    t0 = time.perf_counter()
+    try:
+        found = find_routes(area, start, target, k=K)
+    except NoRoute:
+        found = None
+    return _ms(t0), found
+
+
+def _time_lanelet2(graph, a, b) -> tuple[float, object]:
+    t0 = time.perf_counter()
+    found = graph.shortestPath(a, b)
+    return _ms(t0), found
+
+
+def measure(name: str, path: Path, pairs: int, seed: int, repeat: int = 3) -> dict:
     segment_map = load_segment_map(path)
     profile = odd.load_profile(ROOT / "odd_profiles" / f"{PROFILE}.toml")
     area = calculate_drivable_area(segment_map, update_map(segment_map, []), profile)
@@ -103,7 +118,9 @@ def measure(name: str, path: Path, pairs: int, seed: int) -> dict:
     theirs: list[float] = []
     routes: Counter = Counter()
     skipped: Counter = Counter()
-    first_call_ms = None
+    a = lanes[0]
+    # the first call builds the cached graph of the map and profile: timed apart
+    first_call_ms = round(_time_ours(area, Location(a, 0.0), Location(a, 1.0))[0], 2)
     gc.collect()
     for attempt in range(50 * pairs):
         if len(ours) == pairs:
@@ -111,26 +128,22 @@ def measure(name: str, path: Path, pairs: int, seed: int) -> dict:
         a, b = rng.sample(lanes, 2)
         start = Location(a, segment_map[a].length / 2.0)
         target = Location(b, segment_map[b].length / 2.0)
-        timed = {}
-        for tool in ("ours", "lanelet2") if attempt % 2 == 0 else ("lanelet2", "ours"):
-            t0 = time.perf_counter()
-            if tool == "ours":
-                try:
-                    found = find_routes(area, start, target, k=K)
-                except NoRoute:
-                    found = None
-            else:
-                found = graph.shortestPath(lanelets[a], lanelets[b])
-            timed[tool] = (_ms(t0), found)
-        if first_call_ms is None:  # builds the cached graph of the map and profile
-            first_call_ms = round(timed["ours"][0], 2)
+        runs = {
+            "ours": lambda: _time_ours(area, start, target),  # noqa: B023 - called right away
+            "lanelet2": lambda: _time_lanelet2(graph, lanelets[a], lanelets[b]),  # noqa: B023
+        }
+        timed: dict[str, list] = {"ours": [], "lanelet2": []}
+        for r in range(repeat):  # interleaved, the order alternating
+            for tool in ("ours", "lanelet2") if (attempt + r) % 2 == 0 else ("lanelet2", "ours"):
+                timed[tool].append(runs[tool]())
+            if timed["ours"][-1][1] is None or timed["lanelet2"][-1][1] is None:
+                break
+        if len(timed["ours"]) < repeat:
+            skipped["no_route" if timed["ours"][-1][1] is None else "lanelet2_no_path"] += 1
             continue
-        if timed["ours"][1] is None or timed["lanelet2"][1] is None:
-            skipped["no_route" if timed["ours"][1] is None else "lanelet2_no_path"] += 1
-            continue
-        ours.append(timed["ours"][0])
-        theirs.append(timed["lanelet2"][0])
-        routes[len(timed["ours"][1])] += 1
+        ours.append(min(ms for ms, _ in timed["ours"]))
+        theirs.append(min(ms for ms, _ in timed["lanelet2"]))
+        routes[len(timed["ours"][0][1])] += 1
     ours_median, theirs_median = statistics.median(ours), statistics.median(theirs)
     return {
         "bench": "phase1_lanelet2",
@@ -143,6 +156,7 @@ def measure(name: str, path: Path, pairs: int, seed: int) -> dict:
         "k": K,
         "profile": PROFILE,
         "seed": seed,
+        "repeat": repeat,
         "routes_found": {str(n): routes[n] for n in sorted(routes)},
         "ours_median_ms": round(ours_median, 3),
         "ours_p95_ms": _p95(ours),
@@ -164,6 +178,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--networks", type=Path, default=ROOT.parent / "shared" / "networks")
     parser.add_argument("--pairs", type=int, default=200, help="timed pairs per network")
     parser.add_argument("--seed", type=int, default=1)
+    parser.add_argument("--repeat", type=int, default=3, help="timings per pair and tool (min)")
     parser.add_argument("--only", nargs="+", choices=list(NETWORKS), default=list(NETWORKS))
     args = parser.parse_args(argv)
     lines = []
@@ -173,7 +188,7 @@ def main(argv: list[str] | None = None) -> int:
             print(f"{name}: {NETWORKS[name]} not found under --networks, skipped", file=sys.stderr)
             continue
         t0 = time.perf_counter()
-        line = measure(name, path, args.pairs, args.seed)
+        line = measure(name, path, args.pairs, args.seed, args.repeat)
         line["seconds"] = round(time.perf_counter() - t0, 1)
         lines.append(line)
         print(json.dumps(line), flush=True)

@@ -28,7 +28,7 @@ from __future__ import annotations
 import heapq
 import itertools
 import math
-from collections.abc import Iterator, Mapping
+from collections.abc import Callable, Iterator, Mapping
 from typing import NamedTuple
 
 import networkx as nx
@@ -60,7 +60,13 @@ def weighted(graph: nx.DiGraph | Weighted, weight: str = "weight") -> Weighted:
 class LazyDijkstra:
     """Distances from (or, ``reverse``, to) ``origin`` and next hops, settled lazily: only as
     far as a query needs. Of two nodes at the same distance the smaller is settled first, and
-    of two equally short hops the one to the smaller node is kept."""
+    of two equally short hops the one to the smaller node is kept.
+
+    ``complete``: a function giving every node's distance at once (a mapping of the reachable
+    nodes; e.g. a compiled Dijkstra on the same weights), called once more than
+    ``complete_after`` nodes are settled: the search is then done, and the next hops of the
+    nodes it settled are found when asked for (:meth:`hop`), by the same rule.
+    """
 
     def __init__(
         self,
@@ -68,14 +74,19 @@ class LazyDijkstra:
         origin,
         weight: str = "weight",
         reverse: bool = False,
+        complete: Callable[[], Mapping] | None = None,
+        complete_after: int = 0,
     ):
         adjacency = weighted(graph, weight)
         self._adjacent = adjacency.pred if reverse else adjacency.succ
+        self._away = adjacency.succ if reverse else adjacency.pred
         self.dist: dict = {}  # settled nodes only
         self.nxt: dict = {}  # reverse: the next hop towards the origin; else the previous one
         self._best = {origin: 0.0}
         self._hop: dict = {}
         self._heap = [(0.0, origin)]
+        self._origin = origin
+        self._complete, self._complete_after = complete, complete_after
 
     @property
     def radius(self) -> float:
@@ -87,6 +98,9 @@ class LazyDijkstra:
         heap, best, dist, nxt, hop = self._heap, self._best, self.dist, self.nxt, self._hop
         adjacent, pop, push = self._adjacent, heapq.heappop, heapq.heappush
         while node not in dist and heap and heap[0][0] <= limit:
+            if self._complete is not None and len(dist) > self._complete_after:
+                self._finish()
+                break
             d, v = pop(heap)
             if v in dist:
                 continue
@@ -104,6 +118,22 @@ class LazyDijkstra:
                     hop[u] = v  # as short: the smaller hop
         return node in dist
 
+    def _finish(self) -> None:
+        """Every distance from :attr:`_complete`; nothing left to settle."""
+        found = self._complete()
+        self._complete = None
+        self.dist.update(found)
+        self._heap.clear()
+
+    def hop(self, node):
+        """The next hop of a settled node (towards the origin when ``reverse``)."""
+        found = self.nxt.get(node)
+        if found is None and node != self._origin:
+            dist = self.dist
+            found = min((dist[v] + w, v) for v, w in self._away[node].items() if v in dist)[1]
+            self.nxt[node] = found
+        return found
+
     def settle_within(self, limit: float) -> None:
         """Settle every node at most ``limit`` away; :attr:`radius` is then above it."""
         self.settle(_NEVER, limit)
@@ -116,8 +146,15 @@ _NEVER = object()
 class ReverseDijkstra(LazyDijkstra):
     """Distances to ``target`` and next hops towards it, settled lazily."""
 
-    def __init__(self, graph: nx.DiGraph | Weighted, target, weight: str = "weight") -> None:
-        super().__init__(graph, target, weight, reverse=True)
+    def __init__(
+        self,
+        graph: nx.DiGraph | Weighted,
+        target,
+        weight: str = "weight",
+        complete: Callable[[], Mapping] | None = None,
+        complete_after: int = 0,
+    ) -> None:
+        super().__init__(graph, target, weight, True, complete, complete_after)
 
 
 def reverse_dijkstra(
@@ -126,24 +163,24 @@ def reverse_dijkstra(
     """Distance of every node to ``target`` and its next hop on a shortest path there."""
     tree = ReverseDijkstra(graph, target, weight)
     tree.settle_within(_INF)
-    return tree.dist, tree.nxt
+    return tree.dist, {n: tree.hop(n) for n in tree.dist if n != target}
 
 
 class _TreePaths:
     """Tree paths to the target, as tuples, memoised: every node's shares its tail's."""
 
-    def __init__(self, nxt: dict, target) -> None:
-        self._nxt, self._paths = nxt, {target: (target,)}
+    def __init__(self, tree: LazyDijkstra, target) -> None:
+        self._hop, self._paths = tree.hop, {target: (target,)}
 
     def __call__(self, node) -> tuple:
         paths = self._paths
         found = paths.get(node)
         if found is not None:
             return found
-        chain, nxt = [], self._nxt
+        chain, hop = [], self._hop
         while node not in paths:
             chain.append(node)
-            node = nxt[node]
+            node = hop(node)
         tail = paths[node]
         for node in reversed(chain):
             tail = (node, *tail)
@@ -153,17 +190,19 @@ class _TreePaths:
 
 class _Detours:
     """The shortest path from a node to the target that avoids a set of nodes (A* on the
-    tree's exact distances to the target, a consistent heuristic), remembered by the avoided
-    nodes the search met (``reason``): a search that failed reached only nodes whose every
-    way on runs into those, so they are dead whenever they are avoided again; a path found
-    is the answer again wherever they are avoided and the path is not."""
+    tree's exact distances to the target, a consistent heuristic), run only as far as the
+    enumeration needs (:class:`_Detour`), and remembered by the avoided nodes it met
+    (``reason``): a search that failed reached only nodes whose every way on runs into those,
+    so they are dead whenever they are avoided again; a path found is the answer again
+    wherever they are avoided and the path is not."""
 
     def __init__(self, tree: LazyDijkstra, succ: Mapping, target) -> None:
         self._tree, self._succ, self._target = tree, succ, target
         self._dead: list[tuple[frozenset, set]] = []  # (reason, the nodes the search reached)
         self._found: dict = {}  # start -> [(reason, cost, nodes)]
 
-    def __call__(self, start, banned: set) -> tuple[float, tuple] | None:
+    def __call__(self, start, banned: set) -> tuple[float, tuple] | _Detour | None:
+        """A detour remembered (cost, nodes), None (none can exist), or a search to run."""
         for reason, cost, nodes in self._found.get(start, ()):
             if reason <= banned and banned.isdisjoint(nodes):
                 return cost, nodes
@@ -175,45 +214,69 @@ class _Detours:
                     return None
                 dead |= reached
                 reasons |= reason
-        found, reached, met, met_dead = self._search(start, banned, dead)
-        if met_dead:
-            met |= reasons
-        if found is None:
-            self._dead.append((frozenset(met), reached))
-        else:
-            self._found.setdefault(start, []).append((frozenset(met), *found))
-        return found
+        return _Detour(self, start, banned, dead, reasons)
 
-    def _search(self, start, banned: set, dead: set):
-        """(cost and nodes or None, nodes reached, avoided nodes met, whether dead ones were)."""
-        tree, succ, target = self._tree, self._succ, self._target
-        dist, pop, push = tree.dist, heapq.heappop, heapq.heappush
-        cost = {start: 0.0}
-        came: dict = {}
-        closed: set = set()
-        met: set = set()
-        met_dead = False
-        heap = [(dist[start], start)]
+    def record(self, search: _Detour, found: tuple[float, tuple] | None) -> None:
+        met = search.met | search.reasons if search.met_dead else search.met
+        if found is None:
+            self._dead.append((frozenset(met), search.closed))
+        else:
+            self._found.setdefault(search.start, []).append((frozenset(met), *found))
+
+
+class _Detour:
+    """One A* search of :class:`_Detours`, resumable: :meth:`run` stops once the cheapest
+    detour left would cost more than a limit."""
+
+    def __init__(self, owner: _Detours, start, banned: set, dead: set, reasons: set) -> None:
+        self._owner, self.start, self._banned, self._dead = owner, start, banned, dead
+        self.reasons = reasons
+        self._cost = {start: 0.0}
+        self._came: dict = {}
+        self.closed: set = set()
+        self.met: set = set()  # avoided nodes met
+        self.met_dead = False  # whether nodes known dead were met
+        self._heap = [(owner._tree.dist[start], start)]
+
+    def run(self, limit: float) -> tuple[float, tuple] | float | None:
+        """(cost, nodes) of the detour, None when there is none, or (not known yet: every
+        detour costs more than ``limit``) the least it can cost. Each run closes a node at
+        least, so a search resumed under the same key gets on."""
+        owner = self._owner
+        tree, succ, target = owner._tree, owner._succ, owner._target
+        dist, pop, push, heap = tree.dist, heapq.heappop, heapq.heappush, self._heap
+        cost, came, closed, banned, dead = (
+            self._cost,
+            self._came,
+            self.closed,
+            self._banned,
+            self._dead,
+        )
+        settled = len(closed)
         while heap:
+            if heap[0][0] > limit and len(closed) > settled:  # (one node at least per run)
+                return heap[0][0]
             _, a = pop(heap)
             if a in closed:
                 continue
             if a == target:
                 nodes = [a]
-                while a != start:
+                while a != self.start:
                     a = came[a]
                     nodes.append(a)
-                return (cost[target], tuple(reversed(nodes))), closed, met, met_dead
+                found = (cost[target], tuple(reversed(nodes)))
+                owner.record(self, found)
+                return found
             closed.add(a)
             ca = cost[a]
             for b, w in succ[a].items():
                 if b in closed:
                     continue
                 if b in banned:
-                    met.add(b)
+                    self.met.add(b)
                     continue
                 if b in dead:
-                    met_dead = True
+                    self.met_dead = True
                     continue
                 if b not in dist and not tree.settle(b):
                     continue  # no way from b to the target at all
@@ -224,7 +287,8 @@ class _Detours:
                     push(heap, (cb + dist[b], b))
                 elif cb == cost_b and a < came[b]:
                     came[b] = a  # as short: the smaller predecessor
-        return None, closed, met, met_dead
+        owner.record(self, None)
+        return None
 
 
 def _insert(heap: tuple | None, node: tuple) -> tuple:
@@ -241,11 +305,11 @@ def _insert(heap: tuple | None, node: tuple) -> tuple:
 
 
 class _Sidetracks:
-    """Per node u, its sidetracks ``(delta, v, w, exact)`` sorted by ``delta = w + dist[v] -
-    dist[u]`` and v (a lower bound of delta where v is not settled yet: ``w + radius -
-    dist[u]``, ``exact`` False); and Eppstein's heap H_T(u) of the best sidetrack of every
-    node on u's tree path, keyed ``(delta, u)``, persistent (it shares H_T of the next hop),
-    both built when first asked for."""
+    """Per node u, its sidetracks ``(delta, v, w, far, exact)`` sorted by ``delta = w + far -
+    dist[u]`` and v, where ``far`` is ``dist[v]`` (``exact``) or, v not settled yet, a lower
+    bound of it (the radius); and Eppstein's heap H_T(u) of the best sidetrack of every node
+    on u's tree path (items: u and that sidetrack), keyed ``(delta, u)``, persistent (it
+    shares H_T of the next hop), both built when first asked for."""
 
     def __init__(self, tree: LazyDijkstra, succ: Mapping, target) -> None:
         self._tree, self._succ = tree, succ
@@ -256,7 +320,7 @@ class _Sidetracks:
         found = self._sorted.get(u)
         if found is None:
             tree = self._tree
-            dist, on_tree, radius = tree.dist, tree.nxt.get(u, _NEVER), tree.radius
+            dist, on_tree, radius = tree.dist, tree.hop(u), tree.radius
             base = dist[u]
             found = []
             for v, w in self._succ[u].items():
@@ -264,9 +328,9 @@ class _Sidetracks:
                     continue
                 dv = dist.get(v)
                 if dv is None:
-                    found.append((w + radius - base, v, w, False))
+                    found.append((w + radius - base, v, w, radius, False))
                 else:
-                    found.append((w + dv - base, v, w, True))
+                    found.append((w + dv - base, v, w, dv, True))
             found.sort()  # by delta, then v (unique)
             self._sorted[u] = found
         return found
@@ -275,20 +339,20 @@ class _Sidetracks:
         heaps = self._heaps
         if v in heaps:
             return heaps[v]
-        chain, nxt = [], self._tree.nxt
+        chain, hop = [], self._tree.hop
         while v not in heaps:
             chain.append(v)
-            v = nxt[v]
+            v = hop(v)
         heap = heaps[v]
         for u in reversed(chain):
             best = self.of(u)
             if best:
-                heap = _insert(heap, ((best[0][0], u), 1, u, None, None))
+                heap = _insert(heap, ((best[0][0], u), 1, (u, best[0]), None, None))
             heaps[u] = heap
         return heap
 
 
-_HEAP, _CHAIN, _SIDE, _PENDING, _DETOUR = range(5)
+_HEAP, _CHAIN, _SIDE, _PENDING, _DETOUR, _SEARCH = range(6)
 
 
 def shortest_simple_paths(
@@ -297,6 +361,8 @@ def shortest_simple_paths(
     target,
     weight: str = "weight",
     max_ratio: float = _INF,
+    complete: Callable[[], Mapping] | None = None,
+    complete_after: int = 0,
 ) -> Iterator[tuple[float, list]]:
     """Yield ``(cost, nodes)`` of the loopless source–target paths in increasing cost.
 
@@ -314,7 +380,8 @@ def shortest_simple_paths(
 
     ``max_ratio`` ends the enumeration at the first path costing more than that many times the
     shortest. The reverse Dijkstra is settled lazily: a sidetrack into a node not settled yet
-    waits in the heap under a lower bound of its cost until the search has to look at it.
+    waits in the heap under a lower bound of its cost until the search has to look at it;
+    ``complete`` and ``complete_after`` finish it at once (:class:`LazyDijkstra`).
 
     Raises
     ------
@@ -322,11 +389,11 @@ def shortest_simple_paths(
         When the target cannot be reached from the source.
     """
     adjacency = weighted(graph, weight)
-    tree = ReverseDijkstra(adjacency, target)
+    tree = ReverseDijkstra(adjacency, target, complete=complete, complete_after=complete_after)
     if not tree.settle(source):
         raise nx.NetworkXNoPath(f"no path from {source} to {target}")
     dist, succ = tree.dist, adjacency.succ
-    tree_path = _TreePaths(tree.nxt, target)
+    tree_path = _TreePaths(tree, target)
     sidetracks = _Sidetracks(tree, succ, target)
     detours = _Detours(tree, succ, target)
     counter = itertools.count()
@@ -343,9 +410,9 @@ def shortest_simple_paths(
         path = (nodes, index, cost, seq)
         first = sidetracks.heap(nodes[tree_from])
         if first is not None:
-            u = first[2]
-            tag = (*seq, (u, sidetracks.of(u)[0][1]))
-            push(heap, (cost + first[0][0], tag, next(counter), _HEAP, path, first))
+            u, (_, v, w, far, _) = first[2]
+            key = (cost - dist[u] + w) + far
+            push(heap, (key, (*seq, (u, v)), next(counter), _HEAP, path, first))
         return path
 
     def sidetrack(path: tuple, u, v, w: float, cost: float, tag: tuple) -> tuple | None:
@@ -356,13 +423,22 @@ def shortest_simple_paths(
             return None  # v lies before u: every path beginning so has a loop
         prefix = nodes[: at + 1]
         found = walk(prefix + tree_path(v), cost, at + 1, tag)
-        if found is None:  # v's tree path runs back into the prefix
-            detour = detours(v, set(prefix))
-            if detour is not None:
-                base = cost - dist[v]  # the prefix and the move to v
-                item = (base, detour[1])
-                push(heap, (base + detour[0], tag, next(counter), _DETOUR, prefix, item))
+        if found is None:  # v's tree path runs back into the prefix: a detour from v
+            detoured_from(prefix, cost - dist[v], detours(v, set(prefix)), tag)
         return found
+
+    def detoured_from(prefix: tuple, base: float, detour, tag: tuple) -> None:
+        """Push the detour (``base``: the prefix and the move to its start), or its search
+        run as far as the next entry's key."""
+        if isinstance(detour, _Detour):
+            search = detour
+            detour = search.run((heap[0][0] if heap else _INF) - base)
+            if isinstance(detour, float):  # not known yet: back under the least it can cost
+                item = (base, search)
+                push(heap, (base + detour, tag, next(counter), _SEARCH, prefix, item))
+                return
+        if detour is not None:
+            push(heap, (base + detour[0], tag, next(counter), _DETOUR, prefix, (base, detour[1])))
 
     def detoured(prefix: tuple, base: float, detour: tuple, cost: float, tag: tuple) -> tuple:
         """The prefix and the detour (up to where a tree path avoids both), with its
@@ -409,6 +485,10 @@ def shortest_simple_paths(
                 item = (u, v, w, base, tree.radius)
                 push(heap, (base + tree.radius, tag, next(counter), _PENDING, path, item))
             continue
+        if kind == _SEARCH:  # a detour's search, resumed
+            base, search = item
+            detoured_from(path, base, search, tag)
+            continue
         pops += 1
         if kind == _DETOUR:
             yield cost, list(detoured(path, *item, cost, tag))
@@ -418,24 +498,26 @@ def shortest_simple_paths(
             if found is not None:
                 yield cost, list(found[0])
             continue
+        # every key of a sidetrack (u, v) off a path: (its cost - dist[u] + w) + dist[v], so
+        # that one walk gets one cost whichever way it is reached
         seq, reached = path[3], path[2]
         if kind == _HEAP:  # a node of a heap H_T: its children, its u's best sidetrack
             for child in item[3:]:
                 if child is not None:
-                    u = child[2]
-                    t = (*seq, (u, sidetracks.of(u)[0][1]))
-                    push(heap, (reached + child[0][0], t, next(counter), _HEAP, path, child))
-            u, r = item[2], 0
+                    u, (_, v, w, far, _) = child[2]
+                    key = (reached - dist[u] + w) + far
+                    push(heap, (key, (*seq, (u, v)), next(counter), _HEAP, path, child))
+            u, r = item[2][0], 0
         else:  # _CHAIN: the r-th best sidetrack of u
             u, r = item
         options = sidetracks.of(u)
         if r + 1 < len(options):
-            t = (*seq, (u, options[r + 1][1]))
-            push(heap, (reached + options[r + 1][0], t, next(counter), _CHAIN, path, (u, r + 1)))
-        _, v, w, exact = options[r]
+            _, v, w, far, _ = options[r + 1]
+            key = (reached - dist[u] + w) + far
+            push(heap, (key, (*seq, (u, v)), next(counter), _CHAIN, path, (u, r + 1)))
+        _, v, w, far, exact = options[r]
         if not exact:  # its cost was a lower bound: settle v first
-            base = reached - dist[u] + w
-            item = (u, v, w, base, cost - base)
+            item = (u, v, w, reached - dist[u] + w, far)
             push(heap, (cost, tag, next(counter), _PENDING, path, item))
             continue
         found = sidetrack(path, u, v, w, cost, tag)

@@ -169,9 +169,9 @@ class _Graph:
     For building routes quickly: ``segment[n]``; ``params_at[n]`` (only the nodes with O+
     parameters); ``transitions[u][v]`` (only the moves with a transition); ``special``: the
     nodes whose id is not their segment's (pieces, oncoming lanes); ``spans[n]``: ``s0`` and
-    ``s1`` rounded as :attr:`Route.intervals` holds them. ``lock``: held while a search
-    re-weights the start node's moves in place (views of a cached graph share its lock: they
-    share its inner dicts).
+    ``s1`` rounded as :attr:`Route.intervals` holds them. ``free``: the cached graph without
+    obstacles (:func:`_bulk` may mirror it). ``lock``: held while a search re-weights the start
+    node's moves in place (views of a cached graph share its lock: they share its inner dicts).
     """
 
     node: Mapping[str, dict]
@@ -184,6 +184,7 @@ class _Graph:
     transitions: Mapping[str, dict[str, str]]
     special: frozenset[str]
     spans: Mapping[str, tuple[float, float]]
+    free: bool = False
     lock: threading.Lock = field(default_factory=threading.Lock, repr=False)
 
     def node_at(self, loc: Location) -> str:
@@ -448,7 +449,8 @@ def _free_graph(area: DrivableArea) -> _Graph:
     ):
         free = replace(area, overlay=_NO_OBSTACLES)
         usable = {sid for sid in m.segments if area.usable(sid)}
-        cached = (profile, area.params, area.preference, _graph_of(*_parts(free, usable)))
+        graph = replace(_graph_of(*_parts(free, usable)), free=True)
+        cached = (profile, area.params, area.preference, graph)
         per_map[id(profile)] = cached
     return cached[3]
 
@@ -536,13 +538,13 @@ def _drivable_graph(area: DrivableArea) -> _Graph:
     transitions = {u: moves for u, moves in transitions.items() if moves}
     special = (base.special - gone) | {n for n in new if n != segment[n]}
     return _Graph(node, data, succ, pred, all_pieces, segment, params_at, transitions, special,
-                  spans, base.lock)  # fmt: skip
+                  spans, False, base.lock)  # fmt: skip
 
 
 @contextmanager
-def _started(g: _Graph, source: str, start: Location, area: DrivableArea) -> Iterator[None]:
+def _started(g: _Graph, source: str, start: Location, area: DrivableArea) -> Iterator[dict]:
     """``g`` with the successor moves out of ``source`` counted from ``start``, in place and
-    under ``g.lock``; restored on leaving."""
+    under ``g.lock``; restored on leaving. Gives the weights it replaced, ``pred`` keys."""
     profile, attrs, out = area.profile, g.node[source], g.data[source]
     d = attrs["s1"] - start.pos
     weight = profile.w1 * d + profile.w2 / attrs["pref"]
@@ -553,10 +555,61 @@ def _started(g: _Graph, source: str, start: Location, area: DrivableArea) -> Ite
             for v in moves:
                 out[v] = {**out[v], "d": d, "weight": weight}
                 g.succ[source][v] = g.pred[v][source] = weight
-            yield
+            yield {(v, source): wp for v, _, _, wp in saved}
         finally:
             for v, e, ws, wp in saved:
                 out[v], g.succ[source][v], g.pred[v][source] = e, ws, wp
+
+
+COMPLETE_AFTER = 200
+"""Nodes the reverse Dijkstra settles in Python before a cached graph's is finished compiled."""
+
+_BULKS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+class _Bulk:
+    """A cached graph's reverse adjacency as a compressed sparse matrix, for scipy's compiled
+    Dijkstra: the same weights, so the same distances (:func:`dcpp_sumo.ksp.LazyDijkstra`)."""
+
+    def __init__(self, g: _Graph, replaced: Mapping[tuple[str, str], float]) -> None:
+        import numpy as np
+
+        names = list(g.node)
+        index = {n: i for i, n in enumerate(names)}
+        indptr, indices, data, pos = [0], [], [], {}
+        for v in names:
+            for u, w in g.pred[v].items():
+                pos[v, u] = len(data)
+                indices.append(index[u])
+                data.append(replaced.get((v, u), w))  # the weights without a start's
+            indptr.append(len(data))
+        self.names = np.array(names, dtype=object)
+        self.index, self.pos = index, pos
+        self.indptr = np.array(indptr, dtype=np.int32)
+        self.indices = np.array(indices, dtype=np.int32)
+        self.data = np.array(data, dtype=np.float64)
+
+    def distances(self, origin: str, moves: list[tuple[tuple[str, str], float]]) -> dict:
+        """Every node's distance to ``origin`` (reachable ones), with ``moves`` re-weighted."""
+        import numpy as np
+        from scipy.sparse import csr_matrix
+        from scipy.sparse.csgraph import dijkstra
+
+        data = self.data.copy()
+        for key, w in moves:
+            data[self.pos[key]] = w
+        n = len(self.names)
+        dist = dijkstra(csr_matrix((data, self.indices, self.indptr), shape=(n, n)),
+                        indices=self.index[origin])  # fmt: skip
+        reach = np.isfinite(dist)
+        return dict(zip(self.names[reach].tolist(), dist[reach].tolist(), strict=True))
+
+
+def _bulk(g: _Graph, replaced: Mapping[tuple[str, str], float]) -> _Bulk:
+    found = _BULKS.get(g)
+    if found is None:
+        found = _BULKS[g] = _Bulk(g, replaced)
+    return found
 
 
 def _start_at(cg: CostGraph, source: str, start: Location) -> None:
@@ -592,33 +645,68 @@ def _beside(m) -> Mapping[str, tuple[str, ...]]:
 
 
 def _route(g: _Graph, area: DrivableArea, nodes: list[str], start: Location, target: Location):
-    """The Route along ``nodes``: costs from the edge data, metres and ODD modifications."""
-    w1, data = area.profile.w1, g.data
-    edges = [data[u][v] for u, v in itertools.pairwise(nodes)]
-    intervals, rounded = _intervals(g, area, nodes, edges, start, target)
-    on = [
-        abs(b - a) if n.endswith(OPPOSITE) else max(b - a, 0.0)
-        for n, (a, b) in zip(nodes, intervals, strict=True)
-    ]
-    tail = on[-1]
-    dist_cost = w1 * (sum(e["d"] for e in edges) + tail)
-    pref_cost = sum(e["weight"] - w1 * e["d"] for e in edges)
+    """The Route along ``nodes``: costs from the edge data, metres and ODD modifications.
+
+    One pass over the moves: where each node is entered and left [m along its segment]. A
+    successor move leaves a node at its end and enters the next at its start. A sideways move
+    happens where both nodes lie side by side: as early as possible into a node that is at
+    least as preferred (back to the lane after a bypass, or a plain lane change), as late as
+    possible into a less preferred one (stay in the lane until the obstacle), so the O+
+    metres are the ones the bypass needs.
+    """
+    w1, attrs, data, spans = area.profile.w1, g.node, g.data, g.spans
+    rounded: list[tuple[float, float]] = []  # the intervals, to mm
+    on: list[float] = []  # metres driven on each node
     used: dict[str, list[float]] = {}
-    for e in edges:
+    d_sum = pref_sum = 0.0
+    entry, whole = start.pos, False  # whole: entered at its start by a successor move
+    u = nodes[0]
+    for v in itertools.islice(nodes, 1, None):
+        e, du = data[u][v], attrs[u]
+        d_sum += e["d"]
+        pref_sum += e["weight"] - w1 * e["d"]
         if e["transition"]:
             used.setdefault(e["transition"], [0.0, 0])[1] += 1
-    params_at = g.params_at
-    for node, metres in zip(nodes, on, strict=True):
-        for param in params_at.get(node, ()):
-            used.setdefault(param, [0.0, 0])[0] += metres
+        if e["move"] == "successor":
+            leave = du["s1"]
+            rounded.append(spans[u] if whole else (round(entry, 3), spans[u][1]))
+            on.append(max(leave - entry, 0.0))
+            entry, whole, u = attrs[v]["s0"], True, v
+            continue
+        dv = attrs[v]
+        su, sv = du["segment"], dv["segment"]
+        ends = sorted(_to_frame(area, sv, su, _BACK[e["frame"]], s) for s in (dv["s0"], dv["s1"]))
+        lo, hi = max(ends[0], du["s0"]), min(ends[1], du["s1"])
+        early = dv["pref"] >= du["pref"]
+        if not u.endswith(OPPOSITE):
+            leave = max(lo, min(entry, hi)) if early else hi
+            leave = max(leave, entry) if entry <= hi else hi
+            on.append(max(leave - entry, 0.0))
+        else:
+            leave = min(hi, max(entry, lo)) if early else lo
+            leave = min(leave, entry) if entry >= lo else lo
+            on.append(abs(leave - entry))
+        rounded.append((round(entry, 3), round(leave, 3)))
+        entry, whole, u = _to_frame(area, su, sv, e["frame"], leave), False, v
+    if len(nodes) == 1:
+        entry = start.pos
+    leave = max(target.pos, entry)
+    rounded.append((round(entry, 3), round(leave, 3)))
+    on.append(abs(leave - entry) if u.endswith(OPPOSITE) else max(leave - entry, 0.0))
+    if g.params_at:
+        params_at = g.params_at
+        for node, metres in zip(nodes, on, strict=True):
+            for param in params_at.get(node, ()):
+                used.setdefault(param, [0.0, 0])[0] += metres
+    dist_cost = w1 * (d_sum + on[-1])
     mods = tuple(OddModification(p, round(v[0], 2), int(v[1])) for p, v in sorted(used.items()))
     segments = tuple(dict.fromkeys(map(g.segment.__getitem__, nodes)))
     return Route(
         tuple(nodes),
         segments,
-        dist_cost + pref_cost,
+        dist_cost + pref_sum,
         dist_cost,
-        pref_cost,
+        pref_sum,
         round(sum(on), 2),
         mods,
         tuple(rounded),
@@ -647,56 +735,6 @@ def _signature(g: _Graph, nodes: list[str]) -> tuple[frozenset[str], frozenset[s
 
 
 _BACK = {"same": "same", "reverse": "reverse", "to_host": "from_host", "from_host": "to_host"}
-
-
-def _intervals(
-    g: _Graph,
-    area: DrivableArea,
-    nodes: list[str],
-    edges: list[dict],
-    start: Location,
-    target: Location,
-) -> tuple[list, list]:
-    """Where each node is entered and left [m along its segment], in driving order, and the
-    same rounded to mm.
-
-    A successor move leaves a node at its end and enters the next at its start. A sideways
-    move happens where both nodes lie side by side: as early as possible into a node that is
-    at least as preferred (back to the lane after a bypass, or a plain lane change), as late
-    as possible into a less preferred one (stay in the lane until the obstacle), so the O+
-    metres are the ones the bypass needs.
-    """
-    attrs, spans = g.node, g.spans
-    entry = start.pos
-    whole = False  # entered at its start by a successor move
-    out, rounded = [], []
-    for u, v, e in zip(nodes, nodes[1:], edges):  # noqa: B905 - one edge fewer than nodes
-        du = attrs[u]
-        if e["move"] == "successor":
-            out.append((entry, du["s1"]))
-            rounded.append(spans[u] if whole else (round(entry, 3), spans[u][1]))
-            entry, whole = attrs[v]["s0"], True
-            continue
-        dv = attrs[v]
-        su, sv = du["segment"], dv["segment"]
-        ends = sorted(_to_frame(area, sv, su, _BACK[e["frame"]], s) for s in (dv["s0"], dv["s1"]))
-        lo, hi = max(ends[0], du["s0"]), min(ends[1], du["s1"])
-        forward = not u.endswith(OPPOSITE)
-        early = dv["pref"] >= du["pref"]
-        if forward:
-            leave = max(lo, min(entry, hi)) if early else hi
-            leave = max(leave, entry) if entry <= hi else hi
-        else:
-            leave = min(hi, max(entry, lo)) if early else lo
-            leave = min(leave, entry) if entry >= lo else lo
-        out.append((entry, leave))
-        rounded.append((round(entry, 3), round(leave, 3)))
-        entry, whole = _to_frame(area, su, sv, e["frame"], leave), False
-    last = attrs[nodes[-1]]["s0"] if len(nodes) > 1 else start.pos
-    first = entry if len(nodes) > 1 else last
-    out.append((first, max(target.pos, first)))
-    rounded.append((round(out[-1][0], 3), round(out[-1][1], 3)))
-    return out, rounded
 
 
 def _distinct(
@@ -853,9 +891,21 @@ def _search(
         return [_route(g, area, [source], start, target)]
     routes: list[Route] = []
     accepted: list[tuple[frozenset[str], frozenset[str]]] = []
-    with _started(g, source, start, area) if at_start else nullcontext():
+    with _started(g, source, start, area) if at_start else nullcontext({}) as replaced:
+        complete = None
+        if g.free:  # a cached graph: far searches finish the reverse Dijkstra compiled
+
+            def complete() -> dict[str, float]:
+                moves = [((v, source), g.pred[v][source]) for v in g.succ[source]]
+                return _bulk(g, replaced).distances(sink, moves)
+
         paths = ksp.shortest_simple_paths(
-            ksp.Weighted(g.succ, g.pred), source, sink, max_ratio=max_ratio
+            ksp.Weighted(g.succ, g.pred),
+            source,
+            sink,
+            max_ratio=max_ratio,
+            complete=complete,
+            complete_after=COMPLETE_AFTER,
         )
         try:
             for examined, (_, path) in enumerate(paths):
