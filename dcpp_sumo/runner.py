@@ -9,6 +9,7 @@ runs several strategies of a scenario with the same seed and demand and writes `
 
 from __future__ import annotations
 
+import contextlib
 import faulthandler
 import logging
 import math
@@ -23,14 +24,16 @@ import threading
 import time
 import traceback
 import xml.etree.ElementTree as ET
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from importlib import metadata
 from pathlib import Path
 from typing import Any
 
-from dcpp_sumo import __version__, candidates, demand, runs
+import numpy as np
+
+from dcpp_sumo import __version__, demand, runs
 from dcpp_sumo.cosim import clearance
 from dcpp_sumo.cosim.assistance import AssistanceLoop, Event, Mode, Phase
 from dcpp_sumo.cosim.ego import AV_CLASS, AutomatedEgo, open_nominal_lanes
@@ -95,6 +98,9 @@ CACHE = CACHE_ROOT / "prepared"
 """Prepared nets (with opposite lanes) are cached here by content hash."""
 DEMAND_CACHE = CACHE_ROOT / "demand"
 """Generated random trips, by net content, options, seed and class (shared by paired runs)."""
+SEGMENT_CACHE = CACHE_ROOT / "segments"
+"""Segment maps, by the content of the net and additional files and the code that builds them
+(``segments.load_segment_map``)."""
 
 
 # --- setting up --------------------------------------------------------------------------------
@@ -352,9 +358,12 @@ def _simulate(session: SumoSession, scenario: Scenario, loop: AssistanceLoop, eg
             elif vid not in obstacle_ids:
                 rec.emergency_brakes.add(vid)
         for vid in session.departed():
-            if vid == EGO_ID and automated:
-                ego.restrict_to_nominal()
+            if vid == EGO_ID:
+                session.follow(vid)  # its state every step without a call per value
+                if automated:
+                    ego.restrict_to_nominal()
             elif vid in obstacle_ids:
+                session.follow(vid)
                 loop.events.append(_event(now, "obstacle_placed", vid))
         for vid in session.arrived():
             if vid == EGO_ID:
@@ -367,7 +376,7 @@ def _simulate(session: SumoSession, scenario: Scenario, loop: AssistanceLoop, eg
             _sample_edges(session, obstacle_edges, now, rec)
         for lane in obstacle_lanes:
             rec.max_queue = max(rec.max_queue, session.halting(lane))
-        if rec.ego_arrived is None and session.present(EGO_ID):
+        if rec.ego_arrived is None and session.observed(EGO_ID) is not None:
             if watching:
                 _check_clearance(session, now, rec)
             phase = loop.step(now)
@@ -421,7 +430,7 @@ def _sample_edges(session: SumoSession, edges: Sequence[str], now: float, rec: R
 
 
 def _record_ego(session, segment_map, phase: Phase, label, now: float, rec: RunRecord) -> None:
-    st = session.state(EGO_ID)
+    st = session.observed(EGO_ID)  # as of the step (the commands of this one show in the next)
     cx, cy = st.centre
     segment = st.lane if st.lane in segment_map.segments else ""
     rec.trajectory.append((
@@ -530,30 +539,45 @@ def _moved_at(trajectory: Sequence[tuple]):
     return moved_at
 
 
-def sumo_ego_collisions(collisions) -> list[tuple[float, str]]:
-    """``(time [s], the other party)`` of each record of SUMO's collision output that involves
-    the ego."""
-    mine = collisions[(collisions["collider"] == EGO_ID) | (collisions["victim"] == EGO_ID)]
+def sumo_ego_collisions(collisions: Iterable[Mapping[str, Any]]) -> list[tuple[float, str]]:
+    """``(time [s], the other party)`` of each record of SUMO's collision output
+    (``runs.collision_records``) that involves the ego."""
     return [
-        (float(t), victim if collider == EGO_ID else collider)
-        for t, collider, victim in zip(mine["time"], mine["collider"], mine["victim"], strict=True)
+        (float(c["time"]), c["victim"] if c["collider"] == EGO_ID else c["collider"])
+        for c in collisions
+        if EGO_ID in (c["collider"], c["victim"])
     ]
 
 
-def traffic_summary(tripinfo, exclude: set[str], rec: RunRecord, stats: Mapping,
-                    collisions, ego_contacts: Sequence[clearance.Contact]) -> dict:  # fmt: skip
+def _column_sum(values: Sequence[float]) -> float:
+    """The sum of a float column as pandas takes it (NaN left out; numpy's pairwise sum)."""
+    return float(np.nansum(np.asarray(values, dtype=float)))
+
+
+def _column_mean(values: Sequence[float]) -> float:
+    """The mean of a float column as pandas takes it (NaN left out)."""
+    column = np.asarray(values, dtype=float)
+    return float(np.nansum(column) / np.count_nonzero(~np.isnan(column)))
+
+
+def traffic_summary(tripinfo: Sequence[Mapping[str, Any]], exclude: set[str], rec: RunRecord,
+                    stats: Mapping, collisions: Sequence[Mapping[str, Any]],
+                    ego_contacts: Sequence[clearance.Contact]) -> dict:  # fmt: skip
     """Network-wide figures of everybody but the ego and the obstacles (SUMO's outputs);
-    ``collisions``: SUMO's collision output (every collision, the ego's included);
-    ``ego_contacts``: the ego's distinct contacts (:func:`clearance.merge_contacts`)."""
-    others = tripinfo.loc[[i for i in tripinfo.index if i not in exclude]]
-    through = others.loc[[i for i in others.index if i in rec.passed_obstacle_edges]]
+    ``tripinfo``: the trips (``runs.tripinfo_records``); ``collisions``: the records of SUMO's
+    collision output (every collision, the ego's included); ``ego_contacts``: the ego's
+    distinct contacts (:func:`clearance.merge_contacts`). Sums and means are pandas' of the
+    same columns (so read through a frame they agree to the last bit)."""
+    others = [trip for trip in tripinfo if trip["id"] not in exclude]
+    through = [trip for trip in others if trip["id"] in rec.passed_obstacle_edges]
+    loss = [trip["timeLoss"] for trip in others]
     return {
         "vehicles": len(others),
-        "arrived": int(others["arrived"].sum()),
-        "time_loss_s": round(float(others["timeLoss"].sum()), 3),
-        "mean_time_loss_s": round(float(others["timeLoss"].mean()), 3) if len(others) else 0.0,
+        "arrived": sum(1 for trip in others if trip["arrived"]),
+        "time_loss_s": round(_column_sum(loss), 3),
+        "mean_time_loss_s": round(_column_mean(loss), 3) if others else 0.0,
         "obstacle_edge_vehicles": len(through),
-        "obstacle_edge_time_loss_s": round(float(through["timeLoss"].sum()), 3),
+        "obstacle_edge_time_loss_s": round(_column_sum([t["timeLoss"] for t in through]), 3),
         "max_queue_vehicles": rec.max_queue,
         "teleports": int(stats.get("teleports.total", 0)),
         "collisions": len(collisions),
@@ -615,7 +639,7 @@ def run_strategy(scenario: Scenario, strategy: str, folder: Path, command: Seque
     write_json(folder / runs.MANIFEST, manifest(scenario, strategy, command))
     net = net_for(scenario)
     routes = _demand_files(scenario, net, folder)
-    segment_map = load_segment_map(net, scenario.network.additional)
+    segment_map = load_segment_map(net, scenario.network.additional, cache=SEGMENT_CACHE)
     if plan.mode == Mode.ASSIST:  # what the profile makes of the map, once, before the clock
         calculate_drivable_area(segment_map, update_map(segment_map, ()), scenario.odd)
     placed = scenario.obstacles if plan.obstacles else ()
@@ -636,9 +660,11 @@ def run_strategy(scenario: Scenario, strategy: str, folder: Path, command: Seque
                             depart_lane=str(scenario.ego.depart_lane))  # fmt: skip
         if placed:
             _place_obstacles(session, scenario)
+        planned = plan.mode == Mode.ASSIST  # only dcpp plans (and loads the planner)
+        vehicle = scenario.ego.vtype.planning_vehicle() if planned else None
         ego = AutomatedEgo(
-            session, segment_map, scenario.odd, scenario.ego.vtype.planning_vehicle(),
-            [o.id for o in placed], route=route, step_length=scenario.simulation.step_length,
+            session, segment_map, scenario.odd, vehicle, [o.id for o in placed],
+            route=route, step_length=scenario.simulation.step_length,
             accel=scenario.ego.vtype.accel, decel=scenario.ego.vtype.decel,
             max_speed=scenario.ego.vtype.max_speed, seed=scenario.simulation.seed + 1,
         )  # fmt: skip
@@ -651,8 +677,11 @@ def run_strategy(scenario: Scenario, strategy: str, folder: Path, command: Seque
         log.info("safety check: %d steps, %.1f µs a step", rec.clearance.steps,
                  rec.safety_s / rec.clearance.steps * 1e6)  # fmt: skip
     events = sorted(loop.events, key=lambda e: e.time)
-    for i, rnd in enumerate(loop.rounds, start=1):
-        write_json(runs.candidates_path(folder, i), candidates.to_json(rnd))
+    if loop.rounds:  # (candidates loads the planner: only a run that planned needs it)
+        from dcpp_sumo import candidates
+
+        for i, rnd in enumerate(loop.rounds, start=1):
+            write_json(runs.candidates_path(folder, i), candidates.to_json(rnd))
     runs.write_events(folder / runs.EVENTS, events)
     runs.write_trajectory(folder / runs.TRAJECTORY, rec.trajectory, TRAJECTORY_COLUMNS)
     runs.write_trajectory(folder / runs.EDGE_SAMPLES, rec.edge_samples, EDGE_COLUMNS)
@@ -671,7 +700,7 @@ def run_strategy(scenario: Scenario, strategy: str, folder: Path, command: Seque
 
 
 def _summary(scenario, strategy, plan, loop, ego, rec: RunRecord, folder: Path) -> dict:
-    tripinfo = runs.read_tripinfo(folder / runs.TRIPINFO)
+    tripinfo = runs.tripinfo_records(folder / runs.TRIPINFO)
     stats = runs.read_statistics(folder / runs.STATISTICS)
     ego_part = ego_summary(
         sorted(loop.events, key=lambda e: e.time), loop.rounds, loop.completed, plan.mode,
@@ -679,13 +708,12 @@ def _summary(scenario, strategy, plan, loop, ego, rec: RunRecord, folder: Path) 
     )  # fmt: skip
     ego_part["arrived"] = rec.ego_arrived is not None
     ego_part["arrival"] = rec.ego_arrived
-    ego_part["time_loss_s"] = (
-        round(float(tripinfo.loc[EGO_ID, "timeLoss"]), 3) if EGO_ID in tripinfo.index else None
-    )
+    ego_trip = next((trip for trip in tripinfo if trip["id"] == EGO_ID), None)
+    ego_part["time_loss_s"] = round(ego_trip["timeLoss"], 3) if ego_trip is not None else None
     ego_part["executions"] = len(loop.executed)
     low = rec.clearance.min_clearance
     ego_part["min_clearance_m"] = None if low is None else round(low, 3)
-    collisions = runs.read_collisions(folder / runs.COLLISIONS)
+    collisions = runs.collision_records(folder / runs.COLLISIONS)
     contacts = clearance.merge_contacts(rec.clearance, sumo_ego_collisions(collisions))
     exclude = {EGO_ID, *(o.id for o in scenario.obstacles)}
     status = ego_part.pop("status")
@@ -730,6 +758,24 @@ def cancel_all() -> None:
             proc.kill()
 
 
+FORK_UNSAFE_MODULES = ("libsumo", "ompl")
+"""A process that has loaded one of these never forks a run: the child would share their
+global state (a simulation; OMPL's seeded random generator)."""
+
+
+def start_method() -> str:
+    """How a run's process starts: ``fork`` where that is safe (POSIX, only this process's main
+    thread runs, and neither libsumo nor OMPL is loaded here: ``dcpp-sumo run`` of one
+    strategy), so that the run begins with the modules and the net this process has loaded
+    already instead of importing and reading them again; else ``spawn``, a fresh interpreter
+    (the worker threads of paired runs and sweeps, a process that simulated or planned)."""
+    if "fork" not in multiprocessing.get_all_start_methods():
+        return "spawn"
+    if threading.active_count() > 1 or any(m in sys.modules for m in FORK_UNSAFE_MODULES):
+        return "spawn"
+    return "fork"
+
+
 def _die_with_parent() -> None:
     """Linux: the kernel kills this process when its parent dies (a sweep killed by SIGKILL
     leaves no orphan simulations behind)."""
@@ -746,7 +792,9 @@ def _child(document: dict, source: str, strategy: str, folder: str, command: lis
     """Entry point of a run's own process: log to run.log, simulate, write the folder (which
     the parent made). Ends at once when the parent is gone already (killed while this process
     started). A fatal signal writes the Python stack to run.log (faulthandler); ``clock`` is
-    the shared value the simulated time goes to."""
+    the shared value the simulated time goes to. A run that succeeded ends the process at once
+    once its files are written and the logs flushed (:func:`_exit_now`): tearing down the
+    interpreter with everything a run loads takes a tenth of a second or more."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle
     _die_with_parent()
     out = Path(folder)
@@ -758,6 +806,9 @@ def _child(document: dict, source: str, strategy: str, folder: str, command: lis
     handler = logging.FileHandler(out / runs.RUN_LOG, encoding="utf-8")
     handler.setFormatter(logging.Formatter("%(asctime)s %(levelname)s %(name)s: %(message)s"))
     root = logging.getLogger()
+    for inherited in list(root.handlers):  # a forked run: the parent's console handlers
+        root.removeHandler(inherited)
+    logging.captureWarnings(False)  # warnings go to stderr (sumo.log), as in a fresh process
     root.addHandler(handler)
     root.setLevel(logging.INFO)
     crash_log = open(out / runs.RUN_LOG, "a", encoding="utf-8")  # noqa: SIM115 (until exit)
@@ -768,6 +819,20 @@ def _child(document: dict, source: str, strategy: str, folder: str, command: lis
         log.error("run failed:\n%s", traceback.format_exc())
         handler.flush()
         sys.exit(3)
+    _exit_now(crash_log)
+
+
+def _exit_now(crash_log) -> None:
+    """End the run's process with exit code 0 without interpreter shutdown: every file of the
+    run is written and closed; the log handlers, the standard streams and ``crash_log`` (the
+    file faulthandler writes to) are flushed and closed first."""
+    faulthandler.disable()
+    logging.shutdown()
+    for stream in (sys.stdout, sys.stderr, crash_log):
+        with contextlib.suppress(OSError, ValueError):
+            stream.flush()
+    crash_log.close()
+    os._exit(0)
 
 
 def _failed(folder: Path, document: Mapping, strategy: str, error: str) -> dict[str, Any]:
@@ -858,9 +923,10 @@ def _error_of(folder: Path, exitcode: int, simulated: float | None = None) -> st
 def simulate_document(document: Mapping, source: str, strategy: str, folder: Path,
                       command: Sequence[str] = ()) -> dict[str, Any]:  # fmt: skip
     """Run the scenario ``document`` (a resolved scenario, paths absolute; ``source`` names it)
-    in a fresh (spawned) process writing into ``folder``; a failure of any kind is recorded
-    there as ``status: "failed"``. Returns the summary. RunCancelled after :func:`cancel_all`."""
-    ctx = multiprocessing.get_context("spawn")
+    in a process of its own (started as :func:`start_method` says) writing into ``folder``; a
+    failure of any kind is recorded there as ``status: "failed"``. Returns the summary.
+    RunCancelled after :func:`cancel_all`."""
+    ctx = multiprocessing.get_context(start_method())
     folder.mkdir(parents=True, exist_ok=True)
     clock = ctx.Value("d", -1.0, lock=False)  # the child's simulated time [s]
     proc = ctx.Process(

@@ -9,19 +9,23 @@ reports) reads runs through the functions here.
 
 from __future__ import annotations
 
+import csv
 import json
+import math
 import os
 import shutil
 import xml.etree.ElementTree as ET
 from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import pandas as pd
 
 from dcpp_sumo.errors import InputError, located
 from dcpp_sumo.fileio import atomic_path, write_json
+
+if TYPE_CHECKING:  # pandas is imported where a frame is made (a run's process starts faster)
+    import pandas as pd
 
 MANIFEST = "manifest.json"
 SUMMARY = "summary.json"
@@ -70,17 +74,63 @@ def candidates_path(folder: Path, round_no: int) -> Path:
 
 
 def write_events(path: Path, events: Iterable[Any]) -> None:
-    """``events.csv``: one row per event (objects with ``time``, ``kind``, ``details``)."""
-    frame = pd.DataFrame([(e.time, e.kind, e.details) for e in events], columns=list(EVENT_COLUMNS))
-    with atomic_path(path) as tmp:
-        frame.to_csv(tmp, index=False)
+    """``events.csv``: one row per event (objects with ``time`` [s, a float], ``kind``,
+    ``details``), a header first; the bytes ``DataFrame.to_csv(index=False)`` writes (pandas
+    writes through the csv module too: minimal quoting, ``\\n`` line ends), without loading
+    pandas in a run's process."""
+    with atomic_path(path) as tmp, open(tmp, "w", encoding="utf-8", newline="") as f:
+        writer = csv.writer(f, lineterminator="\n")
+        writer.writerow(EVENT_COLUMNS)
+        writer.writerows((e.time, e.kind, e.details) for e in events)
 
 
-def write_trajectory(path: Path, rows: Sequence[Mapping[str, Any]], columns: Sequence[str]) -> None:
-    """``ego.parquet``: one row per simulation step the ego is in the network."""
-    frame = pd.DataFrame(list(rows), columns=list(columns))
+def write_trajectory(path: Path, rows: Sequence[Sequence[Any]], columns: Sequence[str]) -> None:
+    """``ego.parquet`` (or another table of a run): ``rows`` of values in ``columns`` order,
+    written as pandas writes the frame of those rows (``to_parquet(index=False)``, but for the
+    pandas metadata), so that :func:`read_trajectory` gives the same frame: text columns
+    ``large_string``, booleans ``bool``, integers ``int64``, other numbers ``double`` (NaN as
+    null); no rows: every column of type null. Built from buffers: pyarrow's converters load
+    pandas, which a run's process does without."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    values = list(zip(*rows, strict=True)) if rows else [() for _ in columns]
+    arrays = [_arrow_column(list(column)) for column in values]
+    table = pa.Table.from_arrays(arrays, names=list(columns))
     with atomic_path(path) as tmp:
-        frame.to_parquet(tmp, index=False)
+        pq.write_table(table, tmp)
+
+
+def _bits(flags: np.ndarray):
+    import pyarrow as pa
+
+    return pa.py_buffer(np.packbits(flags, bitorder="little"))
+
+
+def _arrow_column(values: list[Any]):
+    """One column as pandas hands it to pyarrow (see :func:`write_trajectory`)."""
+    import pyarrow as pa
+
+    n = len(values)
+    if n == 0:
+        return pa.nulls(0)
+    if all(isinstance(v, str) or v is None for v in values) and any(v is not None for v in values):
+        data = [v.encode("utf-8") if v is not None else b"" for v in values]
+        offsets = np.zeros(n + 1, dtype=np.int64)
+        np.cumsum([len(d) for d in data], out=offsets[1:])
+        valid = np.array([v is not None for v in values])
+        buffers = [None if valid.all() else _bits(valid), pa.py_buffer(offsets),
+                   pa.py_buffer(b"".join(data))]  # fmt: skip
+        return pa.Array.from_buffers(pa.large_string(), n, buffers)
+    if all(isinstance(v, bool | np.bool_) for v in values):
+        return pa.Array.from_buffers(pa.bool_(), n, [None, _bits(np.asarray(values, dtype=bool))])
+    if all(isinstance(v, int | np.integer) and not isinstance(v, bool) for v in values):
+        column = np.asarray(values, dtype=np.int64)
+        return pa.Array.from_buffers(pa.int64(), n, [None, pa.py_buffer(column)])
+    column = np.asarray([math.nan if v is None else v for v in values], dtype=np.float64)
+    valid = ~np.isnan(column)
+    validity = None if valid.all() else _bits(valid)
+    return pa.Array.from_buffers(pa.float64(), n, [validity, pa.py_buffer(column)])
 
 
 def write_summary(folder: Path, summary: Mapping[str, Any]) -> Path:
@@ -141,10 +191,14 @@ def read_summary(folder: Path) -> dict[str, Any]:
 
 
 def read_events(folder: Path) -> pd.DataFrame:
+    import pandas as pd
+
     return pd.read_csv(Path(folder) / EVENTS, keep_default_na=False)
 
 
 def read_trajectory(folder: Path) -> pd.DataFrame:
+    import pandas as pd
+
     return pd.read_parquet(Path(folder) / TRAJECTORY)
 
 
@@ -190,20 +244,29 @@ def read_tripinfo(path: Path) -> pd.DataFrame:
     (False for vehicles still running at the end: written by ``--tripinfo-output.write-unfinished``
     with ``arrival`` -1, their time loss counted up to the end).
     """
+    import pandas as pd
+
+    frame = pd.DataFrame(tripinfo_records(path), columns=["id", *TRIPINFO_COLUMNS])
+    frame["arrived"] = frame["arrival"] >= 0
+    return frame.set_index("id")
+
+
+def tripinfo_records(path: Path) -> list[dict[str, Any]]:
+    """The rows of :func:`read_tripinfo` as dicts (``id``, the columns, ``arrived``), in the
+    file's order: for what needs no frame (a run's summary, without loading pandas)."""
     rows = []
     for trip in _root(Path(path)).iter("tripinfo"):
-        row = {"id": trip.get("id")}
+        row: dict[str, Any] = {"id": trip.get("id")}
         for key, kind in TRIPINFO_COLUMNS.items():
             value = trip.get(key)
             try:
-                row[key] = kind(value) if value is not None else (np.nan if kind is float else "")
+                row[key] = kind(value) if value is not None else (math.nan if kind is float else "")
             except ValueError as exc:
                 where = f"tripinfo {row['id']} {key}"
                 raise InputError(located(path, where, f"not a number: {value!r}")) from exc
+        row["arrived"] = row["arrival"] >= 0  # NaN: False
         rows.append(row)
-    frame = pd.DataFrame(rows, columns=["id", *TRIPINFO_COLUMNS])
-    frame["arrived"] = frame["arrival"] >= 0
-    return frame.set_index("id")
+    return rows
 
 
 def read_statistics(path: Path) -> dict[str, float]:
@@ -221,17 +284,30 @@ def read_statistics(path: Path) -> dict[str, float]:
 
 def read_collisions(path: Path) -> pd.DataFrame:
     """SUMO's ``--collision-output``: one row per collision (time, type, collider, victim, lane)."""
-    columns = ["time", "type", "lane", "pos", "collider", "victim"]
-    rows = [{key: c.get(key) for key in columns} for c in _root(Path(path)).iter("collision")]
-    frame = pd.DataFrame(rows, columns=columns)
+    import pandas as pd
+
+    frame = pd.DataFrame(collision_records(path), columns=COLLISION_COLUMNS)
     frame["time"] = pd.to_numeric(frame["time"])
     return frame
+
+
+COLLISION_COLUMNS = ["time", "type", "lane", "pos", "collider", "victim"]
+
+
+def collision_records(path: Path) -> list[dict[str, str | None]]:
+    """The records of SUMO's ``--collision-output`` as dicts of its attributes
+    (:data:`COLLISION_COLUMNS`, text as written; None where missing), in the file's order."""
+    return [
+        {key: c.get(key) for key in COLLISION_COLUMNS} for c in _root(Path(path)).iter("collision")
+    ]
 
 
 def time_loss_deltas(run: pd.DataFrame, base: pd.DataFrame, exclude: Iterable[str] = ()):
     """Per-vehicle time-loss difference [s] of ``run`` against ``base``, matched by id
     (SUMO's tripinfoDiff way), ``exclude`` (the ego, the obstacles) left out; and the ids
     found in only one of the two runs (run-only, baseline-only)."""
+    import pandas as pd
+
     skip = pd.Index(sorted(set(exclude)))
     a, b = run.index.difference(skip), base.index.difference(skip)
     common = a.intersection(b)
@@ -268,6 +344,8 @@ def read_ssm_conflicts(path: Path) -> pd.DataFrame:
     """SUMO's SSM output: one row per conflict (``begin``, ``end`` [s], ``ego``, ``foe``, and
     the minimum TTC: ``min_ttc`` [s], ``min_ttc_time`` [s], ``x``, ``y`` [m]; NaN where SUMO
     wrote NA). ``ego`` is the vehicle carrying the SSM device."""
+    import pandas as pd
+
     columns = ["begin", "end", "ego", "foe", "min_ttc", "min_ttc_time", "x", "y"]
     rows = []
     for c in _root(Path(path)).iter("conflict"):

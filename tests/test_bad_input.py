@@ -510,7 +510,7 @@ def test_two_runs_into_the_same_out(tmp_path):
     """The second run fails at once (exit 2, one line); the first one's result survives."""
     import time
 
-    path = scenario_file(tmp_path, ("end = 1200.0", "end = 150.0"), ("end = 1200 }", "end = 150 }"))
+    path = scenario_file(tmp_path)  # 1200 s: long enough to outlast the second's start
     out = tmp_path / "out"
     argv = [sys.executable, "-m", "dcpp_sumo.cli", "run", str(path), "--strategy", "baseline",
             "--out", str(out)]  # fmt: skip

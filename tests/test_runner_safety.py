@@ -46,7 +46,7 @@ def test_an_overlap_forced_by_move_to_xy_is_one_contact(tmp_path):
         rec.clearance.pause()
     assert rec.clearance.min_clearance == 0.0 and rec.clearance.min_clearance_to == "parked"
     assert len(rec.clearance.contacts) == 1
-    sumo = runner.sumo_ego_collisions(runs.read_collisions(tmp_path / runs.COLLISIONS))
+    sumo = runner.sumo_ego_collisions(runs.collision_records(tmp_path / runs.COLLISIONS))
     contacts = merge_contacts(rec.clearance, sumo)
     assert [c.other for c in contacts] == ["parked"]  # SUMO's records of it do not add one
     assert "geometric" in contacts[0].seen_by and contacts[0].counted

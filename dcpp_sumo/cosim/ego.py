@@ -20,13 +20,13 @@ import logging
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
+from typing import TYPE_CHECKING
 
 import numpy as np
 import shapely
 from shapely.geometry import Point, Polygon
 
-from dcpp_sumo import candidates, odd, routing
-from dcpp_sumo.candidates import Candidate, CandidateSet
+from dcpp_sumo import odd
 from dcpp_sumo.cosim.assistance import Handback, Request, Situation
 from dcpp_sumo.cosim.controller import PathTracker, cumulative, speed_profile
 from dcpp_sumo.cosim.session import EGO_ID, SimulationError, SumoSession, VehicleState
@@ -34,7 +34,11 @@ from dcpp_sumo.drivable import Obstacle, update_map
 from dcpp_sumo.errors import InputError, NoCandidates
 from dcpp_sumo.network.segments import Segment, SegmentMap
 from dcpp_sumo.odd import OddProfile
-from dcpp_sumo.planning import PlannerSettings, Pose, Vehicle, footprints
+
+if TYPE_CHECKING:  # imported where used: planning (scipy), routing (networkx), candidates
+    from dcpp_sumo import routing
+    from dcpp_sumo.candidates import Candidate, CandidateSet
+    from dcpp_sumo.planning import PlannerSettings, Pose, Vehicle
 
 log = logging.getLogger(__name__)
 
@@ -95,6 +99,14 @@ nominal ODD, none elsewhere (so SUMO never drives it onto a parking, bus or shou
 passenger cars may use)."""
 
 
+def footprints(poses: np.ndarray, vehicle: Vehicle) -> np.ndarray:
+    """:func:`dcpp_sumo.planning.footprints`, imported at the first call: a run that never
+    plans (strategies baseline, human, wait) does not load the planner (scipy, PIL)."""
+    from dcpp_sumo.planning import footprints as planned_footprints
+
+    return planned_footprints(poses, vehicle)
+
+
 def open_nominal_lanes(session: SumoSession, segment_map: SegmentMap, profile: OddProfile) -> int:
     """Open the nominal ODD's lanes (and lanes too short to be segments, e.g. tiny internal
     lanes) to :data:`AV_CLASS` as to the profile's class, and close all others."""
@@ -146,13 +158,15 @@ class AutomatedEgo:
     """The ego's vehicle side of the assistance loop, backed by a live SUMO session.
 
     ``accel``, ``decel`` [m/s²] and ``max_speed`` [m/s] are its vehicle type's: the speed
-    profile and the tracker keep within them.
+    profile and the tracker keep within them. ``vehicle`` (the planner's footprint and turning
+    radius) may be None where the ego is never planned for nor driven (the loop's observe and
+    reroute modes).
     """
 
     session: SumoSession
     segment_map: SegmentMap
     profile: OddProfile
-    vehicle: Vehicle
+    vehicle: Vehicle | None
     obstacle_ids: Sequence[str]
     route: Sequence[str] = ()
     step_length: float = 0.1  # [s]
@@ -265,6 +279,8 @@ class AutomatedEgo:
     def _route_lane(self, ego: VehicleState) -> routing.Location | None:
         """Where on its route the ego is: the route's lane nearest its front within
         ROUTE_REACH heading its way, and the front's position along it (None: none near)."""
+        from dcpp_sumo import routing
+
         front = Point(ego.x, ego.y)
         seg = self.segment_map.segments.get(ego.lane)
         if seg is not None and self._on_route(ego.lane) and self._along(seg, ego.pos, ego.yaw):
@@ -293,6 +309,8 @@ class AutomatedEgo:
         first obstacle ahead on its route, with ``request.k`` × the profile's routes and
         ``request.budget`` × the planner's iterations; after reversing ``request.reverse`` m
         first where there is room behind (the candidates' paths then begin with it)."""
+        from dcpp_sumo import candidates, routing
+
         request = request or Request()
         ego = self.state()
         standing = self._obstacles()
@@ -322,6 +340,9 @@ class AutomatedEgo:
         """The start of a plan: the ego's real pose, and its place on its route (the front's
         position on the route's lane beside it; inside a stretch the obstacles block, its
         start, so that the routes lead around them)."""
+        from dcpp_sumo import routing
+        from dcpp_sumo.planning import Pose
+
         pose = Pose(*ego.centre, ego.yaw)
         loc = self._route_lane(ego) or routing.Location(ego.lane, ego.pos)
         s0, s1 = update_map(self.segment_map, obstacles).blocked.get(loc.segment, (1.0, 0.0))
@@ -333,6 +354,9 @@ class AutomatedEgo:
                        users: list[Polygon]):  # fmt: skip
         """(reverse poses, start location, start pose) ``distance`` m (or less) straight back
         in the ego's lane where nobody is; None when there is no room."""
+        from dcpp_sumo import routing
+        from dcpp_sumo.planning import Pose
+
         seg = self.segment_map.segments.get(start.segment)
         if seg is None or self.moved:
             return None
@@ -914,6 +938,8 @@ def _coming(v: VehicleState, yaw: float) -> Polygon:
 
 def _settings(budget: int) -> PlannerSettings:
     """The planner's settings with ``budget`` × its iterations, time cap and sampling box."""
+    from dcpp_sumo.planning import PlannerSettings
+
     base = PlannerSettings()
     if budget <= 1:
         return base

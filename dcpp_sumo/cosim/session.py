@@ -13,6 +13,7 @@ import math
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from shapely.geometry import Polygon
 
@@ -97,16 +98,38 @@ def sumo_command(
     return args
 
 
+def _step_variables(tc) -> tuple[int, int, int]:
+    """The simulation variables read once a step through a subscription."""
+    return (tc.VAR_DEPARTED_VEHICLES_IDS, tc.VAR_ARRIVED_VEHICLES_IDS,
+            tc.VAR_EMERGENCYSTOPPING_VEHICLES_IDS)  # fmt: skip
+
+
+def _state_variables(tc) -> tuple[int, ...]:
+    """The vehicle variables of a :class:`VehicleState`, in its field order (lane on)."""
+    return (tc.VAR_LANE_ID, tc.VAR_LANEPOSITION, tc.VAR_SPEED, tc.VAR_POSITION, tc.VAR_ANGLE,
+            tc.VAR_LENGTH, tc.VAR_WIDTH)  # fmt: skip
+
+
 class SumoSession:
-    """A running simulation; methods wrap the few libsumo calls the co-simulation needs."""
+    """A running simulation; methods wrap the few libsumo calls the co-simulation needs.
+
+    What the loop asks every step comes from libsumo subscriptions, filled by SUMO at the end
+    of each step and read once (no call per value): the vehicles that departed, arrived or
+    braked hard in the step, and the state of the vehicles :meth:`follow` names.
+    """
 
     def __init__(self, command: list[str]) -> None:
         self.command = command
         self._open = False
+        self._step: dict[int, Any] = {}
+        self._followed: set[str] = set()
 
     def __enter__(self) -> SumoSession:
         try:
-            _ts().start(self.command)
+            ts = _ts()
+            ts.start(self.command)
+            ts.simulation.subscribe(list(_step_variables(ts.constants)))
+            self._step = ts.simulation.getSubscriptionResults()
         except Exception as exc:  # libsumo raises its own TraCIException / FatalTraCIError
             raise SimulationError(f"SUMO did not start: {exc}") from exc
         self._open = True
@@ -124,10 +147,12 @@ class SumoSession:
 
     def step(self) -> None:
         """Advance one step; SimulationError on a libsumo failure."""
+        simulation = _ts().simulation
         try:
-            _ts().simulation.step()
+            simulation.step()
         except Exception as exc:
             raise SimulationError(f"t={self.time:.1f}: {exc}") from exc
+        self._step = simulation.getSubscriptionResults()
 
     def remaining(self) -> int:
         """Vehicles still to come or running."""
@@ -164,8 +189,29 @@ class SumoSession:
         ts.vehicle.setStop(vid, edge, pos=pos, laneIndex=int(index), duration=duration)
 
     def present(self, vid: str) -> bool:
-        """True while ``vid`` is in the network."""
+        """True while ``vid`` is in the network (a followed vehicle: as of the last step)."""
+        if vid in self._followed:
+            return bool(_ts().vehicle.getSubscriptionResults(vid))
         return vid in _ts().vehicle.getIDList()
+
+    def follow(self, vid: str) -> None:
+        """Subscribe to the state of ``vid``, in the network now: :meth:`present` and
+        :meth:`observed` read it without a call per value (until it leaves the network)."""
+        ts = _ts()
+        ts.vehicle.subscribe(vid, list(_state_variables(ts.constants)))
+        self._followed.add(vid)
+
+    def observed(self, vid: str) -> VehicleState | None:
+        """The state of a followed vehicle as of the last step (what :meth:`state` returns
+        unless a command since changed it at once); None when it has left the network."""
+        ts = _ts()
+        values = ts.vehicle.getSubscriptionResults(vid)
+        if not values:
+            return None
+        lane, pos, speed, (x, y), angle, length, width = (
+            values[k] for k in _state_variables(ts.constants)
+        )
+        return VehicleState(vid, lane, pos, speed, x, y, angle, length, width)
 
     def state(self, vid: str) -> VehicleState:
         """The vehicle's lane, position, speed, front position and size."""
@@ -279,7 +325,7 @@ class SumoSession:
 
     def departed(self) -> list[str]:
         """Vehicles that entered the network in the last step."""
-        return list(_ts().simulation.getDepartedIDList())
+        return list(self._step.get(_ts().constants.VAR_DEPARTED_VEHICLES_IDS, ()))
 
     def on_edge(self, edge: str) -> list[str]:
         """Vehicles on ``edge`` now."""
@@ -291,7 +337,7 @@ class SumoSession:
 
     def arrived(self) -> list[str]:
         """Vehicles that arrived in the last step."""
-        return list(_ts().simulation.getArrivedIDList())
+        return list(self._step.get(_ts().constants.VAR_ARRIVED_VEHICLES_IDS, ()))
 
     def collisions(self) -> int:
         """Collisions in the last step."""
@@ -299,7 +345,7 @@ class SumoSession:
 
     def emergency_brakes(self) -> list[str]:
         """Vehicles that braked harder than their decel this step (SUMO's emergency stops)."""
-        return list(_ts().simulation.getEmergencyStoppingVehiclesIDList())
+        return list(self._step.get(_ts().constants.VAR_EMERGENCYSTOPPING_VEHICLES_IDS, ()))
 
     # --- used by the automated ego's recovery and hand-back (cosim/ego.py) -------------------
 
