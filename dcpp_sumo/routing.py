@@ -25,13 +25,17 @@ The whole graph, exactly, at any distance: :func:`find_routes` always searches t
 drivable area. What the profile makes of the map does not depend on the obstacles, so the
 graph without obstacles is built once per segment map and profile and kept as long as the map
 (cached like :func:`dcpp_sumo.drivable.calculate_drivable_area`, keyed on the map, the profile
-object and the drivable area's preference mappings; plain dicts, no networkx). A request then
-changes copies of only the few adjacency entries it touches: the blocked segments (split into
-their pieces) with their neighbours, and the start node's successor moves (counted from the
-start position). The enumeration's reverse Dijkstra from the target settles nodes only as far
-as the routes need, so a DCPP request 30 m past an obstacle looks at a few dozen nodes and a
-request across the city at what lies between. :func:`build_cost_graph` builds the same graph
-as a networkx ``DiGraph`` (also over a window only), for inspection and as the reference.
+object and the drivable area's preference mappings; plain dicts, no networkx). A request's
+obstacles change copies of only the few adjacency entries they touch (the blocked segments,
+split into their pieces, and their neighbours); its start re-weights the start node's
+successor moves (counted from the start position) in place, under the graph's lock, for the
+search only. The enumeration's reverse Dijkstra from the target settles nodes only as far
+as the routes need, so a DCPP request 30 m past an obstacle looks at a few dozen nodes; one
+that needs more (:data:`COMPLETE_AFTER`) on a graph without obstacles is finished at once by
+scipy's compiled Dijkstra on the same weights. :func:`build_cost_graph` builds the same graph
+as a networkx ``DiGraph`` (also over a window only), for inspection and as the reference: the
+search's order depends on the weights and node ids only (:mod:`dcpp_sumo.ksp`), so both give
+the same routes, equal costs included.
 """
 
 from __future__ import annotations
@@ -562,7 +566,8 @@ def _started(g: _Graph, source: str, start: Location, area: DrivableArea) -> Ite
 
 
 COMPLETE_AFTER = 200
-"""Nodes the reverse Dijkstra settles in Python before a cached graph's is finished compiled."""
+"""Nodes the reverse Dijkstra settles in Python (at most; a fifth of a smaller graph's) before
+the one of a cached graph is finished compiled."""
 
 _BULKS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
@@ -798,10 +803,12 @@ def find_routes(
     best, at any distance: the search runs on the whole graph (module docstring).
 
     Cached across calls, keyed on the segment map (weakly), the profile object and the
-    drivable area's ``params``/``preference`` mappings: the cost graph without obstacles.
+    drivable area's ``params``/``preference`` mappings: the cost graph without obstacles, and
+    (built on the first far search) its mirror as a sparse matrix for scipy's Dijkstra.
     Everything that depends on the request (the overlay's blocked segments, the start
-    position, the search) is computed per call. ``window_margin`` is accepted for the callers
-    of the windowed search of before and no longer used.
+    position, the search and its trees, heaps and detours) is computed per call.
+    ``window_margin`` is accepted for the callers of the windowed search of before and no
+    longer used.
 
     With ``distinct``, routes that an operator would not see as different (same O+
     parameters, more than ``share`` of their segments in common; default: the profile's
@@ -905,7 +912,7 @@ def _search(
             sink,
             max_ratio=max_ratio,
             complete=complete,
-            complete_after=COMPLETE_AFTER,
+            complete_after=min(COMPLETE_AFTER, len(g.node) // 5),
         )
         try:
             for examined, (_, path) in enumerate(paths):
