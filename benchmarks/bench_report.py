@@ -2,9 +2,12 @@
 
 The synthetic sweep looks like one ``dcpp-sumo sweep`` writes on ``grid_town`` (12 obstacle
 locations × 2 ODD profiles × seeds × the four strategies): every run folder has a manifest,
-a summary, ``tripinfo.xml`` (``--vehicles`` trips), ``blocked_edge.parquet``, ``ssm.xml`` and
-``ego.parquet``; ``runs.parquet`` and ``sweep.json`` as the sweep writes them. The report is
-built in a fresh process (targets: ≤ 60 s, ≤ 2 GB). Prints one JSON line.
+a summary, ``tripinfo.xml`` (``--vehicles`` trips), ``demand.rou.xml`` (their routes),
+``blocked_edge.parquet``, ``ssm.xml``; the ``dcpp`` runs ``ego.parquet`` and a round of
+candidates (so that every case page draws its executed path); ``runs.parquet`` and
+``sweep.json`` as the sweep writes them. The report (with a page per case: ``--runs`` / 4
+cases) is built in a fresh process (targets: ≤ 60 s, ≤ 2 GB). Prints one JSON line; ``cases``
+and ``s_per_case`` say what the case pages cost.
 """
 
 from __future__ import annotations
@@ -59,6 +62,68 @@ def _tripinfo(path: Path, rng: np.random.Generator, n: int, extra: float) -> Non
     path.write_text("\n".join(lines))
 
 
+def _routes(path: Path, n: int) -> None:
+    """Every vehicle's route: three edges of grid_town (the same in every run)."""
+    rng = np.random.default_rng(0)
+    edges = sorted({lane.rsplit("_", 1)[0] for lane in LANES})
+    lines = ["<routes>"]
+    for i in range(n):
+        route = " ".join(rng.choice(edges, 3, replace=False))
+        lines.append(f'    <vehicle id="bg{i}" depart="{i:.2f}"><route edges="{route}"/></vehicle>')
+    lines.append("</routes>")
+    path.write_text("\n".join(lines))
+
+
+def _executed(folder: Path, lane: str, pos: float, length: float) -> None:
+    """A dcpp run's round of candidates (one path shifted 3 m around the obstacle) and the
+    ego's trajectory along it."""
+    from dcpp_sumo.network.sumo_reader import read_net
+    from dcpp_sumo.report.exposure import point_on_lane
+
+    record = read_net(ROOT / "networks" / "grid_town" / "net.net.xml").lanes[lane]
+    shape = record.shape
+    at = np.linspace(pos - 30, pos + 30, 61)
+    centre = np.array([point_on_lane(shape, record.length, a) for a in at])
+    heading = np.gradient(centre, axis=0)
+    normal = np.column_stack([-heading[:, 1], heading[:, 0]])
+    normal /= np.linalg.norm(normal, axis=1, keepdims=True)
+    shift = 3.0 * np.exp(-(((at - pos + length / 2) / 10.0) ** 2))
+    path = centre + normal * shift[:, None]
+    back, front = (
+        point_on_lane(shape, record.length, pos - length),
+        point_on_lane(shape, record.length, pos),
+    )
+    side = normal[30] * 0.95
+    polygon = [back - side, front - side, front + side, back + side, back - side]
+    (folder / "candidates").mkdir()
+    (folder / "candidates" / "round-1.json").write_text(
+        json.dumps(
+            {
+                "schema": 1,
+                "obstacles": [{"polygon": [p.tolist() for p in polygon]}],
+                "candidates": [
+                    {"rank": 1, "recommended": True, "path": [[*p, 0.0, 1] for p in path]}
+                ],
+            }
+        )
+    )
+    pd.DataFrame(
+        {
+            "time": 160.0 + np.arange(len(path)),
+            "x": path[:, 0],
+            "y": path[:, 1],
+            "yaw": 0.0,
+            "speed": 3.0,
+            "lane": lane,
+            "pos": at,
+            "segment": lane,
+            "phase": "executing",
+            "assisted": True,
+            "odd_parameter": "opposite_lane",
+        }
+    ).to_parquet(folder / "ego.parquet", index=False)
+
+
 def _run(
     folder: Path,
     strategy: str,
@@ -83,6 +148,7 @@ def _run(
         "name": "grid_town",
         "network": {"net": str(net), "additional": []},
         "odd": {"profile": str((ROOT / "sweeps" / profile).resolve())},
+        "demand": {"route_files": []},
         "simulation": {"end": 700.0, "seed": seed},
         "obstacle": [obstacle],  # baseline runs keep the obstacle in their manifest too
     }
@@ -131,6 +197,9 @@ def _run(
     }
     (folder / "summary.json").write_text(json.dumps(summary))
     _tripinfo(folder / "tripinfo.xml", rng, n, EXTRA[strategy])
+    _routes(folder / "demand.rou.xml", n)
+    if strategy == "dcpp":
+        _executed(folder, lane, obstacle["pos"], obstacle["length"])
     times = np.repeat(np.arange(140.0, 540.0, 1.0), 3)
     pd.DataFrame(
         {
@@ -217,8 +286,10 @@ def main() -> int:
             {
                 "bench": "report",
                 "runs": args.runs,
+                "cases": args.runs // len(STRATEGIES),
                 "vehicles_per_run": args.vehicles,
                 **result,
+                "s_per_case": round(result["s"] / max(1, args.runs // len(STRATEGIES)), 3),
                 "target_s": 60.0,
                 "target_peak_mb": 2048.0,
                 "ok": result["s"] <= 60.0 and result["peak_mb"] <= 2048.0,

@@ -716,7 +716,8 @@ def cmd_report(args: argparse.Namespace) -> int:
 
     formats = [f.strip() for f in args.format.split(",") if f.strip()]
     _check_out_folder(args.out, "--out")
-    out = build_report(args.runs, args.out, formats, args.baseline, args.force)
+    out = build_report(args.runs, args.out, formats, args.baseline, args.force,
+                       args.near_radius, args.ci_half_width)  # fmt: skip
     written = [name for name, f in (("report.html", "html"), ("report.md", "md")) if f in formats]
     print(f"report: wrote {out}/ ({', '.join(written)}, PNGs, tables/*.csv and .parquet)")
     return 0
@@ -832,6 +833,12 @@ def build_parser() -> argparse.ArgumentParser:
     report.add_argument("--format", default="html,md", help="html, md or both (default html,md)")
     report.add_argument("--baseline", default="baseline", help="the strategy compared with")
     report.add_argument("--force", action="store_true", help="replace an existing report folder")
+    report.add_argument("--near-radius", type=float, default=100.0, metavar="M",
+                        help="a vehicle is near when its route passes this close to the "
+                        "obstacle [m] (default 100)")  # fmt: skip
+    report.add_argument("--ci-half-width", type=float, default=100.0, metavar="S",
+                        help="runs needed for a 95 %% CI this wide either side [s] "
+                        "(default 100)")  # fmt: skip
     report.set_defaults(func=cmd_report)
 
     network = sub.add_parser(

@@ -23,6 +23,7 @@ import pyarrow as pa
 
 from dcpp_sumo import runs
 from dcpp_sumo.errors import InputError, located
+from dcpp_sumo.report import exposure
 
 log = logging.getLogger(__name__)
 
@@ -46,11 +47,12 @@ class RunRef:
     combination: int
     params: dict[str, Any]
     folder: Path
+    replicate: int = 0
 
 
 @dataclass
 class Collected:
-    """The report's input: one row per run, the exposed vehicles' extra delays, the params."""
+    """The report's input: one row per run, the near vehicles' extra delays, the params."""
 
     kind: str  # "run" | "paired" | "sweep"
     source: Path
@@ -59,6 +61,16 @@ class Collected:
     params: list[str]
     refs: list[RunRef] = field(default_factory=list)  # the readable runs
     skipped: list[tuple[RunRef, str]] = field(default_factory=list)  # unreadable: the reason
+    noise: dict[int, np.ndarray] = field(default_factory=dict)  # table row → noise draws
+    near_radius: float = exposure.NEAR_RADIUS
+
+    def cases(self) -> dict[int, list[RunRef]]:
+        """Case number → its runs (every replicate), in the order of the table."""
+        case_of = dict(zip(self.table["combination"], self.table["case"], strict=False))
+        out: dict[int, list[RunRef]] = {}
+        for ref in self.refs:
+            out.setdefault(int(case_of.get(ref.combination, 0)), []).append(ref)
+        return out
 
 
 def _inside(folder: Path, name: object, source: Path) -> Path:
@@ -86,6 +98,11 @@ def discover(folder: Path) -> tuple[str, list[RunRef], list[str]]:
         raise InputError(located(index, None, reason)) from exc
 
 
+def _replicate(value: Any) -> int:
+    """A ``replicate`` cell of runs.parquet (missing in sweeps without replicates)."""
+    return int(value) if isinstance(value, int | float) and value == value else 0
+
+
 def _discover(folder: Path) -> tuple[str, list[RunRef], list[str]]:
     if (folder / SWEEP_FILE).is_file():
         if not (folder / SWEEP_TABLE).is_file():
@@ -101,6 +118,7 @@ def _discover(folder: Path) -> tuple[str, list[RunRef], list[str]]:
                 int(r["combination"]),
                 {k: r[k] for k in params},
                 _inside(folder / SWEEP_RUNS, r["run_id"], folder / SWEEP_TABLE),
+                _replicate(r.get("replicate")),
             )
             for r in table.to_dict("records")
         ]
@@ -168,6 +186,7 @@ def _run_row(ref: RunRef) -> dict[str, Any]:
         **ref.params,
         "status": summary.get("status"),
         "error": summary.get("error"),
+        "seed": summary.get("seed"),
     }
     if summary.get("status") == "failed":
         return row
@@ -217,12 +236,65 @@ def _read_run(ref: RunRef) -> tuple[dict[str, Any], pd.DataFrame | None]:
     return row, _readable(ref, row)
 
 
-def _exposed(folder: Path) -> set[str]:
-    samples = _edge_samples(folder)
-    return set(samples["vehicle"]) if len(samples) else set()
+def _case_numbers(refs: Sequence[RunRef], params: Sequence[str]) -> dict[int, int]:
+    """Combination → case: the combinations with the same swept values (replicates of one
+    case, which differ by seed only) are one case; numbered in order from 0."""
+    cases: dict[str, int] = {}
+    out = {}
+    for ref in sorted(refs, key=lambda r: r.combination):
+        key = json.dumps([ref.params.get(k) for k in params], default=str)
+        out[ref.combination] = cases.setdefault(key, len(cases))
+    return out
 
 
-def collect(folder: Path, baseline: str = "baseline") -> Collected:
+_NEAR_FAILED: set[str] = set()
+
+
+def _near(ref: RunRef, base: RunRef, radius: float) -> exposure.Near:
+    """The run's near vehicles; only the ones seen on an obstacle's edge (with one warning
+    per net) when its net or route files cannot be read."""
+    try:
+        return exposure.near_vehicles(ref.folder, base.folder, radius)
+    except READ_ERRORS as exc:
+        key = str(exc)
+        if key not in _NEAR_FAILED:
+            _NEAR_FAILED.add(key)
+            log.warning("%s: near vehicles are the ones seen on the obstacle's edge only: %s",
+                        ref.folder, exc)  # fmt: skip
+        seen = exposure.seen_on_obstacle_edges(ref.folder)
+        return exposure.Near(frozenset(seen | exposure.seen_on_obstacle_edges(base.folder)))
+
+
+def _noise_columns(extra: pd.Series, near: exposure.Near, seed: str):
+    """The near/far split of a run's per-vehicle differences, its noise floor and draws."""
+    mask = near.mask(extra.index)
+    near_d, far_d = extra[mask], extra[~mask]
+    draws = exposure.noise_draws(far_d.to_numpy(dtype=float), len(near_d), seed)
+    floor = exposure.noise_floor(draws)
+    within = abs(float(near_d.sum())) <= floor if len(near_d) and floor == floor else None
+    row = {
+        "near.vehicles": len(near_d),
+        "near.diff_s": round(float(near_d.sum()), 3),
+        "far.vehicles": len(far_d),
+        "far.diff_s": round(float(far_d.sum()), 3),
+        "noise_floor_s": round(floor, 3) if floor == floor else float("nan"),
+        "within_noise": within,
+    }
+    return row, draws, sorted(near_d.index)
+
+
+def _collision_diffs(row: dict[str, Any], base_row: dict[str, Any]) -> dict[str, Any]:
+    """Collisions (SUMO's, and the ego's) of a run less its baseline's."""
+    out = {}
+    for key in ("collisions", "ego_collisions"):
+        mine, theirs = row.get(f"traffic.{key}"), base_row.get(f"traffic.{key}")
+        if isinstance(mine, int | float) and isinstance(theirs, int | float):
+            out[f"vs_baseline.{key}"] = mine - theirs
+    return out
+
+
+def collect(folder: Path, baseline: str = "baseline",
+            near_radius: float = exposure.NEAR_RADIUS) -> Collected:  # fmt: skip
     """Read every run under ``folder`` into the report's table."""
     kind, refs, params = discover(folder)
     unique = {r.run_id: r for r in refs}
@@ -243,19 +315,18 @@ def collect(folder: Path, baseline: str = "baseline") -> Collected:
         rows[rid] = {"run_id": rid, "strategy": unique[rid].strategy, "status": "failed",
                      "error": f"unreadable: {skipped[rid]}"}  # fmt: skip
 
-    def tripinfo(rid: str) -> pd.DataFrame:
-        return trips[rid]
-
     base_of = {r.combination: r.run_id for r in refs if r.strategy == baseline}
-    table_rows, delays = [], []
+    case_of = _case_numbers(refs, params)
+    table_rows, delays, noise = [], [], {}
     for ref in refs:
         row = dict(rows[ref.run_id], combination=ref.combination, **ref.params)
+        row["case"], row["replicate"] = case_of[ref.combination], ref.replicate
         base = base_of.get(ref.combination)
         ok = row["status"] != "failed" and base and rows[base]["status"] != "failed"
         if ok:
             exclude = runs.excluded_ids(ref.folder, EGO_ID) | runs.excluded_ids(unique[base].folder)
             extra, only_run, only_base = runs.time_loss_deltas(
-                tripinfo(ref.run_id), tripinfo(base), exclude
+                trips[ref.run_id], trips[base], exclude
             )
             row.update(
                 {
@@ -263,6 +334,7 @@ def collect(folder: Path, baseline: str = "baseline") -> Collected:
                     "vs_baseline.time_loss_diff_s": round(float(extra.sum()), 3),
                     "vs_baseline.affected": int((extra > runs.AFFECTED_DELAY).sum()),
                     "vs_baseline.missing": len(only_run) + len(only_base),
+                    **_collision_diffs(row, rows[base]),
                 }
             )
             affected = extra[extra > runs.AFFECTED_DELAY]
@@ -270,11 +342,15 @@ def collect(folder: Path, baseline: str = "baseline") -> Collected:
             row["affected_p95_s"] = (
                 round(float(np.percentile(affected, 95)), 3) if len(affected) else 0.0
             )
-            exposed = (_exposed(ref.folder) | _exposed(unique[base].folder)) & set(extra.index)
-            delays.extend(
-                (ref.run_id, ref.strategy, ref.combination, v, float(extra[v]))
-                for v in sorted(exposed)
-            )
+            if ref.run_id != base:
+                near = _near(ref, unique[base], near_radius)
+                split, draws, near_ids = _noise_columns(extra, near, f"{ref.run_id}/{base}")
+                row.update(split)
+                noise[len(table_rows)] = draws
+                delays.extend(
+                    (ref.run_id, ref.strategy, ref.combination, v, float(extra[v]))
+                    for v in near_ids
+                )
         table_rows.append(row)
     table = pd.DataFrame(table_rows)
     frame = pd.DataFrame(
@@ -282,7 +358,7 @@ def collect(folder: Path, baseline: str = "baseline") -> Collected:
     )
     readable = [r for r in refs if r.run_id not in skipped]
     lost = [(unique[rid], reason) for rid, reason in skipped.items()]
-    return Collected(kind, Path(folder), table, frame, params, readable, lost)
+    return Collected(kind, Path(folder), table, frame, params, readable, lost, noise, near_radius)
 
 
 def strategies_in(table: pd.DataFrame, order: Sequence[str]) -> list[str]:
