@@ -142,13 +142,18 @@ def _scale_bar(ax, width_m: float) -> None:
     )
 
 
-def _save(fig, out: str | Path, dpi: int) -> Path:
+PNG_COMPRESSION = 1
+"""zlib level of the PNGs written: level 1 encodes several times faster than Pillow's default
+(6) for files about a third larger (the report draws two figures per case)."""
+
+
+def save_png(fig, out: str | Path, dpi: int) -> Path:
     """Write the figure as a PNG atomically and close it."""
     plt = _pyplot()
     out = Path(out)
     try:
         with atomic_path(out) as tmp:
-            fig.savefig(tmp, dpi=dpi, format="png")
+            fig.savefig(tmp, dpi=dpi, format="png", pil_kwargs={"compress_level": PNG_COMPRESSION})
     finally:
         plt.close(fig)
     log.info("wrote %s", out)
@@ -182,7 +187,7 @@ def plot_odd_map(
     fig.legend(handles=_class_handles(), loc="lower center", ncol=3, fontsize=8, frameon=False)
     _scale_bar(ax, x1 - x0)
     fig.tight_layout(rect=(0, 0.05, 1, 1))
-    return _save(fig, out, dpi)
+    return save_png(fig, out, dpi)
 
 
 def modification_label(mod: Any) -> str:
@@ -407,7 +412,7 @@ def plot_candidates(
         frameon=False,
     )
     _side_panel(side, result, colours)
-    return _save(fig, out, dpi)
+    return save_png(fig, out, dpi)
 
 
 # figure layout of plot_candidates [inches]
@@ -503,8 +508,9 @@ def plot_executed_path(
     x0, y0 = points.min(axis=0)
     x1, y1 = points.max(axis=0)
     view = box(x0 - SCENE_MARGIN, y0 - SCENE_MARGIN, x1 + SCENE_MARGIN, y1 + SCENE_MARGIN)
-    fig, ax = plt.subplots(figsize=(9, 4.8), layout="constrained")
-    _draw_segments(ax, segment_map, classes, view, alpha=0.45)
+    fig, ax = plt.subplots(figsize=(9, 4.8))
+    fig.subplots_adjust(left=0.08, right=0.98, bottom=0.1, top=0.92)  # (a layout engine costs
+    _draw_segments(ax, segment_map, classes, view, alpha=0.45)  # more than the drawing)
     for line in _solid_lines(segment_map, view):
         ax.plot(line[:, 0], line[:, 1], color="white", linewidth=2.0)
     for ring in obstacles:
@@ -519,7 +525,7 @@ def plot_executed_path(
     ax.legend(unique.values(), unique.keys(), loc="upper left", fontsize=8)
     _frame(ax, x0, y0, x1, y1, title or "executed path over the candidates", SCENE_MARGIN)
     _scale_bar(ax, x1 - x0 + 2 * SCENE_MARGIN)
-    return _save(fig, out, dpi)
+    return save_png(fig, out, dpi)
 
 
 def plot_network_values(
@@ -553,4 +559,4 @@ def plot_network_values(
         _frame(ax, x0, y0, x1, y1, name, 10.0)
     if scatter is not None:
         fig.colorbar(scatter, ax=axes[0].tolist(), label=label, shrink=0.8)
-    return _save(fig, out, dpi)
+    return save_png(fig, out, dpi)

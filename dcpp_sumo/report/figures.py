@@ -35,11 +35,14 @@ def _plt():
     return plt
 
 
+FIGURE_DPI = 110
+"""Resolution of the report's figures [dots per inch]."""
+
+
 def _save(fig, out: Path) -> Path:
-    plt = _plt()
-    fig.savefig(out, dpi=110, format="png")
-    plt.close(fig)
-    return out
+    from dcpp_sumo.plotting import save_png
+
+    return save_png(fig, out, FIGURE_DPI)
 
 
 def delay_boxplot(data: Collected, strategies: Sequence[str], out: Path) -> Path | None:
