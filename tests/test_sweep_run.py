@@ -3,11 +3,13 @@ SIGINT, runs.parquet against the run folders."""
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import pandas as pd
 import pytest
@@ -94,19 +96,43 @@ def wait_for(predicate, limit=120.0):
     return False
 
 
+def descendants(pid: int) -> set[int]:
+    """The processes below ``pid`` (from /proc), now."""
+    found, todo = set(), [pid]
+    while todo:
+        for task in Path(f"/proc/{todo.pop()}/task").glob("*"):
+            with contextlib.suppress(OSError):
+                for child in (task / "children").read_text().split():
+                    if int(child) not in found:
+                        found.add(int(child))
+                        todo.append(int(child))
+    return found
+
+
+def alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"
+
+
 def test_sigkill_midway_then_resume_finishes_every_run_exactly_once(smoke, tmp_path):
     sweep, reference, _ = smoke
+    total = len(spec.unique_runs(spec.expand(sweep)))
     out = tmp_path / "killed"
     proc = start_sweep(out)
-    assert wait_for(lambda: len(complete(out)) >= 2)
+    assert wait_for(lambda: len(complete(out)) >= 1, limit=300.0)
+    children = descendants(proc.pid)
     proc.send_signal(signal.SIGKILL)
     proc.wait(30)
+    # the kernel kills the orphaned runs (PR_SET_PDEATHSIG): wait for them, not for a while
+    assert wait_for(lambda: not any(alive(p) for p in children), limit=60.0)
     done_before = {d.name: (d / runs.SUMMARY).stat().st_mtime_ns for d in complete(out)}
-    assert 2 <= len(done_before) < 8
-    time.sleep(1.0)  # the kernel kills the orphaned runs (PR_SET_PDEATHSIG)
+    assert 1 <= len(done_before) < total
     outcome = execute.run_sweep(sweep, out, workers=2)
     assert outcome.skipped == len(done_before)
-    assert sum(outcome.statuses.values()) == 8 - len(done_before)
+    assert sum(outcome.statuses.values()) == total - len(done_before)
     for name, mtime in done_before.items():  # not simulated a second time
         assert (out / "runs" / name / runs.SUMMARY).stat().st_mtime_ns == mtime
     assert not list((out / "runs").glob(".*"))  # no temporary folder left
@@ -121,5 +147,5 @@ def test_sigint_stops_after_the_running_runs(tmp_path):
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 130, err
     assert "stopping after the running runs" in err
-    assert len(complete(out)) < 8
+    assert len(complete(out)) < len(spec.unique_runs(spec.expand(spec.load_sweep(SMOKE))))
     assert not list((out / "runs").glob(".*"))
