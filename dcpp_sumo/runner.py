@@ -39,9 +39,9 @@ from dcpp_sumo.cosim.assistance import AssistanceLoop, Event, Mode, Phase
 from dcpp_sumo.cosim.ego import AV_CLASS, AutomatedEgo, open_nominal_lanes
 from dcpp_sumo.cosim.session import EGO_ID, SumoSession, sumo_command
 from dcpp_sumo.drivable import calculate_drivable_area, default_width, update_map
-from dcpp_sumo.errors import DcppError
+from dcpp_sumo.errors import DcppError, ToolError
 from dcpp_sumo.fileio import atomic_dir, write_json, write_text
-from dcpp_sumo.network.netconvert import run_tool, sumo_binary
+from dcpp_sumo.network.netconvert import sumo_binary
 from dcpp_sumo.network.prepare import has_opposites, prepared_net
 from dcpp_sumo.network.segments import SegmentMap, load_segment_map
 from dcpp_sumo.scenario import REPO_ROOT, UNTIL_END, Scenario, parse_scenario
@@ -244,27 +244,66 @@ def write_replay_config(cmd: Sequence[str], folder: Path) -> Path | None:
     writes it: ``--save-configuration``, paths relative to the folder) with ``replay.rou.xml``
     added to the route files and the outputs prefixed ``replay-``. None (and a warning) when
     SUMO cannot write it: the run goes on without."""
-    args = list(cmd[1:])
-    extra = str((folder / runs.REPLAY_ROUTES).resolve())
-    if "-r" in args:
-        args[args.index("-r") + 1] += f",{extra}"
-    else:
-        args += ["-r", extra]
-    out = (folder / runs.SUMO_CONFIG).resolve()
-    args += ["--output-prefix", REPLAY_PREFIX, "--save-configuration", str(out),
-             "--save-configuration.relative", "true"]  # fmt: skip
-    try:
-        run_tool([str(sumo_binary("sumo")), *args], "sumo --save-configuration")
-        tree = ET.parse(out)
-        for element in tree.getroot().iter():
-            if element.tag in STRING_PATHS and element.get("value"):  # SUMO left them as given
-                path = Path(element.get("value")).resolve()
-                element.set("value", os.path.relpath(path, out.parent))
-        tree.write(out, encoding="UTF-8", xml_declaration=True)
-    except (DcppError, OSError, ET.ParseError) as exc:
-        log.warning("no %s: %s", runs.SUMO_CONFIG, exc)
-        return None
-    return out
+    return ReplayConfig(cmd, folder).finish()
+
+
+class ReplayConfig:
+    """:func:`write_replay_config` in two halves: SUMO starts writing the file at once, in a
+    process of its own (a run starts its simulation meanwhile: SUMO does not read the files
+    it names), and :meth:`finish` waits for it and completes it. :meth:`cancel` (a run that
+    failed before) removes what it wrote."""
+
+    def __init__(self, cmd: Sequence[str], folder: Path) -> None:
+        args = list(cmd[1:])
+        extra = str((folder / runs.REPLAY_ROUTES).resolve())
+        if "-r" in args:
+            args[args.index("-r") + 1] += f",{extra}"
+        else:
+            args += ["-r", extra]
+        self.out = (folder / runs.SUMO_CONFIG).resolve()
+        args += ["--output-prefix", REPLAY_PREFIX, "--save-configuration", str(self.out),
+                 "--save-configuration.relative", "true"]  # fmt: skip
+        self.done = False
+        self.error: Exception | None = None
+        self.proc: subprocess.Popen | None = None
+        try:
+            command = [str(sumo_binary("sumo")), *args]
+            self.proc = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                         text=True)  # fmt: skip
+        except (DcppError, OSError) as exc:
+            self.error = exc
+
+    def finish(self) -> Path | None:
+        """The finished ``sumo.sumocfg``; None (and a warning) when SUMO could not write it."""
+        self.done = True
+        try:
+            if self.error is not None:
+                raise self.error
+            assert self.proc is not None
+            stdout, stderr = self.proc.communicate()
+            if self.proc.returncode != 0:
+                tail = " | ".join((stderr or stdout).strip().splitlines()[-3:])
+                raise ToolError(f"sumo --save-configuration failed (exit "
+                                f"{self.proc.returncode}): {tail}")  # fmt: skip
+            tree = ET.parse(self.out)
+            for element in tree.getroot().iter():
+                if element.tag in STRING_PATHS and element.get("value"):  # SUMO left them so
+                    path = Path(element.get("value")).resolve()
+                    element.set("value", os.path.relpath(path, self.out.parent))
+            tree.write(self.out, encoding="UTF-8", xml_declaration=True)
+        except (DcppError, OSError, ET.ParseError) as exc:
+            log.warning("no %s: %s", runs.SUMO_CONFIG, exc)
+            return None
+        return self.out
+
+    def cancel(self) -> None:
+        """Unless finished: wait for SUMO and remove the file (the run never got to it)."""
+        if self.done:
+            return
+        self.done = True
+        if self.proc is not None:
+            self.proc.communicate()
+        self.out.unlink(missing_ok=True)
 
 
 def _add_types(session: SumoSession, types: Mapping[str, Mapping[str, Any]]) -> None:
@@ -647,32 +686,36 @@ def run_strategy(scenario: Scenario, strategy: str, folder: Path, command: Seque
     types = _types(scenario, segment_map)
     ssm = ssm_vehicles(scenario, plan, routes, scenario.network.prepare or has_opposites(net))
     cmd = _command(scenario, net, routes, folder, ssm)
-    with SumoSession(cmd) as session:
-        _add_types(session, types)
-        if plan.automated:
-            open_nominal_lanes(session, segment_map, scenario.odd)
-        vtype = AV_TYPE if plan.automated else HUMAN_TYPE
-        route = _ego_route(session, scenario, vtype)
-        write_text(folder / runs.REPLAY_ROUTES,
-                   replay_routes(scenario, plan, types, route))  # fmt: skip
-        write_replay_config(cmd, folder)
-        session.add_vehicle(EGO_ID, route, scenario.ego.depart, vtype,
-                            depart_lane=str(scenario.ego.depart_lane))  # fmt: skip
-        if placed:
-            _place_obstacles(session, scenario)
-        planned = plan.mode == Mode.ASSIST  # only dcpp plans (and loads the planner)
-        vehicle = scenario.ego.vtype.planning_vehicle() if planned else None
-        ego = AutomatedEgo(
-            session, segment_map, scenario.odd, vehicle, [o.id for o in placed],
-            route=route, step_length=scenario.simulation.step_length,
-            accel=scenario.ego.vtype.accel, decel=scenario.ego.vtype.decel,
-            max_speed=scenario.ego.vtype.max_speed, seed=scenario.simulation.seed + 1,
-        )  # fmt: skip
-        operator = scenario.operator.build(scenario.simulation.seed)
-        loop = AssistanceLoop(ego, operator, scenario.assistance, plan.mode)
-        sim_started = time.perf_counter()
-        _simulate(session, scenario, loop, ego, segment_map, plan.automated, rec, clock)
-        sim_wall = time.perf_counter() - sim_started
+    replay = ReplayConfig(cmd, folder)  # SUMO writes sumo.sumocfg while the simulation starts
+    try:
+        with SumoSession(cmd) as session:
+            _add_types(session, types)
+            if plan.automated:
+                open_nominal_lanes(session, segment_map, scenario.odd)
+            vtype = AV_TYPE if plan.automated else HUMAN_TYPE
+            route = _ego_route(session, scenario, vtype)
+            write_text(folder / runs.REPLAY_ROUTES,
+                       replay_routes(scenario, plan, types, route))  # fmt: skip
+            replay.finish()
+            session.add_vehicle(EGO_ID, route, scenario.ego.depart, vtype,
+                                depart_lane=str(scenario.ego.depart_lane))  # fmt: skip
+            if placed:
+                _place_obstacles(session, scenario)
+            planned = plan.mode == Mode.ASSIST  # only dcpp plans (and loads the planner)
+            vehicle = scenario.ego.vtype.planning_vehicle() if planned else None
+            ego = AutomatedEgo(
+                session, segment_map, scenario.odd, vehicle, [o.id for o in placed],
+                route=route, step_length=scenario.simulation.step_length,
+                accel=scenario.ego.vtype.accel, decel=scenario.ego.vtype.decel,
+                max_speed=scenario.ego.vtype.max_speed, seed=scenario.simulation.seed + 1,
+            )  # fmt: skip
+            operator = scenario.operator.build(scenario.simulation.seed)
+            loop = AssistanceLoop(ego, operator, scenario.assistance, plan.mode)
+            sim_started = time.perf_counter()
+            _simulate(session, scenario, loop, ego, segment_map, plan.automated, rec, clock)
+            sim_wall = time.perf_counter() - sim_started
+    finally:
+        replay.cancel()
     if rec.clearance.steps:
         log.info("safety check: %d steps, %.1f µs a step", rec.clearance.steps,
                  rec.safety_s / rec.clearance.steps * 1e6)  # fmt: skip

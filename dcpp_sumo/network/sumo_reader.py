@@ -8,6 +8,7 @@ from them is pure (``segments.build_segment_map``).
 
 from __future__ import annotations
 
+import functools
 import gzip
 import io
 import math
@@ -210,6 +211,13 @@ def _classes(text: str | None) -> frozenset[str] | None:
     return frozenset(tokens)
 
 
+@functools.lru_cache(maxsize=1024)
+def _allowed(allow: str | None, disallow: str | None) -> frozenset[str]:
+    """The classes a lane's ``allow``/``disallow`` let on it (sumolib's table), once per pair
+    of attribute values: a city's lanes share a few dozen (and so share the sets)."""
+    return frozenset(get_allowed(allow, disallow))
+
+
 def _where(elem: ET.Element, key: str = "") -> str:
     """``"<tag> <id> <attribute>"`` of an element for error messages."""
     return " ".join(v for v in (elem.tag, elem.get("id", ""), key) if v)
@@ -289,7 +297,7 @@ def _lane(elem: ET.Element, edge: ET.Element, edge_types: list[str], path: Path)
         length=_float(elem, "length", None, path),
         width=_float(elem, "width", DEFAULT_LANE_WIDTH, path),
         speed=_float(elem, "speed", 13.89, path),
-        allowed=frozenset(get_allowed(elem.get("allow"), elem.get("disallow"))),
+        allowed=_allowed(elem.get("allow"), elem.get("disallow")),
         change_left=_classes(elem.get("changeLeft")),
         change_right=_classes(elem.get("changeRight")),
         lane_type=lane_type,
