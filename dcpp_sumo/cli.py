@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import functools
 import json
 import logging
 import math
@@ -589,10 +590,53 @@ def _scenario_for_run(args: argparse.Namespace):
     return scenario.with_overrides(seed=args.seed, strategies=strategies)
 
 
+class RunProgress:
+    """The progress of running runs on stderr: one line kept up to date on a terminal, else a
+    line each time a run passes another :data:`STEP_PERCENT` % of its simulated time."""
+
+    STEP_PERCENT = 10
+
+    def __init__(self, end: float, stream=None) -> None:
+        import threading
+
+        self.end = end
+        self.stream = stream or sys.stderr
+        self.live = self.stream.isatty()
+        self.state: dict[str, tuple[float, int, object]] = {}
+        self.shown: dict[str, int] = {}
+        self.lock = threading.Lock()
+
+    def watch(self, strategy: str, now: float, running: int, phase) -> None:
+        """A run's simulated time [s], vehicles in the network and the ego's phase."""
+        with self.lock:
+            self.state[strategy] = (now, running, phase)
+            percent = int(100 * min(now / self.end, 1.0)) if self.end > 0 else 100
+            if self.live:
+                parts = [f"{s} {int(100 * min(t / self.end, 1.0))} % ({n} vehicles"
+                         + (f", ego {p}" if p is not None else "") + ")"
+                         for s, (t, n, p) in self.state.items()]  # fmt: skip
+                self.stream.write("\r\x1b[Krun: " + " | ".join(parts))
+                self.stream.flush()
+            elif percent // self.STEP_PERCENT > self.shown.get(strategy, 0):
+                self.shown[strategy] = percent // self.STEP_PERCENT
+                ego = f", ego {phase}" if phase is not None else ""
+                print(f"run: {strategy}: {percent} % (t = {now:.0f} of {self.end:.0f} s, "
+                      f"{running} vehicles{ego})", file=self.stream, flush=True)  # fmt: skip
+
+    def done(self, strategy: str) -> None:
+        """A run has ended: its line goes (the terminal's line is rewritten by the others)."""
+        with self.lock:
+            self.state.pop(strategy, None)
+            if self.live:
+                self.stream.write("\r\x1b[K")
+                self.stream.flush()
+
+
 def cmd_run(args: argparse.Namespace) -> int:
     from dcpp_sumo import runner
 
     scenario = _scenario_for_run(args)
+    shown = RunProgress(scenario.simulation.end)
     out: Path = args.out
     _check_out_folder(out, "--out")
     if out.exists() and not args.force:
@@ -600,7 +644,10 @@ def cmd_run(args: argparse.Namespace) -> int:
     command = ["dcpp-sumo", *sys.argv[1:]]
     strategies = scenario.simulation.strategies
     if len(strategies) == 1:
-        summary = runner.run_isolated(scenario, strategies[0], out, command, replace=args.force)
+        watch = functools.partial(shown.watch, strategies[0])
+        summary = runner.run_isolated(scenario, strategies[0], out, command, replace=args.force,
+                                      watch=watch)  # fmt: skip
+        shown.done(strategies[0])
         print(f"run: {strategies[0]}: {summary['status']}" + (
             f" ({summary['error']})" if summary["status"] == "failed" else ""))  # fmt: skip
         if summary["status"] == "failed":
@@ -609,10 +656,12 @@ def cmd_run(args: argparse.Namespace) -> int:
         return 0
 
     def progress(strategy: str, summary: dict) -> None:
+        shown.done(strategy)
         print(f"run: {strategy}: {summary['status']}", flush=True)
 
     paired = runner.run_paired(scenario, out, command, workers=args.workers,
-                               replace=args.force, progress=progress)  # fmt: skip
+                               replace=args.force, progress=progress,
+                               watch=shown.watch)  # fmt: skip
     for line in paired_table(paired):
         print(line)
     failed = sum(1 for e in paired["strategies"].values() if e["status"] == "failed")

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import contextlib
 import faulthandler
+import functools
 import logging
 import math
 import multiprocessing
@@ -24,7 +25,7 @@ import threading
 import time
 import traceback
 import xml.etree.ElementTree as ET
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from importlib import metadata
@@ -37,6 +38,8 @@ from dcpp_sumo import __version__, demand, runs
 from dcpp_sumo.cosim import clearance
 from dcpp_sumo.cosim.assistance import AssistanceLoop, Event, Mode, Phase
 from dcpp_sumo.cosim.ego import AV_CLASS, AutomatedEgo, open_nominal_lanes
+from dcpp_sumo.cosim.scene import COLUMNS as SCENE_COLUMNS
+from dcpp_sumo.cosim.scene import SceneRecorder
 from dcpp_sumo.cosim.session import EGO_ID, SumoSession, sumo_command
 from dcpp_sumo.drivable import calculate_drivable_area, default_width, update_map
 from dcpp_sumo.errors import DcppError, ToolError
@@ -348,6 +351,7 @@ class RunRecord:
     end_time: float = 0.0
     clearance: clearance.ClearanceLog = field(default_factory=clearance.ClearanceLog)
     safety_s: float = 0.0  # wall-clock time [s] of the geometric safety check
+    scene: SceneRecorder | None = None  # the vehicles around the obstacles (fcd.parquet)
 
 
 def _parameter_labels(segment_map: SegmentMap, scenario: Scenario, route: Sequence[str]):
@@ -377,20 +381,27 @@ def _parameter_labels(segment_map: SegmentMap, scenario: Scenario, route: Sequen
 def _simulate(session: SumoSession, scenario: Scenario, loop: AssistanceLoop, ego: AutomatedEgo,
               segment_map: SegmentMap, automated: bool, rec: RunRecord,
               clock: Any = None) -> None:  # fmt: skip
-    """The simulation loop. ``clock.value`` (a shared value, when given) holds the simulated
-    time [s] of the last completed step: the parent process reads it when SUMO crashes."""
+    """The simulation loop. ``clock`` (a shared array, when given) holds the simulated time [s]
+    of the last completed step, the vehicles running and the index of the ego's phase in
+    :data:`PHASES`: the parent process shows them as progress and reads the time when SUMO
+    crashes."""
     sim = scenario.simulation
     obstacle_ids = {o.id for o in scenario.obstacles}
     obstacle_edges = sorted({o.edge for o in scenario.obstacles})
     obstacle_lanes = sorted({o.lane for o in scenario.obstacles})
     label = _parameter_labels(segment_map, scenario, ego.route)
-    next_sample, next_beat = 0.0, HEARTBEAT_PERIOD
+    next_sample, next_beat, next_status = 0.0, HEARTBEAT_PERIOD, 0.0
     watching = False  # the geometric safety check is on (the ego is assisted)
     while session.time < sim.end - 1e-9:
         session.step()
         now = session.time
+        if rec.scene is not None:
+            rec.scene.sample(session, now)
         if clock is not None:
-            clock.value = now
+            clock[0] = now
+            if now >= next_status - 1e-9:
+                next_status = now + STATUS_PERIOD
+                clock[1], clock[2] = session.running(), PHASES.index(loop.phase)
         for vid in session.emergency_brakes():
             if vid == EGO_ID:
                 rec.ego_emergency_brakes += 1
@@ -682,7 +693,8 @@ def run_strategy(scenario: Scenario, strategy: str, folder: Path, command: Seque
     if plan.mode == Mode.ASSIST:  # what the profile makes of the map, once, before the clock
         calculate_drivable_area(segment_map, update_map(segment_map, ()), scenario.odd)
     placed = scenario.obstacles if plan.obstacles else ()
-    rec = RunRecord()
+    end = scenario.simulation.end
+    rec = RunRecord(scene=SceneRecorder.for_obstacles(segment_map, placed, end) if placed else None)
     types = _types(scenario, segment_map)
     ssm = ssm_vehicles(scenario, plan, routes, scenario.network.prepare or has_opposites(net))
     cmd = _command(scenario, net, routes, folder, ssm)
@@ -728,6 +740,8 @@ def run_strategy(scenario: Scenario, strategy: str, folder: Path, command: Seque
     runs.write_events(folder / runs.EVENTS, events)
     runs.write_trajectory(folder / runs.TRAJECTORY, rec.trajectory, TRAJECTORY_COLUMNS)
     runs.write_trajectory(folder / runs.EDGE_SAMPLES, rec.edge_samples, EDGE_COLUMNS)
+    if rec.scene is not None:
+        runs.write_trajectory(folder / runs.FCD, rec.scene.rows, SCENE_COLUMNS)
     summary = _summary(scenario, strategy, plan, loop, ego, rec, folder)
     planning_s = summary["ego"]["planning_ms"] / 1000.0
     summary["timing"] = {
@@ -781,6 +795,16 @@ FAILED_KEEP = frozenset({runs.MANIFEST, runs.RUN_LOG, runs.SUMO_LOG, *runs.REPLA
 """What stays in the folder of a failed run (besides its summary): the manifest, the logs and
 what ``sumo -c sumo.sumocfg`` needs to replay it; no half-written outputs."""
 LOG_TAIL = 20
+
+
+WATCH_PERIOD = 0.5
+"""How often [s, wall clock] the parent reads a running run's progress."""
+STATUS_PERIOD = 1.0
+"""How often [s, simulated] the run's process updates the vehicles running and the phase."""
+PHASES = tuple(Phase)
+"""The ego's phases, indexed as the progress reports them."""
+Watch = Callable[[float, int, "Phase | None"], None]
+"""``watch(simulated_s, vehicles_running, ego_phase)``: a running run's progress."""
 
 
 class RunCancelled(DcppError):
@@ -964,14 +988,16 @@ def _error_of(folder: Path, exitcode: int, simulated: float | None = None) -> st
 
 
 def simulate_document(document: Mapping, source: str, strategy: str, folder: Path,
-                      command: Sequence[str] = ()) -> dict[str, Any]:  # fmt: skip
+                      command: Sequence[str] = (),
+                      watch: Watch | None = None) -> dict[str, Any]:  # fmt: skip
     """Run the scenario ``document`` (a resolved scenario, paths absolute; ``source`` names it)
     in a process of its own (started as :func:`start_method` says) writing into ``folder``; a
     failure of any kind is recorded there as ``status: "failed"``. Returns the summary.
-    RunCancelled after :func:`cancel_all`."""
+    ``watch(simulated_s, vehicles_running, ego_phase)`` every :data:`WATCH_PERIOD` s while it
+    runs. RunCancelled after :func:`cancel_all`."""
     ctx = multiprocessing.get_context(start_method())
     folder.mkdir(parents=True, exist_ok=True)
-    clock = ctx.Value("d", -1.0, lock=False)  # the child's simulated time [s]
+    clock = ctx.Array("d", [-1.0, 0.0, -1.0], lock=False)  # time [s], running, phase
     proc = ctx.Process(
         target=_child,
         args=(dict(document), source, strategy, str(folder), list(command), os.getpid(), clock),
@@ -983,7 +1009,10 @@ def simulate_document(document: Mapping, source: str, strategy: str, folder: Pat
         proc.start()
         _LIVE.add(proc)
     try:
-        proc.join()
+        while proc.is_alive():
+            proc.join(WATCH_PERIOD)
+            if watch is not None and clock[0] >= 0:
+                watch(clock[0], int(clock[1]), PHASES[int(clock[2])] if clock[2] >= 0 else None)
     finally:
         with _LIVE_LOCK:
             _LIVE.discard(proc)
@@ -995,21 +1024,24 @@ def simulate_document(document: Mapping, source: str, strategy: str, folder: Pat
         return summary
     if CANCELLED.is_set():
         raise RunCancelled(f"{strategy}: cancelled")
-    error = _error_of(folder, proc.exitcode or 0, clock.value)
+    error = _error_of(folder, proc.exitcode or 0, clock[0])
     return _failed(folder, document, strategy, error)
 
 
 def simulate_in_process(scenario: Scenario, strategy: str, folder: Path,
-                        command: Sequence[str] = ()) -> dict[str, Any]:  # fmt: skip
+                        command: Sequence[str] = (),
+                        watch: Watch | None = None) -> dict[str, Any]:  # fmt: skip
     """:func:`simulate_document` of a loaded scenario."""
-    return simulate_document(scenario.resolved(), str(scenario.source), strategy, folder, command)
+    return simulate_document(scenario.resolved(), str(scenario.source), strategy, folder,
+                             command, watch)  # fmt: skip
 
 
 def run_isolated(scenario: Scenario, strategy: str, out: Path, command: Sequence[str] = (),
-                 replace: bool = False) -> dict[str, Any]:  # fmt: skip
+                 replace: bool = False, watch: Watch | None = None) -> dict[str, Any]:  # fmt: skip
     """One run in its own process, written to ``out`` atomically (temp folder, then rename);
     an existing ``out`` is an error unless ``replace``. A failed run never replaces a
-    complete one: it is written to ``<out>.failed`` and ``out`` stays as it was."""
+    complete one: it is written to ``<out>.failed`` and ``out`` stays as it was. ``watch``:
+    see :func:`simulate_document`."""
 
     def failed(folder: Path) -> bool:
         try:
@@ -1021,7 +1053,7 @@ def run_isolated(scenario: Scenario, strategy: str, out: Path, command: Sequence
         return failed(tmp) and not failed(out)
 
     with atomic_dir(out, replace=replace, keep_old_if=keep_old) as tmp:
-        return simulate_in_process(scenario, strategy, tmp, command)
+        return simulate_in_process(scenario, strategy, tmp, command, watch)
 
 
 PAIRED_EGO_KEYS = ("blocked_s", "resolution_s", "arrived", "time_loss_s", "odd_modifications")
@@ -1054,7 +1086,9 @@ def paired_differences(folder: Path, strategies: Sequence[str], baseline: str = 
 
 
 def run_paired(scenario: Scenario, out: Path, command: Sequence[str] = (), workers: int = 1,
-               replace: bool = False, progress=None) -> dict[str, Any]:  # fmt: skip
+               replace: bool = False, progress=None,
+               watch: Callable[[str, float, int, Phase | None], None] | None = None,
+               ) -> dict[str, Any]:  # fmt: skip
     """Every strategy of the scenario (same seed and demand), one subfolder and process each,
     ``workers`` at a time, and ``paired.json``; ``out`` is written atomically (an existing one
     is an error unless ``replace``). ``progress(strategy, summary)`` after each run. When a
@@ -1075,7 +1109,8 @@ def run_paired(scenario: Scenario, out: Path, command: Sequence[str] = (), worke
     with atomic_dir(out, replace=replace, keep_old_if=keep_old) as tmp:
 
         def one(strategy: str) -> None:
-            summary = simulate_in_process(scenario, strategy, tmp / strategy, command)
+            mine = None if watch is None else functools.partial(watch, strategy)
+            summary = simulate_in_process(scenario, strategy, tmp / strategy, command, mine)
             if progress is not None:
                 progress(strategy, summary)
 

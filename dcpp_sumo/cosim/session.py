@@ -158,6 +158,10 @@ class SumoSession:
         """Vehicles still to come or running."""
         return _ts().simulation.getMinExpectedNumber()
 
+    def running(self) -> int:
+        """Vehicles in the network now."""
+        return _ts().vehicle.getIDCount()
+
     def add_vehicle(self, vid: str, edges: Sequence[str], depart: float, vtype: str,
                     depart_pos: str = "base", depart_lane: str = "best") -> None:  # fmt: skip
         """Insert a vehicle on its own route."""
@@ -435,6 +439,32 @@ class SumoSession:
             return
         for domain in (tc.CMD_GET_VEHICLE_VARIABLE, tc.CMD_GET_PERSON_VARIABLE):
             ts.vehicle.unsubscribeContext(vid, domain, radius)
+
+    def watch_lane(self, lane: str, radius: float) -> None:
+        """A context subscription on ``lane``: position, angle, speed, length and width of
+        every vehicle within ``radius`` [m] of the lane's shape, collected by SUMO each step
+        (:meth:`around_lane` reads them)."""
+        ts = _ts()
+        tc = ts.constants
+        variables = [tc.VAR_POSITION, tc.VAR_ANGLE, tc.VAR_SPEED, tc.VAR_LENGTH, tc.VAR_WIDTH]
+        ts.lane.subscribeContext(lane, tc.CMD_GET_VEHICLE_VARIABLE, radius, variables)
+
+    def unwatch_lane(self, lane: str, radius: float) -> None:
+        """End :meth:`watch_lane`."""
+        ts = _ts()
+        ts.lane.unsubscribeContext(lane, ts.constants.CMD_GET_VEHICLE_VARIABLE, radius)
+
+    def around_lane(self, lane: str) -> list[tuple[str, float, float, float, float, float, float]]:
+        """The vehicles of :meth:`watch_lane` as of the last step: ``(id, x, y, angle, speed,
+        length, width)`` with ``x, y`` [m] the front bumper, ``angle`` [deg, SUMO's]."""
+        ts = _ts()
+        tc = ts.constants
+        rows = []
+        for vid, v in ts.lane.getContextSubscriptionResults(lane).items():
+            (x, y) = v[tc.VAR_POSITION]
+            rows.append((vid, x, y, v[tc.VAR_ANGLE], v[tc.VAR_SPEED], v[tc.VAR_LENGTH],
+                         v[tc.VAR_WIDTH]))  # fmt: skip
+        return rows
 
     def around(self, vid: str) -> tuple[tuple | None, list[str], list[tuple]]:
         """The road users of :meth:`watch_around` as of the last step: ``vid``'s own row (None
