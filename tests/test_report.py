@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+from PIL import Image
 
 from dcpp_sumo import cli
 from dcpp_sumo.report import data as report_data
@@ -93,6 +94,7 @@ def test_markdown_links_and_headline(report):
     for name in ("by_strategy", "safety", "cases", "ego", "odd_modifications", "runs"):
         assert (out / "tables" / f"{name}.csv").is_file()
         assert (out / "tables" / f"{name}.parquet").is_file()
+    assert "[The animation](animation.gif)" in text and (out / "animation_still.png").is_file()
     pages = re.findall(r"\]\((cases/case-\d+\.md)\)", text)
     assert pages and all((out / page).is_file() for page in pages)
     for page in set(pages):  # every case page's figures are beside it
@@ -130,6 +132,10 @@ def test_html_report_in_headless_chromium(report):
     try:
         driver.get((out / "report.html").as_uri())
         images = driver.execute_script(IMAGES)
+        animation = driver.execute_script(
+            "const a = document.querySelector('img.animation');"
+            " return a ? [a.complete, a.naturalWidth, a.src.slice(0, 15)] : null;"
+        )
         rows = driver.execute_script(
             "const t = document.getElementById('headline'); return t ? t.rows.length : 0;"
         )
@@ -147,6 +153,15 @@ def test_html_report_in_headless_chromium(report):
         driver.quit()
     assert not errors, errors
     assert len(images) >= 3 and all(done and width > 0 for done, width in images)
+    assert animation is not None and animation[0] and animation[1] > 0, animation
+    assert animation[2] == "data:image/gif;"
+    with Image.open(out / "animation.gif") as gif:  # it decodes, frame by frame, and moves
+        assert gif.n_frames > 1
+        gif.seek(0)
+        first = np.asarray(gif.convert("RGB"))
+        gif.seek(gif.n_frames - 1)
+        last = np.asarray(gif.convert("RGB"))
+    assert (first != last).any()
     assert rows >= 1 + 4  # header and the four strategies
     assert (out / "screenshot.png").stat().st_size > 10_000
     cases = pd.read_csv(out / "tables" / "cases.csv")["case"].unique()

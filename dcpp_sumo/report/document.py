@@ -63,6 +63,7 @@ class Section:
     md_links: tuple[tuple[str, str], ...] = ()  # the same for markdown
     table_id: str = ""
     write_table: bool = True  # written under tables/ (a case page's is not)
+    animation: Path | None = None  # a GIF shown instead of ``figure`` in HTML (linked in md)
 
 
 def _cell(value) -> str:
@@ -298,6 +299,18 @@ def _showcase_sections(data: Collected, folder: Path, rendered: dict) -> list[Se
                 figure=picture,
             )
         )
+    from dcpp_sumo.report import animation
+
+    made = animation.animate(first, folder / "animation.gif", folder / "animation_still.png")
+    if made is not None:
+        gif, still = made
+        text = (
+            "The blockage from above, wait beside dcpp at the same simulated times: the ego "
+            "and its path so far in the strategy's colour, the obstacle black, the other "
+            f"vehicles grey (every {animation.FRAME_STEP:g} s, {animation.SPEED_UP:g} × real "
+            "time; the still is its middle frame)."
+        )
+        out.append(Section("The blockage over time", text, figure=still, animation=gif))
     return out
 
 
@@ -442,7 +455,11 @@ def _write_html(path: Path, title: str, headline: str | Sequence[str],
         parts.append(f"<h2>{html.escape(s.title)}</h2>")
         if s.text:
             parts.append(f"<p>{html.escape(s.text)}</p>")
-        if s.figure is not None:
+        if s.animation is not None:
+            data = base64.b64encode(s.animation.read_bytes()).decode()
+            parts.append(f"<img class='animation' alt='{html.escape(s.title)}' "
+                         f"src='data:image/gif;base64,{data}'>")  # fmt: skip
+        elif s.figure is not None:
             data = base64.b64encode(s.figure.read_bytes()).decode()
             parts.append(f"<img alt='{html.escape(s.title)}' src='data:image/png;base64,{data}'>")
         if s.table is not None and s.table_name != "runs":
@@ -465,6 +482,9 @@ def _write_md(path: Path, title: str, headline: str | Sequence[str],
         if s.figure is not None:
             link = s.figure.relative_to(base) if base is not None else s.figure.name
             parts += [f"![{s.title}]({Path(link).as_posix()})", ""]
+        if s.animation is not None:
+            link = s.animation.relative_to(base) if base is not None else s.animation.name
+            parts += [f"[The animation]({Path(link).as_posix()})", ""]
         if s.table is not None and s.table_name != "runs":
             parts += [_md_table(s.table, s.md_links), ""]
         elif s.table is not None:
