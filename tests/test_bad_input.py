@@ -35,7 +35,7 @@ def one_line(err: str) -> str:
 
 
 def fake_simulation(status: str):
-    def simulate(scenario, strategy, folder, command=()):
+    def simulate(scenario, strategy, folder, command=(), watch=None):
         folder.mkdir(parents=True, exist_ok=True)
         summary = {"schema": 1, "status": status, "strategy": strategy, "error": "boom"}
         runs.write_summary(folder, summary)
