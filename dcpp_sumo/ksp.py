@@ -29,7 +29,7 @@ import heapq
 import itertools
 import math
 from collections.abc import Callable, Iterator, Mapping
-from typing import NamedTuple
+from typing import NamedTuple, Protocol
 
 import networkx as nx
 
@@ -57,15 +57,29 @@ def weighted(graph: nx.DiGraph | Weighted, weight: str = "weight") -> Weighted:
     return Weighted(succ, pred)
 
 
+class Completion(Protocol):
+    """Every node's distance to (or from) an origin at once, handed over in increasing
+    distance: what :class:`LazyDijkstra` takes from a compiled search instead of settling on."""
+
+    def distance(self, node) -> float:
+        """The node's distance (infinite when it cannot be reached, or is no node)."""
+
+    def take(self, into: dict, limit: float) -> float:
+        """Put the nodes at most ``limit`` away into ``into`` (node → distance; those given
+        before may be given again, with the same distance), and return the least distance of
+        the nodes left (infinite when none is left)."""
+
+
 class LazyDijkstra:
     """Distances from (or, ``reverse``, to) ``origin`` and next hops, settled lazily: only as
     far as a query needs. Of two nodes at the same distance the smaller is settled first, and
     of two equally short hops the one to the smaller node is kept.
 
-    ``complete``: a function giving every node's distance at once (a mapping of the reachable
-    nodes; e.g. a compiled Dijkstra on the same weights), called once more than
-    ``complete_after`` nodes are settled: the search is then done, and the next hops of the
-    nodes it settled are found when asked for (:meth:`hop`), by the same rule.
+    ``complete``: a function giving every node's distance at once (a :class:`Completion`;
+    e.g. a compiled Dijkstra on the same weights), called once more than ``complete_after``
+    nodes are settled: from then on, nodes are settled from it in increasing distance (as far
+    as a query needs, as before), and the next hops of the nodes it settled are found when
+    asked for (:meth:`hop`), by the same rule.
     """
 
     def __init__(
@@ -74,7 +88,7 @@ class LazyDijkstra:
         origin,
         weight: str = "weight",
         reverse: bool = False,
-        complete: Callable[[], Mapping] | None = None,
+        complete: Callable[[], Completion] | None = None,
         complete_after: int = 0,
     ):
         adjacency = weighted(graph, weight)
@@ -87,20 +101,26 @@ class LazyDijkstra:
         self._heap = [(0.0, origin)]
         self._origin = origin
         self._complete, self._complete_after = complete, complete_after
+        self._rest: Completion | None = None  # once completed: what is left to settle
+        self._radius = 0.0  # once completed: the radius
 
     @property
     def radius(self) -> float:
         """Every node not settled yet is at least this far from the origin."""
+        if self._rest is not None:
+            return self._radius
         return self._heap[0][0] if self._heap else _INF
 
     def settle(self, node, limit: float = _INF) -> bool:
         """Run until ``node`` is settled (True) or the radius passes ``limit`` (False)."""
+        if self._rest is not None:
+            return self._settle_rest(node, limit)
         heap, best, dist, nxt, hop = self._heap, self._best, self.dist, self.nxt, self._hop
         adjacent, pop, push = self._adjacent, heapq.heappop, heapq.heappush
         while node not in dist and heap and heap[0][0] <= limit:
             if self._complete is not None and len(dist) > self._complete_after:
                 self._finish()
-                break
+                return self._settle_rest(node, limit)
             d, v = pop(heap)
             if v in dist:
                 continue
@@ -119,11 +139,24 @@ class LazyDijkstra:
         return node in dist
 
     def _finish(self) -> None:
-        """Every distance from :attr:`_complete`; nothing left to settle."""
-        found = self._complete()
+        """Every distance from :attr:`_complete`: settled from it from now on."""
+        self._rest = self._complete()
         self._complete = None
-        self.dist.update(found)
+        self._radius = self._heap[0][0] if self._heap else _INF
         self._heap.clear()
+
+    def _settle_rest(self, node, limit: float) -> bool:
+        dist = self.dist
+        if node in dist:
+            return True
+        rest = self._rest
+        upto = rest.distance(node)
+        if upto == limit == _INF and node is not _NEVER:
+            return False  # it cannot be reached: nothing to settle for it
+        upto = min(limit, upto)
+        if upto >= self._radius:
+            self._radius = rest.take(dist, upto)
+        return node in dist
 
     def hop(self, node):
         """The next hop of a settled node (towards the origin when ``reverse``)."""
@@ -151,7 +184,7 @@ class ReverseDijkstra(LazyDijkstra):
         graph: nx.DiGraph | Weighted,
         target,
         weight: str = "weight",
-        complete: Callable[[], Mapping] | None = None,
+        complete: Callable[[], Completion] | None = None,
         complete_after: int = 0,
     ) -> None:
         super().__init__(graph, target, weight, True, complete, complete_after)
@@ -361,7 +394,7 @@ def shortest_simple_paths(
     target,
     weight: str = "weight",
     max_ratio: float = _INF,
-    complete: Callable[[], Mapping] | None = None,
+    complete: Callable[[], Completion] | None = None,
     complete_after: int = 0,
 ) -> Iterator[tuple[float, list]]:
     """Yield ``(cost, nodes)`` of the loopless source–target paths in increasing cost.
@@ -398,16 +431,14 @@ def shortest_simple_paths(
     detours = _Detours(tree, succ, target)
     counter = itertools.count()
     pop, push = heapq.heappop, heapq.heappush
-    # (key, the walk's sidetracks, tie, kind, path, item); a path: (nodes, index, cost, sidetracks)
+    # (key, the walk's sidetracks, tie, kind, path, item); a path: [nodes, positions (None
+    # until a sidetrack off it is taken), cost, sidetracks, where its tree part begins]
     heap: list = []
 
-    def walk(nodes: tuple, cost: float, tree_from: int, seq: tuple) -> tuple | None:
-        """The path (nodes, positions, cost, sidetracks) with its heap of sidetracks pushed;
-        None when ``nodes`` has a loop. From ``tree_from`` on, ``nodes`` is a tree path."""
-        index = dict(zip(nodes, range(len(nodes)), strict=True))
-        if len(index) < len(nodes):
-            return None
-        path = (nodes, index, cost, seq)
+    def walk(nodes: tuple, cost: float, tree_from: int, seq: tuple) -> list:
+        """The loopless path [nodes, None, cost, sidetracks, tree_from] with its heap of
+        sidetracks pushed. From ``tree_from`` on, ``nodes`` is a tree path."""
+        path = [nodes, None, cost, seq, tree_from]
         first = sidetracks.heap(nodes[tree_from])
         if first is not None:
             u, (_, v, w, far, _) = first[2]
@@ -415,17 +446,32 @@ def shortest_simple_paths(
             push(heap, (key, (*seq, (u, v)), next(counter), _HEAP, path, first))
         return path
 
-    def sidetrack(path: tuple, u, v, w: float, cost: float, tag: tuple) -> tuple | None:
+    def positions(path: list) -> dict:
+        index = path[1]
+        if index is None:
+            nodes = path[0]
+            index = path[1] = dict(zip(nodes, range(len(nodes)), strict=True))
+        return index
+
+    def sidetrack(path: list, u, v, w: float, cost: float, tag: tuple) -> list | None:
         """The path up to u, then v's tree path, when loopless (else a detour is pushed)."""
-        nodes, index, _, _ = path
+        nodes, tree_from = path[0], path[4]
+        index = positions(path)
         at = index[u]
         if index.get(v, at + 1) <= at:
             return None  # v lies before u: every path beginning so has a loop
-        prefix = nodes[: at + 1]
-        found = walk(prefix + tree_path(v), cost, at + 1, tag)
-        if found is None:  # v's tree path runs back into the prefix: a detour from v
-            detoured_from(prefix, cost - dist[v], detours(v, set(prefix)), tag)
-        return found
+        rest = tree_path(v)
+        merged = max(at + 1, tree_from)  # the path's nodes from here on: a tree path
+        for x in rest:  # up to where v's tree path joins the path's tree part after u
+            i = index.get(x)
+            if i is not None:
+                if i <= at:  # v's tree path runs back into the prefix: a detour from v
+                    prefix = nodes[: at + 1]
+                    detoured_from(prefix, cost - dist[v], detours(v, set(prefix)), tag)
+                    return None
+                if i >= merged:
+                    break  # the rest is the path's own tail, after u
+        return walk(nodes[: at + 1] + rest, cost, at + 1, tag)
 
     def detoured_from(prefix: tuple, base: float, detour, tag: tuple) -> None:
         """Push the detour (``base``: the prefix and the move to its start), or its search
@@ -451,8 +497,7 @@ def shortest_simple_paths(
             seen.add(x)
         nodes = prefix + detour[:m] + tree_path(detour[m])
         path = walk(nodes, cost, len(prefix) + m, tag)
-        assert path is not None
-        index, end, radius, reached = path[1], len(nodes), tree.radius, base
+        index, end, radius, reached = positions(path), len(nodes), tree.radius, base
         for i in range(len(prefix), len(prefix) + m):
             u, on_path = nodes[i], nodes[i + 1]
             for v, w in succ[u].items():

@@ -30,12 +30,13 @@ obstacles change copies of only the few adjacency entries they touch (the blocke
 split into their pieces, and their neighbours); its start re-weights the start node's
 successor moves (counted from the start position) in place, under the graph's lock, for the
 search only. The enumeration's reverse Dijkstra from the target settles nodes only as far
-as the routes need, so a DCPP request 30 m past an obstacle looks at a few dozen nodes; one
-that needs more (:data:`COMPLETE_AFTER`) on a graph without obstacles is finished at once by
-scipy's compiled Dijkstra on the same weights. :func:`build_cost_graph` builds the same graph
-as a networkx ``DiGraph`` (also over a window only), for inspection and as the reference: the
-search's order depends on the weights and node ids only (:mod:`dcpp_sumo.ksp`), so both give
-the same routes, equal costs included.
+as the routes need, so a DCPP request 30 m past an obstacle (a graph with obstacles) looks at
+a few dozen nodes; on the graph without obstacles it is scipy's compiled Dijkstra on the same
+weights (:data:`COMPLETE_AFTER`), whose distances the search takes in increasing order only
+as far as it needs them. :func:`build_cost_graph` builds the same graph as a networkx
+``DiGraph`` (also over a window only), for inspection and as the reference: the search's
+order depends on the weights and node ids only (:mod:`dcpp_sumo.ksp`), so both give the same
+routes, equal costs included.
 """
 
 from __future__ import annotations
@@ -176,6 +177,8 @@ class _Graph:
     ``s1`` rounded as :attr:`Route.intervals` holds them. ``free``: the cached graph without
     obstacles (:func:`_bulk` may mirror it). ``lock``: held while a search re-weights the start
     node's moves in place (views of a cached graph share its lock: they share its inner dicts).
+    ``rows``: what :func:`_route` reads of a node, as tuples, filled as routes are built
+    (:func:`_row`; never for a search's start node, whose moves the search re-weights).
     """
 
     node: Mapping[str, dict]
@@ -190,6 +193,7 @@ class _Graph:
     spans: Mapping[str, tuple[float, float]]
     free: bool = False
     lock: threading.Lock = field(default_factory=threading.Lock, repr=False)
+    rows: dict[str, tuple] = field(default_factory=dict, repr=False)
 
     def node_at(self, loc: Location) -> str:
         return _node_at(self.pieces, self.node, loc, "the drivable area")
@@ -565,9 +569,11 @@ def _started(g: _Graph, source: str, start: Location, area: DrivableArea) -> Ite
                 out[v], g.succ[source][v], g.pred[v][source] = e, ws, wp
 
 
-COMPLETE_AFTER = 200
+COMPLETE_AFTER = 0
 """Nodes the reverse Dijkstra settles in Python (at most; a fifth of a smaller graph's) before
-the one of a cached graph is finished compiled."""
+the one of a cached graph is finished compiled. None: a compiled run over a whole city costs
+about as much as settling a hundred nodes in Python, and the search converts only the
+distances it looks at, so even a near request gains nothing from settling in Python first."""
 
 _BULKS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
@@ -578,6 +584,7 @@ class _Bulk:
 
     def __init__(self, g: _Graph, replaced: Mapping[tuple[str, str], float]) -> None:
         import numpy as np
+        from scipy.sparse import csr_matrix
 
         names = list(g.node)
         index = {n: i for i, n in enumerate(names)}
@@ -590,24 +597,61 @@ class _Bulk:
             indptr.append(len(data))
         self.names = np.array(names, dtype=object)
         self.index, self.pos = index, pos
-        self.indptr = np.array(indptr, dtype=np.int32)
-        self.indices = np.array(indices, dtype=np.int32)
-        self.data = np.array(data, dtype=np.float64)
+        n = len(names)
+        self.matrix = csr_matrix(
+            (
+                np.array(data, dtype=np.float64),
+                np.array(indices, dtype=np.int32),
+                np.array(indptr, dtype=np.int32),
+            ),
+            shape=(n, n),
+        )
 
-    def distances(self, origin: str, moves: list[tuple[tuple[str, str], float]]) -> dict:
-        """Every node's distance to ``origin`` (reachable ones), with ``moves`` re-weighted."""
-        import numpy as np
-        from scipy.sparse import csr_matrix
+    def distances(self, origin: str, moves: list[tuple[tuple[str, str], float]]) -> _Sorted:
+        """Every node's distance to ``origin``, with ``moves`` re-weighted (in place in the
+        matrix for the search: the caller holds the graph's lock)."""
         from scipy.sparse.csgraph import dijkstra
 
-        data = self.data.copy()
-        for key, w in moves:
-            data[self.pos[key]] = w
-        n = len(self.names)
-        dist = dijkstra(csr_matrix((data, self.indices, self.indptr), shape=(n, n)),
-                        indices=self.index[origin])  # fmt: skip
-        reach = np.isfinite(dist)
-        return dict(zip(self.names[reach].tolist(), dist[reach].tolist(), strict=True))
+        data = self.matrix.data
+        saved = [(self.pos[key], w) for key, w in moves]
+        saved = [(i, data[i], w) for i, w in saved]
+        try:
+            for i, _, w in saved:
+                data[i] = w
+            dist = dijkstra(self.matrix, indices=self.index[origin])
+        finally:
+            for i, old, _ in saved:
+                data[i] = old
+        return _Sorted(self, dist)
+
+
+class _Sorted:
+    """A compiled Dijkstra's distances, handed over in increasing distance
+    (:class:`dcpp_sumo.ksp.Completion`): a search converts only the nodes it looks at."""
+
+    def __init__(self, bulk: _Bulk, dist) -> None:
+        import numpy as np
+
+        order = np.argsort(dist, kind="stable")
+        ordered = dist[order]
+        self._reach = int(np.searchsorted(ordered, math.inf))  # the reachable nodes
+        self._names, self._ordered = bulk.names[order], ordered
+        self._dist, self._index = dist, bulk.index
+        self._given = 0
+        self._search = ordered.searchsorted
+
+    def distance(self, node) -> float:
+        i = self._index.get(node)
+        return math.inf if i is None else float(self._dist[i])
+
+    def take(self, into: dict, limit: float) -> float:
+        hi = min(int(self._search(limit, "right")), self._reach)
+        lo = self._given
+        if hi > lo:
+            names, dist = self._names[lo:hi].tolist(), self._ordered[lo:hi].tolist()
+            into.update(zip(names, dist, strict=True))
+            self._given = hi
+        return float(self._ordered[hi]) if hi < self._reach else math.inf
 
 
 def _bulk(g: _Graph, replaced: Mapping[tuple[str, str], float]) -> _Bulk:
@@ -649,6 +693,18 @@ def _beside(m) -> Mapping[str, tuple[str, ...]]:
 # --- routes -----------------------------------------------------------------------------------
 
 
+def _row(g: _Graph, u: str, w1: float) -> tuple:
+    """What :func:`_route` reads of node u: its moves ``v → (d, weight - w1 d, successor?,
+    transition, frame)``, its attributes, ``s0``, its rounded span and its length [m]."""
+    attrs = g.node[u]
+    moves = {
+        v: (e["d"], e["weight"] - w1 * e["d"], e["move"] == "successor", e["transition"],
+            e.get("frame"))
+        for v, e in g.data[u].items()
+    }  # fmt: skip
+    return moves, attrs, attrs["s0"], g.spans[u], max(attrs["s1"] - attrs["s0"], 0.0)
+
+
 def _route(g: _Graph, area: DrivableArea, nodes: list[str], start: Location, target: Location):
     """The Route along ``nodes``: costs from the edge data, metres and ODD modifications.
 
@@ -659,28 +715,36 @@ def _route(g: _Graph, area: DrivableArea, nodes: list[str], start: Location, tar
     possible into a less preferred one (stay in the lane until the obstacle), so the O+
     metres are the ones the bypass needs.
     """
-    w1, attrs, data, spans = area.profile.w1, g.node, g.data, g.spans
+    w1, rows = area.profile.w1, g.rows
     rounded: list[tuple[float, float]] = []  # the intervals, to mm
     on: list[float] = []  # metres driven on each node
     used: dict[str, list[float]] = {}
     d_sum = pref_sum = 0.0
     entry, whole = start.pos, False  # whole: entered at its start by a successor move
     u = nodes[0]
+    moves, du, _, span, length = _row(g, u, w1)  # the start's moves: as re-weighted now
     for v in itertools.islice(nodes, 1, None):
-        e, du = data[u][v], attrs[u]
-        d_sum += e["d"]
-        pref_sum += e["weight"] - w1 * e["d"]
-        if e["transition"]:
-            used.setdefault(e["transition"], [0.0, 0])[1] += 1
-        if e["move"] == "successor":
-            leave = du["s1"]
-            rounded.append(spans[u] if whole else (round(entry, 3), spans[u][1]))
-            on.append(max(leave - entry, 0.0))
-            entry, whole, u = attrs[v]["s0"], True, v
+        d, pref, successor, transition, frame = moves[v]
+        row = rows.get(v)
+        if row is None:
+            row = rows[v] = _row(g, v, w1)
+        d_sum += d
+        pref_sum += pref
+        if transition:
+            used.setdefault(transition, [0.0, 0])[1] += 1
+        if successor:
+            if whole:
+                rounded.append(span)
+                on.append(length)
+            else:
+                rounded.append((round(entry, 3), span[1]))
+                on.append(max(du["s1"] - entry, 0.0))
+            moves, du, entry, span, length = row
+            whole, u = True, v
             continue
-        dv = attrs[v]
+        dv = row[1]
         su, sv = du["segment"], dv["segment"]
-        ends = sorted(_to_frame(area, sv, su, _BACK[e["frame"]], s) for s in (dv["s0"], dv["s1"]))
+        ends = sorted(_to_frame(area, sv, su, _BACK[frame], s) for s in (dv["s0"], dv["s1"]))
         lo, hi = max(ends[0], du["s0"]), min(ends[1], du["s1"])
         early = dv["pref"] >= du["pref"]
         if not u.endswith(OPPOSITE):
@@ -692,7 +756,9 @@ def _route(g: _Graph, area: DrivableArea, nodes: list[str], start: Location, tar
             leave = min(leave, entry) if entry >= lo else lo
             on.append(abs(leave - entry))
         rounded.append((round(entry, 3), round(leave, 3)))
-        entry, whole, u = _to_frame(area, su, sv, e["frame"], leave), False, v
+        entry = _to_frame(area, su, sv, frame, leave)
+        moves, du, _, span, length = row
+        whole, u = False, v
     if len(nodes) == 1:
         entry = start.pos
     leave = max(target.pos, entry)
@@ -705,7 +771,10 @@ def _route(g: _Graph, area: DrivableArea, nodes: list[str], start: Location, tar
                 used.setdefault(param, [0.0, 0])[0] += metres
     dist_cost = w1 * (d_sum + on[-1])
     mods = tuple(OddModification(p, round(v[0], 2), int(v[1])) for p, v in sorted(used.items()))
-    segments = tuple(dict.fromkeys(map(g.segment.__getitem__, nodes)))
+    if g.special.isdisjoint(nodes):
+        segments = tuple(nodes)  # every node is its segment (and a path visits it once)
+    else:
+        segments = tuple(dict.fromkeys(map(g.segment.__getitem__, nodes)))
     return Route(
         tuple(nodes),
         segments,
@@ -724,19 +793,26 @@ def _signature(g: _Graph, nodes: list[str]) -> tuple[frozenset[str], frozenset[s
         segments = frozenset(nodes)
     else:
         segments = frozenset(map(g.segment.__getitem__, nodes))
+    return segments, _parameters(g, nodes)
+
+
+def _parameters(g: _Graph, nodes: list[str]) -> frozenset[str]:
+    """The O+ parameters of a path: on its nodes, and the transitions of its moves."""
     params: set[str] = set()
-    hits = g.param_nodes.intersection(nodes)
-    if hits:
-        params_at = g.params_at
-        params = params.union(*[params_at[n] for n in hits])
-    hits = g.transition_nodes.intersection(nodes)
-    if hits:
-        following, transitions = dict(itertools.pairwise(nodes)), g.transitions
-        for u in hits:
-            t = transitions[u].get(following.get(u))
-            if t:
-                params.add(t)
-    return segments, frozenset(params)
+    if g.params_at:
+        hits = g.param_nodes.intersection(nodes)
+        if hits:
+            params_at = g.params_at
+            params = params.union(*[params_at[n] for n in hits])
+    if g.transitions:
+        hits = g.transition_nodes.intersection(nodes)
+        if hits:
+            following, transitions = dict(itertools.pairwise(nodes)), g.transitions
+            for u in hits:
+                t = transitions[u].get(following.get(u))
+                if t:
+                    params.add(t)
+    return frozenset(params)
 
 
 _BACK = {"same": "same", "reverse": "reverse", "to_host": "from_host", "from_host": "to_host"}
@@ -757,6 +833,29 @@ def _distinct(
             if common > share:
                 return False
     return True
+
+
+def _distinct_path(
+    g: _Graph,
+    nodes: list[str],
+    accepted: list[tuple[frozenset[str], frozenset[str]]],
+    share: float,
+) -> tuple[frozenset[str], frozenset[str]] | None:
+    """The path's signature when it is distinct from every accepted one (:func:`_distinct`),
+    else None; a path whose nodes are all their segments' is compared without building its
+    set of segments first (a loopless path has as many as it has nodes)."""
+    if not accepted or not g.special.isdisjoint(nodes):
+        signature = _signature(g, nodes)
+        return signature if _distinct(signature, accepted, share) else None
+    params, count = _parameters(g, nodes), len(nodes)
+    for other_segments, other_params in accepted:
+        if params == other_params:
+            common = len(other_segments.intersection(nodes)) / max(
+                min(count, len(other_segments)), 1
+            )
+            if common > share:
+                return None
+    return frozenset(nodes), params
 
 
 @dataclass(frozen=True, eq=False)
@@ -916,8 +1015,8 @@ def _search(
         )
         try:
             for examined, (_, path) in enumerate(paths):
-                signature = _signature(g, path)
-                if not distinct or _distinct(signature, accepted, share):
+                signature = _distinct_path(g, path, accepted, share) if distinct else ()
+                if signature is not None:
                     accepted.append(signature)
                     routes.append(_route(g, area, path, start, target))
                 if len(routes) == k or examined + 1 >= MAX_EXAMINED:
