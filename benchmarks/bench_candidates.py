@@ -26,12 +26,12 @@ sys.path.insert(0, str(ROOT))
 
 from shapely.geometry import box  # noqa: E402
 
-from dcpp_sumo import candidates, odd  # noqa: E402
-from dcpp_sumo.drivable import calculate_drivable_area, lane_obstacle, update_map  # noqa: E402
+from dcpp_sumo.dcpp import candidates, odd  # noqa: E402
+from dcpp_sumo.dcpp.drivable import calculate_drivable_area, lane_obstacle, update_map  # noqa: E402
+from dcpp_sumo.dcpp.occupancy import build_occupancy  # noqa: E402
+from dcpp_sumo.dcpp.planning import PlannerSettings  # noqa: E402
 from dcpp_sumo.errors import NoCandidates  # noqa: E402
 from dcpp_sumo.network.segments import load_segment_map  # noqa: E402
-from dcpp_sumo.occupancy import build_occupancy  # noqa: E402
-from dcpp_sumo.planning import PlannerSettings  # noqa: E402
 from dcpp_sumo.routing import Location  # noqa: E402
 
 BUNDLED = [

@@ -22,9 +22,9 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from dcpp_sumo import runs  # noqa: E402
-from dcpp_sumo.runner import run_isolated  # noqa: E402
-from dcpp_sumo.scenario import load_scenario  # noqa: E402
+from dcpp_sumo.run import folder as runs  # noqa: E402
+from dcpp_sumo.run.runner import run_isolated  # noqa: E402
+from dcpp_sumo.study.scenario import load_scenario  # noqa: E402
 
 STRATEGIES = ("dcpp", "wait")
 """Run in this order: dcpp first, so it, not wait, pays for anything the first run warms up."""

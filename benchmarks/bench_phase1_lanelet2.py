@@ -37,8 +37,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from dcpp_sumo import odd  # noqa: E402
-from dcpp_sumo.drivable import calculate_drivable_area, update_map  # noqa: E402
+from dcpp_sumo.dcpp import odd  # noqa: E402
+from dcpp_sumo.dcpp.drivable import calculate_drivable_area, update_map  # noqa: E402
 from dcpp_sumo.network.lanelet2_export import export_lanelet2  # noqa: E402
 from dcpp_sumo.network.segments import load_segment_map  # noqa: E402
 from dcpp_sumo.routing import Location, NoRoute, find_routes  # noqa: E402

@@ -58,7 +58,7 @@ def _kinds(problems: list[str]) -> set[str]:
 
 def plan_scene(scene, segment_map, profile, seed: int) -> dict:
     """One scene: wall time, the candidates' own total, whether it is valid and what it used."""
-    from dcpp_sumo import candidates
+    from dcpp_sumo.dcpp import candidates
     from dcpp_sumo.errors import DcppError, NoCandidates
 
     t0 = time.perf_counter()
@@ -85,7 +85,7 @@ def plan_scene(scene, segment_map, profile, seed: int) -> dict:
 
 def one_seed(seed: int, networks: Path, count: int, only: list[str] | None) -> dict:
     """Every scene with OMPL seeded once with ``seed`` (net by net, in the scenes' order)."""
-    from dcpp_sumo import odd
+    from dcpp_sumo.dcpp import odd
     from dcpp_sumo.network.segments import load_segment_map
 
     profile = odd.load_profile(PROFILE)

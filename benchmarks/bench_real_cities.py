@@ -24,7 +24,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from dcpp_sumo import runs  # noqa: E402
+from dcpp_sumo.run import folder as runs  # noqa: E402
 
 CITIES = {
     "hamburg_tavf": "sweeps/hamburg_tavf_city.toml",

@@ -41,9 +41,9 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 
 from bench_cosim import bench_run  # noqa: E402
 
-from dcpp_sumo import runs  # noqa: E402
 from dcpp_sumo.network.netconvert import sumo_binary  # noqa: E402
-from dcpp_sumo.scenario import load_scenario  # noqa: E402
+from dcpp_sumo.run import folder as runs  # noqa: E402
+from dcpp_sumo.study.scenario import load_scenario  # noqa: E402
 
 DEFAULT_SCENARIO = ROOT / "scenarios" / "doerpfeldstr.toml"
 TARGET_SUMO_RATIO = 1.5

@@ -31,7 +31,7 @@ def timed_sweep(path: Path, out: Path, workers: int) -> dict:
     ``$DCPP_SUMO_CACHE``), so both worker counts pay the same demand generation."""
     import os
 
-    from dcpp_sumo import runs
+    from dcpp_sumo.run import folder as runs
     from dcpp_sumo.sweep import execute, spec
 
     os.environ["DCPP_SUMO_CACHE"] = str(out.parent / f"cache-{workers}")

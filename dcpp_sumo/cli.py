@@ -159,7 +159,7 @@ def cmd_convert(args: argparse.Namespace) -> int:
 
 def odd_classes(segment_map, profile_path: Path | None) -> dict[str, str]:
     """Segment id → nominal/extended/outside under a profile (the nominal ODD when None)."""
-    from dcpp_sumo import odd
+    from dcpp_sumo.dcpp import odd
 
     profile = odd.load_profile(profile_path) if profile_path else odd.NOMINAL
     return odd.classify(segment_map, profile)
@@ -167,7 +167,7 @@ def odd_classes(segment_map, profile_path: Path | None) -> dict[str, str]:
 
 def cmd_plot(args: argparse.Namespace) -> int:
     from dcpp_sumo.fileio import check_writable
-    from dcpp_sumo.plotting import plot_odd_map
+    from dcpp_sumo.report.plotting import plot_odd_map
 
     check_writable(args.out, args.force)
     segment_map = _load(args)
@@ -215,7 +215,7 @@ def _obstacle_spec(text: str) -> tuple[str, float, float]:
 
 
 def _obstacles(segment_map, specs: Sequence[str], with_width: bool) -> list:
-    from dcpp_sumo import drivable
+    from dcpp_sumo.dcpp import drivable
 
     obstacles = []
     for spec in specs:
@@ -236,7 +236,8 @@ def _target_past_obstacle(segment_map, spec: str, distance: float):
 def cmd_routes(args: argparse.Namespace) -> int:
     import time
 
-    from dcpp_sumo import drivable, odd, routing
+    from dcpp_sumo import routing
+    from dcpp_sumo.dcpp import drivable, odd
 
     t0 = time.perf_counter()
     segment_map = _load(args)
@@ -321,9 +322,9 @@ def cmd_plan(args: argparse.Namespace) -> int:
     """FindPathCandidates on the static map: candidates JSON, a table, optionally a PNG."""
     import time
 
-    from dcpp_sumo import candidates, odd, planning
+    from dcpp_sumo.dcpp import candidates, odd, planning
     from dcpp_sumo.fileio import check_writable, write_json
-    from dcpp_sumo.plotting import modification_label, plot_candidates
+    from dcpp_sumo.report.plotting import modification_label, plot_candidates
 
     vehicle = planning.Vehicle(
         _positive("--vehicle-length", args.vehicle_length),
@@ -423,8 +424,9 @@ simulated ego never asked for assistance (SUMO's default minGap)."""
 def _demo_start(dcpp_run: Path):
     """Where the simulated ego stood when it asked for candidates (the first round): its
     front on its lane and its centre pose; None when it never asked."""
-    from dcpp_sumo import routing, runs
-    from dcpp_sumo.planning import Pose
+    from dcpp_sumo import routing
+    from dcpp_sumo.dcpp.planning import Pose
+    from dcpp_sumo.run import folder as runs
 
     events = runs.read_events(dcpp_run)
     asked = events[events["kind"] == "candidates_ready"]["time"]
@@ -438,7 +440,8 @@ def _demo_start(dcpp_run: Path):
 def _demo_candidates(segment_map, scenario, dcpp_run: Path):
     """FindPathCandidates for the demo scenario's own scene: its obstacles, its ego's vehicle
     type and ODD profile, the ego where the dcpp run stopped it; without the traffic around."""
-    from dcpp_sumo import candidates, drivable, routing
+    from dcpp_sumo import routing
+    from dcpp_sumo.dcpp import candidates, drivable
 
     profile = scenario.odd
     obstacles = [
@@ -478,11 +481,13 @@ def _demo_report(out: Path) -> tuple[Path, str]:
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
-    from dcpp_sumo import candidates, odd, resources, runner
+    from dcpp_sumo import resources
+    from dcpp_sumo.dcpp import candidates, odd
     from dcpp_sumo.fileio import atomic_dir, write_json
     from dcpp_sumo.network.segments import load_segment_map
-    from dcpp_sumo.plotting import modification_label, plot_candidates, plot_odd_map
-    from dcpp_sumo.scenario import load_scenario
+    from dcpp_sumo.report.plotting import modification_label, plot_candidates, plot_odd_map
+    from dcpp_sumo.run import runner
+    from dcpp_sumo.study.scenario import load_scenario
 
     out: Path = args.out
     if out.exists() and not (out / "demo.json").exists():
@@ -583,7 +588,7 @@ def paired_table(paired: dict) -> list[str]:
 
 
 def _scenario_for_run(args: argparse.Namespace):
-    from dcpp_sumo.scenario import load_scenario
+    from dcpp_sumo.study.scenario import load_scenario
 
     scenario = load_scenario(args.scenario)
     strategies = args.strategy or None
@@ -633,7 +638,7 @@ class RunProgress:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    from dcpp_sumo import runner
+    from dcpp_sumo.run import runner
 
     scenario = _scenario_for_run(args)
     shown = RunProgress(scenario.simulation.end)
@@ -677,7 +682,7 @@ FAILED_RUN_EXIT = 3
 
 def _ok_run(folder: Path) -> bool:
     """True when ``folder`` holds a run whose summary is not "failed"."""
-    from dcpp_sumo import runs
+    from dcpp_sumo.run import folder as runs
 
     try:
         return runs.read_summary(folder).get("status") != "failed"
@@ -687,7 +692,7 @@ def _ok_run(folder: Path) -> bool:
 
 def _ok_paired(folder: Path) -> bool:
     """True when ``folder`` holds paired runs none of which failed."""
-    from dcpp_sumo import runs
+    from dcpp_sumo.run import folder as runs
 
     try:
         entries = runs.read_json(folder / runs.PAIRED)["strategies"].values()

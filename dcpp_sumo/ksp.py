@@ -162,8 +162,12 @@ class LazyDijkstra:
         """The next hop of a settled node (towards the origin when ``reverse``)."""
         found = self.nxt.get(node)
         if found is None and node != self._origin:
-            dist = self.dist
-            found = min((dist[v] + w, v) for v, w in self._away[node].items() if v in dist)[1]
+            away = self._away[node]
+            if len(away) == 1:  # the only way on (a settled node has one)
+                found = next(iter(away))
+            else:
+                dist = self.dist
+                found = min((dist[v] + w, v) for v, w in away.items() if v in dist)[1]
             self.nxt[node] = found
         return found
 

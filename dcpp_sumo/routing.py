@@ -1,6 +1,6 @@
 """Phase I: the cost graph over the drivable area and the k best loopless routes.
 
-Nodes are the usable segments of a :class:`~dcpp_sumo.drivable.DrivableArea`; a segment the
+Nodes are the usable segments of a :class:`~dcpp_sumo.dcpp.drivable.DrivableArea`; a segment the
 overlay blocks over ``(s0, s1)`` becomes two nodes, ``<id>#before`` (``[0, s0]``) and
 ``<id>#after`` (``[s1, length]``). Directed edges:
 
@@ -24,7 +24,7 @@ the target node; distances out of the start node count from the start position.
 The whole graph, exactly, at any distance: :func:`find_routes` always searches the whole
 drivable area. What the profile makes of the map does not depend on the obstacles, so the
 graph without obstacles is built once per segment map and profile and kept as long as the map
-(cached like :func:`dcpp_sumo.drivable.calculate_drivable_area`, keyed on the map, the profile
+(cached like :func:`dcpp_sumo.dcpp.drivable.calculate_drivable_area`, keyed on the map, the profile
 object and the drivable area's preference mappings; plain dicts, no networkx). A request's
 obstacles change copies of only the few adjacency entries they touch (the blocked segments,
 split into their pieces, and their neighbours); its start re-weights the start node's
@@ -57,7 +57,7 @@ import networkx as nx
 from shapely.geometry import MultiPoint, Polygon
 
 from dcpp_sumo import ksp
-from dcpp_sumo.drivable import DrivableArea, MapOverlay
+from dcpp_sumo.dcpp.drivable import DrivableArea, MapOverlay
 from dcpp_sumo.errors import InputError, NoCandidates
 
 log = logging.getLogger(__name__)

@@ -6,7 +6,7 @@ cars and a reverse edge (to → from, lengths within 5 m) with one such lane; a 
 car with its front at lane length / 2 + 2.5 m; the ego (4.6 × 1.9 m, R_min 5 m) standing 2.5 m
 or 8 m behind it. ``bench_phase2_real.py`` and ``test_phase2_real.py`` both use this module.
 
-:func:`check` judges a candidates JSON document (``dcpp_sumo.candidates.to_json``) without
+:func:`check` judges a candidates JSON document (``dcpp_sumo.dcpp.candidates.to_json``) without
 any of the project's code: the footprint clears the obstacle by >= 0.1 m, the path gets past
 it, heading changes stay within 1.15 / R_min over >= 0.4 m of driving in one direction, and
 the oncoming lane is used for <= obstacle length + 30 m, both as the candidate lists it and
@@ -262,8 +262,9 @@ def parameters(candidate: dict) -> set[str]:
 def plan(scene: Scene, segment_map, profile, seed: int = 1):
     """FindPathCandidates for ``scene`` as ``dcpp-sumo plan`` runs it (target: the profile's
     ``target_distance`` past the obstacle's front, straight ahead). Raises what it raises."""
-    from dcpp_sumo import candidates, drivable, routing
-    from dcpp_sumo.planning import Vehicle
+    from dcpp_sumo import routing
+    from dcpp_sumo.dcpp import candidates, drivable
+    from dcpp_sumo.dcpp.planning import Vehicle
 
     front, distance = scene.obstacle_front, profile.target_distance
     obstacle = drivable.lane_obstacle(

@@ -10,7 +10,7 @@ from __future__ import annotations
 import pytest
 import sumolib
 
-from dcpp_sumo import odd
+from dcpp_sumo.dcpp import odd
 from dcpp_sumo.network.segments import ATTRIBUTES, SegmentMap, load_segment_map
 from tests import attribute_nets as nets
 from tests.conftest import NETWORKS, shared_network

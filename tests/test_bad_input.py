@@ -10,8 +10,10 @@ from pathlib import Path
 
 import pytest
 
-from dcpp_sumo import cli, runner, runs
+from dcpp_sumo import cli
 from dcpp_sumo.cli import main
+from dcpp_sumo.run import folder as runs
+from dcpp_sumo.run import runner
 
 REPO = Path(__file__).resolve().parents[1]
 SMALL = REPO / "scenarios" / "two_way_single.toml"

@@ -12,8 +12,8 @@ from hypothesis import strategies as st
 from shapely import affinity
 from shapely.geometry import LineString, Point, Polygon, box
 
-from dcpp_sumo import bypass
-from dcpp_sumo.planning import PlannerSettings, Pose, Vehicle
+from dcpp_sumo.dcpp import bypass
+from dcpp_sumo.dcpp.planning import PlannerSettings, Pose, Vehicle
 
 VEHICLE = Vehicle()
 SETTINGS = PlannerSettings()

@@ -10,12 +10,12 @@ import shapely
 from shapely import affinity
 from shapely.geometry import Polygon, box
 
-from dcpp_sumo import candidates, odd
-from dcpp_sumo.drivable import box_obstacle, calculate_drivable_area, lane_obstacle, update_map
+from dcpp_sumo.dcpp import candidates, odd
+from dcpp_sumo.dcpp.drivable import box_obstacle, calculate_drivable_area, lane_obstacle, update_map
+from dcpp_sumo.dcpp.odd import AREA_PARAMETERS
+from dcpp_sumo.dcpp.planning import PlannerSettings, Vehicle
 from dcpp_sumo.errors import NoCandidates
 from dcpp_sumo.network.segments import load_segment_map
-from dcpp_sumo.odd import AREA_PARAMETERS
-from dcpp_sumo.planning import PlannerSettings, Vehicle
 from dcpp_sumo.routing import Location
 from tests.conftest import NETWORKS, ROOT, shared_network
 
@@ -269,7 +269,7 @@ def test_time_on_a_parameter_at_its_speed_cap():
 
 def test_routes_that_drive_the_same_path_are_one_option():
     """Two routes that part only beyond where their paths end are offered once, the cheaper."""
-    from dcpp_sumo.planning import PlannedPath
+    from dcpp_sumo.dcpp.planning import PlannedPath
 
     poses = np.column_stack([np.linspace(0, 20, 51), np.zeros(51), np.zeros(51), np.ones(51)])
     other = poses.copy()

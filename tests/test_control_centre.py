@@ -8,7 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 import pytest
 
-from dcpp_sumo.control_centre import (
+from dcpp_sumo.operators.control_centre import (
     ControlCentre,
     Link,
     busy_overlaps,
@@ -16,7 +16,7 @@ from dcpp_sumo.control_centre import (
     mmc_mean_wait,
     outage_intervals,
 )
-from dcpp_sumo.remote_operator import Fixed
+from dcpp_sumo.operators.remote_operator import Fixed
 
 
 @dataclass(frozen=True)

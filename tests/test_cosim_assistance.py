@@ -440,7 +440,7 @@ def test_the_ego_yields_to_a_person_on_its_path(person_x, holds):
 
     from dcpp_sumo.cosim.controller import PathTracker, speed_profile
     from dcpp_sumo.cosim.ego import AutomatedEgo
-    from dcpp_sumo.planning import Vehicle
+    from dcpp_sumo.dcpp.planning import Vehicle
 
     poses = np.array([[x, 0.0, 0.0, 1] for x in np.arange(0.0, 30.0, 0.5)])
     person = Point(person_x, 0.5).buffer(0.25)

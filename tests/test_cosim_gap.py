@@ -9,11 +9,11 @@ import math
 import numpy as np
 import pytest
 
-from dcpp_sumo import odd
 from dcpp_sumo.cosim.ego import AutomatedEgo, arrival_time
 from dcpp_sumo.cosim.session import EGO_ID, VehicleState
+from dcpp_sumo.dcpp import odd
+from dcpp_sumo.dcpp.planning import Vehicle
 from dcpp_sumo.network.segments import load_segment_map
-from dcpp_sumo.planning import Vehicle
 from tests.conftest import NETWORKS, ROOT
 
 NET = NETWORKS / "two_way_single" / "net.net.xml"

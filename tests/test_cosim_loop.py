@@ -5,13 +5,13 @@ from __future__ import annotations
 
 import pytest
 
-from dcpp_sumo import odd
 from dcpp_sumo.cosim.assistance import AssistanceConfig, AssistanceLoop
 from dcpp_sumo.cosim.ego import AutomatedEgo
 from dcpp_sumo.cosim.session import EGO_ID, SumoSession, sumo_command
+from dcpp_sumo.dcpp import odd
+from dcpp_sumo.dcpp.planning import Vehicle
 from dcpp_sumo.network.segments import load_segment_map
-from dcpp_sumo.planning import Vehicle
-from dcpp_sumo.remote_operator import operator_from_config
+from dcpp_sumo.operators.remote_operator import operator_from_config
 from tests.conftest import NETWORKS, ROOT
 
 NET = NETWORKS / "two_way_single" / "net.net.xml"

@@ -7,10 +7,10 @@ import math
 import numpy as np
 import pytest
 
-from dcpp_sumo import candidates, odd
 from dcpp_sumo.cosim.controller import PathTracker, speed_profile
 from dcpp_sumo.cosim.session import EGO_ID, SumoSession, sumo_command
-from dcpp_sumo.drivable import lane_obstacle
+from dcpp_sumo.dcpp import candidates, odd
+from dcpp_sumo.dcpp.drivable import lane_obstacle
 from dcpp_sumo.network.segments import load_segment_map
 from dcpp_sumo.routing import Location
 from tests.conftest import NETWORKS, ROOT

@@ -7,10 +7,10 @@ from pathlib import Path
 
 import pytest
 
-from dcpp_sumo import fleet
 from dcpp_sumo.errors import InputError
 from dcpp_sumo.network.sumo_reader import read_net
-from dcpp_sumo.remote_operator import Fixed, LogNormal
+from dcpp_sumo.operators.remote_operator import Fixed, LogNormal
+from dcpp_sumo.study import fleet
 from dcpp_sumo.sweep.placement import qualifying_lanes
 from tests.conftest import NETWORKS
 
@@ -116,7 +116,7 @@ def _grid_town_with_fleet(tmp_path):
 
 
 def test_a_scenario_with_fleet_tables(tmp_path):
-    from dcpp_sumo.scenario import parse_scenario
+    from dcpp_sumo.study.scenario import parse_scenario
 
     data, path = _grid_town_with_fleet(tmp_path)
     s = parse_scenario(data, path)

@@ -16,7 +16,7 @@ import pytest
 
 from dcpp_sumo import resources
 from dcpp_sumo.errors import InputError
-from dcpp_sumo.scenario import load_scenario
+from dcpp_sumo.study.scenario import load_scenario
 from tests.conftest import ROOT
 
 SOURCES = ("pyproject.toml", "README.md", "LICENSE", "dcpp_sumo", *resources.KINDS)
@@ -142,7 +142,7 @@ sys.path.insert(0, sys.argv[1])
 import dcpp_sumo
 from dcpp_sumo import resources
 from dcpp_sumo.errors import InputError
-from dcpp_sumo.scenario import load_scenario
+from dcpp_sumo.study.scenario import load_scenario
 found = {"package": dcpp_sumo.__file__, "root": str(resources.data_root()),
          "checkout": resources.source_checkout(), "scenarios": {}}
 for name in resources.names("scenarios"):

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from dcpp_sumo import odd
-from dcpp_sumo.drivable import calculate_drivable_area, update_map
+from dcpp_sumo.dcpp import odd
+from dcpp_sumo.dcpp.drivable import calculate_drivable_area, update_map
 from dcpp_sumo.errors import InputError
 from dcpp_sumo.network.segments import load_segment_map
 from tests.conftest import NETWORKS, ROOT

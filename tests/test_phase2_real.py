@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import pytest
 
-from dcpp_sumo import candidates, odd
+from dcpp_sumo.dcpp import candidates, odd
 from dcpp_sumo.errors import NoCandidates
 from dcpp_sumo.network.segments import load_segment_map
 from tests import real_streets

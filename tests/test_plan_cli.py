@@ -13,10 +13,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from dcpp_sumo.candidates import pose_at
 from dcpp_sumo.cli import main
+from dcpp_sumo.dcpp.candidates import pose_at
+from dcpp_sumo.dcpp.planning import Vehicle
 from dcpp_sumo.network.segments import load_segment_map
-from dcpp_sumo.planning import Vehicle
 from dcpp_sumo.routing import Location
 from tests.conftest import NETWORKS, ROOT
 
@@ -51,7 +51,7 @@ def test_candidates_json(planned):
     data = json.loads(out.read_text())
     assert data["schema"] == 1
     # OMPL takes one seed per process: the JSON records the one in effect
-    from dcpp_sumo.planning import seed_in_effect
+    from dcpp_sumo.dcpp.planning import seed_in_effect
 
     assert data["seed"] == seed_in_effect()
     assert data["vehicle"] == {"length": 4.6, "width": 1.9, "min_turning_radius": 5.0}

@@ -7,8 +7,9 @@ from __future__ import annotations
 
 import pytest
 
-from dcpp_sumo import runner, runs
-from dcpp_sumo.scenario import parse_scenario
+from dcpp_sumo.run import folder as runs
+from dcpp_sumo.run import runner
+from dcpp_sumo.study.scenario import parse_scenario
 from dcpp_sumo.sweep import spec
 from tests.conftest import ROOT, shared_network
 

@@ -12,10 +12,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from dcpp_sumo import remote_operator as ro
-from dcpp_sumo.candidates import Candidate, CandidateSet
+from dcpp_sumo.dcpp.candidates import Candidate, CandidateSet
+from dcpp_sumo.dcpp.planning import PlannedPath, Vehicle
 from dcpp_sumo.errors import InputError
-from dcpp_sumo.planning import PlannedPath, Vehicle
+from dcpp_sumo.operators import remote_operator as ro
 from dcpp_sumo.routing import OddModification, Route
 
 ORDER = ["bus_lane", "parking", "opposite_lane", "sidewalk"]

@@ -6,10 +6,11 @@ from __future__ import annotations
 import gzip
 import xml.etree.ElementTree as ET
 
-from dcpp_sumo import runner, runs
 from dcpp_sumo.network.prepare import has_opposites
 from dcpp_sumo.network.segments import load_segment_map
-from dcpp_sumo.scenario import load_scenario
+from dcpp_sumo.run import folder as runs
+from dcpp_sumo.run import runner
+from dcpp_sumo.study.scenario import load_scenario
 from tests.conftest import DATA, NETWORKS, ROOT
 
 SCENARIO = ROOT / "scenarios" / "two_way_single.toml"

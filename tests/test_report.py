@@ -175,7 +175,7 @@ def test_html_report_in_headless_chromium(report):
 
 @pytest.mark.slow
 def test_report_of_paired_runs(tmp_path):
-    from dcpp_sumo import runner
+    from dcpp_sumo.run import runner
     from tests.test_runner import shortened
 
     paired = tmp_path / "paired"

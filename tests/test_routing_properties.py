@@ -19,8 +19,9 @@ import pytest
 from hypothesis import HealthCheck, assume, event, given, settings
 from hypothesis import strategies as st
 
-from dcpp_sumo import odd, routing
-from dcpp_sumo.drivable import (
+from dcpp_sumo import routing
+from dcpp_sumo.dcpp import odd
+from dcpp_sumo.dcpp.drivable import (
     OBSTACLE_BUFFER,
     DrivableArea,
     MapOverlay,

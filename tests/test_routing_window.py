@@ -17,8 +17,9 @@ import dataclasses
 
 import pytest
 
-from dcpp_sumo import odd, routing
-from dcpp_sumo.drivable import calculate_drivable_area, lane_obstacle, update_map
+from dcpp_sumo import routing
+from dcpp_sumo.dcpp import odd
+from dcpp_sumo.dcpp.drivable import calculate_drivable_area, lane_obstacle, update_map
 from dcpp_sumo.network.netconvert import run_netconvert
 from dcpp_sumo.network.segments import load_segment_map
 from dcpp_sumo.routing import (

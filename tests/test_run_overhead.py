@@ -16,9 +16,10 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from dcpp_sumo import runner, runs
 from dcpp_sumo.cosim.session import EGO_ID, SumoSession, sumo_command
-from dcpp_sumo.scenario import load_scenario, parse_scenario
+from dcpp_sumo.run import folder as runs
+from dcpp_sumo.run import runner
+from dcpp_sumo.study.scenario import load_scenario, parse_scenario
 from tests.conftest import NETWORKS, ROOT
 
 HEAVY = ("pandas", "scipy", "matplotlib", "ompl", "networkx", "lanelet2", "PIL")
@@ -205,7 +206,8 @@ def test_subscriptions_give_what_the_getters_give(tmp_path):
 FORK_VS_SPAWN = """
 import json, sys
 from pathlib import Path
-from dcpp_sumo import runner, runs
+from dcpp_sumo.run import folder as runs
+from dcpp_sumo.run import runner
 from tests.test_run_overhead import _short, _untimed
 
 out, found = Path(sys.argv[1]), {}
@@ -258,7 +260,10 @@ def _loaded_after(code: str) -> list[str]:
 
 
 def test_the_command_line_loads_nothing_heavy_for_a_run():
-    code = "import dcpp_sumo.cli\nfrom dcpp_sumo import runner, scenario"
+    code = (
+        "import dcpp_sumo.cli\nfrom dcpp_sumo.run import runner\n"
+        "from dcpp_sumo.study import scenario"
+    )
     assert _loaded_after(code) == []
 
 
@@ -267,8 +272,8 @@ def test_a_baseline_run_loads_nothing_heavy(tmp_path):
     """The run's own process, as run_strategy runs there: no planner, no pandas."""
     doc = json.dumps(_short(120.0).resolved())
     code = (
-        "import json\nfrom pathlib import Path\nfrom dcpp_sumo import runner\n"
-        "from dcpp_sumo.scenario import parse_scenario\n"
+        "import json\nfrom pathlib import Path\nfrom dcpp_sumo.run import runner\n"
+        "from dcpp_sumo.study.scenario import parse_scenario\n"
         f"doc = json.loads({doc!r})\n"
         f"runner.run_strategy(parse_scenario(doc, 'x'), 'baseline', Path({str(tmp_path)!r}))"
     )

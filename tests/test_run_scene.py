@@ -10,10 +10,11 @@ import pandas as pd
 import pytest
 import sumolib
 
-from dcpp_sumo import runner, runs
 from dcpp_sumo.cli import RunProgress
 from dcpp_sumo.cosim import scene
-from dcpp_sumo.scenario import load_scenario
+from dcpp_sumo.run import folder as runs
+from dcpp_sumo.run import runner
+from dcpp_sumo.study.scenario import load_scenario
 from tests.conftest import ROOT
 
 SCENARIO = ROOT / "scenarios" / "two_way_single.toml"

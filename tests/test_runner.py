@@ -15,9 +15,11 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from dcpp_sumo import cli, runner, runs
+from dcpp_sumo import cli
 from dcpp_sumo.network.netconvert import sumo_binary
-from dcpp_sumo.scenario import load_scenario, parse_scenario
+from dcpp_sumo.run import folder as runs
+from dcpp_sumo.run import runner
+from dcpp_sumo.study.scenario import load_scenario, parse_scenario
 from tests.conftest import ROOT
 
 pytestmark = pytest.mark.slow

@@ -8,8 +8,9 @@ import xml.etree.ElementTree as ET
 
 import pytest
 
-from dcpp_sumo import runner, runs
-from dcpp_sumo.scenario import load_scenario, parse_scenario
+from dcpp_sumo.run import folder as runs
+from dcpp_sumo.run import runner
+from dcpp_sumo.study.scenario import load_scenario, parse_scenario
 from tests.conftest import DATA, ROOT, shared_network
 
 pytestmark = pytest.mark.slow

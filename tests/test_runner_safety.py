@@ -14,11 +14,12 @@ import xml.etree.ElementTree as ET
 
 import pytest
 
-from dcpp_sumo import runner, runs
 from dcpp_sumo.cosim.clearance import merge_contacts
 from dcpp_sumo.cosim.session import EGO_ID, SumoSession, sumo_command
 from dcpp_sumo.network.netconvert import sumo_binary
-from dcpp_sumo.scenario import load_scenario, parse_scenario
+from dcpp_sumo.run import folder as runs
+from dcpp_sumo.run import runner
+from dcpp_sumo.study.scenario import load_scenario, parse_scenario
 from tests.conftest import NETWORKS, ROOT
 
 pytestmark = pytest.mark.slow

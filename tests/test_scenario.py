@@ -11,12 +11,12 @@ import shutil
 import networkx as nx
 import pytest
 
-from dcpp_sumo import odd
-from dcpp_sumo import remote_operator as ro
-from dcpp_sumo import scenario as sc
 from dcpp_sumo.cosim.assistance import AssistanceConfig
+from dcpp_sumo.dcpp import odd
 from dcpp_sumo.errors import InputError, NetworkFileError
 from dcpp_sumo.network.sumo_reader import read_net
+from dcpp_sumo.operators import remote_operator as ro
+from dcpp_sumo.study import scenario as sc
 from tests.conftest import DATA, NETWORKS, ROOT
 
 SCENARIOS = ROOT / "scenarios"

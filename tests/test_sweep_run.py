@@ -14,7 +14,7 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from dcpp_sumo import runs
+from dcpp_sumo.run import folder as runs
 from dcpp_sumo.sweep import execute, spec
 from tests.conftest import ROOT
 

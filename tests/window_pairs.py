@@ -17,8 +17,9 @@ from dataclasses import dataclass, field
 from functools import cache
 from pathlib import Path
 
-from dcpp_sumo import odd, routing
-from dcpp_sumo.drivable import DrivableArea, calculate_drivable_area, lane_obstacle, update_map
+from dcpp_sumo import routing
+from dcpp_sumo.dcpp import odd
+from dcpp_sumo.dcpp.drivable import DrivableArea, calculate_drivable_area, lane_obstacle, update_map
 from dcpp_sumo.errors import InputError
 from dcpp_sumo.network.segments import SegmentMap, load_segment_map
 from dcpp_sumo.routing import CostGraph, Location, NoRoute, Route

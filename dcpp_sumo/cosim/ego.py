@@ -26,19 +26,19 @@ import numpy as np
 import shapely
 from shapely.geometry import Point, Polygon
 
-from dcpp_sumo import odd
 from dcpp_sumo.cosim.assistance import Handback, Request, Situation
 from dcpp_sumo.cosim.controller import PathTracker, cumulative, speed_profile
 from dcpp_sumo.cosim.session import EGO_ID, SimulationError, SumoSession, VehicleState
-from dcpp_sumo.drivable import Obstacle, update_map
+from dcpp_sumo.dcpp import odd
+from dcpp_sumo.dcpp.drivable import Obstacle, update_map
+from dcpp_sumo.dcpp.odd import OddProfile
 from dcpp_sumo.errors import InputError, NoCandidates
 from dcpp_sumo.network.segments import Segment, SegmentMap
-from dcpp_sumo.odd import OddProfile
 
 if TYPE_CHECKING:  # imported where used: planning (scipy), routing (networkx), candidates
     from dcpp_sumo import routing
-    from dcpp_sumo.candidates import Candidate, CandidateSet
-    from dcpp_sumo.planning import PlannerSettings, Pose, Vehicle
+    from dcpp_sumo.dcpp.candidates import Candidate, CandidateSet
+    from dcpp_sumo.dcpp.planning import PlannerSettings, Pose, Vehicle
 
 log = logging.getLogger(__name__)
 
@@ -100,9 +100,9 @@ passenger cars may use)."""
 
 
 def footprints(poses: np.ndarray, vehicle: Vehicle) -> np.ndarray:
-    """:func:`dcpp_sumo.planning.footprints`, imported at the first call: a run that never
+    """:func:`dcpp_sumo.dcpp.planning.footprints`, imported at the first call: a run that never
     plans (strategies baseline, human, wait) does not load the planner (scipy, PIL)."""
-    from dcpp_sumo.planning import footprints as planned_footprints
+    from dcpp_sumo.dcpp.planning import footprints as planned_footprints
 
     return planned_footprints(poses, vehicle)
 
@@ -309,7 +309,8 @@ class AutomatedEgo:
         first obstacle ahead on its route, with ``request.k`` × the profile's routes and
         ``request.budget`` × the planner's iterations; after reversing ``request.reverse`` m
         first where there is room behind (the candidates' paths then begin with it)."""
-        from dcpp_sumo import candidates, routing
+        from dcpp_sumo import routing
+        from dcpp_sumo.dcpp import candidates
 
         request = request or Request()
         ego = self.state()
@@ -341,7 +342,7 @@ class AutomatedEgo:
         position on the route's lane beside it; inside a stretch the obstacles block, its
         start, so that the routes lead around them)."""
         from dcpp_sumo import routing
-        from dcpp_sumo.planning import Pose
+        from dcpp_sumo.dcpp.planning import Pose
 
         pose = Pose(*ego.centre, ego.yaw)
         loc = self._route_lane(ego) or routing.Location(ego.lane, ego.pos)
@@ -355,7 +356,7 @@ class AutomatedEgo:
         """(reverse poses, start location, start pose) ``distance`` m (or less) straight back
         in the ego's lane where nobody is; None when there is no room."""
         from dcpp_sumo import routing
-        from dcpp_sumo.planning import Pose
+        from dcpp_sumo.dcpp.planning import Pose
 
         seg = self.segment_map.segments.get(start.segment)
         if seg is None or self.moved:
@@ -938,7 +939,7 @@ def _coming(v: VehicleState, yaw: float) -> Polygon:
 
 def _settings(budget: int) -> PlannerSettings:
     """The planner's settings with ``budget`` × its iterations, time cap and sampling box."""
-    from dcpp_sumo.planning import PlannerSettings
+    from dcpp_sumo.dcpp.planning import PlannerSettings
 
     base = PlannerSettings()
     if budget <= 1:

@@ -16,8 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
-from dcpp_sumo import runs
 from dcpp_sumo.report.data import RunRef
+from dcpp_sumo.run import folder as runs
 
 STRATEGIES = ("wait", "dcpp")
 COLOURS = {"wait": "#d95f02", "dcpp": "#1b9e77"}
@@ -67,8 +67,7 @@ def animate(refs: Sequence[RunRef], out_gif: Path, out_still: Path) -> tuple[Pat
     from matplotlib.collections import PolyCollection
     from PIL import Image
 
-    from dcpp_sumo import plotting
-    from dcpp_sumo.report import figures
+    from dcpp_sumo.report import figures, plotting
 
     by = {r.strategy: r for r in refs if r.strategy in STRATEGIES}
     if set(by) != set(STRATEGIES) or not all((r.folder / runs.FCD).is_file() for r in by.values()):

@@ -21,9 +21,9 @@ import numpy as np
 import pandas as pd
 import pyarrow as pa
 
-from dcpp_sumo import runs
 from dcpp_sumo.errors import InputError, located
 from dcpp_sumo.report import exposure
+from dcpp_sumo.run import folder as runs
 
 log = logging.getLogger(__name__)
 

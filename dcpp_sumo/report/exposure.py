@@ -27,7 +27,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from dcpp_sumo import fileio, runs
+from dcpp_sumo import fileio
+from dcpp_sumo.run import folder as runs
 
 NEAR_RADIUS = 100.0
 """[m] A vehicle is near when its route has an edge within this distance of an obstacle."""

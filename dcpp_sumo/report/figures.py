@@ -12,10 +12,10 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from dcpp_sumo import plotting, runs
-from dcpp_sumo.report import exposure
+from dcpp_sumo.report import exposure, plotting
 from dcpp_sumo.report.data import EGO_ID, Collected, RunRef, strategies_in
 from dcpp_sumo.report.tables import STRATEGY_ORDER
+from dcpp_sumo.run import folder as runs
 
 STRATEGY_COLOURS = {
     "baseline": "#7f7f7f",
@@ -40,7 +40,7 @@ FIGURE_DPI = 110
 
 
 def _save(fig, out: Path) -> Path:
-    from dcpp_sumo.plotting import save_png
+    from dcpp_sumo.report.plotting import save_png
 
     return save_png(fig, out, FIGURE_DPI)
 
@@ -199,7 +199,7 @@ def _segment_map(net: str, additional: tuple[str, ...]):
 def _odd_classes(net: str, additional: tuple[str, ...], profile_path: str):
     """The profile and the ODD class of every segment (one computation per net and profile:
     every case of a sweep shares them)."""
-    from dcpp_sumo import odd
+    from dcpp_sumo.dcpp import odd
 
     profile = odd.load_profile(profile_path)
     return profile, odd.classify(_segment_map(net, additional), profile)

@@ -23,11 +23,12 @@ from typing import Any
 
 import pandas as pd
 
-from dcpp_sumo import __version__, runs
+from dcpp_sumo import __version__
 from dcpp_sumo.cosim.session import EGO_ID
 from dcpp_sumo.errors import InputError
 from dcpp_sumo.fileio import atomic_path, write_json
-from dcpp_sumo.runner import cancel_all
+from dcpp_sumo.run import folder as runs
+from dcpp_sumo.run.runner import cancel_all
 from dcpp_sumo.sweep.backends import BACKENDS, Job, check_ray
 from dcpp_sumo.sweep.spec import (
     REPLICATE_KEY,

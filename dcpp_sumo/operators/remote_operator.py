@@ -1,6 +1,6 @@
 """The simulated remote operator of the paper's Algorithm 1.
 
-The vehicle sends its candidates (a :class:`~dcpp_sumo.candidates.CandidateSet`); the operator
+The vehicle sends its candidates (a :class:`~dcpp_sumo.dcpp.candidates.CandidateSet`); the operator
 answers, after a response time, with a :class:`Decision`: the index of the candidate to drive,
 or a rejection. Simulation time passes while the operator thinks: :meth:`RemoteOperator.request`
 returns a :class:`PendingRequest` at once and the co-simulation loop calls
@@ -37,7 +37,7 @@ from dcpp_sumo.errors import InputError
 from dcpp_sumo.fileio import read_input_text
 
 if TYPE_CHECKING:
-    from dcpp_sumo.candidates import Candidate, CandidateSet
+    from dcpp_sumo.dcpp.candidates import Candidate, CandidateSet
 
 PREFIX = "operator"
 """Key prefix of the operator table in error messages (``operator.<key>: <reason>``)."""

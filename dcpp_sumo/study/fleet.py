@@ -32,11 +32,11 @@ from typing import Any
 
 import numpy as np
 
-from dcpp_sumo import remote_operator as ro
 from dcpp_sumo import validate
-from dcpp_sumo.control_centre import DISCIPLINES, Link, outage_intervals
 from dcpp_sumo.errors import InputError, located
 from dcpp_sumo.network.sumo_reader import NetRecord
+from dcpp_sumo.operators import remote_operator as ro
+from dcpp_sumo.operators.control_centre import DISCIPLINES, Link, outage_intervals
 
 FLEET_KEYS = ("automated_share",)
 OPERATORS_KEYS = ("count", "discipline")
@@ -205,7 +205,7 @@ def _where(value: Any, net: NetRecord, source: str, key: str) -> str | tuple[str
 
 def read_processes(data: Mapping[str, Any], base: Path, net: NetRecord,
                    source: str) -> tuple[ObstacleProcess, ...]:  # fmt: skip
-    from dcpp_sumo.scenario import OBSTACLE_KINDS
+    from dcpp_sumo.study.scenario import OBSTACLE_KINDS
 
     items = data.get("obstacle_process", [])
     if not isinstance(items, list):

@@ -24,8 +24,8 @@ from shapely import affinity
 from shapely.geometry import MultiPolygon, Polygon
 from shapely.geometry.base import BaseGeometry
 
-from dcpp_sumo.drivable import OBSTACLE_BUFFER, DrivableArea
-from dcpp_sumo.odd import AREA_PARAMETERS
+from dcpp_sumo.dcpp.drivable import OBSTACLE_BUFFER, DrivableArea
+from dcpp_sumo.dcpp.odd import AREA_PARAMETERS
 
 DEFAULT_RESOLUTION = 0.2
 """Cell size [m]."""
@@ -129,7 +129,7 @@ def build_occupancy(
 ) -> OccupancyGrid:
     """Rasterise the drivable area, obstacles and road users inside ``window``.
 
-    Obstacles get :data:`~dcpp_sumo.drivable.OBSTACLE_BUFFER` in front and behind (SUMO's
+    Obstacles get :data:`~dcpp_sumo.dcpp.drivable.OBSTACLE_BUFFER` in front and behind (SUMO's
     lane-aligned collision check needs it); road users get ``road_user_margin`` around.
     """
     frame = GridFrame.around(window.bounds, resolution)

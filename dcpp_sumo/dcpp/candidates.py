@@ -3,7 +3,7 @@
 Every Phase I route becomes a corridor (the union of its segments) on the occupancy grid and a
 chain of waypoints (where the route enters and leaves each segment it takes beside the
 obstacle); each piece between them is an analytic Reeds-Shepp curve where one is valid and an
-RRT* plan otherwise (``dcpp_sumo.planning``). The ODD modifications are then recomputed along
+RRT* plan otherwise (``dcpp_sumo.dcpp.planning``). The ODD modifications are then recomputed along
 the real path, from the footprint at every pose, and each candidate is scored:
 
 ``cost = w1 * length + Σ_i w2 / p(i) + w_modifications * n_modifications
@@ -28,25 +28,26 @@ import shapely
 from shapely.geometry import LineString, Point, Polygon, box
 from shapely.geometry.base import BaseGeometry
 
-from dcpp_sumo import bypass, planning, routing
-from dcpp_sumo.drivable import (
+from dcpp_sumo import routing
+from dcpp_sumo.dcpp import bypass, planning
+from dcpp_sumo.dcpp.drivable import (
     DrivableArea,
     Obstacle,
     calculate_drivable_area,
     update_map,
 )
-from dcpp_sumo.errors import NoCandidates
-from dcpp_sumo.network.geometry import steps
-from dcpp_sumo.network.segments import SegmentMap
-from dcpp_sumo.occupancy import (
+from dcpp_sumo.dcpp.occupancy import (
     DEFAULT_RESOLUTION,
     ROAD_USER_MARGIN,
     OccupancyGrid,
     build_occupancy,
     longitudinal_buffer,
 )
-from dcpp_sumo.odd import AREA_PARAMETERS, OddProfile
-from dcpp_sumo.planning import PlannedPath, PlannerSettings, Pose, Vehicle, footprints
+from dcpp_sumo.dcpp.odd import AREA_PARAMETERS, OddProfile
+from dcpp_sumo.dcpp.planning import PlannedPath, PlannerSettings, Pose, Vehicle, footprints
+from dcpp_sumo.errors import NoCandidates
+from dcpp_sumo.network.geometry import steps
+from dcpp_sumo.network.segments import SegmentMap
 from dcpp_sumo.routing import OPPOSITE, Location, Route
 
 log = logging.getLogger(__name__)
@@ -225,7 +226,7 @@ def _scene(start: Pose, goal: Pose, obstacles: Iterable[Obstacle]) -> Polygon:
 class _Request:
     """What every route of one request shares: the poses, the blockers, the lazily built grid.
 
-    Each route is planned as a lane-aligned bypass (:mod:`dcpp_sumo.bypass`) first; where none
+    Each route is planned as a lane-aligned bypass (:mod:`dcpp_sumo.dcpp.bypass`) first; where none
     fits, through waypoints with analytic Reeds-Shepp curves and RRT* on the occupancy grid.
     """
 

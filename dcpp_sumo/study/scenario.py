@@ -24,8 +24,8 @@ Every problem is an :class:`~dcpp_sumo.errors.InputError` whose message is
 ``"<scenario file>: <key path>: <reason>"`` (``obstacle[0].pos: 520 m is beyond lane E0_1
 (length 398.2 m)``). Lanes, edges and the ego's route are checked against the net, read with
 :func:`~dcpp_sumo.network.sumo_reader.read_net`; the ODD profile is loaded with
-:func:`~dcpp_sumo.odd.load_profile` and the operator table is validated by
-:func:`~dcpp_sumo.remote_operator.operator_from_config`. Nothing here runs SUMO.
+:func:`~dcpp_sumo.dcpp.odd.load_profile` and the operator table is validated by
+:func:`~dcpp_sumo.operators.remote_operator.operator_from_config`. Nothing here runs SUMO.
 """
 
 from __future__ import annotations
@@ -39,18 +39,17 @@ from dataclasses import asdict, dataclass, fields, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from dcpp_sumo import fleet, odd, resources, validate
-from dcpp_sumo import remote_operator as ro
+from dcpp_sumo import resources, validate
 from dcpp_sumo.cosim.assistance import AssistanceConfig
+from dcpp_sumo.dcpp import odd
 from dcpp_sumo.errors import InputError, located
 from dcpp_sumo.network.sumo_reader import NetRecord, read_additional, read_net
+from dcpp_sumo.operators import remote_operator as ro
+from dcpp_sumo.study import fleet
 
 if TYPE_CHECKING:
-    from dcpp_sumo.planning import Vehicle
+    from dcpp_sumo.dcpp.planning import Vehicle
 
-REPO_ROOT = Path(__file__).resolve().parents[1]
-"""The folder above the package (the repository in a clone, site-packages when installed);
-``runner.git_commit`` runs git there. Bundled files are found through :mod:`dcpp_sumo.resources`."""
 DEFAULT_PROFILE = resources.folder("odd_profiles") / "paper.toml"
 """The ODD profile of a scenario without ``[odd] profile``: the paper's proof of concept."""
 UNTIL_END = -1.0
@@ -148,8 +147,8 @@ class VehicleType:
     decel: float = 4.5
 
     def planning_vehicle(self) -> Vehicle:
-        """The footprint and turning radius as :class:`dcpp_sumo.planning.Vehicle`."""
-        from dcpp_sumo.planning import Vehicle
+        """The footprint and turning radius as :class:`dcpp_sumo.dcpp.planning.Vehicle`."""
+        from dcpp_sumo.dcpp.planning import Vehicle
 
         return Vehicle(self.length, self.width, self.min_turning_radius)
 
@@ -212,7 +211,8 @@ class OperatorSpec:
     preference_order: tuple[str, ...] = ()
 
     def build(self, seed: int) -> ro.RemoteOperator:
-        """A fresh :class:`~dcpp_sumo.remote_operator.RemoteOperator` seeded with ``seed``."""
+        """A fresh :class:`~dcpp_sumo.operators.remote_operator.RemoteOperator` seeded with
+        ``seed``."""
         params = {"preference_order": self.preference_order} if self.preference_order else {}
         return ro.RemoteOperator(self.policy, self.response_time, seed, self.latency, params)
 

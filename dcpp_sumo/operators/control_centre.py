@@ -1,8 +1,9 @@
 """A control centre: a pool of remote operators shared by many automated vehicles.
 
 Each vehicle talks to the centre through a :class:`Port` with the interface of one
-:class:`~dcpp_sumo.remote_operator.RemoteOperator` (``request``, ``poll``, ``reset_case``), so
-the vehicle's Algorithm 1 loop does not know whether its operator is its own or shared.
+:class:`~dcpp_sumo.operators.remote_operator.RemoteOperator` (``request``, ``poll``,
+``reset_case``), so the vehicle's Algorithm 1 loop does not know whether its operator is its
+own or shared.
 
 Timing [s, simulation time]. A request sent at ``t`` crosses the :class:`Link` (latency, and
 waiting out an outage) and joins the queue. An operator who is free takes the next request of
@@ -33,7 +34,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from dcpp_sumo.remote_operator import (
+from dcpp_sumo.operators.remote_operator import (
     POLICIES,
     REQUEST_NUMBER,
     TIME_TOLERANCE,
@@ -42,7 +43,7 @@ from dcpp_sumo.remote_operator import (
 )
 
 if TYPE_CHECKING:
-    from dcpp_sumo.candidates import CandidateSet
+    from dcpp_sumo.dcpp.candidates import CandidateSet
 
 DISCIPLINES = ("fifo", "most_blocked_first")
 """Queue disciplines: who of the waiting requests a free operator takes."""
@@ -164,8 +165,8 @@ class ControlCentre:
     count
         Operators on duty (≥ 1).
     policy, params
-        The decision policy (a name in :data:`~dcpp_sumo.remote_operator.POLICIES`) and what it
-        needs.
+        The decision policy (a name in
+        :data:`~dcpp_sumo.operators.remote_operator.POLICIES`) and what it needs.
     response_time
         The handling time of one request [s].
     seed

@@ -23,7 +23,7 @@ from dcpp_sumo.fileio import atomic_path
 from dcpp_sumo.network.segments import SegmentMap
 
 if TYPE_CHECKING:
-    from dcpp_sumo.candidates import CandidateSet
+    from dcpp_sumo.dcpp.candidates import CandidateSet
 
 log = logging.getLogger(__name__)
 
@@ -259,7 +259,7 @@ def plot_candidates(
     classes
         Segment id → ``"nominal"``, ``"extended"`` or ``"outside"``.
     result
-        The result of :func:`dcpp_sumo.candidates.find_path_candidates`.
+        The result of :func:`dcpp_sumo.dcpp.candidates.find_path_candidates`.
     bbox
         (x0, y0, x1, y1) view in net XY [m]; default: the paths and obstacles plus
         :data:`SCENE_MARGIN`.
@@ -270,7 +270,7 @@ def plot_candidates(
     from matplotlib.patches import Patch
     from matplotlib.patches import Polygon as PolygonPatch
 
-    from dcpp_sumo.candidates import footprints
+    from dcpp_sumo.dcpp.candidates import footprints
 
     plt = _pyplot()
     x0, y0, x1, y1 = bbox or _candidate_bounds(result, SCENE_MARGIN)

@@ -33,8 +33,8 @@ from scipy.ndimage import gaussian_filter1d
 from shapely.geometry import LineString, box
 from shapely.geometry.base import BaseGeometry
 
+from dcpp_sumo.dcpp.planning import PlannedPath, PlannerSettings, Pose, Vehicle, footprints
 from dcpp_sumo.network.geometry import cumulative_length, dedupe, locate, steps
-from dcpp_sumo.planning import PlannedPath, PlannerSettings, Pose, Vehicle, footprints
 
 REFERENCE_SPACING = 0.25
 """Spacing of the reference line's points [m]."""

@@ -34,20 +34,22 @@ from typing import Any
 
 import numpy as np
 
-from dcpp_sumo import __version__, demand, runs
+from dcpp_sumo import __version__, resources
 from dcpp_sumo.cosim import clearance
 from dcpp_sumo.cosim.assistance import AssistanceLoop, Event, Mode, Phase
 from dcpp_sumo.cosim.ego import AV_CLASS, AutomatedEgo, open_nominal_lanes
 from dcpp_sumo.cosim.scene import COLUMNS as SCENE_COLUMNS
 from dcpp_sumo.cosim.scene import SceneRecorder
 from dcpp_sumo.cosim.session import EGO_ID, SumoSession, sumo_command
-from dcpp_sumo.drivable import calculate_drivable_area, default_width, update_map
+from dcpp_sumo.dcpp.drivable import calculate_drivable_area, default_width, update_map
 from dcpp_sumo.errors import DcppError, ToolError
 from dcpp_sumo.fileio import atomic_dir, write_json, write_text
 from dcpp_sumo.network.netconvert import sumo_binary
 from dcpp_sumo.network.prepare import has_opposites, prepared_net
 from dcpp_sumo.network.segments import SegmentMap, load_segment_map
-from dcpp_sumo.scenario import REPO_ROOT, UNTIL_END, Scenario, parse_scenario
+from dcpp_sumo.run import demand
+from dcpp_sumo.run import folder as runs
+from dcpp_sumo.study.scenario import UNTIL_END, Scenario, parse_scenario
 
 log = logging.getLogger(__name__)
 
@@ -654,9 +656,13 @@ def versions() -> dict[str, str]:
 
 
 def git_commit() -> str | None:
-    """The commit of the dcpp_sumo checkout (None when not run from a git checkout)."""
+    """The commit of the dcpp_sumo checkout (None when not run from one: an installed package
+    never reports the commit of a repository it happens to sit in)."""
+    root = resources.source_checkout()
+    if root is None:
+        return None
     try:
-        proc = subprocess.run(["git", "rev-parse", "HEAD"], cwd=REPO_ROOT, capture_output=True,
+        proc = subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True,
                               text=True, timeout=10, check=False)  # fmt: skip
     except (OSError, subprocess.SubprocessError):
         return None
@@ -733,7 +739,7 @@ def run_strategy(scenario: Scenario, strategy: str, folder: Path, command: Seque
                  rec.safety_s / rec.clearance.steps * 1e6)  # fmt: skip
     events = sorted(loop.events, key=lambda e: e.time)
     if loop.rounds:  # (candidates loads the planner: only a run that planned needs it)
-        from dcpp_sumo import candidates
+        from dcpp_sumo.dcpp import candidates
 
         for i, rnd in enumerate(loop.rounds, start=1):
             write_json(runs.candidates_path(folder, i), candidates.to_json(rnd))

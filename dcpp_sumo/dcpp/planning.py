@@ -22,9 +22,9 @@ from dataclasses import dataclass
 import numpy as np
 import shapely
 
+from dcpp_sumo.dcpp.occupancy import GridFrame
 from dcpp_sumo.errors import InputError, Unfeasible
 from dcpp_sumo.network.geometry import cumulative_length, steps
-from dcpp_sumo.occupancy import GridFrame
 
 log = logging.getLogger(__name__)
 
@@ -88,7 +88,7 @@ class PlannerSettings:
     analytic_radii: tuple[float, ...] = (1.0, 1.5, 2.5, 4.0)  # × the minimum turning radius
     simplify: bool = True
     planner: str = "rrt_star"  # a key of PLANNERS
-    bypass: bool = True  # try the lane-aligned bypass primitives (dcpp_sumo.bypass) first
+    bypass: bool = True  # try the lane-aligned bypass primitives (dcpp_sumo.dcpp.bypass) first
     bypass_speed: float = 3.0  # manoeuvre speed the bypass curvature is bounded for [m/s]
     lateral_accel: float = 1.5  # lateral acceleration allowed at that speed [m/s²]
     edge_margin: float = 0.1  # margin to the edges of the drivable corridor [m]

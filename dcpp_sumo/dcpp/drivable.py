@@ -3,7 +3,7 @@
 Obstacles never change the :class:`~dcpp_sumo.network.segments.SegmentMap`: they live in a
 :class:`MapOverlay` (obstacle polygons, and per segment the blocked interval along it) that is
 dropped when assistance ends. :func:`calculate_drivable_area` sees the map through the overlay
-and an :class:`~dcpp_sumo.odd.OddProfile`: every usable segment with the O+ parameters present
+and an :class:`~dcpp_sumo.dcpp.odd.OddProfile`: every usable segment with the O+ parameters present
 on it (the paper's ``h_k(i)``) and its preference ``p(i)``.
 """
 
@@ -19,9 +19,9 @@ import numpy as np
 from shapely.geometry import Point, Polygon
 from shapely.geometry.base import BaseGeometry
 
+from dcpp_sumo.dcpp.odd import AREA_PARAMETERS, NOMINAL_CLASS, OddProfile, Zone, classify
 from dcpp_sumo.errors import InputError
 from dcpp_sumo.network.segments import SegmentMap
-from dcpp_sumo.odd import AREA_PARAMETERS, NOMINAL_CLASS, OddProfile, Zone, classify
 
 OBSTACLE_BUFFER = 2.0
 """Free length kept in front of and behind an obstacle along a lane [m]."""

@@ -14,7 +14,7 @@ from pathlib import Path
 from dcpp_sumo.fileio import atomic_path
 from dcpp_sumo.network.netconvert import run_tool, sumo_binary, sumo_tool
 from dcpp_sumo.network.prepare import net_digest
-from dcpp_sumo.scenario import RandomTrips
+from dcpp_sumo.study.scenario import RandomTrips
 
 TRIP_PREFIX = "bg"
 """Id prefix of the generated vehicles (``bg0``, ``bg1``, ...)."""

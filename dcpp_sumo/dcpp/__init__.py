@@ -1,0 +1,2 @@
+"""The DCPP core: ODD profiles, the drivable area, Phase I (routes), Phase II (paths),
+FindPathCandidates."""

@@ -1,0 +1,1 @@
+"""What a study is: scenario files (network, demand, ego, obstacles, operator, fleet)."""
