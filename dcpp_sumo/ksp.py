@@ -158,6 +158,14 @@ class LazyDijkstra:
             self._radius = rest.take(dist, upto)
         return node in dist
 
+    def peek(self, node) -> float | None:
+        """The node's distance when it is known without settling anything: settled, or (once
+        completed) from the completion, infinite when it cannot be reached; else None."""
+        found = self.dist.get(node)
+        if found is None and self._rest is not None:
+            return self._rest.distance(node)
+        return found
+
     def hop(self, node):
         """The next hop of a settled node (towards the origin when ``reverse``)."""
         found = self.nxt.get(node)
@@ -208,12 +216,15 @@ class _TreePaths:
 
     def __init__(self, tree: LazyDijkstra, target) -> None:
         self._hop, self._paths = tree.hop, {target: (target,)}
+        self._dist, self._settle = tree.dist, tree.settle
 
     def __call__(self, node) -> tuple:
         paths = self._paths
         found = paths.get(node)
         if found is not None:
             return found
+        if node not in self._dist:
+            self._settle(node)  # the hops on from it need every node nearer settled
         chain, hop = [], self._hop
         while node not in paths:
             chain.append(node)
@@ -315,13 +326,18 @@ class _Detour:
                 if b in dead:
                     self.met_dead = True
                     continue
-                if b not in dist and not tree.settle(b):
-                    continue  # no way from b to the target at all
+                db = dist.get(b)
+                if db is None:
+                    db = tree.peek(b)
+                    if db is None:
+                        db = dist[b] if tree.settle(b) else _INF
+                    if db == _INF:
+                        continue  # no way from b to the target at all
                 cb = ca + w
                 cost_b = cost.get(b, _INF)
                 if cb < cost_b:
                     cost[b], came[b] = cb, a
-                    push(heap, (cb + dist[b], b))
+                    push(heap, (cb + db, b))
                 elif cb == cost_b and a < came[b]:
                     came[b] = a  # as short: the smaller predecessor
         owner.record(self, None)
@@ -343,10 +359,12 @@ def _insert(heap: tuple | None, node: tuple) -> tuple:
 
 class _Sidetracks:
     """Per node u, its sidetracks ``(delta, v, w, far, exact)`` sorted by ``delta = w + far -
-    dist[u]`` and v, where ``far`` is ``dist[v]`` (``exact``) or, v not settled yet, a lower
-    bound of it (the radius); and Eppstein's heap H_T(u) of the best sidetrack of every node
-    on u's tree path (items: u and that sidetrack), keyed ``(delta, u)``, persistent (it
-    shares H_T of the next hop), both built when first asked for."""
+    dist[u]`` and v, where ``far`` is ``dist[v]`` (``exact``: settled, or known from a completed
+    tree, :meth:`LazyDijkstra.peek`) or, v not settled yet, a lower bound of it (the radius);
+    sidetracks into nodes that cannot reach the target are left out; and Eppstein's heap H_T(u)
+    of the best sidetrack of every node on u's tree path (items: u and that sidetrack), keyed
+    ``(delta, u)``, persistent (it shares H_T of the next hop), both built when first asked
+    for."""
 
     def __init__(self, tree: LazyDijkstra, succ: Mapping, target) -> None:
         self._tree, self._succ = tree, succ
@@ -357,7 +375,7 @@ class _Sidetracks:
         found = self._sorted.get(u)
         if found is None:
             tree = self._tree
-            dist, on_tree, radius = tree.dist, tree.hop(u), tree.radius
+            dist, on_tree, radius, peek = tree.dist, tree.hop(u), tree.radius, tree.peek
             base = dist[u]
             found = []
             for v, w in self._succ[u].items():
@@ -365,9 +383,13 @@ class _Sidetracks:
                     continue
                 dv = dist.get(v)
                 if dv is None:
-                    found.append((w + radius - base, v, w, radius, False))
-                else:
-                    found.append((w + dv - base, v, w, dv, True))
+                    dv = peek(v)  # known without settling it (a completed tree)
+                    if dv is None:
+                        found.append((w + radius - base, v, w, radius, False))
+                        continue
+                    if dv == _INF:
+                        continue  # no way on from v
+                found.append((w + dv - base, v, w, dv, True))
             found.sort()  # by delta, then v (unique)
             self._sorted[u] = found
         return found
@@ -464,6 +486,8 @@ def shortest_simple_paths(
         at = index[u]
         if index.get(v, at + 1) <= at:
             return None  # v lies before u: every path beginning so has a loop
+        if v not in dist:
+            tree.settle(v)  # its distance was known (a completed tree): settled now
         rest = tree_path(v)
         merged = max(at + 1, tree_from)  # the path's nodes from here on: a tree path
         for x in rest:  # up to where v's tree path joins the path's tree part after u
@@ -508,6 +532,10 @@ def shortest_simple_paths(
                 if v == on_path or index.get(v, end) <= i:
                     continue  # the path's own move, or back into it
                 dv, t = dist.get(v), (*tag, (u, v))
+                if dv is None:
+                    dv = tree.peek(v)  # known without settling it (a completed tree)
+                    if dv == _INF:
+                        continue  # no way on from v
                 if dv is not None:
                     push(heap, (reached + w + dv, t, next(counter), _SIDE, path, (u, v, w)))
                 else:

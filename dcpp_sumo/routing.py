@@ -632,7 +632,7 @@ class _Sorted:
     def __init__(self, bulk: _Bulk, dist) -> None:
         import numpy as np
 
-        order = np.argsort(dist, kind="stable")
+        order = np.argsort(dist)  # ties in any order: they are taken together
         ordered = dist[order]
         self._reach = int(np.searchsorted(ordered, math.inf))  # the reachable nodes
         self._names, self._ordered = bulk.names[order], ordered
