@@ -450,3 +450,22 @@ def test_the_ego_yields_to_a_person_on_its_path(person_x, holds):
     assert (stop_at is not None) is holds and (who == ("person",)) is holds
     if holds:
         assert stop_at < person_x - 2.3 - 1.0  # the front stops short of the person's margin
+
+
+def test_link_outage_stops_a_manoeuvre_and_it_goes_on_after():
+    """The link to the control centre goes down while the vehicle executes: a minimal-risk
+    stop ("link outage"), standing while the link is down, then it goes on along the path."""
+    from dcpp_sumo.operators.control_centre import Link
+
+    vehicle = FakeVehicle(drive_steps=["running"] * 40 + ["done"], path_free_after=0.0)
+    loop = AssistanceLoop(vehicle, FakeOperator([0]), AssistanceConfig(blocked_time=5.0),
+                          link=Link(outages=((9.0, 20.0),)))  # fmt: skip
+    kinds = run(loop, vehicle)
+    at = {e.kind: e.time for e in loop.events}
+    assert kinds[:6] == ["blocked", "assistance_requested", "candidates_ready",
+                         "operator_decision", "executing", "mrm"]  # fmt: skip
+    assert details(loop, "mrm") == ["link outage"] and at["mrm"] == pytest.approx(9.0)
+    assert at["link_restored"] == pytest.approx(20.0)
+    assert kinds[-2:] == ["continuing", "resumed"] and at["continuing"] >= 20.0
+    stands = [t for kind, t in vehicle.log if kind == "stand"]
+    assert stands and min(stands) >= 9.0 and max(stands) <= 20.0  # stood through the outage

@@ -16,6 +16,7 @@ It runs "until assistance is no longer needed", from any state::
     executing ──(path done)──► resumed: route back, autonomous again (or handback_failed: mrm)
     mrm ──(the way along the path is free again)──► executing ("continuing")
     mrm ──(retry_after)──► requested (a changed request, from the pose now)
+    executing ──(the link to the control centre goes down)──► mrm, standing until it is back
     mrm / blocked ──(the obstacle left)──► nominal ("cleared")
 
 Every retry changes the request (:data:`RETRY_LADDER`: more routes, a farther target, a
@@ -216,6 +217,8 @@ class AssistanceLoop:
     _priority: bool = False  # oncoming drivers are held
     _handback_tries: int = 0  # steps of a pending hand-back (0: none)
     _stranded: bool = False  # the last hand-back failed
+    link: Any = None  # the vehicle–control-centre link (``up(t)``); None: never down
+    _outage: bool = False  # a manoeuvre stopped because the link went down
 
     def _log(self, now: float, kind: str, details: str = "") -> None:
         self.events.append(Event(round(now, 3), kind, details))
@@ -226,9 +229,30 @@ class AssistanceLoop:
 
     def step(self, now: float) -> Phase:
         """Advance the state machine by one simulation step; returns the phase after it."""
+        if self.link is not None and self._link_down(now):
+            return self.phase
         handler = getattr(self, f"_on_{self.phase.value}")
         handler(now)
         return self.phase
+
+    def _link_down(self, now: float) -> bool:
+        """No link to the control centre: a manoeuvre under way stops (``mrm``, reason "link
+        outage") and the vehicle stands where it is until the link is back (``link_restored``),
+        then goes on as from any minimal-risk manoeuvre (continuing along the path when it is
+        free, else a new request after ``retry_after``). Requests wait in the link (the
+        centre's side). True while the outage holds the loop."""
+        up = self.link.up(now)
+        if not up and self.phase == Phase.EXECUTING:
+            self._mrm(now, "link outage")
+            self._outage = True
+            return True
+        if self._outage:
+            if not up:
+                self._keep(now)
+                return True
+            self._outage = False
+            self._log(now, "link_restored")
+        return False
 
     # --- requests --------------------------------------------------------------------------
 

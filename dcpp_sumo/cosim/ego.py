@@ -174,6 +174,7 @@ class AutomatedEgo:
     decel: float = 4.5
     max_speed: float = 13.9
     seed: int = 1
+    vid: str = EGO_ID  # its SUMO vehicle id
     tracker: PathTracker | None = None
     chosen: Candidate | None = None
     oncoming: dict[str, OncomingStretch] = field(default_factory=dict)
@@ -195,7 +196,7 @@ class AutomatedEgo:
     # --- perception ----------------------------------------------------------------------
 
     def state(self) -> VehicleState:
-        return self.session.state(EGO_ID)
+        return self.session.state(self.vid)
 
     def restrict_to_nominal(self) -> None:
         """No overtaking through the oncoming lane on its own (call when the ego departs).
@@ -204,14 +205,14 @@ class AutomatedEgo:
         nominal lanes: see :func:`open_nominal_lanes`); passing on a dashed line is nominal and
         left to SUMO.
         """
-        self.session.set_lane_change_param(EGO_ID, "lcOpposite", 0)
+        self.session.set_lane_change_param(self.vid, "lcOpposite", 0)
 
     def stopped_behind_obstacle(self) -> bool:
         """Stopped, and the vehicles directly ahead are one of the obstacles or a standing
         queue of at most QUEUE_DEPTH vehicles in front of one (SUMO's leader chain)."""
-        if not self.session.present(EGO_ID) or self.state().speed > 0.1:
+        if not self.session.present(self.vid) or self.state().speed > 0.1:
             return False
-        obstacles, vid = set(self.obstacle_ids), EGO_ID
+        obstacles, vid = set(self.obstacle_ids), self.vid
         for _ in range(QUEUE_DEPTH + 1):
             leader = self.session.leader(vid, BLOCKING_GAP)
             if leader is None:
@@ -236,7 +237,7 @@ class AutomatedEgo:
         """
         ego = self.state()
         blocked = {o.lane.rsplit("_", 1)[0] for o in self._obstacles()}
-        route = self.session.reroute_avoiding(EGO_ID, blocked)
+        route = self.session.reroute_avoiding(self.vid, blocked)
         current = self.segment_map[ego.lane].edge if ego.lane in self.segment_map.segments else ""
         ahead = route[route.index(current) + 1 :] if current in route else route
         if current in blocked or blocked & set(ahead):
@@ -253,7 +254,7 @@ class AutomatedEgo:
         For planning only the standing ones (``moving=False``): the moving ones will be
         elsewhere when the ego gets there; the gap checks of the execution handle them.
         """
-        skip = {EGO_ID, *self.obstacle_ids}
+        skip = {self.vid, *self.obstacle_ids}
         around = self.session.neighbours((ego.x, ego.y), PERCEPTION_RADIUS, skip)
         users = [v.footprint() for v in around if moving or v.speed < STANDING_SPEED]
         return users + self.session.persons((ego.x, ego.y), PERCEPTION_RADIUS)
@@ -545,9 +546,9 @@ class AutomatedEgo:
         a safe speed behind the obstacle), also in an oncoming lane, whose drivers take it as
         going their way: they are held by :meth:`hold_traffic` instead."""
         if self._speed_mode is None:
-            self._speed_mode = self.session.set_speed_mode(EGO_ID, 0)
-        self.session.move_centre(EGO_ID, x, y, yaw, self.vehicle.length)
-        self.session.set_speed(EGO_ID, speed)
+            self._speed_mode = self.session.set_speed_mode(self.vid, 0)
+        self.session.move_centre(self.vid, x, y, yaw, self.vehicle.length)
+        self.session.set_speed(self.vid, speed)
         self._pose = (x, y, yaw)
 
     def _conflict(self, t: PathTracker) -> tuple[float | None, tuple[str, ...]]:
@@ -570,7 +571,9 @@ class AutomatedEgo:
         prints = footprints(poses, self.vehicle)
         ego = self.state()
         first, who = math.inf, []
-        around = self.session.neighbours((ego.x, ego.y), reach + 20.0, {EGO_ID, *self.obstacle_ids})
+        around = self.session.neighbours(
+            (ego.x, ego.y), reach + 20.0, {self.vid, *self.obstacle_ids}
+        )
         shapes = [(v.id, _coming(v, ego.yaw).buffer(USER_MARGIN)) for v in around]
         shapes += [("person", p.buffer(PERSON_MARGIN))
                    for p in self.session.persons((ego.x, ego.y), reach + 20.0)]  # fmt: skip
@@ -605,7 +608,7 @@ class AutomatedEgo:
         if not near:
             return math.inf, []
         radius = ONCOMING_RANGE + reach + 50.0
-        others = self.session.neighbours((ego.x, ego.y), radius, {EGO_ID, *self.obstacle_ids})
+        others = self.session.neighbours((ego.x, ego.y), radius, {self.vid, *self.obstacle_ids})
         coming = []
         for lane, st in near.items():
             need = t.time_to(st.path_exit) + ONCOMING_MARGIN
@@ -721,7 +724,7 @@ class AutomatedEgo:
             return (), ()
         ego = self.state()
         radius = ONCOMING_RANGE + 50.0
-        others = self.session.neighbours((ego.x, ego.y), radius, {EGO_ID, *self.obstacle_ids})
+        others = self.session.neighbours((ego.x, ego.y), radius, {self.vid, *self.obstacle_ids})
         rooms: dict[str, tuple[float, float]] = {}  # id → (room to its stop point [m], speed)
         for lane, st in self.oncoming.items():
             if st.path_exit <= t.s or not self.entered_oncoming:  # before: gap acceptance
@@ -789,8 +792,8 @@ class AutomatedEgo:
     def minimal_risk(self) -> None:
         """Stop where it is (the simplest minimal-risk manoeuvre); under remote control the
         interrupted path is kept (to go on, or to reverse out along it)."""
-        if self.session.present(EGO_ID):
-            self.session.set_speed(EGO_ID, 0.0)
+        if self.session.present(self.vid):
+            self.session.set_speed(self.vid, 0.0)
         if self.moved:
             self.stand()
         else:
@@ -811,7 +814,7 @@ class AutomatedEgo:
         it stands where it is (``ok`` False), also on a lane against its heading (an oncoming
         one: SUMO would turn it round there), from where it plans its way back first.
         """
-        if not self.session.present(EGO_ID):
+        if not self.session.present(self.vid):
             return Handback(False, "the ego is not in the network")
         ego = self.state()
         seg = self.segment_map.segments.get(ego.lane)
@@ -820,7 +823,7 @@ class AutomatedEgo:
         against = seg is not None and not self._along(seg, ego.pos, ego.yaw)
         if not against:
             for rest, how in self._route_rests(ego.lane, edge):
-                if self._try(tried, how, self.session.set_route, EGO_ID, rest):
+                if self._try(tried, how, self.session.set_route, self.vid, rest):
                     return self._handed_back(how)
         if (seg is None or not self._on_route(ego.lane)) and not self._remapped:
             placed = self._remap(ego, tried)
@@ -831,12 +834,12 @@ class AutomatedEgo:
         elif edge:
             for target in reversed(self._later_edges(edge)):
                 how = f"SUMO's route from {edge} to {target}"
-                if self._try(tried, how, self.session.change_target, EGO_ID, target):
+                if self._try(tried, how, self.session.change_target, self.vid, target):
                     return self._handed_back(how)
             found = self._find_route(edge, tried)
             if found:
                 return self._handed_back(found)
-        self.session.set_speed(EGO_ID, 0.0)
+        self.session.set_speed(self.vid, 0.0)
         self._remapped = False
         return Handback(False, f"no continuation from {ego.lane or 'off the network'}: "
                                + "; ".join(tried))  # fmt: skip
@@ -861,7 +864,7 @@ class AutomatedEgo:
     def _find_route(self, edge: str, tried: list[str]) -> str | None:
         """SUMO's findRoute from ``edge`` to the route's later edges, destination first."""
         try:
-            vtype = self.session.type_of(EGO_ID)
+            vtype = self.session.type_of(self.vid)
         except Exception:
             return None
         for target in reversed(self._later_edges(edge)):
@@ -871,7 +874,7 @@ class AutomatedEgo:
             except Exception as exc:  # libsumo's own exception types
                 tried.append(f"{how}: {exc}")
                 continue
-            if found and self._try(tried, how, self.session.set_route, EGO_ID, found):
+            if found and self._try(tried, how, self.session.set_route, self.vid, found):
                 return how
             tried.append(f"{how}: none")
         return None
@@ -893,10 +896,10 @@ class AutomatedEgo:
         x, y = x + step * math.cos(ego.yaw), y + step * math.sin(ego.yaw)
         index = int(loc.segment.rsplit("_", 1)[1])
         how = f"mapped onto {loc.segment}"
-        if not self._try(tried, how, self.session.place_on, EGO_ID, seg.edge, index, x, y,
+        if not self._try(tried, how, self.session.place_on, self.vid, seg.edge, index, x, y,
                          ego.yaw, self.vehicle.length):  # fmt: skip
             return None
-        self.session.set_speed(EGO_ID, speed)
+        self.session.set_speed(self.vid, speed)
         self._remapped = True
         return how
 
@@ -911,12 +914,12 @@ class AutomatedEgo:
 
     def _handed_back(self, how: str) -> Handback:
         try:  # sorted in among its lane's vehicles again (it may have passed one on its lane)
-            self.session.reinsert(EGO_ID)
+            self.session.reinsert(self.vid)
         except SimulationError as exc:
             log.warning("%s", exc)
-        self.session.set_speed(EGO_ID, -1)  # the car-following model goes on from its speed
+        self.session.set_speed(self.vid, -1)  # the car-following model goes on from its speed
         if self._speed_mode is not None:
-            self.session.set_speed_mode(EGO_ID, self._speed_mode)
+            self.session.set_speed_mode(self.vid, self._speed_mode)
             self._speed_mode = None
         self.tracker, self.chosen, self._pose, self._origin = None, None, None, None
         self.moved = self.driving = self._remapped = self._against = False

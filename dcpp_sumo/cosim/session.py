@@ -18,12 +18,14 @@ from typing import Any
 from shapely.geometry import Polygon
 
 from dcpp_sumo.errors import DcppError
+from dcpp_sumo.run.folder import DEFAULT_EGO_ID
 
 log = logging.getLogger(__name__)
 
 KEEP_ROUTE_FREE = 6
 """moveToXY keepRoute bits 2 + 4: exact position, mapped onto any lane (sidewalk, bus, parking)."""
-EGO_ID = "ego"
+EGO_ID = DEFAULT_EGO_ID
+"""The ego's default SUMO id (``runs.DEFAULT_EGO_ID``; a run uses the scenario's ``ego.id``)."""
 
 
 class SimulationError(DcppError, RuntimeError):
@@ -123,6 +125,8 @@ class SumoSession:
         self._open = False
         self._step: dict[int, Any] = {}
         self._followed: set[str] = set()
+        self._positions: list[tuple[str, tuple[float, float]]] | None = None  # this step's
+        self._states: dict[str, VehicleState] = {}  # this step's, of the neighbours asked for
 
     def __enter__(self) -> SumoSession:
         try:
@@ -153,6 +157,7 @@ class SumoSession:
         except Exception as exc:
             raise SimulationError(f"t={self.time:.1f}: {exc}") from exc
         self._step = simulation.getSubscriptionResults()
+        self._positions, self._states = None, {}
 
     def remaining(self) -> int:
         """Vehicles still to come or running."""
@@ -226,16 +231,24 @@ class SumoSession:
 
     def neighbours(self, around: tuple[float, float], radius: float,
                    exclude: Iterable[str] = ()) -> list[VehicleState]:  # fmt: skip
-        """Vehicles whose front is within ``radius`` [m] of ``around``."""
-        v = _ts().vehicle
+        """Vehicles whose front is within ``radius`` [m] of ``around``, as of the last step.
+
+        The positions of every vehicle are read once a step, and each vehicle's state once a
+        step, however many vehicles ask (libsumo's getters give the last step's values until
+        the next step: commands such as ``moveToXY`` or ``setSpeed`` show after it)."""
+        if self._positions is None:
+            v = _ts().vehicle
+            self._positions = [(vid, v.getPosition(vid)) for vid in v.getIDList()]
         skip = set(exclude)
         out = []
-        for vid in v.getIDList():
+        for vid, (x, y) in self._positions:
             if vid in skip:
                 continue
-            x, y = v.getPosition(vid)
             if math.hypot(x - around[0], y - around[1]) <= radius:
-                out.append(self.state(vid))
+                st = self._states.get(vid)
+                if st is None:
+                    st = self._states[vid] = self.state(vid)
+                out.append(st)
         return out
 
     def persons(self, around: tuple[float, float], radius: float) -> list[Polygon]:
@@ -334,6 +347,44 @@ class SumoSession:
     def on_edge(self, edge: str) -> list[str]:
         """Vehicles on ``edge`` now."""
         return list(_ts().edge.getLastStepVehicleIDs(edge))
+
+    def lane_vehicles(self, lane: str) -> list[str]:
+        """Vehicles on ``lane`` now."""
+        return list(_ts().lane.getLastStepVehicleIDs(lane))
+
+    def vehicle_class(self, vid: str) -> str:
+        """SUMO's vehicle class of ``vid``."""
+        return _ts().vehicle.getVehicleClass(vid)
+
+    def size_and_dynamics(self, vid: str) -> dict[str, float]:
+        """``length``, ``width`` [m], ``accel``, ``decel`` [m/s²] and ``max_speed`` [m/s] of
+        ``vid``'s vehicle type."""
+        v = _ts().vehicle
+        return {"length": v.getLength(vid), "width": v.getWidth(vid), "accel": v.getAccel(vid),
+                "decel": v.getDecel(vid), "max_speed": v.getMaxSpeed(vid)}  # fmt: skip
+
+    def set_min_gap(self, vid: str, gap: float) -> float:
+        """``vid``'s minimum gap [m] to the vehicle ahead; returns the previous one."""
+        v = _ts().vehicle
+        before = v.getMinGap(vid)
+        v.setMinGap(vid, gap)
+        return before
+
+    def automate(self, vid: str, vclass: str, color=None) -> bool:
+        """Make a running vehicle an automated one: vehicle class ``vclass`` (SUMO gives it a
+        private copy of its type), no overtaking through the oncoming lane of its own
+        (``lcOpposite`` 0). False (and nothing changed) when its route is not valid for
+        ``vclass``."""
+        v = _ts().vehicle
+        before = v.getVehicleClass(vid)
+        v.setVehicleClass(vid, vclass)
+        if not v.isRouteValid(vid):
+            v.setVehicleClass(vid, before)
+            return False
+        if color is not None:
+            v.setColor(vid, color)
+        self.set_lane_change_param(vid, "lcOpposite", 0)
+        return True
 
     def halting(self, lane: str) -> int:
         """Vehicles standing (below 0.1 m/s) on ``lane`` now."""

@@ -45,6 +45,12 @@ from dcpp_sumo.operators.remote_operator import (
 if TYPE_CHECKING:
     from dcpp_sumo.dcpp.candidates import CandidateSet
 
+REQUEST_COLUMNS = (
+    "request", "vehicle", "requested", "arrived", "assigned", "operator", "decided",
+    "delivered", "outcome", "wait_s", "handling_s", "candidates", "chosen_rank",
+    "odd_modifications", "reason",
+)  # fmt: skip
+"""The columns of ``requests.csv`` (:meth:`Ticket.record`'s keys, in order)."""
 DISCIPLINES = ("fifo", "most_blocked_first")
 """Queue disciplines: who of the waiting requests a free operator takes."""
 

@@ -27,7 +27,8 @@ from dcpp_sumo.run import folder as runs
 
 log = logging.getLogger(__name__)
 
-EGO_ID = "ego"
+EGO_ID = runs.DEFAULT_EGO_ID
+"""The default ego id; a run's own is ``runs.ego_id(folder)`` (its manifest)."""
 READ_ERRORS = (ValueError, TypeError, KeyError, AttributeError, IndexError, OSError,
                ET.ParseError, pa.ArrowException)  # fmt: skip
 """What reading a corrupt run folder raises (InputError is a ValueError): the run is skipped."""
@@ -173,7 +174,8 @@ def _ssm(folder: Path, window: tuple[float, float]) -> tuple[int, int]:
         & c["min_ttc_time"].between(window[0] - NEAR_WINDOW, window[1] + NEAR_WINDOW)
     ]
     pairs = {tuple(sorted(p)) for p in zip(near["ego"], near["foe"], strict=True)}
-    with_ego = {p for p in pairs if EGO_ID in p}
+    ego = runs.ego_id(folder)
+    with_ego = {p for p in pairs if ego in p}
     return len(pairs), len(with_ego)
 
 
@@ -218,7 +220,7 @@ def _readable(ref: RunRef, row: dict[str, Any]) -> pd.DataFrame | None:
     if row["status"] == "failed":
         return None
     trips = runs.read_tripinfo(ref.folder / runs.TRIPINFO)
-    runs.excluded_ids(ref.folder, EGO_ID)
+    runs.excluded_ids(ref.folder)
     if (ref.folder / runs.TRAJECTORY).is_file():
         runs.read_trajectory(ref.folder)
     for path in (ref.folder / runs.CANDIDATES).glob("round-*.json"):
@@ -324,7 +326,7 @@ def collect(folder: Path, baseline: str = "baseline",
         base = base_of.get(ref.combination)
         ok = row["status"] != "failed" and base and rows[base]["status"] != "failed"
         if ok:
-            exclude = runs.excluded_ids(ref.folder, EGO_ID) | runs.excluded_ids(unique[base].folder)
+            exclude = runs.excluded_ids(ref.folder) | runs.excluded_ids(unique[base].folder)
             extra, only_run, only_base = runs.time_loss_deltas(
                 trips[ref.run_id], trips[base], exclude
             )

@@ -13,7 +13,7 @@ import numpy as np
 import pandas as pd
 
 from dcpp_sumo.report import exposure, plotting
-from dcpp_sumo.report.data import EGO_ID, Collected, RunRef, strategies_in
+from dcpp_sumo.report.data import Collected, RunRef, strategies_in
 from dcpp_sumo.report.tables import STRATEGY_ORDER
 from dcpp_sumo.run import folder as runs
 
@@ -86,7 +86,8 @@ def _time_space_panels(refs: Sequence[RunRef]) -> list[tuple]:
             continue
         lane = obstacles[0]["lane"]
         samples = pd.read_parquet(path)
-        panels.append((ref.strategy, samples[samples["lane"] == lane], obstacles[0], lane))
+        ego = runs.ego_id(ref.folder)
+        panels.append((ref.strategy, samples[samples["lane"] == lane], obstacles[0], lane, ego))
     return panels
 
 
@@ -129,8 +130,8 @@ def time_space(refs: Sequence[RunRef], out: Path) -> Path | None:
         return None
     fig, axes, artists = _time_space_figure(len(panels))
     for ax, (scatter, ego_line, obstacle_line), panel in zip(axes, artists, panels, strict=True):
-        strategy, s, obstacle, _ = panel
-        others, ego = s[s["vehicle"] != EGO_ID], s[s["vehicle"] == EGO_ID]
+        strategy, s, obstacle, _, ego_id = panel
+        others, ego = s[s["vehicle"] != ego_id], s[s["vehicle"] == ego_id]
         scatter.set_offsets(np.column_stack([others["time"], others["pos"]]).reshape(-1, 2))
         scatter.set_array(others["speed"].to_numpy(dtype=float))
         ego_line.set_data(ego["time"].to_numpy(), ego["pos"].to_numpy())

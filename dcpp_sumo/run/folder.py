@@ -56,6 +56,12 @@ from outside, made when a run fails: :func:`bundle_inputs`)."""
 CONFIG_INPUTS = ("net-file", "route-files", "additional-files")
 """The options of ``sumo.sumocfg`` that name input files."""
 EVENT_COLUMNS = ("time", "kind", "details")
+DEFAULT_EGO_ID = "ego"
+"""The ego's SUMO vehicle id when the scenario's ``ego.id`` is not given (the one definition:
+the co-simulation inserts the ego under ``ego.id``; readers take it from the run's manifest)."""
+REQUESTS = "requests.csv"
+FLEET_EVENTS = "fleet_events.csv"
+FLEET_EVENT_COLUMNS = ("time", "vehicle", "kind", "details")
 TIMING_KEYS = frozenset({"timing", "planning_ms"})
 """Summary keys that hold wall-clock measurements (they differ between identical runs)."""
 AFFECTED_DELAY = 5.0
@@ -84,6 +90,15 @@ def write_events(path: Path, events: Iterable[Any]) -> None:
         writer = csv.writer(f, lineterminator="\n")
         writer.writerow(EVENT_COLUMNS)
         writer.writerows((e.time, e.kind, e.details) for e in events)
+
+
+def write_rows(path: Path, columns: Sequence[str], rows: Iterable[Sequence[Any]]) -> None:
+    """A CSV table (``requests.csv``, ``fleet_events.csv``): a header, then ``rows`` (None
+    written as an empty field), as :func:`write_events` writes."""
+    with atomic_path(path) as tmp, open(tmp, "w", encoding="utf-8", newline="") as f:
+        writer = csv.writer(f, lineterminator="\n")
+        writer.writerow(columns)
+        writer.writerows(["" if v is None else v for v in row] for row in rows)
 
 
 def write_trajectory(path: Path, rows: Sequence[Sequence[Any]], columns: Sequence[str]) -> None:
@@ -196,6 +211,24 @@ def read_events(folder: Path) -> pd.DataFrame:
     import pandas as pd
 
     return pd.read_csv(Path(folder) / EVENTS, keep_default_na=False)
+
+
+def read_requests(folder: Path) -> pd.DataFrame:
+    """``requests.csv`` (a run with a control centre): one row per request; times [s] NaN
+    where they did not happen."""
+    import pandas as pd
+
+    return pd.read_csv(Path(folder) / REQUESTS, keep_default_na=False, na_values=[""],
+                       dtype={"vehicle": str, "outcome": str, "odd_modifications": str,
+                              "reason": str})  # fmt: skip
+
+
+def read_fleet_events(folder: Path) -> pd.DataFrame:
+    """``fleet_events.csv``: every automated vehicle's events (column ``vehicle``)."""
+    import pandas as pd
+
+    return pd.read_csv(Path(folder) / FLEET_EVENTS, keep_default_na=False,
+                       dtype={"vehicle": str})  # fmt: skip
 
 
 def read_trajectory(folder: Path) -> pd.DataFrame:
@@ -334,9 +367,21 @@ def time_loss_difference(
     }
 
 
-def excluded_ids(folder: Path, ego: str = "ego") -> set[str]:
-    """The ids traffic figures leave out: the ego and the run's obstacles (from its manifest)."""
+def ego_id(folder: Path) -> str:
+    """The ego's SUMO vehicle id in the run of ``folder``: the scenario's ``ego.id`` recorded
+    in its manifest (:data:`DEFAULT_EGO_ID` for a folder without one)."""
     manifest = Path(folder) / MANIFEST
+    if not manifest.is_file():
+        return DEFAULT_EGO_ID
+    ego = read_json(manifest).get("scenario", {}).get("ego", {})
+    return str(ego.get("id", DEFAULT_EGO_ID)) if isinstance(ego, dict) else DEFAULT_EGO_ID
+
+
+def excluded_ids(folder: Path, ego: str | None = None) -> set[str]:
+    """The ids traffic figures leave out: the ego (``ego``, default: :func:`ego_id`) and the
+    run's obstacles (from its manifest)."""
+    manifest = Path(folder) / MANIFEST
+    ego = ego_id(folder) if ego is None else ego
     if not manifest.is_file():
         return {ego}
     return {ego, *(o["id"] for o in read_json(manifest)["scenario"].get("obstacle", []))}

@@ -38,6 +38,7 @@ from dcpp_sumo import __version__, resources
 from dcpp_sumo.cosim import clearance
 from dcpp_sumo.cosim.assistance import AssistanceLoop, Event, Mode, Phase
 from dcpp_sumo.cosim.ego import AV_CLASS, AutomatedEgo, open_nominal_lanes
+from dcpp_sumo.cosim.fleet import Fleet, fleet_event_rows, fleet_summary, queue_behind
 from dcpp_sumo.cosim.scene import COLUMNS as SCENE_COLUMNS
 from dcpp_sumo.cosim.scene import SceneRecorder
 from dcpp_sumo.cosim.session import EGO_ID, SumoSession, sumo_command
@@ -47,6 +48,8 @@ from dcpp_sumo.fileio import atomic_dir, write_json, write_text
 from dcpp_sumo.network.netconvert import sumo_binary
 from dcpp_sumo.network.prepare import has_opposites, prepared_net
 from dcpp_sumo.network.segments import SegmentMap, load_segment_map
+from dcpp_sumo.operators import remote_operator as ro
+from dcpp_sumo.operators.control_centre import REQUEST_COLUMNS, ControlCentre, Link
 from dcpp_sumo.run import demand
 from dcpp_sumo.run import folder as runs
 from dcpp_sumo.study.scenario import UNTIL_END, Scenario, parse_scenario
@@ -218,7 +221,7 @@ def replay_routes(scenario: Scenario, plan: StrategyPlan, types: Mapping[str, Ma
         extra["lcOpposite"] = "0"
     root.append(_vtype(vtype, ego_type, **extra))
     vehicles = []
-    ego = ET.Element("vehicle", {"id": EGO_ID, "type": vtype,
+    ego = ET.Element("vehicle", {"id": scenario.ego.id, "type": vtype,
                                  "depart": f"{scenario.ego.depart:g}",
                                  "departLane": str(scenario.ego.depart_lane)})  # fmt: skip
     ET.SubElement(ego, "route", {"edges": " ".join(route)})
@@ -382,16 +385,19 @@ def _parameter_labels(segment_map: SegmentMap, scenario: Scenario, route: Sequen
 
 def _simulate(session: SumoSession, scenario: Scenario, loop: AssistanceLoop, ego: AutomatedEgo,
               segment_map: SegmentMap, automated: bool, rec: RunRecord,
-              clock: Any = None) -> None:  # fmt: skip
+              clock: Any = None, fleet: Fleet | None = None) -> None:  # fmt: skip
     """The simulation loop. ``clock`` (a shared array, when given) holds the simulated time [s]
     of the last completed step, the vehicles running and the index of the ego's phase in
     :data:`PHASES`: the parent process shows them as progress and reads the time when SUMO
-    crashes."""
+    crashes. ``fleet``: the automated vehicles besides the ego (told of departures, arrivals
+    and obstacles, and stepped after the ego)."""
     sim = scenario.simulation
     obstacle_ids = {o.id for o in scenario.obstacles}
+    obstacle_lane = {o.id: o.lane for o in scenario.obstacles}
     obstacle_edges = sorted({o.edge for o in scenario.obstacles})
     obstacle_lanes = sorted({o.lane for o in scenario.obstacles})
     label = _parameter_labels(segment_map, scenario, ego.route)
+    ego_id = ego.vid
     next_sample, next_beat, next_status = 0.0, HEARTBEAT_PERIOD, 0.0
     watching = False  # the geometric safety check is on (the ego is assisted)
     while session.time < sim.end - 1e-9:
@@ -405,38 +411,48 @@ def _simulate(session: SumoSession, scenario: Scenario, loop: AssistanceLoop, eg
                 next_status = now + STATUS_PERIOD
                 clock[1], clock[2] = session.running(), PHASES.index(loop.phase)
         for vid in session.emergency_brakes():
-            if vid == EGO_ID:
+            if vid == ego_id:
                 rec.ego_emergency_brakes += 1
             elif vid not in obstacle_ids:
                 rec.emergency_brakes.add(vid)
         for vid in session.departed():
-            if vid == EGO_ID:
+            if vid == ego_id:
                 session.follow(vid)  # its state every step without a call per value
                 if automated:
                     ego.restrict_to_nominal()
             elif vid in obstacle_ids:
                 session.follow(vid)
                 loop.events.append(_event(now, "obstacle_placed", vid))
+                if fleet is not None:
+                    fleet.obstacle_placed(vid, obstacle_lane[vid])
+            elif fleet is not None:
+                fleet.departed(vid)
         for vid in session.arrived():
-            if vid == EGO_ID:
+            if vid == ego_id:
                 rec.ego_arrived = now
                 loop.events.append(_event(now, "arrived"))
             elif vid in obstacle_ids:
                 loop.events.append(_event(now, "obstacle_removed", vid))
+                if fleet is not None:
+                    fleet.obstacle_removed(vid)
+            elif fleet is not None:
+                fleet.arrived(vid, now)
         if now >= next_sample - 1e-9:
             next_sample = now + EDGE_SAMPLE_PERIOD
             _sample_edges(session, obstacle_edges, now, rec)
         for lane in obstacle_lanes:
             rec.max_queue = max(rec.max_queue, session.halting(lane))
-        if rec.ego_arrived is None and session.observed(EGO_ID) is not None:
+        if rec.ego_arrived is None and session.observed(ego_id) is not None:
             if watching:
-                _check_clearance(session, now, rec)
+                _check_clearance(session, now, rec, ego_id)
             phase = loop.step(now)
-            _record_ego(session, segment_map, phase, label, now, rec)
+            _record_ego(session, ego_id, segment_map, phase, label, now, rec)
             if (automated and phase != Phase.NOMINAL) != watching:
-                watching = _watch(session, not watching, rec)
+                watching = _watch(session, ego_id, not watching, rec)
         elif watching:
-            watching = _watch(session, False, rec)
+            watching = _watch(session, ego_id, False, rec)
+        if fleet is not None:
+            fleet.step(now)
         remaining = session.remaining()
         if now >= next_beat - 1e-9:
             next_beat += HEARTBEAT_PERIOD
@@ -447,23 +463,24 @@ def _simulate(session: SumoSession, scenario: Scenario, loop: AssistanceLoop, eg
     rec.end_time = session.time
 
 
-def _watch(session: SumoSession, on: bool, rec: RunRecord) -> bool:
+def _watch(session: SumoSession, ego_id: str, on: bool, rec: RunRecord) -> bool:
     """Start or stop the geometric safety check (SUMO's context subscriptions around the ego)."""
     if on:
-        session.watch_around(EGO_ID, SAFETY_RADIUS)
+        session.watch_around(ego_id, SAFETY_RADIUS)
     else:
-        session.unwatch_around(EGO_ID)
+        session.unwatch_around(ego_id)
         rec.clearance.pause()
     return on
 
 
-def _check_clearance(session: SumoSession, now: float, rec: RunRecord) -> None:
+def _check_clearance(session: SumoSession, now: float, rec: RunRecord,
+                     ego_id: str = EGO_ID) -> None:  # fmt: skip
     """The ego's distance to every road user around it (vehicles, obstacles, persons), from
     their footprints (shapely), as of this step."""
     started = time.perf_counter()
-    ego, others, rows = session.around(EGO_ID)
+    ego, others, rows = session.around(ego_id)
     if ego is None:  # SUMO lists the ego in its own context; should it not
-        st = session.state(EGO_ID)
+        st = session.state(ego_id)
         ego = (st.x, st.y, st.angle, st.length, st.width)
     rec.clearance.update(now, ego, others, rows)
     rec.safety_s += time.perf_counter() - started
@@ -481,8 +498,9 @@ def _sample_edges(session: SumoSession, edges: Sequence[str], now: float, rec: R
             rec.edge_samples.append((round(now, 3), vid, st.lane, st.pos, st.speed))
 
 
-def _record_ego(session, segment_map, phase: Phase, label, now: float, rec: RunRecord) -> None:
-    st = session.observed(EGO_ID)  # as of the step (the commands of this one show in the next)
+def _record_ego(session, ego_id: str, segment_map, phase: Phase, label, now: float,
+                rec: RunRecord) -> None:  # fmt: skip
+    st = session.observed(ego_id)  # as of the step (the commands of this one show in the next)
     cx, cy = st.centre
     segment = st.lane if st.lane in segment_map.segments else ""
     rec.trajectory.append((
@@ -591,13 +609,14 @@ def _moved_at(trajectory: Sequence[tuple]):
     return moved_at
 
 
-def sumo_ego_collisions(collisions: Iterable[Mapping[str, Any]]) -> list[tuple[float, str]]:
+def sumo_ego_collisions(collisions: Iterable[Mapping[str, Any]],
+                        ego_id: str = EGO_ID) -> list[tuple[float, str]]:  # fmt: skip
     """``(time [s], the other party)`` of each record of SUMO's collision output
-    (``runs.collision_records``) that involves the ego."""
+    (``runs.collision_records``) that involves the ego (SUMO id ``ego_id``)."""
     return [
-        (float(c["time"]), c["victim"] if c["collider"] == EGO_ID else c["collider"])
+        (float(c["time"]), c["victim"] if c["collider"] == ego_id else c["collider"])
         for c in collisions
-        if EGO_ID in (c["collider"], c["victim"])
+        if ego_id in (c["collider"], c["victim"])
     ]
 
 
@@ -715,7 +734,7 @@ def run_strategy(scenario: Scenario, strategy: str, folder: Path, command: Seque
             write_text(folder / runs.REPLAY_ROUTES,
                        replay_routes(scenario, plan, types, route))  # fmt: skip
             replay.finish()
-            session.add_vehicle(EGO_ID, route, scenario.ego.depart, vtype,
+            session.add_vehicle(scenario.ego.id, route, scenario.ego.depart, vtype,
                                 depart_lane=str(scenario.ego.depart_lane))  # fmt: skip
             if placed:
                 _place_obstacles(session, scenario)
@@ -726,11 +745,22 @@ def run_strategy(scenario: Scenario, strategy: str, folder: Path, command: Seque
                 route=route, step_length=scenario.simulation.step_length,
                 accel=scenario.ego.vtype.accel, decel=scenario.ego.vtype.decel,
                 max_speed=scenario.ego.vtype.max_speed, seed=scenario.simulation.seed + 1,
+                vid=scenario.ego.id,
             )  # fmt: skip
-            operator = scenario.operator.build(scenario.simulation.seed)
-            loop = AssistanceLoop(ego, operator, scenario.assistance, plan.mode)
+            centre = control_centre(scenario) if scenario.fleet.shared_centre else None
+            fleet = _fleet(session, scenario, segment_map, plan, centre)
+            if centre is not None:  # the ego asks the shared centre too, over the same link
+                on = fleet.obstacles_on if fleet is not None else {}
+                operator = centre.port(scenario.ego.id,
+                                       lambda: queue_behind(session, ego.vid, on))  # fmt: skip
+                loop = AssistanceLoop(ego, operator, scenario.assistance, plan.mode,
+                                      link=centre.link)  # fmt: skip
+            else:
+                operator = scenario.operator.build(scenario.simulation.seed)
+                loop = AssistanceLoop(ego, operator, scenario.assistance, plan.mode)
             sim_started = time.perf_counter()
-            _simulate(session, scenario, loop, ego, segment_map, plan.automated, rec, clock)
+            _simulate(session, scenario, loop, ego, segment_map, plan.automated, rec, clock,
+                      fleet)  # fmt: skip
             sim_wall = time.perf_counter() - sim_started
     finally:
         replay.cancel()
@@ -749,6 +779,8 @@ def run_strategy(scenario: Scenario, strategy: str, folder: Path, command: Seque
     if rec.scene is not None:
         runs.write_trajectory(folder / runs.FCD, rec.scene.rows, SCENE_COLUMNS)
     summary = _summary(scenario, strategy, plan, loop, ego, rec, folder)
+    if centre is not None or fleet is not None:
+        summary["fleet"] = _fleet_outputs(folder, scenario, plan, events, centre, fleet, rec)
     planning_s = summary["ego"]["planning_ms"] / 1000.0
     summary["timing"] = {
         "wall_s": round(time.perf_counter() - started, 3),
@@ -758,8 +790,63 @@ def run_strategy(scenario: Scenario, strategy: str, folder: Path, command: Seque
         "sim_s_per_wall_s": round(rec.end_time / sim_wall, 2) if sim_wall > 0 else None,
         "safety_check_s": round(rec.safety_s, 3),
     }
+    if fleet is not None:
+        summary["timing"]["fleet_loop_steps"] = fleet.stepped
+        summary["timing"]["fleet_planning_s"] = round(fleet.planning_s(), 3)
     runs.write_summary(folder, summary)
     return summary
+
+
+CENTRE_LINK_SEED_OFFSET = 6007
+"""The link's outages draw from ``seed + this`` (apart from the demand's and the centre's)."""
+
+
+def control_centre(scenario: Scenario) -> ControlCentre:
+    """The run's control centre: ``[operators]`` count and discipline, ``[operator]``'s policy
+    and response time, seeded like the ego's own operator; the ``[link]`` (outages drawn over
+    the run), else a link with ``[operator]``'s fixed latency."""
+    setup, op, sim = scenario.fleet, scenario.operator, scenario.simulation
+    if "link" in setup.given:
+        link = setup.link.build(sim.end, sim.seed + CENTRE_LINK_SEED_OFFSET)
+    else:
+        link = Link(ro.Fixed(op.latency) if op.latency > 0 else None)
+    params = {"preference_order": op.preference_order} if op.preference_order else {}
+    return ControlCentre(setup.operators.count, op.policy, op.response_time, sim.seed,
+                         setup.operators.discipline, link, params)  # fmt: skip
+
+
+def _fleet(session: SumoSession, scenario: Scenario, segment_map: SegmentMap, plan: StrategyPlan,
+           centre: ControlCentre | None) -> Fleet | None:  # fmt: skip
+    """The automated vehicles besides the ego (None: no ``[fleet] automated_share``, or a
+    strategy without automated vehicles)."""
+    share = scenario.fleet.fleet.automated_share
+    if not plan.automated or share <= 0.0:
+        return None
+    return Fleet(
+        session, segment_map, scenario.odd, scenario.assistance, plan.mode, share,
+        scenario.simulation.seed, scenario.simulation.step_length,
+        scenario.ego.vtype.min_turning_radius, centre, AV_STANDING_GAP,
+        link=centre.link if centre is not None else None,
+    )  # fmt: skip
+
+
+def _fleet_outputs(folder: Path, scenario: Scenario, plan: StrategyPlan, ego_events,
+                   centre: ControlCentre | None, fleet: Fleet | None,
+                   rec: RunRecord) -> dict[str, Any]:  # fmt: skip
+    """Write ``requests.csv`` and ``fleet_events.csv``; return ``summary.json``'s ``fleet``."""
+    if centre is not None:
+        rows = [[t.record()[c] for c in REQUEST_COLUMNS] for t in centre.tickets]
+        runs.write_rows(folder / runs.REQUESTS, REQUEST_COLUMNS, rows)
+    events = {scenario.ego.id: list(ego_events)} if plan.automated else {}
+    if fleet is not None:
+        events.update(fleet.events())
+    runs.write_rows(folder / runs.FLEET_EVENTS, runs.FLEET_EVENT_COLUMNS, fleet_event_rows(events))
+    automated = len(fleet.members) if fleet is not None else 0
+    out = fleet_summary(centre, events, rec.end_time, automated + int(plan.automated))
+    if fleet is not None:
+        out["kept_human"] = fleet.kept_human
+        out["peak_automated"] = fleet.peak + int(plan.automated)
+    return out
 
 
 def _summary(scenario, strategy, plan, loop, ego, rec: RunRecord, folder: Path) -> dict:
@@ -771,14 +858,15 @@ def _summary(scenario, strategy, plan, loop, ego, rec: RunRecord, folder: Path) 
     )  # fmt: skip
     ego_part["arrived"] = rec.ego_arrived is not None
     ego_part["arrival"] = rec.ego_arrived
-    ego_trip = next((trip for trip in tripinfo if trip["id"] == EGO_ID), None)
+    ego_id = scenario.ego.id
+    ego_trip = next((trip for trip in tripinfo if trip["id"] == ego_id), None)
     ego_part["time_loss_s"] = round(ego_trip["timeLoss"], 3) if ego_trip is not None else None
     ego_part["executions"] = len(loop.executed)
     low = rec.clearance.min_clearance
     ego_part["min_clearance_m"] = None if low is None else round(low, 3)
     collisions = runs.collision_records(folder / runs.COLLISIONS)
-    contacts = clearance.merge_contacts(rec.clearance, sumo_ego_collisions(collisions))
-    exclude = {EGO_ID, *(o.id for o in scenario.obstacles)}
+    contacts = clearance.merge_contacts(rec.clearance, sumo_ego_collisions(collisions, ego_id))
+    exclude = {ego_id, *(o.id for o in scenario.obstacles)}
     status = ego_part.pop("status")
     if not plan.automated:
         status = "no_assistance_needed"  # a human driver never asks
@@ -1073,7 +1161,7 @@ def paired_differences(folder: Path, strategies: Sequence[str], baseline: str = 
         for s in strategies
         if summaries[s]["status"] != "failed"
     }
-    exclude = set().union(*(runs.excluded_ids(folder / s, EGO_ID) for s in strategies))
+    exclude = set().union(*(runs.excluded_ids(folder / s) for s in strategies))
     out: dict[str, Any] = {"baseline": baseline if baseline in tripinfo else None, "strategies": {}}
     for s in strategies:
         summary = summaries[s]

@@ -45,6 +45,7 @@ from dcpp_sumo.dcpp import odd
 from dcpp_sumo.errors import InputError, located
 from dcpp_sumo.network.sumo_reader import NetRecord, read_additional, read_net
 from dcpp_sumo.operators import remote_operator as ro
+from dcpp_sumo.run import folder as runs
 from dcpp_sumo.study import fleet
 
 if TYPE_CHECKING:
@@ -164,7 +165,7 @@ class EgoSpec:
     depart: float = 0.0
     depart_lane: str | int = "best"
     vtype: VehicleType = VehicleType()
-    id: str = "ego"
+    id: str = runs.DEFAULT_EGO_ID
 
 
 @dataclass(frozen=True)
@@ -335,8 +336,9 @@ def _resolved_operator(op: OperatorSpec) -> dict[str, Any]:
 
 # --- the scenario's own value rules (on top of dcpp_sumo.validate) ---------------------------
 
-EGO_SUMO_ID = "ego"
-"""The ego's id in SUMO during a run (``cosim.session.EGO_ID``): no obstacle may take it."""
+EGO_SUMO_ID = runs.DEFAULT_EGO_ID
+"""The default ego id (``runs.DEFAULT_EGO_ID``), kept free of obstacles as the ego's ``id`` is
+(the run inserts the ego into SUMO under ``ego.id``)."""
 MAX_SEED = 2**31 - 1
 """SUMO's ``--seed`` is a signed 32-bit integer."""
 UNSAFE_ID = re.compile(r"[<>&\"'\s\x00-\x1f\x7f]")
@@ -699,7 +701,7 @@ def _obstacles(
             source, "obstacle", f"expected an array of tables ([[obstacle]]), got {items!r}"
         )
     obstacles = tuple(_obstacle(i, t, net, end, source) for i, t in enumerate(items))
-    taken = list(dict.fromkeys([EGO_SUMO_ID, ego.id]))  # the run's ego is "ego" in SUMO
+    taken = list(dict.fromkeys([EGO_SUMO_ID, ego.id]))  # the ego is ego.id in SUMO
     for i, o in enumerate(obstacles):
         if o.id in taken:
             raise validate.fail(

@@ -24,7 +24,6 @@ from typing import Any
 import pandas as pd
 
 from dcpp_sumo import __version__
-from dcpp_sumo.cosim.session import EGO_ID
 from dcpp_sumo.errors import InputError
 from dcpp_sumo.fileio import atomic_path, write_json
 from dcpp_sumo.run import folder as runs
@@ -214,6 +213,9 @@ def _flatten(summary: dict[str, Any]) -> dict[str, Any]:
                 row["ego.odd_metres"] = round(sum(m["length_m"] for m in value), 2)
             else:
                 row[f"{section}.{key}"] = value
+    for key, value in (summary.get("fleet") or {}).items():  # runs with a control centre
+        if not isinstance(value, (list, dict)):  # (per_operator stays in summary.json)
+            row[f"fleet.{key}"] = value
     return row
 
 
@@ -245,7 +247,7 @@ def write_table(out: Path, sweep: Sweep, specs: Sequence[RunSpec]) -> Path:
         base = baseline_of.get(spec.combination)
         if (base and base != spec.id and summary.get("status") not in (None, "failed")
                 and summaries.get(base, {}).get("status") not in (None, "failed")):  # fmt: skip
-            exclude = runs.excluded_ids(folder, EGO_ID) | runs.excluded_ids(runs_dir / base)
+            exclude = runs.excluded_ids(folder) | runs.excluded_ids(runs_dir / base)
             diff = runs.time_loss_difference(tripinfo(spec.id), tripinfo(base), exclude)
             row.update({f"vs_baseline.{k}": diff[k] for k in DIFF_KEYS})
         rows.append(row)
