@@ -11,7 +11,7 @@ from dcpp_sumo.errors import InputError
 from dcpp_sumo.network.sumo_reader import read_net
 from dcpp_sumo.operators.remote_operator import Fixed, LogNormal
 from dcpp_sumo.study import fleet
-from dcpp_sumo.sweep.placement import qualifying_lanes
+from dcpp_sumo.study.placement import qualifying_lanes
 from tests.conftest import NETWORKS
 
 SRC = "s.toml"

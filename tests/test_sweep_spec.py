@@ -11,7 +11,8 @@ import pytest
 from dcpp_sumo import cli
 from dcpp_sumo.errors import InputError
 from dcpp_sumo.network.sumo_reader import read_net
-from dcpp_sumo.sweep import placement, spec
+from dcpp_sumo.study import placement
+from dcpp_sumo.sweep import spec
 from tests.conftest import NETWORKS, ROOT
 
 BASE = ROOT / "scenarios" / "grid_town.toml"

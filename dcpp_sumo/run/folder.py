@@ -23,6 +23,7 @@ import numpy as np
 
 from dcpp_sumo.errors import InputError, located
 from dcpp_sumo.fileio import atomic_path, write_json
+from dcpp_sumo.ids import DEFAULT_EGO_ID
 
 if TYPE_CHECKING:  # pandas is imported where a frame is made (a run's process starts faster)
     import pandas as pd
@@ -56,9 +57,6 @@ from outside, made when a run fails: :func:`bundle_inputs`)."""
 CONFIG_INPUTS = ("net-file", "route-files", "additional-files")
 """The options of ``sumo.sumocfg`` that name input files."""
 EVENT_COLUMNS = ("time", "kind", "details")
-DEFAULT_EGO_ID = "ego"
-"""The ego's SUMO vehicle id when the scenario's ``ego.id`` is not given (the one definition:
-the co-simulation inserts the ego under ``ego.id``; readers take it from the run's manifest)."""
 REQUESTS = "requests.csv"
 FLEET_EVENTS = "fleet_events.csv"
 FLEET_EVENT_COLUMNS = ("time", "vehicle", "kind", "details")

@@ -192,7 +192,7 @@ def read_operators(data: Mapping[str, Any], source: str) -> OperatorsSpec:
 
 
 def _where(value: Any, net: NetRecord, source: str, key: str) -> str | tuple[str, ...]:
-    from dcpp_sumo.sweep.placement import WHERE
+    from dcpp_sumo.study.placement import WHERE
 
     if isinstance(value, str):
         return validate.choice(value, WHERE, source, key, "placement rule")
@@ -278,7 +278,7 @@ def obstacle_events(
     """The obstacles process ``index`` puts into a run of ``end`` [s]: Poisson arrival times,
     each on a lane drawn uniformly from the qualifying ones that no obstacle of the process
     occupies at that time (skipped when every lane is taken). Ids ``proc<index>_<n>``."""
-    from dcpp_sumo.sweep.placement import qualifying_lanes
+    from dcpp_sumo.study.placement import qualifying_lanes
 
     lanes = sorted(qualifying_lanes(net, vclass, process.where, process.length),
                    key=lambda p: p.lane)  # fmt: skip

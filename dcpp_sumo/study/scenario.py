@@ -43,9 +43,9 @@ from dcpp_sumo import resources, validate
 from dcpp_sumo.cosim.assistance import AssistanceConfig
 from dcpp_sumo.dcpp import odd
 from dcpp_sumo.errors import InputError, located
+from dcpp_sumo.ids import DEFAULT_EGO_ID
 from dcpp_sumo.network.sumo_reader import NetRecord, read_additional, read_net
 from dcpp_sumo.operators import remote_operator as ro
-from dcpp_sumo.run import folder as runs
 from dcpp_sumo.study import fleet
 
 if TYPE_CHECKING:
@@ -165,7 +165,7 @@ class EgoSpec:
     depart: float = 0.0
     depart_lane: str | int = "best"
     vtype: VehicleType = VehicleType()
-    id: str = runs.DEFAULT_EGO_ID
+    id: str = DEFAULT_EGO_ID
 
 
 @dataclass(frozen=True)
@@ -336,8 +336,8 @@ def _resolved_operator(op: OperatorSpec) -> dict[str, Any]:
 
 # --- the scenario's own value rules (on top of dcpp_sumo.validate) ---------------------------
 
-EGO_SUMO_ID = runs.DEFAULT_EGO_ID
-"""The default ego id (``runs.DEFAULT_EGO_ID``), kept free of obstacles as the ego's ``id`` is
+EGO_SUMO_ID = DEFAULT_EGO_ID
+"""The default ego id (``DEFAULT_EGO_ID``), kept free of obstacles as the ego's ``id`` is
 (the run inserts the ego into SUMO under ``ego.id``)."""
 MAX_SEED = 2**31 - 1
 """SUMO's ``--seed`` is a signed 32-bit integer."""

@@ -1,5 +1,6 @@
-"""City-scale scenario sweeps: sweep files and expansion, obstacle placement, backends."""
+"""City-scale scenario sweeps: sweep files and expansion, backends (obstacle placement is
+:mod:`dcpp_sumo.study.placement`)."""
 
-from dcpp_sumo.sweep import placement, spec
+from dcpp_sumo.sweep import spec
 
-__all__ = ["placement", "spec"]
+__all__ = ["spec"]
