@@ -2,7 +2,8 @@
 
 The scenario is a bundled real-city scenario (``scenarios/doerpfeldstr.toml`` by default:
 Doerpfeldstr, ~2,750 lanes) with its simulation and random trips lengthened to ``--end``
-(700 s), written to a temporary folder. After one warm-up run (it fills the caches: the
+(700 s), written to a temporary folder. With dcpp_sumo's bytecode compiled (as an installed
+package has it; ``--no-compile``: as found) and after one warm-up run (it fills the caches: the
 prepared net, the random trips, the segment map; both sides then read the same demand):
 
 - ``plain_sumo``: SUMO's own binary on the warm-up run's ``sumo.sumocfg`` (the same options,
@@ -17,6 +18,7 @@ time without the planning time). The last line gives both ratios and their targe
 
     python benchmarks/bench_run_overhead.py [--scenario scenarios/doerpfeldstr.toml]
                                             [--end 700] [--repeat 3] [--keep DIR]
+                                            [--no-compile]
 """
 
 from __future__ import annotations
@@ -110,6 +112,21 @@ def lane_count(net: Path) -> int:
 
 
 # --- timing subprocesses -----------------------------------------------------------------------
+
+
+def compile_package() -> str:
+    """Compile dcpp_sumo's bytecode (``__pycache__``, checked against each source's hash at
+    every import) as an installation has it: pip compiles at install time, Python at the
+    first import, but not where ``PYTHONDONTWRITEBYTECODE`` is set (some CI machines), where
+    every process would compile every module again. Returns how the bytecode was found."""
+    import dcpp_sumo
+
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+    package = Path(dcpp_sumo.__file__).parent
+    cmd = [sys.executable, "-m", "compileall", "-q", "--invalidation-mode", "checked-hash",
+           str(package)]  # fmt: skip
+    subprocess.run(cmd, env=env, check=True, stdout=subprocess.DEVNULL)
+    return "compiled"
 
 
 def timed(cmd: list[str], cwd: Path | None = None) -> tuple[float, float, int]:
@@ -283,6 +300,11 @@ def main() -> int:
         help="timed repetitions of each measurement (medians; default 3)",
     )
     add("--keep", type=Path, default=None, help="keep the scenario and run folders here (replaced)")
+    add(
+        "--no-compile",
+        action="store_true",
+        help="leave the package's bytecode as found (default: compile it first, as installed)",
+    )
     args = parser.parse_args()
     if args.repeat < 1 or not args.end > 0:
         parser.error("--repeat must be at least 1 and --end positive")
@@ -295,9 +317,10 @@ def main() -> int:
         scenario, doc = write_scenario(args.scenario, args.end, tmp)
         net = Path(doc["network"]["net"])
         lines: dict = {"scenario": doc["name"], "end": args.end, "lanes": lane_count(net)}
+        bytecode = "as found" if args.no_compile else compile_package()
         setup = {"bench": "run_overhead_setup", "scenario": doc["name"], "net": net.name,
                  "lanes": lines["lanes"], "simulated_s": args.end, "repeat": args.repeat,
-                 "cpus": os.cpu_count()}  # fmt: skip
+                 "cpus": os.cpu_count(), "bytecode": bytecode}  # fmt: skip
         print(json.dumps(setup), flush=True)
         measure_overhead(scenario, tmp, args.repeat, lines)
         measure_pair(scenario, tmp, args.repeat, lines)
