@@ -1,13 +1,20 @@
-"""Phase I exact at any distance: windowed routes against the whole graph on the shared nets.
+"""Phase I exact at any distance: ``find_routes`` against an independent whole-graph search.
+
+``find_routes`` (``routing.route_search``) searches the whole drivable area from the graph
+cached per map and profile, the request's obstacles applied to copies of what they change,
+with the sidetrack enumeration of ``dcpp_sumo.ksp`` finished by scipy's Dijkstra. The
+reference builds the networkx cost graph of the whole drivable area for the pair
+(``routing.build_cost_graph``, one per net and profile for the pairs without obstacle) and
+searches it with ``routing.search_routes`` (the reverse Dijkstra in Python, no cache).
 
 Prints JSON lines (nothing else on stdout):
 
 - ``{"bench": "phase1_exact", "network": ...}``: per shared network, over ``--pairs`` seeded
   random pairs per profile (``nominal``, ``urban``), split between ``near`` (lanes 30–300 m
   apart), ``far`` (any two lanes) and ``dcpp`` (an obstacle, the start a few metres behind it,
-  the target 30 m past it): how many windowed results (``find_routes``) equal the whole
-  graph's (same outcome, costs, nodes up to equal-cost ties), how many the single 150 m window
-  of before got wrong, the cost graphs built, and the times;
+  the target 30 m past it): how many results of ``find_routes`` equal the reference's (same
+  outcome, costs, nodes up to equal-cost ties), how many the single 150 m window that Phase I
+  once searched would have got wrong, and the times;
 - ``{"bench": "phase1_exact_summary", ...}``: totals, and whether every pair matched.
 
     python benchmarks/bench_phase1_exact.py [--pairs 120] [--seed 1] [--networks DIR]
@@ -70,14 +77,13 @@ def measure(name: str, count: int, seed: int, shared: Path) -> dict:
     stats: Counter = Counter()
     ms: dict[str, list[float]] = {"near": [], "far": [], "dcpp": []}
     whole_ms: list[float] = []
-    graphs: Counter = Counter()
     problems: list[str] = []
     for profile_name in PROFILES:
         wp.whole_graph(name, profile_name, shared)  # built once per net and profile, untimed
         for kind, share in SHARES.items():
             for pair in wp.pairs(name, profile_name, kind, round(share * count), seed, shared):
                 try:
-                    search, t_win, none = _timed(
+                    search, t_ours, _ = _timed(
                         routing.route_search, pair.area, pair.start, pair.target
                     )
                     whole, t_whole, _ = _timed(wp.whole_graph_routes, pair)
@@ -97,16 +103,9 @@ def measure(name: str, count: int, seed: int, shared: Path) -> dict:
                     old is not None
                     and [round(c, 6) for c in old] != [round(r.cost, 6) for r in whole]
                 )
-                ms[kind].append(t_win)
+                ms[kind].append(t_ours)
                 if pair.graph is None:  # whole graph built for this pair (obstacle)
                     whole_ms.append(t_whole)
-                if search is not None:
-                    key = "whole" if search.window is None else str(search.graphs)
-                else:
-                    key = "no_route:" + ("whole" if none.whole_graph else str(none.graphs))
-                graphs[f"{kind}:{key}"] += 1
-    first = sum(v for k, v in graphs.items() if k in ("dcpp:1", "dcpp:no_route:1"))
-    dcpp = sum(v for k, v in graphs.items() if k.startswith("dcpp:"))
     return {
         "bench": "phase1_exact",
         "network": name,
@@ -117,10 +116,8 @@ def measure(name: str, count: int, seed: int, shared: Path) -> dict:
         "no_route": stats["no_route"],
         "single_window_wrong": stats["single_window_wrong"],
         "problems": problems[:5],
-        "graphs": dict(sorted(graphs.items())),
-        "dcpp_first_window_share": round(first / dcpp, 3) if dcpp else None,
-        "windowed_ms_median": {k: _median(v) for k, v in ms.items()},
-        "windowed_ms_p95": {k: _p95(v) for k, v in ms.items()},
+        "find_routes_ms_median": {k: _median(v) for k, v in ms.items()},
+        "find_routes_ms_p95": {k: _p95(v) for k, v in ms.items()},
         "whole_graph_with_obstacle_ms_median": _median(whole_ms),
     }
 

@@ -1,6 +1,7 @@
 """Phase I against Lanelet2: our k = 3 distinct routes vs Lanelet2's one ``shortestPath``.
 
-On the largest shared networks, each net's segment map is exported with our exporter
+On four shared networks (the two largest, TAVF-Hamburg and Doerpfeldstr, and two smaller
+Bologna ones), each net's segment map is exported with our exporter
 (``dcpp_sumo.network.lanelet2_export``) to a temporary ``.osm``, loaded with the real lanelet2
 (``UtmProjector`` at the export's origin, German traffic rules for a vehicle, ``RoutingGraph``)
 and both tools are timed side by side in this process, interleaved pair by pair (the order
@@ -12,11 +13,13 @@ drawn again.
 
 Prints JSON lines (nothing else on stdout):
 
-- ``{"bench": "phase1_lanelet2", "network": ...}``: per network, medians and p95 of both, the
-  ratio of the medians, and the one-time costs (our first call, which builds the cached graph;
-  lanelet2's map load and routing graph);
-- ``{"bench": "phase1_lanelet2_summary", ...}``: the worst ratio, ``target_ratio`` 1.5 and
-  ``ok``.
+- ``{"bench": "phase1_lanelet2", "network": ...}``: per network, its lane count, medians and
+  p95 of both, the ratio of the medians, and the one-time costs (our first call, which builds
+  the cached graph; lanelet2's map load and routing graph);
+- ``{"bench": "phase1_lanelet2_summary", ...}``: every network's ratio and the worst overall;
+  ``ok`` judged as issue 12 sets the goal, on the largest networks only (the
+  :data:`JUDGED` measured ones with the most lanes: Hamburg and Doerpfeldstr): their worst
+  ratio at most ``target_ratio`` 1.5. The smaller nets' ratios stay in the line, unjudged.
 
     python benchmarks/bench_phase1_lanelet2.py [--pairs 200] [--seed 1] [--networks DIR]
 """
@@ -52,6 +55,8 @@ NETWORKS = {
 K = 3
 PROFILE = "nominal"
 TARGET_RATIO = 1.5
+JUDGED = 2
+"""The networks ``ok`` is judged on: this many of the measured ones, those with the most lanes."""
 MIN_LENGTH = 10.0  # [m] start and target lanes at least this long
 
 
@@ -148,6 +153,7 @@ def measure(name: str, path: Path, pairs: int, seed: int, repeat: int = 3) -> di
     return {
         "bench": "phase1_lanelet2",
         "network": name,
+        "lanes": sum(1 for s in segment_map if s.kind == "lane"),
         "candidate_lanes": len(lanes),
         "lanelets": len(lanelet_map.laneletLayer),
         "lanelet2_load_errors": len(errors),
@@ -192,19 +198,30 @@ def main(argv: list[str] | None = None) -> int:
         line["seconds"] = round(time.perf_counter() - t0, 1)
         lines.append(line)
         print(json.dumps(line), flush=True)
+    print(json.dumps(summarise(lines)))
+    return 0 if lines else 2
+
+
+def summarise(lines: list[dict]) -> dict:
+    """The summary line: every network's ratio, the worst overall, and ``ok`` on the
+    :data:`JUDGED` largest by lane count."""
     worst = max(lines, key=lambda x: x["ratio_median"], default=None)
-    summary = {
+    judged = sorted(lines, key=lambda x: (-x["lanes"], x["network"]))[:JUDGED]
+    judged_worst = max(judged, key=lambda x: x["ratio_median"], default=None)
+    return {
         "bench": "phase1_lanelet2_summary",
         "networks": [x["network"] for x in lines],
+        "lanes": {x["network"]: x["lanes"] for x in lines},
         "pairs": sum(x["pairs"] for x in lines),
         "ratio_median": {x["network"]: x["ratio_median"] for x in lines},
         "worst": worst["network"] if worst else None,
         "worst_ratio": worst["ratio_median"] if worst else None,
+        "judged": [x["network"] for x in judged],
+        "judged_worst": judged_worst["network"] if judged_worst else None,
+        "judged_worst_ratio": judged_worst["ratio_median"] if judged_worst else None,
         "target_ratio": TARGET_RATIO,
+        "ok": bool(judged) and judged_worst["ratio_median"] <= TARGET_RATIO,
     }
-    summary["ok"] = bool(lines) and summary["worst_ratio"] <= TARGET_RATIO
-    print(json.dumps(summary))
-    return 0 if lines else 2
 
 
 if __name__ == "__main__":
