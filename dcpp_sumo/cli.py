@@ -19,6 +19,7 @@ from pathlib import Path
 
 from dcpp_sumo import __version__
 from dcpp_sumo.errors import DcppError, InputError, located
+from dcpp_sumo.run import strategies as registry
 
 log = logging.getLogger("dcpp_sumo")
 
@@ -844,9 +845,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--strategy",
         action="append",
         metavar="S",
-        help="baseline, human, wait, dcpp or nominal_reroute; repeatable (default: the "
-        "scenario's simulation.strategies). Several strategies: one subfolder each and "
-        "paired.json",
+        help=f"{', '.join(registry.names())}; repeatable (default: the scenario's "
+        "simulation.strategies). Several strategies: one subfolder each and paired.json",
     )
     run.add_argument("--seed", type=int, help="override simulation.seed")
     run.add_argument(

@@ -9,7 +9,7 @@ import xml.etree.ElementTree as ET
 from dcpp_sumo.network.prepare import has_opposites
 from dcpp_sumo.network.segments import load_segment_map
 from dcpp_sumo.run import folder as runs
-from dcpp_sumo.run import runner
+from dcpp_sumo.run import runner, strategies
 from dcpp_sumo.study.scenario import load_scenario
 from tests.conftest import DATA, NETWORKS, ROOT
 
@@ -34,7 +34,7 @@ def test_the_ssm_device_only_on_vehicles_sumo_never_drives_into_the_oncoming_lan
         f'<routes><vehicle id="a" depart="0"><route edges="{edge}"/></vehicle>'
         '<vehicle id="b" depart="0"><route edges="elsewhere"/></vehicle></routes>'
     )
-    plans = runner.STRATEGY_PLANS
+    plans = strategies.STRATEGIES
     assert runner.ssm_vehicles(scenario, plans["wait"], [routes], opposites=True) == ["ego"]
     assert runner.ssm_vehicles(scenario, plans["dcpp"], [routes], opposites=True) == ["ego"]
     assert runner.ssm_vehicles(scenario, plans["human"], [routes], opposites=True) == []
@@ -45,7 +45,7 @@ def test_replay_routes_hold_what_the_run_adds_through_libsumo():
     scenario = load_scenario(SCENARIO)
     types = runner._types(scenario, load_segment_map(scenario.network.net))
     root = ET.fromstring(
-        runner.replay_routes(scenario, runner.STRATEGY_PLANS["wait"], types, ["Wstub", "E0"])
+        runner.replay_routes(scenario, strategies.STRATEGIES["wait"], types, ["Wstub", "E0"])
     )
     vtypes = {t.get("id"): t for t in root.iter("vType")}
     ego_type = vtypes[runner.AV_TYPE]
@@ -60,7 +60,7 @@ def test_replay_routes_hold_what_the_run_adds_through_libsumo():
     ego = next(v for v in root.iter("vehicle") if v.get("id") == "ego")
     assert ego.find("route").get("edges") == "Wstub E0"
     baseline = ET.fromstring(
-        runner.replay_routes(scenario, runner.STRATEGY_PLANS["baseline"], types, ["Wstub"])
+        runner.replay_routes(scenario, strategies.STRATEGIES["baseline"], types, ["Wstub"])
     )
     assert [v.get("id") for v in baseline.iter("vehicle")] == ["ego"]  # no obstacle
 

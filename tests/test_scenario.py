@@ -16,6 +16,7 @@ from dcpp_sumo.dcpp import odd
 from dcpp_sumo.errors import InputError, NetworkFileError
 from dcpp_sumo.network.sumo_reader import read_net
 from dcpp_sumo.operators import remote_operator as ro
+from dcpp_sumo.run import strategies as registry
 from dcpp_sumo.study import scenario as sc
 from tests.conftest import DATA, NETWORKS, ROOT
 
@@ -234,7 +235,7 @@ TOP = (
     "obstacle_process, odd, operator, operators, simulation"
 )
 OBSTACLE_KEYS = "begin, duration, id, kind, lane, length, pos, width"
-STRATEGY_LIST = "baseline, nominal_reroute, human, wait, dcpp"
+STRATEGY_LIST = "baseline, human, wait, nominal_reroute, dcpp"
 
 CASES = [
     # unknown keys, at every level
@@ -692,7 +693,7 @@ def test_with_overrides_returns_a_new_value(tmp_path):
     t = s.with_overrides(seed=11, strategies=["dcpp"])
     assert t is not s
     assert (t.simulation.seed, t.simulation.strategies) == (11, ("dcpp",))
-    assert (s.simulation.seed, s.simulation.strategies) == (7, sc.DEFAULT_STRATEGIES)
+    assert (s.simulation.seed, s.simulation.strategies) == (7, registry.defaults())
     assert t.ego is s.ego and t.obstacles is s.obstacles and t.odd is s.odd
     assert s.with_overrides(strategies="wait").simulation.strategies == ("wait",)
     assert s.with_overrides().resolved() == s.resolved()

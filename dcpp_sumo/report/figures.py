@@ -16,14 +16,7 @@ from dcpp_sumo.report import exposure, plotting
 from dcpp_sumo.report.data import Collected, RunRef, strategies_in
 from dcpp_sumo.report.tables import STRATEGY_ORDER
 from dcpp_sumo.run import folder as runs
-
-STRATEGY_COLOURS = {
-    "baseline": "#7f7f7f",
-    "human": "#1f77b4",
-    "wait": "#d62728",
-    "nominal_reroute": "#9467bd",
-    "dcpp": "#2ca02c",
-}
+from dcpp_sumo.run import strategies as registry
 
 
 def _plt():
@@ -65,7 +58,7 @@ def delay_boxplot(data: Collected, strategies: Sequence[str], out: Path) -> Path
         showfliers=True,
     )
     for patch, (s, _) in zip(box["boxes"], groups, strict=True):
-        patch.set_facecolor(STRATEGY_COLOURS.get(s, "#bcbd22"))
+        patch.set_facecolor(registry.colour(s))
         patch.set_alpha(0.6)
     ax.axhline(0.0, color="black", linewidth=0.8)
     ax.set_ylabel("extra delay vs baseline [s]")
@@ -179,7 +172,7 @@ def sensitivity_plot(key: str, frame: pd.DataFrame, out: Path) -> Path | None:
             g["diff_vs_baseline_s"],
             yerr=np.nan_to_num(err),
             fmt="o-",
-            color=STRATEGY_COLOURS.get(strategy, "#bcbd22"),
+            color=registry.colour(strategy),
             capsize=3,
         )
         ax.set_xticks(x, labels, rotation=20)

@@ -11,8 +11,10 @@ import pandas as pd
 
 from dcpp_sumo.report import exposure
 from dcpp_sumo.report.data import Collected, strategies_in
+from dcpp_sumo.run import strategies as registry
 
-STRATEGY_ORDER = ("baseline", "human", "wait", "nominal_reroute", "dcpp")
+STRATEGY_ORDER = registry.STRATEGIES
+"""The order of the strategies in tables and figures: the registry's (a live view of it)."""
 BOOTSTRAP = 2000
 """Bootstrap resamples for every 95 % confidence interval."""
 REPLICATION_KEYS = frozenset({"simulation.seed", "placement.lane"})

@@ -52,28 +52,13 @@ from dcpp_sumo.operators import remote_operator as ro
 from dcpp_sumo.operators.control_centre import REQUEST_COLUMNS, ControlCentre, Link
 from dcpp_sumo.run import demand
 from dcpp_sumo.run import folder as runs
+from dcpp_sumo.run.strategies import Strategy
+from dcpp_sumo.run.strategies import plan as strategy_plan
 from dcpp_sumo.study.scenario import UNTIL_END, Scenario, parse_scenario
 
 log = logging.getLogger(__name__)
 
 
-@dataclass(frozen=True)
-class StrategyPlan:
-    """What a strategy changes: obstacles placed, the ego automated, the loop's mode."""
-
-    obstacles: bool
-    automated: bool
-    mode: Mode
-
-
-STRATEGY_PLANS: dict[str, StrategyPlan] = {
-    "baseline": StrategyPlan(obstacles=False, automated=True, mode=Mode.OBSERVE),
-    "human": StrategyPlan(obstacles=True, automated=False, mode=Mode.OBSERVE),
-    "wait": StrategyPlan(obstacles=True, automated=True, mode=Mode.OBSERVE),
-    "nominal_reroute": StrategyPlan(obstacles=True, automated=True, mode=Mode.REROUTE),
-    "dcpp": StrategyPlan(obstacles=True, automated=True, mode=Mode.ASSIST),
-}
-"""Strategy name (``scenario.STRATEGIES``) → how the run is set up."""
 AV_TYPE, HUMAN_TYPE = "ego_av", "ego_human"
 OBSTACLE_COLOURS = {
     "parked_vehicle": (255, 160, 0, 255),
@@ -143,7 +128,7 @@ def _edgedata_file(folder: Path) -> Path:
     return path
 
 
-def ssm_vehicles(scenario: Scenario, plan: StrategyPlan, routes: Sequence[Path],
+def ssm_vehicles(scenario: Scenario, plan: Strategy, routes: Sequence[Path],
                  opposites: bool) -> list[str]:  # fmt: skip
     """The vehicles that carry SUMO's SSM device.
 
@@ -204,7 +189,7 @@ def _vtype(type_id: str, params: Mapping[str, Any], **extra: str) -> ET.Element:
     return ET.Element("vType", {**attrs, **extra})
 
 
-def replay_routes(scenario: Scenario, plan: StrategyPlan, types: Mapping[str, Mapping[str, Any]],
+def replay_routes(scenario: Scenario, plan: Strategy, types: Mapping[str, Mapping[str, Any]],
                   route: Sequence[str]) -> str:  # fmt: skip
     """``replay.rou.xml``: what the run adds through libsumo, as plain SUMO input: the ego's
     and the obstacles' types, the obstacles (inserted where and when the run inserts them,
@@ -400,7 +385,8 @@ def _simulate(session: SumoSession, scenario: Scenario, loop: AssistanceLoop, eg
     ego_id = ego.vid
     next_sample, next_beat, next_status = 0.0, HEARTBEAT_PERIOD, 0.0
     watching = False  # the geometric safety check is on (the ego is assisted)
-    while session.time < sim.end - 1e-9:
+    now = session.time  # (it changes only with a step)
+    while now < sim.end - 1e-9:
         session.step()
         now = session.time
         if rec.scene is not None:
@@ -708,7 +694,7 @@ def run_strategy(scenario: Scenario, strategy: str, folder: Path, command: Seque
     SUMO's replay of the run). ``clock``: see :func:`_simulate`. Returns the summary (also
     written last, as ``summary.json``).
     """
-    plan = STRATEGY_PLANS[strategy]
+    plan = strategy_plan(strategy)
     started = time.perf_counter()
     folder.mkdir(parents=True, exist_ok=True)
     write_json(folder / runs.MANIFEST, manifest(scenario, strategy, command))
@@ -815,7 +801,7 @@ def control_centre(scenario: Scenario) -> ControlCentre:
                          setup.operators.discipline, link, params)  # fmt: skip
 
 
-def _fleet(session: SumoSession, scenario: Scenario, segment_map: SegmentMap, plan: StrategyPlan,
+def _fleet(session: SumoSession, scenario: Scenario, segment_map: SegmentMap, plan: Strategy,
            centre: ControlCentre | None) -> Fleet | None:  # fmt: skip
     """The automated vehicles besides the ego (None: no ``[fleet] automated_share``, or a
     strategy without automated vehicles)."""
@@ -830,7 +816,7 @@ def _fleet(session: SumoSession, scenario: Scenario, segment_map: SegmentMap, pl
     )  # fmt: skip
 
 
-def _fleet_outputs(folder: Path, scenario: Scenario, plan: StrategyPlan, ego_events,
+def _fleet_outputs(folder: Path, scenario: Scenario, plan: Strategy, ego_events,
                    centre: ControlCentre | None, fleet: Fleet | None,
                    rec: RunRecord) -> dict[str, Any]:  # fmt: skip
     """Write ``requests.csv`` and ``fleet_events.csv``; return ``summary.json``'s ``fleet``."""

@@ -35,7 +35,7 @@ import itertools
 import re
 from collections import defaultdict, deque
 from collections.abc import Mapping, Sequence
-from dataclasses import asdict, dataclass, fields, replace
+from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -46,6 +46,7 @@ from dcpp_sumo.errors import InputError, located
 from dcpp_sumo.ids import DEFAULT_EGO_ID
 from dcpp_sumo.network.sumo_reader import NetRecord, read_additional, read_net
 from dcpp_sumo.operators import remote_operator as ro
+from dcpp_sumo.run import strategies as registry
 from dcpp_sumo.study import fleet
 
 if TYPE_CHECKING:
@@ -56,16 +57,6 @@ DEFAULT_PROFILE = resources.folder("odd_profiles") / "paper.toml"
 UNTIL_END = -1.0
 """``obstacle.duration`` for an obstacle that stays until the end of the simulation."""
 
-STRATEGIES: dict[str, str] = {
-    "baseline": "no obstacle: the traffic the others are compared with",
-    "nominal_reroute": "the automated ego reroutes around the blocked edge within its nominal ODD",
-    "human": "the ego drives like the other SUMO drivers (bypasses as SUMO lets them)",
-    "wait": "the automated ego waits in its nominal ODD until the obstacle is gone",
-    "dcpp": "the automated ego asks the remote operator; DCPP plans the bypass candidates",
-}
-"""Strategy name → what the ego does (a run simulates one scenario with one strategy)."""
-DEFAULT_STRATEGIES = ("baseline", "human", "wait", "dcpp")
-"""``simulation.strategies`` when the scenario gives none (``nominal_reroute`` is opt-in)."""
 OBSTACLE_KINDS: dict[str, str] = {
     "parked_vehicle": "a vehicle parked in the lane (double parking, delivery)",
     "breakdown": "a vehicle broken down in the lane",
@@ -225,7 +216,7 @@ class SimulationSpec:
     end: float
     step_length: float = 0.1
     seed: int = 42
-    strategies: tuple[str, ...] = DEFAULT_STRATEGIES
+    strategies: tuple[str, ...] = field(default_factory=registry.defaults)
 
 
 @dataclass(frozen=True, eq=False)
@@ -389,9 +380,11 @@ def _files(value: Any, base: Path, source: str, key: str) -> tuple[Path, ...]:
 
 
 def _strategies(value: Any, source: str, key: str) -> tuple[str, ...]:
-    names = validate.names(value, source, key, STRATEGIES, "strategy")
+    names = validate.names(value, source, key, registry.names(), "strategy")
     if not names:
-        raise validate.fail(source, key, f"empty (give one or more of: {', '.join(STRATEGIES)})")
+        raise validate.fail(
+            source, key, f"empty (give one or more of: {', '.join(registry.names())})"
+        )
     return names
 
 
@@ -781,7 +774,7 @@ def _simulation(data: Mapping[str, Any], source: str) -> SimulationSpec:
         ),
         seed=_seed(table.get("seed", 42), source, "simulation.seed"),
         strategies=_strategies(
-            table.get("strategies", list(DEFAULT_STRATEGIES)), source, "simulation.strategies"
+            table.get("strategies", list(registry.defaults())), source, "simulation.strategies"
         ),
     )
 
