@@ -66,10 +66,18 @@ class VehicleState:
         return Polygon([(cx + c * a - s * b, cy + s * a + c * b) for a, b in corners])
 
 
-def _ts():
-    import libsumo
+_LIBSUMO: Any = None
 
-    return libsumo
+
+def _ts():
+    """libsumo, imported at the first call (the simulation loop asks for it several times a
+    step: a global, not an import statement, each time)."""
+    global _LIBSUMO
+    if _LIBSUMO is None:
+        import libsumo
+
+        _LIBSUMO = libsumo
+    return _LIBSUMO
 
 
 def sumo_command(
@@ -124,6 +132,7 @@ class SumoSession:
         self.command = command
         self._open = False
         self._step: dict[int, Any] = {}
+        self._departed = self._arrived = self._braked = -1  # their variables in ``_step``
         self._followed: set[str] = set()
         self._positions: list[tuple[str, tuple[float, float]]] | None = None  # this step's
         self._states: dict[str, VehicleState] = {}  # this step's, of the neighbours asked for
@@ -132,7 +141,9 @@ class SumoSession:
         try:
             ts = _ts()
             ts.start(self.command)
-            ts.simulation.subscribe(list(_step_variables(ts.constants)))
+            variables = _step_variables(ts.constants)
+            ts.simulation.subscribe(list(variables))
+            self._departed, self._arrived, self._braked = variables
             self._step = ts.simulation.getSubscriptionResults()
         except Exception as exc:  # libsumo raises its own TraCIException / FatalTraCIError
             raise SimulationError(f"SUMO did not start: {exc}") from exc
@@ -342,7 +353,7 @@ class SumoSession:
 
     def departed(self) -> list[str]:
         """Vehicles that entered the network in the last step."""
-        return list(self._step.get(_ts().constants.VAR_DEPARTED_VEHICLES_IDS, ()))
+        return list(self._step.get(self._departed, ()))
 
     def on_edge(self, edge: str) -> list[str]:
         """Vehicles on ``edge`` now."""
@@ -392,7 +403,7 @@ class SumoSession:
 
     def arrived(self) -> list[str]:
         """Vehicles that arrived in the last step."""
-        return list(self._step.get(_ts().constants.VAR_ARRIVED_VEHICLES_IDS, ()))
+        return list(self._step.get(self._arrived, ()))
 
     def collisions(self) -> int:
         """Collisions in the last step."""
@@ -400,7 +411,7 @@ class SumoSession:
 
     def emergency_brakes(self) -> list[str]:
         """Vehicles that braked harder than their decel this step (SUMO's emergency stops)."""
-        return list(self._step.get(_ts().constants.VAR_EMERGENCYSTOPPING_VEHICLES_IDS, ()))
+        return list(self._step.get(self._braked, ()))
 
     # --- used by the automated ego's recovery and hand-back (cosim/ego.py) -------------------
 
