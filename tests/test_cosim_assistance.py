@@ -12,6 +12,7 @@ from dcpp_sumo.cosim.assistance import (
     RETRY_LADDER,
     AssistanceConfig,
     AssistanceLoop,
+    Drive,
     Handback,
     Mode,
     Phase,
@@ -53,17 +54,20 @@ class FakeOperator:
         self.resets += 1
 
 
+RUNNING, HOLD, DONE = Drive.RUNNING, Drive.HOLD, Drive.DONE
+
+
 @dataclass
 class FakeVehicle:
     """A scripted vehicle: ``drive_steps`` are drive()'s answers in order (the last one
     repeats), ``plans`` whether each FindPathCandidates finds any, ``handbacks`` resume()'s
-    answers. It has moved once drive() answered "running"; ``stuck`` makes it stand off its
+    answers. It has moved once drive() answered RUNNING; ``stuck`` makes it stand off its
     nominal lanes with ``bg1`` in its way while held."""
 
     blocked_until: float = 1e9
     plans: list = field(default_factory=lambda: ["ok"] * 20)  # "ok" or "none"
     valid: list = field(default_factory=lambda: [True] * 20)
-    drive_steps: list = field(default_factory=lambda: ["running"] * 4 + ["done"])
+    drive_steps: list = field(default_factory=lambda: [RUNNING] * 4 + [DONE])
     handbacks: list = field(default_factory=list)  # Handback answers (default: ok)
     reversible: bool = True
     oncoming_steps: int = 0  # drive() calls for which it is in an oncoming lane
@@ -102,11 +106,11 @@ class FakeVehicle:
     def drive(self):
         status = self.drive_steps.pop(0) if len(self.drive_steps) > 1 else self.drive_steps[0]
         self.drives += 1
-        self.moved = self.moved or status == "running"
+        self.moved = self.moved or status == RUNNING
         return status
 
     def situation(self):
-        held = self.moved and self.drive_steps[0] == "hold"
+        held = self.moved and self.drive_steps[0] == HOLD
         return Situation(
             moved=self.moved,
             standing=held or not self.driving,
@@ -123,14 +127,14 @@ class FakeVehicle:
 
     def go_on(self):
         self.driving = True
-        self.drive_steps = ["running", "done"]
+        self.drive_steps = [RUNNING, DONE]
         self.log.append(("go_on", self.now))
         return True
 
     def reverse_out(self):
         if not self.reversible:
             return False
-        self.drive_steps = ["running"] * 3 + ["done"]
+        self.drive_steps = [RUNNING] * 3 + [DONE]
         self.log.append(("reverse", self.now))
         return True
 
@@ -275,7 +279,7 @@ def test_request_changes_read_well():
 
 
 def test_gap_check_holding_too_long_is_an_mrm():
-    vehicle = FakeVehicle(drive_steps=["hold"] * 100)
+    vehicle = FakeVehicle(drive_steps=[HOLD] * 100)
     loop = AssistanceLoop(vehicle, FakeOperator([0]), AssistanceConfig(hold_timeout=3.0))
     run(loop, vehicle, until=30.0)
     kinds = [e.kind for e in loop.events]
@@ -289,14 +293,14 @@ def test_gap_check_holding_too_long_is_an_mrm():
 def test_deadlock_under_way_replans_from_the_pose_now():
     """Held half-way off its lanes with a road user in the way: after deadlock_after a new
     round from where it stands, a new path, done."""
-    vehicle = FakeVehicle(drive_steps=["running"] * 3 + ["hold"] * 200)
+    vehicle = FakeVehicle(drive_steps=[RUNNING] * 3 + [HOLD] * 200)
     operator = FakeOperator([0, 0])
     loop = AssistanceLoop(vehicle, operator, AssistanceConfig(deadlock_after=6.0))
 
     def start(candidate):
         vehicle.driving = True
         if any(what == "start" for what, _ in vehicle.log):  # the new path is free
-            vehicle.drive_steps = ["running"] * 3 + ["done"]
+            vehicle.drive_steps = [RUNNING] * 3 + [DONE]
         vehicle.log.append(("start", candidate))
 
     vehicle.start = start
@@ -317,7 +321,7 @@ def test_deadlock_under_way_replans_from_the_pose_now():
 
 
 def test_deadlock_without_candidates_reverses_out_then_retries():
-    vehicle = FakeVehicle(drive_steps=["running"] * 3 + ["hold"] * 200, plans=["ok"] + ["none"] * 9)
+    vehicle = FakeVehicle(drive_steps=[RUNNING] * 3 + [HOLD] * 200, plans=["ok"] + ["none"] * 9)
     loop = AssistanceLoop(
         vehicle, FakeOperator([0]), AssistanceConfig(deadlock_after=5.0, retry_after=10.0)
     )
@@ -333,7 +337,7 @@ def test_deadlock_without_candidates_reverses_out_then_retries():
 
 def test_deadlock_that_cannot_reverse_stands_and_goes_on_when_the_way_is_free():
     vehicle = FakeVehicle(
-        drive_steps=["running"] * 3 + ["hold"] * 200,
+        drive_steps=[RUNNING] * 3 + [HOLD] * 200,
         plans=["ok", "none"],
         reversible=False,
         path_free_after=25.0,
@@ -348,11 +352,11 @@ def test_deadlock_that_cannot_reverse_stands_and_goes_on_when_the_way_is_free():
 
 
 def test_deadlock_while_reversing_out_is_an_mrm():
-    vehicle = FakeVehicle(drive_steps=["running"] * 3 + ["hold"] * 200, plans=["ok", "none"])
+    vehicle = FakeVehicle(drive_steps=[RUNNING] * 3 + [HOLD] * 200, plans=["ok", "none"])
     loop = AssistanceLoop(vehicle, FakeOperator([0]), AssistanceConfig(deadlock_after=4.0))
 
     def stuck_reverse():
-        vehicle.drive_steps = ["running", "hold"]
+        vehicle.drive_steps = [RUNNING, HOLD]
         return True
 
     vehicle.reverse_out = stuck_reverse
@@ -362,7 +366,7 @@ def test_deadlock_while_reversing_out_is_an_mrm():
 
 
 def test_oncoming_drivers_are_held_while_the_ego_is_in_their_lane():
-    vehicle = FakeVehicle(drive_steps=["running"] * 8 + ["done"], oncoming_steps=5)
+    vehicle = FakeVehicle(drive_steps=[RUNNING] * 8 + [DONE], oncoming_steps=5)
     vehicle.held_now = ("bg3",)
     loop = AssistanceLoop(vehicle, FakeOperator([0]))
     kinds = run(loop, vehicle)
@@ -372,7 +376,7 @@ def test_oncoming_drivers_are_held_while_the_ego_is_in_their_lane():
 
 
 def test_no_priority_when_the_scenario_says_so():
-    vehicle = FakeVehicle(drive_steps=["running"] * 8 + ["done"], oncoming_steps=5)
+    vehicle = FakeVehicle(drive_steps=[RUNNING] * 8 + [DONE], oncoming_steps=5)
     vehicle.held_now = ("bg3",)
     loop = AssistanceLoop(vehicle, FakeOperator([0]), AssistanceConfig(hold_traffic=False))
     assert "priority" not in run(loop, vehicle)
@@ -403,7 +407,7 @@ def test_obstacle_leaving_while_off_the_route_does_not_hand_back_there():
     would turn it around); it drives its path on once the way is free."""
     vehicle = FakeVehicle(
         blocked_until=40.0,
-        drive_steps=["running"] * 3 + ["hold"] * 200,
+        drive_steps=[RUNNING] * 3 + [HOLD] * 200,
         plans=["ok", "none"],
         reversible=False,
         on_route=False,
@@ -457,7 +461,7 @@ def test_link_outage_stops_a_manoeuvre_and_it_goes_on_after():
     stop ("link outage"), standing while the link is down, then it goes on along the path."""
     from dcpp_sumo.operators.control_centre import Link
 
-    vehicle = FakeVehicle(drive_steps=["running"] * 40 + ["done"], path_free_after=0.0)
+    vehicle = FakeVehicle(drive_steps=[RUNNING] * 40 + [DONE], path_free_after=0.0)
     loop = AssistanceLoop(vehicle, FakeOperator([0]), AssistanceConfig(blocked_time=5.0),
                           link=Link(outages=((9.0, 20.0),)))  # fmt: skip
     kinds = run(loop, vehicle)
@@ -469,3 +473,16 @@ def test_link_outage_stops_a_manoeuvre_and_it_goes_on_after():
     assert kinds[-2:] == ["continuing", "resumed"] and at["continuing"] >= 20.0
     stands = [t for kind, t in vehicle.log if kind == "stand"]
     assert stands and min(stands) >= 9.0 and max(stands) <= 20.0  # stood through the outage
+
+
+def test_drive_answers_and_execution_ends_are_the_event_words():
+    """drive()'s answers are enum members equal to their words; an ``executing`` span ends at
+    the events of EXECUTION_ENDS (the summary's execution_s), a set, not a "a|b" string."""
+    from dcpp_sumo.cosim.assistance import EXECUTION_ENDS
+
+    assert [str(d) for d in Drive] == ["running", "hold", "done"]
+    assert {"resumed", "mrm"} == EXECUTION_ENDS
+    vehicle = FakeVehicle()
+    kinds = run(AssistanceLoop(vehicle, FakeOperator([0])), vehicle)
+    after = kinds[kinds.index("executing") + 1 :]
+    assert next(k for k in after if k in EXECUTION_ENDS | {"executing"}) in EXECUTION_ENDS

@@ -9,9 +9,9 @@ from dcpp_sumo.cosim.controller import (
     EMERGENCY_DECEL,
     REVERSE_SPEED,
     PathTracker,
-    cumulative,
     speed_profile,
 )
+from dcpp_sumo.network.geometry import cumulative_length as cumulative
 
 
 def straight(n=101, step=0.4, reverse_from=None):

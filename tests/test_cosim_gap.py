@@ -9,7 +9,8 @@ import math
 import numpy as np
 import pytest
 
-from dcpp_sumo.cosim.ego import AutomatedEgo, arrival_time
+from dcpp_sumo.cosim.ego import AutomatedEgo
+from dcpp_sumo.cosim.gap import arrival_time
 from dcpp_sumo.cosim.session import EGO_ID, VehicleState
 from dcpp_sumo.dcpp import odd
 from dcpp_sumo.dcpp.planning import Vehicle

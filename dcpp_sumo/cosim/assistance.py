@@ -65,6 +65,19 @@ class Mode(StrEnum):
     REROUTE = "reroute"
 
 
+class Drive(StrEnum):
+    """What one step of the manoeuvre (:meth:`VehiclePort.drive`) came to."""
+
+    RUNNING = "running"  # under way along the path
+    HOLD = "hold"  # a gap check holds it (standing, or braking to stand)
+    DONE = "done"  # the path is driven to its end
+
+
+EXECUTION_ENDS: frozenset[str] = frozenset({Phase.RESUMED.value, Phase.MRM.value})
+"""The event kinds that end an ``executing`` span (the ego handed back, or a minimal-risk
+manoeuvre): the summary's ``execution_s`` counts from ``executing`` to the next of them."""
+
+
 @dataclass(frozen=True)
 class Request:
     """What one FindPathCandidates call asks for, relative to the ODD profile.
@@ -145,7 +158,7 @@ class VehiclePort(Protocol):
     def find_candidates(self, request: Request) -> Any: ...  # a CandidateSet; NoCandidates
     def is_valid(self, candidate: Any) -> bool: ...
     def start(self, candidate: Any) -> None: ...
-    def drive(self) -> str: ...  # "running" | "hold" (a gap check holds it) | "done"
+    def drive(self) -> Drive: ...  # one step of the manoeuvre
     def situation(self) -> Situation: ...
     def stand(self) -> None: ...  # one step standing where it is (keeps an off-lane pose)
     def go_on(self) -> bool: ...  # continue the interrupted path; False when there is none
@@ -349,19 +362,19 @@ class AssistanceLoop:
 
     def _on_executing(self, now: float) -> None:
         status = self.vehicle.drive()
-        if status == "done":
+        if status == Drive.DONE:
             self._finish(now)
             return
         here = self.vehicle.situation()
         self._priority_step(now, here)
         waiting = not here.moved or (here.gap_wait and not here.exposed)  # for a gap
-        if status == "hold" and waiting:
+        if status == Drive.HOLD and waiting:
             self._hold_since = now if self._hold_since is None else self._hold_since
             if now - self._hold_since >= self.config.hold_timeout:
                 self._mrm(now, "gap check failed too long")
             return
         self._hold_since = None
-        stuck = here.standing and (here.exposed or status == "hold") and bool(here.in_the_way)
+        stuck = here.standing and (here.exposed or status == Drive.HOLD) and bool(here.in_the_way)
         if not (here.moved and stuck):
             self._stuck_since = None
             return

@@ -19,6 +19,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from dcpp_sumo.network.geometry import cumulative_length
+
 REVERSE_SPEED = 1.5
 """Speed cap while reversing [m/s]."""
 LATERAL_ACCEL = 1.5
@@ -36,15 +38,9 @@ CREEP_SPEED = 0.3
 where the profile is at rest (a change of direction, an end at a stop)."""
 
 
-def cumulative(poses: np.ndarray) -> np.ndarray:
-    """Distance along the path at each pose [m]."""
-    steps = np.linalg.norm(np.diff(poses[:, :2], axis=0), axis=1)
-    return np.concatenate([[0.0], np.cumsum(steps)])
-
-
 def curvature(poses: np.ndarray) -> np.ndarray:
     """Absolute curvature at each pose [1/m] from the heading change per metre."""
-    s = cumulative(poses)
+    s = cumulative_length(poses)
     dyaw = np.abs(np.angle(np.exp(1j * np.diff(poses[:, 2]))))
     ds = np.maximum(np.diff(s), 1e-6)
     k = dyaw / ds
@@ -58,7 +54,7 @@ def speed_profile(poses: np.ndarray, caps: np.ndarray, accel: float, decel: floa
     ``start_speed`` is the vehicle's speed at the first pose, ``end_speed`` the speed it should
     have at the last one (0: stop there); both are capped like every other pose.
     """
-    s = cumulative(poses)
+    s = cumulative_length(poses)
     v = np.minimum(caps, np.sqrt(LATERAL_ACCEL / np.maximum(curvature(poses), 1e-6)))
     v = np.where(poses[:, 3] < 0, np.minimum(v, REVERSE_SPEED), v)
     cusp = np.flatnonzero(poses[1:, 3] != poses[:-1, 3]) + 1
@@ -91,7 +87,7 @@ class PathTracker:
     hardest_brake: float = field(default=0.0)  # the strongest deceleration used [m/s²]
 
     def __post_init__(self) -> None:
-        self.along = cumulative(self.poses)
+        self.along = cumulative_length(self.poses)
         self.speed = float(self.speeds[0]) if self.speed == 0.0 else self.speed
 
     @property

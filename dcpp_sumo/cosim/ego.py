@@ -15,7 +15,6 @@ continuation it finds (:meth:`AutomatedEgo.resume` never raises).
 
 from __future__ import annotations
 
-import heapq
 import logging
 import math
 from collections.abc import Sequence
@@ -26,13 +25,25 @@ import numpy as np
 import shapely
 from shapely.geometry import Point, Polygon
 
-from dcpp_sumo.cosim.assistance import Handback, Request, Situation
-from dcpp_sumo.cosim.controller import PathTracker, cumulative, speed_profile
+from dcpp_sumo.cosim import gap
+from dcpp_sumo.cosim.assistance import Drive, Handback, Request, Situation
+from dcpp_sumo.cosim.controller import PathTracker, speed_profile
+from dcpp_sumo.cosim.gap import (
+    COMING_SPEED,
+    HOLD_STAND_OFF,
+    ONCOMING_ANGLE,
+    ONCOMING_RANGE,
+    ONCOMING_SLACK,
+    OTHERS_DECEL,
+    REACTION_TIME,
+    OncomingStretch,
+)
 from dcpp_sumo.cosim.session import EGO_ID, SimulationError, SumoSession, VehicleState
 from dcpp_sumo.dcpp import odd
 from dcpp_sumo.dcpp.drivable import Obstacle, update_map
 from dcpp_sumo.dcpp.odd import OddProfile
 from dcpp_sumo.errors import InputError, NoCandidates
+from dcpp_sumo.network.geometry import cumulative_length
 from dcpp_sumo.network.segments import Segment, SegmentMap
 
 if TYPE_CHECKING:  # imported where used: planning (scipy), routing (networkx), candidates
@@ -46,27 +57,9 @@ PERCEPTION_RADIUS = 80.0
 """Road users within this distance [m] enter the occupancy grid."""
 LOOKAHEAD = 8.0
 """Path length [m] beyond the distance the ego needs to stop that must be free of road users."""
-ONCOMING_RANGE = 250.0
-"""Oncoming traffic is looked for this far [m] upstream of the stretch the ego uses."""
-ONCOMING_MARGIN = 4.0
-"""An oncoming vehicle must reach the ego's exit point this much later [s] than the ego
-leaves the oncoming lane (gap acceptance)."""
-ONCOMING_ANGLE = math.radians(120.0)
-"""A lane whose direction differs from the ego's heading by more than this is oncoming."""
-OTHERS_ACCEL = 2.6
-"""Acceleration [m/s²] assumed for the others in gap acceptance (SUMO's passenger car): a
-standing car may start."""
-OTHERS_DECEL = 4.5
-"""Deceleration [m/s²] assumed for a vehicle coming towards the ego (SUMO's passenger car):
-the ego keeps out of the way it needs to stop."""
-REACTION_TIME = 0.5
-"""Time [s] a vehicle coming towards the ego drives on before it brakes."""
-HOLD_STAND_OFF = 8.0
-"""Oncoming drivers held for the ego stop this far [m] before the point where it leaves
-their lane."""
-HOLD_DECEL = 3.0
-"""Held drivers brake this hard [m/s²] to stop where they should; one who is too close for
-that is stopped as hard as SUMO lets it (its ``decel``)."""
+SEARCH_MARGIN = 20.0
+"""The gap check looks for road users this much farther [m] from the ego than the path it
+checks reaches (a road user's centre may lie beyond that while its footprint reaches it)."""
 FOLLOW_GAP = 2.5
 """Drivers behind are held this far [m] behind where the ego stood before its manoeuvre."""
 FOLLOW_RANGE = 100.0
@@ -80,10 +73,15 @@ USER_MARGIN = 0.2
 standing vehicle does not stop for it."""
 PERSON_MARGIN = 1.0
 """The ego keeps this far [m] from persons on its path (it waits for them to pass)."""
+HALTING_SPEED = 0.1
+"""A vehicle at this speed [m/s] or slower has stopped (SUMO's halting threshold): the ego and
+the queue ahead of it, when it asks whether it is stopped behind an obstacle."""
 STANDING_SPEED = 1.0
-"""Road users slower than this [m/s] are obstacles in the planning grid."""
+"""Road users slower than this [m/s] are obstacles in the planning grid (the moving ones are
+left to the gap checks of the execution)."""
 STANDING_STILL = 0.2
-"""Below this speed [m/s] the ego stands (the deadlock detection counts from then)."""
+"""Below this speed [m/s] the ego stands under remote control (the deadlock detection counts
+from then); a path ending at a speed above it is handed back to SUMO moving."""
 MANOEUVRE_MAX_SPEED = 8.3
 """An assisted manoeuvre never goes faster than this [m/s] (30 km/h) until the ego is back
 on its lane past the obstacle; from there the lane's speed (capped by the ego's) applies."""
@@ -116,17 +114,6 @@ def open_nominal_lanes(session: SumoSession, segment_map: SegmentMap, profile: O
                                   [*lanes, *segment_map.skipped])  # fmt: skip
 
 
-def arrival_time(distance: float, speed: float, top: float, accel: float = OTHERS_ACCEL) -> float:
-    """Time [s] a vehicle at ``speed`` [m/s] needs for ``distance`` [m] if it accelerates by
-    ``accel`` [m/s²] up to ``top`` [m/s] (the earliest it can be there)."""
-    top = max(top, speed, 0.1)
-    t_up = (top - speed) / accel
-    d_up = (speed + top) / 2.0 * t_up
-    if distance <= d_up:
-        return (-speed + math.sqrt(speed**2 + 2.0 * accel * max(distance, 0.0))) / accel
-    return t_up + (distance - d_up) / top
-
-
 def heading_at(seg: Segment, pos: float) -> float:
     """Direction [rad] of the segment's centre line at ``pos`` [m along it]."""
     line = seg.centerline
@@ -138,19 +125,6 @@ def heading_at(seg: Segment, pos: float) -> float:
 def turn(a: float, b: float) -> float:
     """|b − a| wrapped to [0, π] [rad]."""
     return abs(math.remainder(b - a, 2.0 * math.pi))
-
-
-@dataclass(frozen=True)
-class OncomingStretch:
-    """The part of an oncoming lane a path uses: entry and exit [m along that lane], the
-    path's arc lengths [m] where it enters and leaves it, and upstream lanes → their distance
-    [m] from their end to the lane's start (junction lanes turning into it included)."""
-
-    entry: float
-    exit: float
-    path_entry: float
-    path_exit: float
-    upstream: dict[str, float]
 
 
 @dataclass
@@ -210,7 +184,7 @@ class AutomatedEgo:
     def stopped_behind_obstacle(self) -> bool:
         """Stopped, and the vehicles directly ahead are one of the obstacles or a standing
         queue of at most QUEUE_DEPTH vehicles in front of one (SUMO's leader chain)."""
-        if not self.session.present(self.vid) or self.state().speed > 0.1:
+        if not self.session.present(self.vid) or self.state().speed > HALTING_SPEED:
             return False
         obstacles, vid = set(self.obstacle_ids), self.vid
         for _ in range(QUEUE_DEPTH + 1):
@@ -219,7 +193,7 @@ class AutomatedEgo:
                 return False
             if leader in obstacles:
                 return True
-            if self.session.state(leader).speed > 0.1:
+            if self.session.state(leader).speed > HALTING_SPEED:
                 return False
             vid = leader
         return False
@@ -433,7 +407,7 @@ class AutomatedEgo:
     def _stretches(self, poses: np.ndarray) -> dict[str, OncomingStretch]:
         """The oncoming lanes the path's footprint uses: driving lanes (junction lanes
         included) whose direction is against the ego's heading there."""
-        along = cumulative(poses)
+        along = cumulative_length(poses)
         prints = footprints(poses, self.vehicle)
         out = {}
         for seg in self.segment_map.query(shapely.union_all(prints).envelope):
@@ -461,18 +435,8 @@ class AutomatedEgo:
     def _upstream(self, lane: str) -> dict[str, float]:
         """Lanes leading into ``lane`` within ONCOMING_RANGE → distance [m] from their end to
         ``lane``'s start (junction lanes and the side roads turning in included)."""
-        found, frontier = {lane: 0.0}, [(0.0, lane)]  # Dijkstra backwards: the nearest way
-        predecessors = self.segment_map.predecessors
-        while frontier:
-            dist, current = heapq.heappop(frontier)
-            if dist > found.get(current, math.inf) or dist >= ONCOMING_RANGE:
-                continue
-            for pred in predecessors.get(current, ()):
-                before = dist + (self.segment_map[current].length if current != lane else 0.0)
-                if before < found.get(pred, math.inf):
-                    found[pred] = before
-                    heapq.heappush(frontier, (before, pred))
-        return found
+        segs = self.segment_map
+        return gap.upstream_lanes(lane, segs.predecessors, lambda x: segs[x].length)
 
     def _caps(self, poses: np.ndarray) -> np.ndarray:
         """Speed cap [m/s] per pose: the lowest cap of the O+ parameters whose areas it is in
@@ -480,7 +444,7 @@ class AutomatedEgo:
         past the last of them and the obstacles, the lane's speed (at most the ego's) after."""
         caps = np.full(len(poses), MANOEUVRE_MAX_SPEED)
         points = shapely.points(poses[:, :2])
-        along = cumulative(poses)
+        along = cumulative_length(poses)
         special = np.zeros(len(poses), dtype=bool)
         lane_speed = np.full(len(poses), np.nan)
         for seg in self.segment_map.query(shapely.union_all(points).envelope.buffer(2.0)):
@@ -515,9 +479,9 @@ class AutomatedEgo:
         reach = shapely.union_all(shapes).buffer(self.vehicle.length)
         return shapely.intersects(footprints(poses, self.vehicle), reach)
 
-    def drive(self) -> str:
-        """One step of the manoeuvre: "done" at the end (SUMO drives the last step itself at
-        the hand-back speed); "hold" while a gap check holds the ego (before it moves: SUMO
+    def drive(self) -> Drive:
+        """One step of the manoeuvre: ``DONE`` at the end (SUMO drives the last step itself at
+        the hand-back speed); ``HOLD`` while a gap check holds the ego (before it moves: SUMO
         keeps it standing behind the obstacle; under way: it brakes to stand before the road
         user, as far as it can within its deceleration)."""
         t = self.tracker
@@ -525,7 +489,7 @@ class AutomatedEgo:
         dt = self.step_length
         self.driving = True
         if t.done or (self.moved and t.end_speed > STANDING_STILL and t.remaining < t.speed * dt):
-            return "done"
+            return Drive.DONE
         stop_at, self.in_the_way = self._conflict(t)
         ego = self.state()
         seg = self.segment_map.segments.get(ego.lane)
@@ -533,13 +497,13 @@ class AutomatedEgo:
         if stop_at is not None and not self.moved and t.speed <= STANDING_STILL:
             # not moved yet: SUMO keeps it standing behind the obstacle (setSpeed(0) together
             # with moveToXY makes SUMO flip the ego's angle and later drive it backwards)
-            return "hold"
+            return Drive.HOLD
         x, y, yaw, _ = t.advance(dt, stop_at=stop_at)
         self.moved = self.moved or t.s > 0.0
         self._place(x, y, yaw, t.speed)
         if any(st.path_entry - 0.5 <= t.s for st in self.oncoming.values()):
             self.entered_oncoming = True
-        return "hold" if stop_at is not None else "running"
+        return Drive.HOLD if stop_at is not None else Drive.RUNNING
 
     def _place(self, x: float, y: float, yaw: float, speed: float) -> None:
         """moveToXY, and SUMO reports the path's speed as it is (speed mode 0: no clipping to
@@ -572,11 +536,11 @@ class AutomatedEgo:
         ego = self.state()
         first, who = math.inf, []
         around = self.session.neighbours(
-            (ego.x, ego.y), reach + 20.0, {self.vid, *self.obstacle_ids}
+            (ego.x, ego.y), reach + SEARCH_MARGIN, {self.vid, *self.obstacle_ids}
         )
         shapes = [(v.id, _coming(v, ego.yaw).buffer(USER_MARGIN)) for v in around]
-        shapes += [("person", p.buffer(PERSON_MARGIN))
-                   for p in self.session.persons((ego.x, ego.y), reach + 20.0)]  # fmt: skip
+        persons = self.session.persons((ego.x, ego.y), reach + SEARCH_MARGIN)
+        shapes += [("person", p.buffer(PERSON_MARGIN)) for p in persons]
         here = footprints(np.array([t.pose()[:3]]), self.vehicle)[0]
         for name, shape in shapes:
             hits = np.flatnonzero(shapely.intersects(prints, shape))
@@ -607,17 +571,17 @@ class AutomatedEgo:
         near = {lane: st for lane, st in self.oncoming.items() if st.path_entry <= t.s + reach}
         if not near:
             return math.inf, []
-        radius = ONCOMING_RANGE + reach + 50.0
+        radius = ONCOMING_RANGE + reach + ONCOMING_SLACK
         others = self.session.neighbours((ego.x, ego.y), radius, {self.vid, *self.obstacle_ids})
         coming = []
         for lane, st in near.items():
-            need = t.time_to(st.path_exit) + ONCOMING_MARGIN
+            need = gap.leave_time(t.time_to(st.path_exit))
             for vehicle in others:
                 to_exit = self._to_exit(vehicle, lane, st)
                 if to_exit is None or vehicle.id in coming:
                     continue
                 top = self.segment_map[lane].speed
-                if to_exit <= 0.0 or arrival_time(to_exit, vehicle.speed, top) < need:
+                if gap.rejects_gap(to_exit, vehicle.speed, top, need):
                     log.debug("hold: %s reaches the oncoming stretch of %s", vehicle.id, lane)
                     coming.append(vehicle.id)
         wait = min(st.path_entry for st in near.values()) - 0.5
@@ -627,17 +591,11 @@ class AutomatedEgo:
         """Distance [m] ``vehicle`` has to go to where the ego leaves ``lane`` (≤ 0: it is in
         the stretch); None when it cannot get there (not upstream, gone by, or its route turns
         away)."""
-        if vehicle.lane not in st.upstream:
-            return None
-        if vehicle.lane == lane:
-            to_exit = st.exit - vehicle.pos
-            if to_exit <= 0.0 and vehicle.pos - vehicle.length > st.entry + 1.0:
-                return None  # gone by
-            return min(to_exit, 0.0) if to_exit <= 0.0 else to_exit
-        if not self._heads_into(vehicle.id, lane):
-            return None
-        length = self.segment_map[vehicle.lane].length
-        return st.upstream[vehicle.lane] + (length - vehicle.pos) + st.exit
+        return gap.distance_to_exit(
+            vehicle.lane, vehicle.pos, vehicle.length, lane, st,
+            lane_length=lambda x: self.segment_map[x].length,
+            heads_into=lambda: self._heads_into(vehicle.id, lane),
+        )  # fmt: skip
 
     def _heads_into(self, vid: str, lane: str) -> bool:
         """``vid``'s route goes on to ``lane``'s edge (or, for a junction lane, to the edge it
@@ -723,18 +681,18 @@ class AutomatedEgo:
         if t is None:
             return (), ()
         ego = self.state()
-        radius = ONCOMING_RANGE + 50.0
+        radius = ONCOMING_RANGE + ONCOMING_SLACK
         others = self.session.neighbours((ego.x, ego.y), radius, {self.vid, *self.obstacle_ids})
         rooms: dict[str, tuple[float, float]] = {}  # id → (room to its stop point [m], speed)
         for lane, st in self.oncoming.items():
             if st.path_exit <= t.s or not self.entered_oncoming:  # before: gap acceptance
                 continue
-            leave = t.time_to(st.path_exit) + ONCOMING_MARGIN if self.driving else math.inf
+            leave = gap.leave_time(t.time_to(st.path_exit)) if self.driving else math.inf
             top = self.segment_map[lane].speed
             for v in others:
                 to_exit = self._to_exit(v, lane, st)
-                if to_exit is not None and (
-                    v.id in self.held or arrival_time(to_exit, v.speed, top) < leave
+                if to_exit is not None and gap.meets_ego(
+                    to_exit, v.speed, top, leave, held=v.id in self.held
                 ):
                     room = to_exit - HOLD_STAND_OFF
                     rooms[v.id] = (min(room, rooms.get(v.id, (math.inf, 0.0))[0]), v.speed)
@@ -754,9 +712,7 @@ class AutomatedEgo:
             del self.held[vid]
         new = []
         for vid, (room, speed) in rooms.items():
-            comfortable = room >= speed**2 / (2.0 * HOLD_DECEL)
-            cap = math.sqrt(2.0 * HOLD_DECEL * room) if comfortable and room > 0 else 0.0
-            limited = cap < speed + 0.5
+            cap, limited = gap.hold_cap(room, speed)
             if vid in self.held or limited:
                 self.session.set_speed(vid, cap if limited else -1)
                 if vid not in self.held:
@@ -930,7 +886,7 @@ class AutomatedEgo:
 def _coming(v: VehicleState, yaw: float) -> Polygon:
     """``v``'s footprint; for a vehicle coming towards the ego (heading against ``yaw``
     [rad]), stretched ahead by the way it needs to stop (REACTION_TIME, then OTHERS_DECEL)."""
-    if v.speed < 0.5 or turn(v.yaw, yaw) < ONCOMING_ANGLE:
+    if v.speed < COMING_SPEED or turn(v.yaw, yaw) < ONCOMING_ANGLE:
         return v.footprint()
     ahead = v.speed * REACTION_TIME + v.speed**2 / (2.0 * OTHERS_DECEL)
     cx, cy = v.centre
@@ -957,7 +913,7 @@ def _settings(budget: int) -> PlannerSettings:
 
 def _prefixed(found: CandidateSet, prefix: np.ndarray) -> CandidateSet:
     """The candidates with their paths starting by the straight reverse ``prefix``."""
-    extra = float(cumulative(prefix)[-1])
+    extra = float(cumulative_length(prefix)[-1])
     out = []
     for c in found.candidates:
         poses = np.vstack([prefix, c.path.poses[1:]])
