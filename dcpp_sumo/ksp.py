@@ -173,9 +173,14 @@ class LazyDijkstra:
             away = self._away[node]
             if len(away) == 1:  # the only way on (a settled node has one)
                 found = next(iter(away))
-            else:
-                dist = self.dist
-                found = min((dist[v] + w, v) for v, w in away.items() if v in dist)[1]
+            else:  # the shortest way on, of two as short the one to the smaller node
+                get, best = self.dist.get, _INF
+                for v, w in away.items():
+                    dv = get(v)
+                    if dv is not None:
+                        dv += w
+                        if dv < best or (dv == best and v < found):
+                            best, found = dv, v
             self.nxt[node] = found
         return found
 
@@ -374,11 +379,15 @@ class _Sidetracks:
     def of(self, u) -> list:
         found = self._sorted.get(u)
         if found is None:
+            succ = self._succ[u]
+            if len(succ) == 1:  # its one move is the tree's (u is settled and not the target)
+                found = self._sorted[u] = []
+                return found
             tree = self._tree
             dist, on_tree, radius, peek = tree.dist, tree.hop(u), tree.radius, tree.peek
             base = dist[u]
             found = []
-            for v, w in self._succ[u].items():
+            for v, w in succ.items():
                 if v == on_tree:
                     continue
                 dv = dist.get(v)

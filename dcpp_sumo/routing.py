@@ -630,12 +630,10 @@ class _Sorted:
     (:class:`dcpp_sumo.ksp.Completion`): a search converts only the nodes it looks at."""
 
     def __init__(self, bulk: _Bulk, dist) -> None:
-        import numpy as np
-
-        order = np.argsort(dist)  # ties in any order: they are taken together
+        order = dist.argsort()  # ties in any order: they are taken together
         ordered = dist[order]
-        self._reach = int(np.searchsorted(ordered, math.inf))  # the reachable nodes
-        self._names, self._ordered = bulk.names[order], ordered
+        self._reach = int(ordered.searchsorted(math.inf))  # the reachable nodes
+        self._names, self._order, self._ordered = bulk.names, order, ordered
         self._dist, self._index = dist, bulk.index
         self._given = 0
         self._search = ordered.searchsorted
@@ -648,7 +646,8 @@ class _Sorted:
         hi = min(int(self._search(limit, "right")), self._reach)
         lo = self._given
         if hi > lo:
-            names, dist = self._names[lo:hi].tolist(), self._ordered[lo:hi].tolist()
+            names = self._names[self._order[lo:hi]].tolist()
+            dist = self._ordered[lo:hi].tolist()
             into.update(zip(names, dist, strict=True))
             self._given = hi
         return float(self._ordered[hi]) if hi < self._reach else math.inf
@@ -771,7 +770,7 @@ def _route(g: _Graph, area: DrivableArea, nodes: list[str], start: Location, tar
                 used.setdefault(param, [0.0, 0])[0] += metres
     dist_cost = w1 * (d_sum + on[-1])
     mods = tuple(OddModification(p, round(v[0], 2), int(v[1])) for p, v in sorted(used.items()))
-    if g.special.isdisjoint(nodes):
+    if not g.special or g.special.isdisjoint(nodes):
         segments = tuple(nodes)  # every node is its segment (and a path visits it once)
     else:
         segments = tuple(dict.fromkeys(map(g.segment.__getitem__, nodes)))
@@ -789,7 +788,7 @@ def _route(g: _Graph, area: DrivableArea, nodes: list[str], start: Location, tar
 
 def _signature(g: _Graph, nodes: list[str]) -> tuple[frozenset[str], frozenset[str]]:
     """Segments and O+ parameters of a path: what an operator tells options apart by."""
-    if g.special.isdisjoint(nodes):
+    if not g.special or g.special.isdisjoint(nodes):
         segments = frozenset(nodes)
     else:
         segments = frozenset(map(g.segment.__getitem__, nodes))
@@ -844,7 +843,7 @@ def _distinct_path(
     """The path's signature when it is distinct from every accepted one (:func:`_distinct`),
     else None; a path whose nodes are all their segments' is compared without building its
     set of segments first (a loopless path has as many as it has nodes)."""
-    if not accepted or not g.special.isdisjoint(nodes):
+    if not accepted or (g.special and not g.special.isdisjoint(nodes)):
         signature = _signature(g, nodes)
         return signature if _distinct(signature, accepted, share) else None
     params, count = _parameters(g, nodes), len(nodes)
