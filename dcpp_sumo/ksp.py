@@ -20,7 +20,9 @@ give the same paths, ties included. Nodes must be orderable (strings, numbers).
 
 Graphs are a networkx ``DiGraph`` (weights read from the edge attribute ``weight``) or a
 :class:`Weighted`: plain dicts of weights both ways, which is what Phase I searches (no
-conversion, no attribute look-ups in the hot loops).
+conversion, no attribute look-ups in the hot loops). The reverse Dijkstra can be handed every
+distance at once by a compiled search (:class:`Completion`): the enumeration then reads exact
+distances where it needs them and converts only those.
 """
 
 from __future__ import annotations

@@ -901,8 +901,9 @@ def find_routes(
     best, at any distance: the search runs on the whole graph (module docstring).
 
     Cached across calls, keyed on the segment map (weakly), the profile object and the
-    drivable area's ``params``/``preference`` mappings: the cost graph without obstacles, and
-    (built on the first far search) its mirror as a sparse matrix for scipy's Dijkstra.
+    drivable area's ``params``/``preference`` mappings: the cost graph without obstacles, what
+    routes are read from of its nodes (filled as routes are built), and (built on its first
+    search) its mirror as a sparse matrix for scipy's Dijkstra.
     Everything that depends on the request (the overlay's blocked segments, the start
     position, the search and its trees, heaps and detours) is computed per call.
     ``window_margin`` is accepted for the callers of the windowed search of before and no
