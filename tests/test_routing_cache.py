@@ -202,3 +202,38 @@ def test_threads_share_the_cache_and_get_the_sequential_answers():
         t.join()
     assert all(got[i] == expected for i in range(4))
     _assert_same_graph(area)
+
+
+def test_route_data_cached_per_node_never_holds_a_start_weighting():
+    """What routes are read from is cached per node on the graph (``_Graph.rows``), but never a
+    search's start, whose moves are re-weighted for it: starting where an earlier route passed,
+    and starting again on a start node at another position, give the reference's routes."""
+    net, prof = "grid_town", "urban"
+    area = _area(net, prof)
+    lanes = _lanes(net)
+    m = segment_map(net)
+    g = routing._drivable_graph(area)
+
+    def reference(start, target):
+        return search_routes(build_cost_graph(area), start, target)
+
+    def successor_at(nodes):  # a middle node left by a successor move
+        return next((u for u, v in itertools.pairwise(nodes[1:-1])
+                     if g.data[u][v]["move"] == "successor"), None)  # fmt: skip
+
+    for a, b in itertools.product(lanes[:8], lanes[-8:]):
+        start, target = Location(a, m[a].length / 2), Location(b, m[b].length / 2)
+        try:
+            routes = find_routes(area, start, target)
+        except NoRoute:
+            continue
+        middle = successor_at(routes[0].nodes)
+        if middle is not None:
+            break
+    assert middle is not None
+    assert routes == reference(start, target)
+    assert middle in g.rows  # cached as a middle node
+    inside = Location(middle, m[middle].length / 3)
+    assert find_routes(area, inside, target) == reference(inside, target)
+    again = Location(start.segment, m[start.segment].length / 4)  # the start, elsewhere on it
+    assert find_routes(area, again, target) == reference(again, target)
