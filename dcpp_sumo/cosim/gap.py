@@ -97,7 +97,7 @@ def distance_to_exit(
         to_exit = stretch.exit - vehicle_pos
         if to_exit <= 0.0 and vehicle_pos - vehicle_length > stretch.entry + GONE_BY:
             return None  # gone by
-        return min(to_exit, 0.0) if to_exit <= 0.0 else to_exit
+        return to_exit
     if not heads_into():
         return None
     length = lane_length(vehicle_lane)
