@@ -1,7 +1,7 @@
 """Co-simulation speed, strategy dcpp vs wait, on grid_town with 300+ cars, as JSON lines.
 
 - ``{"bench": "cosim", "strategy": ...}``: one line per run (dcpp first, then wait), each in
-  its own process (``runner.run_isolated``): wall times, planning time, simulated seconds per
+  its own process (``process.run_isolated``): wall times, planning time, simulated seconds per
   wall second, the peak number of vehicles in the network during the blockage, the status;
 - ``{"bench": "cosim_ratio", ...}``: dcpp / wait of the simulation loop's wall time without
   the planning time (target ≤ 1.25).
@@ -23,7 +23,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from dcpp_sumo.run import folder as runs  # noqa: E402
-from dcpp_sumo.run.runner import run_isolated  # noqa: E402
+from dcpp_sumo.run.process import run_isolated  # noqa: E402
 from dcpp_sumo.study.scenario import load_scenario  # noqa: E402
 
 STRATEGIES = ("dcpp", "wait")

@@ -7,7 +7,7 @@ vehicles appearing on the single-lane streets, a control centre of ``--operators
 ``[fleet] automated_share = --share`` (0.17: ~350 automated vehicles in the run, up to ~80
 in the network at once), and the same run with ``automated_share = 0`` (the ego alone asks
 the centre; the human drivers overtake the parked vehicles through the oncoming lane). Each
-run is a separate process (``runner.run_isolated``).
+run is a separate process (``process.run_isolated``).
 
 - ``{"bench": "fleet", "share": ...}``: per run: the simulation loop's wall time, the time
   spent in FindPathCandidates (the ego's and the fleet's), automated vehicles (in the run, and
@@ -31,7 +31,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from dcpp_sumo.run.runner import run_isolated  # noqa: E402
+from dcpp_sumo.run.process import run_isolated  # noqa: E402
 from dcpp_sumo.study.scenario import load_scenario, parse_scenario  # noqa: E402
 
 CITY = ROOT / "benchmarks" / "grid_town_300.toml"

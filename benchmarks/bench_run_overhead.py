@@ -12,7 +12,7 @@ prepared net, the random trips, the segment map; both sides then read the same d
   fresh process (CLI, validation, the run's own process, every output);
 
 alternately, ``--repeat`` times each; then strategy ``dcpp`` and ``wait`` of the same scenario
-(obstacle placed, same seed and demand), each through ``runner.run_isolated``, alternately
+(obstacle placed, same seed and demand), each through ``process.run_isolated``, alternately
 ``--repeat`` times, compared as ``bench_cosim.py`` compares them (the simulation loop's wall
 time without the planning time). The last line gives both ratios and their targets.
 

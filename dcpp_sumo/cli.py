@@ -487,7 +487,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
     from dcpp_sumo.fileio import atomic_dir, write_json
     from dcpp_sumo.network.segments import load_segment_map
     from dcpp_sumo.report.plotting import modification_label, plot_candidates, plot_odd_map
-    from dcpp_sumo.run import runner
+    from dcpp_sumo.run.paired import run_paired
     from dcpp_sumo.study.scenario import load_scenario
 
     out: Path = args.out
@@ -505,7 +505,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
             title=f"{network} — nominal ODD",
         )
         print(f"demo: simulating {DEMO_SCENARIO} with every strategy in SUMO ...", flush=True)
-        paired = runner.run_paired(
+        paired = run_paired(
             scenario, tmp / "runs", ["dcpp-sumo", "demo"], workers=os.cpu_count() or 1
         )
         print("demo: the operator's candidates where the simulated ego stopped ...", flush=True)
@@ -639,7 +639,10 @@ class RunProgress:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    from dcpp_sumo.run import runner
+    from dcpp_sumo.run.paired import run_paired
+    from dcpp_sumo.run.process import clear_cancelled, run_isolated
+
+    clear_cancelled()  # a new command: an earlier Ctrl-C is over
 
     scenario = _scenario_for_run(args)
     shown = RunProgress(scenario.simulation.end)
@@ -651,7 +654,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     strategies = scenario.simulation.strategies
     if len(strategies) == 1:
         watch = functools.partial(shown.watch, strategies[0])
-        summary = runner.run_isolated(scenario, strategies[0], out, command, replace=args.force,
+        summary = run_isolated(scenario, strategies[0], out, command, replace=args.force,
                                       watch=watch)  # fmt: skip
         shown.done(strategies[0])
         print(f"run: {strategies[0]}: {summary['status']}" + (
@@ -665,7 +668,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         shown.done(strategy)
         print(f"run: {strategy}: {summary['status']}", flush=True)
 
-    paired = runner.run_paired(scenario, out, command, workers=args.workers,
+    paired = run_paired(scenario, out, command, workers=args.workers,
                                replace=args.force, progress=progress,
                                watch=shown.watch)  # fmt: skip
     for line in paired_table(paired):

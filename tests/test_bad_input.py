@@ -13,7 +13,8 @@ import pytest
 from dcpp_sumo import cli
 from dcpp_sumo.cli import main
 from dcpp_sumo.run import folder as runs
-from dcpp_sumo.run import runner
+from dcpp_sumo.run import paired as paired_runs
+from dcpp_sumo.run import process
 
 REPO = Path(__file__).resolve().parents[1]
 SMALL = REPO / "scenarios" / "two_way_single.toml"
@@ -48,9 +49,9 @@ def fake_simulation(status: str):
 
 def test_force_keeps_a_complete_run_and_writes_the_failed_one_beside(capsys, tmp_path, monkeypatch):
     out = tmp_path / "run"
-    monkeypatch.setattr(runner, "simulate_in_process", fake_simulation("ok"))
+    monkeypatch.setattr(process, "simulate_in_process", fake_simulation("ok"))
     assert run(capsys, "run", SMALL, "--strategy", "baseline", "--out", out)[0] == 0
-    monkeypatch.setattr(runner, "simulate_in_process", fake_simulation("failed"))
+    monkeypatch.setattr(process, "simulate_in_process", fake_simulation("failed"))
     code, _, err = run(capsys, "run", SMALL, "--strategy", "baseline", "--out", out, "--force")
     assert code == 3
     line = one_line(err)
@@ -61,7 +62,7 @@ def test_force_keeps_a_complete_run_and_writes_the_failed_one_beside(capsys, tmp
 
 def test_force_replaces_a_failed_run_with_a_failed_one(capsys, tmp_path, monkeypatch):
     out = tmp_path / "run"
-    monkeypatch.setattr(runner, "simulate_in_process", fake_simulation("failed"))
+    monkeypatch.setattr(process, "simulate_in_process", fake_simulation("failed"))
     assert run(capsys, "run", SMALL, "--strategy", "baseline", "--out", out)[0] == 3
     code, _, err = run(capsys, "run", SMALL, "--strategy", "baseline", "--out", out, "--force")
     assert code == 3 and "kept" not in one_line(err)
@@ -71,14 +72,14 @@ def test_force_replaces_a_failed_run_with_a_failed_one(capsys, tmp_path, monkeyp
 def test_force_keeps_complete_paired_runs(capsys, tmp_path, monkeypatch):
     out = tmp_path / "paired"
     argv = ["run", SMALL, "--strategy", "baseline", "--strategy", "wait", "--out", out]
-    monkeypatch.setattr(runner, "paired_differences", lambda folder, strategies: {
+    monkeypatch.setattr(paired_runs, "paired_differences", lambda folder, strategies: {
         "baseline": None,
         "strategies": {s: {"status": runs.read_summary(folder / s)["status"]}
                        for s in strategies},
     })  # fmt: skip
-    monkeypatch.setattr(runner, "simulate_in_process", fake_simulation("ok"))
+    monkeypatch.setattr(process, "simulate_in_process", fake_simulation("ok"))
     assert run(capsys, *argv)[0] == 0
-    monkeypatch.setattr(runner, "simulate_in_process", fake_simulation("failed"))
+    monkeypatch.setattr(process, "simulate_in_process", fake_simulation("failed"))
     code, _, err = run(capsys, *argv, "--force")
     assert code == 3 and "kept" in one_line(err)
     paired = json.loads((out / runs.PAIRED).read_text())

@@ -14,7 +14,7 @@ from dcpp_sumo.cosim.assistance import Event
 from dcpp_sumo.cosim.fleet import blocked_time, fleet_summary, is_automated
 from dcpp_sumo.operators import control_centre
 from dcpp_sumo.run import folder as runs
-from dcpp_sumo.run import runner
+from dcpp_sumo.run import process
 from dcpp_sumo.study.scenario import load_scenario, parse_scenario
 from tests.conftest import ROOT
 
@@ -68,7 +68,7 @@ def test_the_ego_runs_under_its_scenario_id_with_its_vehicle_type(tmp_path):
     doc["ego"]["id"] = "av7"
     doc["ego"]["vtype"].update(accel=1.2, decel=2.5)
     folder = tmp_path / "av7"
-    summary = runner.run_isolated(parse_scenario(doc, source), "dcpp", folder)
+    summary = process.run_isolated(parse_scenario(doc, source), "dcpp", folder)
     assert summary["status"] == "resolved", summary.get("error")
     trips = runs.read_tripinfo(folder / runs.TRIPINFO)
     assert "av7" in set(trips.index) and "ego" not in set(trips.index)
@@ -88,9 +88,9 @@ def test_a_one_operator_centre_decides_as_the_egos_own_operator(tmp_path):
     """A single-ego run through a control centre of one operator (no [link]: the operator's
     latency) gives the summary of the run with the ego's own operator."""
     doc, source = _doc(TWO_WAY, 400.0)
-    own = runner.run_isolated(parse_scenario(doc, source), "dcpp", tmp_path / "own")
+    own = process.run_isolated(parse_scenario(doc, source), "dcpp", tmp_path / "own")
     doc["operators"] = {"count": 1}
-    shared = runner.run_isolated(parse_scenario(doc, source), "dcpp", tmp_path / "centre")
+    shared = process.run_isolated(parse_scenario(doc, source), "dcpp", tmp_path / "centre")
     fleet = shared.pop("fleet")
     assert fleet["automated"] == 1 and fleet["requests"] == own["ego"]["rounds"] >= 1
     for summary in (own, shared):
@@ -111,7 +111,7 @@ def staffed(tmp_path_factory):
     def one(count: int):
         d = {**doc, "operators": {**doc["operators"], "count": count}}
         folder = out / f"ops{count}"
-        return folder, runner.run_isolated(parse_scenario(d, source), "dcpp", folder)
+        return folder, process.run_isolated(parse_scenario(d, source), "dcpp", folder)
 
     with ThreadPoolExecutor(2) as pool:
         return dict(zip((1, 4), pool.map(one, (1, 4)), strict=True))

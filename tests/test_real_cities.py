@@ -8,7 +8,7 @@ from __future__ import annotations
 import pytest
 
 from dcpp_sumo.run import folder as runs
-from dcpp_sumo.run import runner
+from dcpp_sumo.run import process
 from dcpp_sumo.study.scenario import parse_scenario
 from dcpp_sumo.sweep import spec
 from tests.conftest import ROOT, shared_network
@@ -42,7 +42,7 @@ def test_one_placement_runs_with_dcpp(city, tmp_path):
     sweep = load(city)
     first = next(s for s in spec.expand(sweep) if s.strategy == "dcpp")
     scenario = parse_scenario(spec.scenario_of(sweep, first), sweep.base.source)
-    summary = runner.run_isolated(scenario, "dcpp", tmp_path / city)
+    summary = process.run_isolated(scenario, "dcpp", tmp_path / city)
     assert summary["status"] != "failed", summary.get("error")
     events = runs.read_events(tmp_path / city)
     assert "obstacle_placed" in set(events["kind"])

@@ -9,7 +9,7 @@ import xml.etree.ElementTree as ET
 from dcpp_sumo.network.prepare import has_opposites
 from dcpp_sumo.network.segments import load_segment_map
 from dcpp_sumo.run import folder as runs
-from dcpp_sumo.run import runner, strategies
+from dcpp_sumo.run import setup, strategies
 from dcpp_sumo.study.scenario import load_scenario
 from tests.conftest import DATA, NETWORKS, ROOT
 
@@ -35,20 +35,20 @@ def test_the_ssm_device_only_on_vehicles_sumo_never_drives_into_the_oncoming_lan
         '<vehicle id="b" depart="0"><route edges="elsewhere"/></vehicle></routes>'
     )
     plans = strategies.STRATEGIES
-    assert runner.ssm_vehicles(scenario, plans["wait"], [routes], opposites=True) == ["ego"]
-    assert runner.ssm_vehicles(scenario, plans["dcpp"], [routes], opposites=True) == ["ego"]
-    assert runner.ssm_vehicles(scenario, plans["human"], [routes], opposites=True) == []
-    assert runner.ssm_vehicles(scenario, plans["human"], [routes], opposites=False) == ["ego", "a"]
+    assert setup.ssm_vehicles(scenario, plans["wait"], [routes], opposites=True) == ["ego"]
+    assert setup.ssm_vehicles(scenario, plans["dcpp"], [routes], opposites=True) == ["ego"]
+    assert setup.ssm_vehicles(scenario, plans["human"], [routes], opposites=True) == []
+    assert setup.ssm_vehicles(scenario, plans["human"], [routes], opposites=False) == ["ego", "a"]
 
 
 def test_replay_routes_hold_what_the_run_adds_through_libsumo():
     scenario = load_scenario(SCENARIO)
-    types = runner._types(scenario, load_segment_map(scenario.network.net))
+    types = setup.vehicle_types(scenario, load_segment_map(scenario.network.net))
     root = ET.fromstring(
-        runner.replay_routes(scenario, strategies.STRATEGIES["wait"], types, ["Wstub", "E0"])
+        setup.replay_routes(scenario, strategies.STRATEGIES["wait"], types, ["Wstub", "E0"])
     )
     vtypes = {t.get("id"): t for t in root.iter("vType")}
-    ego_type = vtypes[runner.AV_TYPE]
+    ego_type = vtypes[setup.AV_TYPE]
     assert ego_type.get("vClass") == scenario.odd.vehicle_class  # not the run's own class
     assert ego_type.get("lcOpposite") == "0" and ego_type.get("minGap") == "12"
     departs = [float(v.get("depart")) for v in root.iter("vehicle")]
@@ -60,7 +60,7 @@ def test_replay_routes_hold_what_the_run_adds_through_libsumo():
     ego = next(v for v in root.iter("vehicle") if v.get("id") == "ego")
     assert ego.find("route").get("edges") == "Wstub E0"
     baseline = ET.fromstring(
-        runner.replay_routes(scenario, strategies.STRATEGIES["baseline"], types, ["Wstub"])
+        setup.replay_routes(scenario, strategies.STRATEGIES["baseline"], types, ["Wstub"])
     )
     assert [v.get("id") for v in baseline.iter("vehicle")] == ["ego"]  # no obstacle
 
@@ -69,15 +69,15 @@ def test_the_replay_config_is_sumos_own_with_relative_paths(tmp_path):
     folder = tmp_path / "runs" / "one"
     folder.mkdir(parents=True)
     net = NETWORKS / "two_way_single" / "net.net.xml"
-    cmd = runner.sumo_command(net, [folder / "demand.rou.xml"], [], 7, 0.1, 300.0, folder)
+    cmd = setup.sumo_command(net, [folder / "demand.rou.xml"], [], 7, 0.1, 300.0, folder)
     cmd += ["--device.ssm.explicit", "ego", "--device.ssm.file", str(folder / runs.SSM)]
-    assert runner.write_replay_config(cmd, folder) == (folder / runs.SUMO_CONFIG).resolve()
+    assert setup.write_replay_config(cmd, folder) == (folder / runs.SUMO_CONFIG).resolve()
     config = ET.parse(folder / runs.SUMO_CONFIG).getroot()
     value = {e.tag: e.get("value") for e in config.iter() if e.get("value") is not None}
     assert value["route-files"] == f"demand.rou.xml,{runs.REPLAY_ROUTES}"
     assert (folder / value["net-file"]).resolve() == net.resolve()
     assert value["tripinfo-output"] == runs.TRIPINFO and value["device.ssm.file"] == runs.SSM
-    assert value["output-prefix"] == runner.REPLAY_PREFIX
+    assert value["output-prefix"] == setup.REPLAY_PREFIX
     assert value["seed"] == "7" and value["time-to-teleport"] == "-1"
     assert str(tmp_path) not in (folder / runs.SUMO_CONFIG).read_text()
 

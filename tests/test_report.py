@@ -175,11 +175,11 @@ def test_html_report_in_headless_chromium(report):
 
 @pytest.mark.slow
 def test_report_of_paired_runs(tmp_path):
-    from dcpp_sumo.run import runner
+    from dcpp_sumo.run import paired as paired_runs
     from tests.test_runner import shortened
 
     paired = tmp_path / "paired"
-    runner.run_paired(shortened(end=300.0), paired, workers=2)
+    paired_runs.run_paired(shortened(end=300.0), paired, workers=2)
     out = tmp_path / "report"
     assert cli.main(["report", str(paired), "--out", str(out), "--format", "md"]) == 0
     assert (out / "report.md").is_file() and not (out / "report.html").exists()

@@ -18,7 +18,7 @@ import pytest
 
 from dcpp_sumo.cosim.session import EGO_ID, SumoSession, sumo_command
 from dcpp_sumo.run import folder as runs
-from dcpp_sumo.run import runner
+from dcpp_sumo.run import loop, process, summary
 from dcpp_sumo.study.scenario import load_scenario, parse_scenario
 from tests.conftest import NETWORKS, ROOT
 
@@ -61,9 +61,9 @@ TRAJECTORY_ROWS = [
     (0.2, 2.5, math.nan, -3.1, 0.0, ":n1_0_0", 0.0, "", "executing", True, "opposite_lane"),
 ]
 TABLES = {
-    "trajectory": (runner.TRAJECTORY_COLUMNS, TRAJECTORY_ROWS),
-    "edge samples": (runner.EDGE_COLUMNS, [(1.0, "bg1", "E0_0", 12.5, 8.0)]),
-    "empty": (runner.TRAJECTORY_COLUMNS, []),
+    "trajectory": (loop.TRAJECTORY_COLUMNS, TRAJECTORY_ROWS),
+    "edge samples": (loop.EDGE_COLUMNS, [(1.0, "bg1", "E0_0", 12.5, 8.0)]),
+    "empty": (loop.TRAJECTORY_COLUMNS, []),
     "ints and missing": (("a", "b", "c"), [(1, None, "x"), (2, 2.5, None)]),
 }
 
@@ -103,8 +103,8 @@ def test_traffic_figures_are_pandas_sums_and_means(tmp_path):
     path = tmp_path / "tripinfo.xml"
     path.write_text(_tripinfo(rows))
     exclude = {"ego", "parked"}
-    rec = runner.RunRecord(passed_obstacle_edges={f"v{i}" for i in range(0, 3000, 3)})
-    got = runner.traffic_summary(runs.tripinfo_records(path), exclude, rec, {}, [], [])
+    rec = loop.RunRecord(passed_obstacle_edges={f"v{i}" for i in range(0, 3000, 3)})
+    got = summary.traffic_summary(runs.tripinfo_records(path), exclude, rec, {}, [], [])
     frame = runs.read_tripinfo(path)
     others = frame.loc[[i for i in frame.index if i not in exclude]]
     through = others.loc[[i for i in others.index if i in rec.passed_obstacle_edges]]
@@ -114,8 +114,8 @@ def test_traffic_figures_are_pandas_sums_and_means(tmp_path):
     assert got["mean_time_loss_s"] == round(float(others["timeLoss"].mean()), 3)
     assert got["obstacle_edge_time_loss_s"] == round(float(through["timeLoss"].sum()), 3)
     loss = others["timeLoss"].tolist()
-    assert runner._column_sum(loss) == float(others["timeLoss"].sum())  # bit for bit
-    assert runner._column_mean(loss) == float(others["timeLoss"].mean())
+    assert summary._column_sum(loss) == float(others["timeLoss"].sum())  # bit for bit
+    assert summary._column_mean(loss) == float(others["timeLoss"].mean())
 
 
 def test_records_are_the_frames_rows(tmp_path):
@@ -136,7 +136,7 @@ def test_sumo_ego_collisions_from_records(tmp_path):
         'lane="E0_1" pos="2" collider="bg4" victim="ego"/>\n</collisions>\n'
     )
     records = runs.collision_records(tmp_path / "c.xml")
-    assert runner.sumo_ego_collisions(records) == [(3.1, "bg1"), (7.5, "bg4")]
+    assert summary.sumo_ego_collisions(records) == [(3.1, "bg1"), (7.5, "bg4")]
     assert len(runs.read_collisions(tmp_path / "c.xml")) == len(records)
 
 
@@ -144,18 +144,18 @@ def test_sumo_ego_collisions_from_records(tmp_path):
 
 
 def test_fork_only_where_nothing_is_shared(monkeypatch):
-    for name in runner.FORK_UNSAFE_MODULES:
+    for name in process.FORK_UNSAFE_MODULES:
         monkeypatch.delitem(sys.modules, name, raising=False)
     monkeypatch.setattr(threading, "active_count", lambda: 1)
-    assert runner.start_method() == "fork"
+    assert process.start_method() == "fork"
     monkeypatch.setitem(sys.modules, "libsumo", object())  # a process that simulated
-    assert runner.start_method() == "spawn"
+    assert process.start_method() == "spawn"
     monkeypatch.delitem(sys.modules, "libsumo")
     monkeypatch.setitem(sys.modules, "ompl", object())  # ... or planned
-    assert runner.start_method() == "spawn"
+    assert process.start_method() == "spawn"
     monkeypatch.delitem(sys.modules, "ompl")
     monkeypatch.setattr(threading, "active_count", lambda: 3)  # paired runs, sweeps
-    assert runner.start_method() == "spawn"
+    assert process.start_method() == "spawn"
 
 
 # --- in real SUMO ---------------------------------------------------------------------------
@@ -207,14 +207,14 @@ FORK_VS_SPAWN = """
 import json, sys
 from pathlib import Path
 from dcpp_sumo.run import folder as runs
-from dcpp_sumo.run import runner
+from dcpp_sumo.run import process
 from tests.test_run_overhead import _short, _untimed
 
 out, found = Path(sys.argv[1]), {}
-assert runner.start_method() == "fork"  # a fresh process: nothing shared
+assert process.start_method() == "fork"  # a fresh process: nothing shared
 for method in ("fork", "spawn"):
-    runner.start_method = lambda m=method: m
-    summary = runner.run_isolated(_short(), "dcpp", out / method)
+    process.start_method = lambda m=method: m
+    summary = process.run_isolated(_short(), "dcpp", out / method)
     found[method] = {
         "summary": runs.without_timings(summary),
         "events": (out / method / runs.EVENTS).read_text(),
@@ -261,7 +261,7 @@ def _loaded_after(code: str) -> list[str]:
 
 def test_the_command_line_loads_nothing_heavy_for_a_run():
     code = (
-        "import dcpp_sumo.cli\nfrom dcpp_sumo.run import runner\n"
+        "import dcpp_sumo.cli\nfrom dcpp_sumo.run import paired, process\n"
         "from dcpp_sumo.study import scenario"
     )
     assert _loaded_after(code) == []

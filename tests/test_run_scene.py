@@ -13,7 +13,7 @@ import sumolib
 from dcpp_sumo.cli import RunProgress
 from dcpp_sumo.cosim import scene
 from dcpp_sumo.run import folder as runs
-from dcpp_sumo.run import runner
+from dcpp_sumo.run import loop, process
 from dcpp_sumo.study.scenario import load_scenario
 from tests.conftest import ROOT
 
@@ -24,7 +24,7 @@ SCENARIO = ROOT / "scenarios" / "two_way_single.toml"
 def dcpp_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("scene") / "dcpp"
     seen = []
-    summary = runner.run_isolated(
+    summary = process.run_isolated(
         load_scenario(SCENARIO).with_overrides(strategies=["dcpp"]), "dcpp", out,
         watch=lambda t, n, phase: seen.append((t, n, phase)),
     )  # fmt: skip
@@ -63,7 +63,7 @@ def test_a_running_run_reports_its_progress(dcpp_run):
     _, seen = dcpp_run
     times = [t for t, _, _ in seen]
     assert len(seen) >= 2 and times == sorted(times)
-    assert {str(p) for _, _, p in seen if p is not None} <= {p.value for p in runner.PHASES}
+    assert {str(p) for _, _, p in seen if p is not None} <= {p.value for p in loop.PHASES}
     assert all(n >= 0 for _, n, _ in seen)
 
 
@@ -71,7 +71,7 @@ def test_progress_lines_off_a_terminal():
     stream = io.StringIO()
     shown = RunProgress(1000.0, stream)
     for t in (50.0, 120.0, 150.0, 260.0, 1000.0):
-        shown.watch("dcpp", t, 42, runner.PHASES[0])
+        shown.watch("dcpp", t, 42, loop.PHASES[0])
     lines = stream.getvalue().splitlines()
     assert [line.split(":")[2].split()[0] for line in lines] == ["12", "26", "100"]
     assert lines[0] == "run: dcpp: 12 % (t = 120 of 1000 s, 42 vehicles, ego nominal)"

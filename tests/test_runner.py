@@ -18,7 +18,8 @@ import pytest
 from dcpp_sumo import cli
 from dcpp_sumo.network.netconvert import sumo_binary
 from dcpp_sumo.run import folder as runs
-from dcpp_sumo.run import runner
+from dcpp_sumo.run import paired as paired_runs
+from dcpp_sumo.run import process, setup
 from dcpp_sumo.study.scenario import load_scenario, parse_scenario
 from tests.conftest import ROOT
 
@@ -39,7 +40,7 @@ def shortened(end: float = END, **simulation):
 @pytest.fixture(scope="module")
 def paired(tmp_path_factory):
     out = tmp_path_factory.mktemp("paired") / "two_way_single"
-    result = runner.run_paired(shortened(), out, workers=2)
+    result = paired_runs.run_paired(shortened(), out, workers=2)
     return out, result
 
 
@@ -106,9 +107,9 @@ def test_plain_sumo_replays_a_run_from_its_folder(paired, tmp_path):
     proc = subprocess.run([sumo, "-c", str(folder / runs.SUMO_CONFIG)], cwd=tmp_path,
                           capture_output=True, text=True, check=False)  # fmt: skip
     assert proc.returncode == 0, proc.stderr[-500:]
-    replayed = runs.read_tripinfo(folder / f"{runner.REPLAY_PREFIX}{runs.TRIPINFO}")
+    replayed = runs.read_tripinfo(folder / f"{setup.REPLAY_PREFIX}{runs.TRIPINFO}")
     assert {"ego", "parked_car"} <= set(replayed.index)  # added through libsumo in the run
-    assert (folder / f"{runner.REPLAY_PREFIX}{runs.SSM}").is_file()
+    assert (folder / f"{setup.REPLAY_PREFIX}{runs.SSM}").is_file()
     assert (folder / runs.TRIPINFO).read_bytes() == before  # the run's own outputs stay
     assert not list(tmp_path.iterdir())  # nothing written where sumo was started
     files = [
@@ -145,7 +146,7 @@ def test_dcpp_timeline_and_trajectory(paired):
 
 def test_same_seed_same_summary(paired, tmp_path):
     out, _ = paired
-    again = runner.run_isolated(shortened(), "dcpp", tmp_path / "again")
+    again = process.run_isolated(shortened(), "dcpp", tmp_path / "again")
     assert runs.without_timings(again) == runs.without_timings(runs.read_summary(out / "dcpp"))
     first = pd.read_parquet(out / "dcpp" / runs.TRAJECTORY)
     pd.testing.assert_frame_equal(first, runs.read_trajectory(tmp_path / "again"))
@@ -158,11 +159,11 @@ def test_a_failing_run_is_recorded_not_half_written(tmp_path):
     doc = base.resolved()
     doc["network"]["additional"] = [*doc["network"]["additional"], str(bad_additional)]
     scenario = parse_scenario(doc, base.source)
-    summary = runner.run_isolated(scenario, "wait", tmp_path / "failed")
+    summary = process.run_isolated(scenario, "wait", tmp_path / "failed")
     assert summary["status"] == "failed" and "SUMO did not start" in summary["error"]
     assert runs.read_summary(tmp_path / "failed") == summary
     left = {p.name for p in (tmp_path / "failed").iterdir()}
-    assert left <= {runs.SUMMARY, *runner.FAILED_KEEP} and runs.MANIFEST in left
+    assert left <= {runs.SUMMARY, *process.FAILED_KEEP} and runs.MANIFEST in left
     assert any("accel" in line for line in summary["log_tail"])
 
 

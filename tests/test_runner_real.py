@@ -9,7 +9,8 @@ import xml.etree.ElementTree as ET
 import pytest
 
 from dcpp_sumo.run import folder as runs
-from dcpp_sumo.run import runner
+from dcpp_sumo.run import paired as paired_runs
+from dcpp_sumo.run import process
 from dcpp_sumo.study.scenario import load_scenario, parse_scenario
 from tests.conftest import DATA, ROOT, shared_network
 
@@ -24,7 +25,7 @@ CASES = {
 def test_dcpp_beats_waiting_on_a_real_network(name, tmp_path):
     shared_network(CASES[name])
     scenario = load_scenario(DATA / "scenarios" / f"{name}.toml")
-    result = runner.run_paired(scenario, tmp_path / name, workers=2)
+    result = paired_runs.run_paired(scenario, tmp_path / name, workers=2)
     strategies = result["strategies"]
     for strategy, entry in strategies.items():
         assert entry["status"] != "failed", (strategy, entry.get("error"))
@@ -62,7 +63,7 @@ def test_wait_on_hamburg_with_followers_overtaking_does_not_crash(tmp_path):
     doc["obstacle"][0].update(lane="-142954620_0", pos=44.83, length=4.6, width=1.9,
                               begin=140.0, duration=400.0)  # fmt: skip
     doc["simulation"].update(seed=1, end=400.0)
-    summary = runner.run_isolated(parse_scenario(doc, base.source), "wait", tmp_path / "wait")
+    summary = process.run_isolated(parse_scenario(doc, base.source), "wait", tmp_path / "wait")
     assert summary["status"] != "failed", summary.get("error")
     assert summary["ego"]["blocked_at"] is not None  # the followers overtook it
     assert summary["ego"]["min_clearance_m"] > 0.0 and summary["traffic"]["ego_collisions"] == 0

@@ -18,7 +18,7 @@ from dcpp_sumo.cosim.clearance import merge_contacts
 from dcpp_sumo.cosim.session import EGO_ID, SumoSession, sumo_command
 from dcpp_sumo.network.netconvert import sumo_binary
 from dcpp_sumo.run import folder as runs
-from dcpp_sumo.run import runner
+from dcpp_sumo.run import loop, process, setup, summary
 from dcpp_sumo.study.scenario import load_scenario, parse_scenario
 from tests.conftest import NETWORKS, ROOT
 
@@ -27,7 +27,7 @@ NET = NETWORKS / "two_way_single" / "net.net.xml"
 
 
 def test_an_overlap_forced_by_move_to_xy_is_one_contact(tmp_path):
-    rec = runner.RunRecord()
+    rec = loop.RunRecord()
     with SumoSession(sumo_command(NET, [], [], 1, 0.1, 100.0, tmp_path)) as session:
         session.add_type("car", length=4.6, width=1.9)
         session.add_vehicle("parked", ["E0", "Estub"], 0.0, "car", depart_pos="90",
@@ -36,18 +36,18 @@ def test_an_overlap_forced_by_move_to_xy_is_one_contact(tmp_path):
         session.add_vehicle(EGO_ID, ["Wstub", "E0", "Estub"], 1.0, "car")
         while not session.present(EGO_ID):
             session.step()
-        session.watch_around(EGO_ID, runner.SAFETY_RADIUS)
+        session.watch_around(EGO_ID, loop.SAFETY_RADIUS)
         parked = session.state("parked")
         (px, py), yaw = parked.centre, parked.yaw
         for i in range(40):  # clear, then 1 s on top of the parked car, then clear past it
             shift = -30.0 if i < 10 else (1.0 if i < 20 else 15.0)
             session.move_centre(EGO_ID, px + shift, py, yaw, 4.6)
             session.step()
-            runner._check_clearance(session, session.time, rec)
+            loop.check_clearance(session, session.time, rec)
         rec.clearance.pause()
     assert rec.clearance.min_clearance == 0.0 and rec.clearance.min_clearance_to == "parked"
     assert len(rec.clearance.contacts) == 1
-    sumo = runner.sumo_ego_collisions(runs.collision_records(tmp_path / runs.COLLISIONS))
+    sumo = summary.sumo_ego_collisions(runs.collision_records(tmp_path / runs.COLLISIONS))
     contacts = merge_contacts(rec.clearance, sumo)
     assert [c.other for c in contacts] == ["parked"]  # SUMO's records of it do not add one
     assert "geometric" in contacts[0].seen_by and contacts[0].counted
@@ -61,14 +61,14 @@ def test_a_crash_names_signal_and_time_and_leaves_a_replayable_folder(tmp_path):
     folder = tmp_path / "crashed"
     done: dict = {}
     worker = threading.Thread(
-        target=lambda: done.update(runner.simulate_in_process(scenario, "wait", folder))
+        target=lambda: done.update(process.simulate_in_process(scenario, "wait", folder))
     )
     worker.start()
     deadline = time.monotonic() + 120.0
     while "t=60.0 s" not in _text(folder / runs.RUN_LOG):  # the heartbeat
         assert time.monotonic() < deadline and worker.is_alive(), _text(folder / runs.RUN_LOG)
         time.sleep(0.05)
-    (proc,) = list(runner._LIVE)
+    (proc,) = list(process._LIVE)
     os.kill(proc.pid, signal.SIGSEGV)  # as SUMO's own segmentation faults do
     worker.join(60.0)
     assert done["status"] == "failed"
@@ -78,7 +78,7 @@ def test_a_crash_names_signal_and_time_and_leaves_a_replayable_folder(tmp_path):
     assert simulated >= 60.0
     assert "Fatal Python error" in _text(folder / runs.RUN_LOG)  # faulthandler's stack
     left = {p.name for p in folder.iterdir()}
-    assert left <= {runs.SUMMARY, *runner.FAILED_KEEP}
+    assert left <= {runs.SUMMARY, *process.FAILED_KEEP}
     assert {runs.SUMO_CONFIG, runs.REPLAY_ROUTES, runs.DEMAND_ROUTES, runs.INPUTS} <= left
     # the inputs from outside the folder were copied in: it replays anywhere
     config = ET.parse(folder / runs.SUMO_CONFIG).getroot()
@@ -87,7 +87,7 @@ def test_a_crash_names_signal_and_time_and_leaves_a_replayable_folder(tmp_path):
     proc = subprocess.run([str(sumo_binary("sumo")), "-c", str(folder / runs.SUMO_CONFIG)],
                           cwd=tmp_path, capture_output=True, text=True, check=False)  # fmt: skip
     assert proc.returncode == 0, proc.stderr[-500:]
-    replayed = runs.read_tripinfo(folder / f"{runner.REPLAY_PREFIX}{runs.TRIPINFO}")
+    replayed = runs.read_tripinfo(folder / f"{setup.REPLAY_PREFIX}{runs.TRIPINFO}")
     assert "ego" in replayed.index and "parked_car" in replayed.index
 
 

@@ -8,7 +8,7 @@ import pytest
 from dcpp_sumo.cosim.assistance import Event, Mode
 from dcpp_sumo.errors import InputError
 from dcpp_sumo.run import folder as runs
-from dcpp_sumo.run.runner import ego_summary
+from dcpp_sumo.run.summary import ego_summary
 
 TRIPINFO_BASE = """<tripinfos>
     <tripinfo id="a" depart="0.00" arrival="50.00" duration="50.00" routeLength="500.00"

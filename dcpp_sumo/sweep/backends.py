@@ -1,7 +1,7 @@
 """Backends run a list of run specifications, each in its own process, and report each result.
 
 ``local`` is a pool of ``workers`` threads, each waiting for one spawned run process
-(:func:`dcpp_sumo.run.runner.simulate_document`), which writes the run folder under a temporary
+(:func:`dcpp_sumo.run.process.simulate_document`), which writes the run folder under a temporary
 name beside its final one and renames it when complete. ``ray`` sends the same run function as
 Ray tasks (retried when a node dies; a run is idempotent); each task simulates into a
 node-local temporary folder and returns it packed, and the driver writes it (atomically, like
@@ -25,7 +25,7 @@ from typing import Any
 
 from dcpp_sumo.errors import InputError
 from dcpp_sumo.fileio import atomic_dir
-from dcpp_sumo.run.runner import RunCancelled, simulate_document
+from dcpp_sumo.run.process import RunCancelled, simulate_document
 
 log = logging.getLogger(__name__)
 

@@ -27,7 +27,7 @@ from dcpp_sumo import __version__
 from dcpp_sumo.errors import InputError
 from dcpp_sumo.fileio import atomic_path, write_json
 from dcpp_sumo.run import folder as runs
-from dcpp_sumo.run.runner import cancel_all
+from dcpp_sumo.run.process import cancel_all, clear_cancelled
 from dcpp_sumo.sweep.backends import BACKENDS, Job, check_ray
 from dcpp_sumo.sweep.spec import (
     REPLICATE_KEY,
@@ -172,6 +172,7 @@ def run_sweep(sweep: Sweep, out: Path, backend: str = "local", workers: int = 1,
         check_ray(ray_address)
     elif ray_address:
         raise InputError("--ray-address: only with --backend ray")
+    clear_cancelled()  # a new sweep: an earlier Ctrl-C is over
     specs = expand(sweep)
     unique = unique_runs(specs)
     prepare_folder(out, sweep, specs, force)

@@ -1,0 +1,328 @@
+"""SUMO set-up of one run: the net, the demand files, the command line, the vehicle types,
+the replay configuration (``sumo.sumocfg``, ``replay.rou.xml``), the control centre and the
+fleet of automated vehicles; the caches under ``$DCPP_SUMO_CACHE``."""
+
+from __future__ import annotations
+
+import logging
+import os
+import subprocess
+import xml.etree.ElementTree as ET
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+from dcpp_sumo.cosim.ego import AV_CLASS
+from dcpp_sumo.cosim.fleet import Fleet
+from dcpp_sumo.cosim.session import SumoSession, sumo_command
+from dcpp_sumo.dcpp.drivable import default_width
+from dcpp_sumo.errors import DcppError, ToolError
+from dcpp_sumo.fileio import write_text
+from dcpp_sumo.network.netconvert import sumo_binary
+from dcpp_sumo.network.prepare import prepared_net
+from dcpp_sumo.network.segments import SegmentMap
+from dcpp_sumo.operators import remote_operator as ro
+from dcpp_sumo.operators.control_centre import ControlCentre, Link
+from dcpp_sumo.run import demand
+from dcpp_sumo.run import folder as runs
+from dcpp_sumo.run.strategies import Strategy
+from dcpp_sumo.study.scenario import UNTIL_END, Scenario
+
+log = logging.getLogger(__name__)
+
+AV_TYPE, HUMAN_TYPE = "ego_av", "ego_human"
+OBSTACLE_COLOURS = {
+    "parked_vehicle": (255, 160, 0, 255),
+    "breakdown": (255, 60, 0, 255),
+    "construction": (255, 220, 0, 255),
+}
+"""Obstacle kind (``scenario.OBSTACLE_KINDS``) → colour in sumo-gui; every kind is a standing
+vehicle of the obstacle's size on its lane (SUMO's drivers treat it as a stopped vehicle)."""
+AV_STANDING_GAP = 12.0
+"""The automated ego stops this far [m] behind a standing vehicle: room to manoeuvre."""
+SSM_OPTIONS = ["--device.ssm.measures", "TTC DRAC PET", "--device.ssm.thresholds", "3.0 3.0 2.0"]
+REPLAY_PREFIX = "replay-"
+"""``sumo -c sumo.sumocfg`` writes its outputs with this prefix (the run's own stay intact)."""
+
+
+def cache_root() -> Path:
+    """Where prepared nets and generated demand are kept: ``$DCPP_SUMO_CACHE`` (read when
+    used, so setting it after import takes effect), else ``~/.cache/dcpp_sumo``."""
+    return Path(os.environ.get("DCPP_SUMO_CACHE", Path.home() / ".cache" / "dcpp_sumo"))
+
+
+def prepared_cache() -> Path:
+    """Prepared nets (with opposite lanes) are cached here by content hash."""
+    return cache_root() / "prepared"
+
+
+def demand_cache() -> Path:
+    """Generated random trips, by net content, options, seed and class (shared by paired runs)."""
+    return cache_root() / "demand"
+
+
+def segment_cache() -> Path:
+    """Segment maps, by the content of the net and additional files and the code that builds
+    them (``segments.load_segment_map``)."""
+    return cache_root() / "segments"
+
+
+# --- the run --------------------------------------------------------------------------------
+
+
+def net_for(scenario: Scenario) -> Path:
+    """The net SUMO loads: the scenario's, prepared with opposite lanes when asked."""
+    net = scenario.network.net
+    return prepared_net(net, prepared_cache()) if scenario.network.prepare else net
+
+
+def demand_files(scenario: Scenario, net: Path, folder: Path) -> list[Path]:
+    files = list(scenario.demand.route_files)
+    if scenario.demand.random_trips is not None:
+        out = folder / runs.DEMAND_ROUTES
+        seed = scenario.simulation.seed
+        demand.random_trips(
+            net, scenario.demand.random_trips, seed, out, scenario.odd.vehicle_class,
+            cache=demand_cache(),
+        )  # fmt: skip
+        files.append(out)
+    return files
+
+
+def _edgedata_file(folder: Path) -> Path:
+    path = folder / runs.EDGEDATA_ADDITIONAL
+    write_text(
+        path,
+        f'<additional>\n    <edgeData id="edgedata" file="{runs.EDGEDATA}" period="60" '
+        'excludeEmpty="true"/>\n</additional>\n',
+    )
+    return path
+
+
+def ssm_vehicles(scenario: Scenario, plan: Strategy, routes: Sequence[Path],
+                 opposites: bool) -> list[str]:  # fmt: skip
+    """The vehicles that carry SUMO's SSM device.
+
+    SUMO 1.28's SSM device crashes SUMO (signal 11) when the vehicle carrying it overtakes
+    through the oncoming lane and its look-ahead reaches an edge without an opposite lane
+    (docs/runs.md, "SUMO crashes"). So on a net with opposite lanes (``opposites``) only the
+    automated ego carries it: SUMO never drives it into the oncoming lane itself
+    (``lcOpposite`` 0; ``moveToXY`` maps it onto that lane as onto any other). Elsewhere the
+    ego and every vehicle whose route uses an obstacle's edge carry it.
+    """
+    if opposites:
+        return [scenario.ego.id] if plan.automated else []
+    edges = {o.edge for o in scenario.obstacles}
+    return [scenario.ego.id, *demand.vehicles_using(routes, edges)]
+
+
+def run_command(scenario: Scenario, net: Path, routes: list[Path], folder: Path,
+             ssm: Sequence[str]) -> list[str]:  # fmt: skip
+    sim = scenario.simulation
+    additional = [*scenario.network.additional, _edgedata_file(folder)]
+    cmd = sumo_command(net, routes, additional, sim.seed, sim.step_length, sim.end, folder)
+    cmd += ["--scale", f"{scenario.demand.scale:g}", "--tripinfo-output.write-unfinished", "true"]
+    if ssm:
+        cmd += ["--device.ssm.explicit", ",".join(ssm)]
+        cmd += ["--device.ssm.file", str(folder / runs.SSM), *SSM_OPTIONS]
+    return [*cmd, "--log", str(folder / runs.SUMO_LOG)]
+
+
+def vehicle_types(scenario: Scenario, segment_map: SegmentMap) -> dict[str, dict[str, Any]]:
+    """Vehicle type id → the parameters the run gives it (copied from SUMO's default type)."""
+    vt = scenario.ego.vtype
+    size = {"length": vt.length, "width": vt.width, "max_speed": vt.max_speed,
+            "accel": vt.accel, "decel": vt.decel}  # fmt: skip
+    types = {
+        HUMAN_TYPE: {**size, "color": (40, 120, 255, 255)},
+        AV_TYPE: {**size, "min_gap": AV_STANDING_GAP, "vclass": AV_CLASS,
+                  "color": (255, 0, 255, 255)},
+    }  # fmt: skip
+    for o in scenario.obstacles:
+        width = o.width if o.width is not None else default_width(segment_map[o.lane].width)
+        types[f"obstacle_{o.id}"] = {"length": o.length, "width": width,
+                                     "color": OBSTACLE_COLOURS[o.kind]}  # fmt: skip
+    return types
+
+
+TYPE_ATTRIBUTES = {"length": "length", "width": "width", "max_speed": "maxSpeed",
+                   "accel": "accel", "decel": "decel", "min_gap": "minGap", "vclass": "vClass",
+                   "color": "color"}  # fmt: skip
+"""A :func:`vehicle_types` parameter → its ``<vType>`` attribute."""
+
+
+def _vtype(type_id: str, params: Mapping[str, Any], **extra: str) -> ET.Element:
+    attrs = {"id": type_id}
+    for key, value in params.items():
+        if isinstance(value, tuple):
+            value = ",".join(str(v) for v in value)
+        attrs[TYPE_ATTRIBUTES.get(key, key)] = value if isinstance(value, str) else f"{value:g}"
+    return ET.Element("vType", {**attrs, **extra})
+
+
+def replay_routes(scenario: Scenario, plan: Strategy, types: Mapping[str, Mapping[str, Any]],
+                  route: Sequence[str]) -> str:  # fmt: skip
+    """``replay.rou.xml``: what the run adds through libsumo, as plain SUMO input: the ego's
+    and the obstacles' types, the obstacles (inserted where and when the run inserts them,
+    with their stops) and the ego on its route. The automated ego gets the ODD profile's
+    vehicle class (the permissions of its own class are set through libsumo) and keeps
+    ``lcOpposite="0"``; nobody drives it (it waits where the run's ego would be assisted)."""
+    root = ET.Element("routes")
+    root.append(ET.Comment(" written by dcpp_sumo for sumo.sumocfg (docs/runs.md) "))
+    vtype = AV_TYPE if plan.automated else HUMAN_TYPE
+    ego_type = dict(types[vtype])
+    extra = {}
+    if plan.automated:
+        ego_type["vclass"] = scenario.odd.vehicle_class
+        extra["lcOpposite"] = "0"
+    root.append(_vtype(vtype, ego_type, **extra))
+    vehicles = []
+    ego = ET.Element("vehicle", {"id": scenario.ego.id, "type": vtype,
+                                 "depart": f"{scenario.ego.depart:g}",
+                                 "departLane": str(scenario.ego.depart_lane)})  # fmt: skip
+    ET.SubElement(ego, "route", {"edges": " ".join(route)})
+    vehicles.append((scenario.ego.depart, ego))
+    for o in scenario.obstacles if plan.obstacles else ():
+        root.append(_vtype(f"obstacle_{o.id}", types[f"obstacle_{o.id}"]))
+        duration = scenario.simulation.end + 1.0 if o.duration == UNTIL_END else o.duration
+        car = ET.Element("vehicle", {"id": o.id, "type": f"obstacle_{o.id}",
+                                     "depart": f"{o.begin:g}",
+                                     "departPos": f"{max(o.pos - 0.5, o.length):g}",
+                                     "departLane": str(o.lane_index)})  # fmt: skip
+        ET.SubElement(car, "route", {"edges": o.edge})
+        ET.SubElement(car, "stop", {"lane": o.lane, "endPos": f"{o.pos:g}",
+                                    "duration": f"{duration:g}"})  # fmt: skip
+        vehicles.append((o.begin, car))
+    for _, element in sorted(vehicles, key=lambda v: v[0]):  # SUMO wants them by departure
+        root.append(element)
+    ET.indent(root, space="    ")
+    return ET.tostring(root, encoding="unicode") + "\n"
+
+
+STRING_PATHS = ("device.ssm.file",)
+"""Options that name files but that SUMO's ``--save-configuration.relative`` leaves alone."""
+
+
+def write_replay_config(cmd: Sequence[str], folder: Path) -> Path | None:
+    """``sumo.sumocfg``: SUMO's own configuration of the run's command line ``cmd`` (SUMO
+    writes it: ``--save-configuration``, paths relative to the folder) with ``replay.rou.xml``
+    added to the route files and the outputs prefixed ``replay-``. None (and a warning) when
+    SUMO cannot write it: the run goes on without."""
+    return ReplayConfig(cmd, folder).finish()
+
+
+class ReplayConfig:
+    """:func:`write_replay_config` in two halves: SUMO starts writing the file at once, in a
+    process of its own (a run starts its simulation meanwhile: SUMO does not read the files
+    it names), and :meth:`finish` waits for it and completes it. :meth:`cancel` (a run that
+    failed before) removes what it wrote."""
+
+    def __init__(self, cmd: Sequence[str], folder: Path) -> None:
+        args = list(cmd[1:])
+        extra = str((folder / runs.REPLAY_ROUTES).resolve())
+        if "-r" in args:
+            args[args.index("-r") + 1] += f",{extra}"
+        else:
+            args += ["-r", extra]
+        self.out = (folder / runs.SUMO_CONFIG).resolve()
+        args += ["--output-prefix", REPLAY_PREFIX, "--save-configuration", str(self.out),
+                 "--save-configuration.relative", "true"]  # fmt: skip
+        self.done = False
+        self.error: Exception | None = None
+        self.proc: subprocess.Popen | None = None
+        try:
+            command = [str(sumo_binary("sumo")), *args]
+            self.proc = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                         text=True)  # fmt: skip
+        except (DcppError, OSError) as exc:
+            self.error = exc
+
+    def finish(self) -> Path | None:
+        """The finished ``sumo.sumocfg``; None (and a warning) when SUMO could not write it."""
+        self.done = True
+        try:
+            if self.error is not None:
+                raise self.error
+            assert self.proc is not None
+            stdout, stderr = self.proc.communicate()
+            if self.proc.returncode != 0:
+                tail = " | ".join((stderr or stdout).strip().splitlines()[-3:])
+                raise ToolError(f"sumo --save-configuration failed (exit "
+                                f"{self.proc.returncode}): {tail}")  # fmt: skip
+            tree = ET.parse(self.out)
+            for element in tree.getroot().iter():
+                if element.tag in STRING_PATHS and element.get("value"):  # SUMO left them so
+                    path = Path(element.get("value")).resolve()
+                    element.set("value", os.path.relpath(path, self.out.parent))
+            tree.write(self.out, encoding="UTF-8", xml_declaration=True)
+        except (DcppError, OSError, ET.ParseError) as exc:
+            log.warning("no %s: %s", runs.SUMO_CONFIG, exc)
+            return None
+        return self.out
+
+    def cancel(self) -> None:
+        """Unless finished: wait for SUMO and remove the file (the run never got to it)."""
+        if self.done:
+            return
+        self.done = True
+        if self.proc is not None:
+            self.proc.communicate()
+        self.out.unlink(missing_ok=True)
+
+
+def add_types(session: SumoSession, types: Mapping[str, Mapping[str, Any]]) -> None:
+    for type_id, params in types.items():
+        session.add_type(type_id, **params)
+
+
+def place_obstacles(session: SumoSession, scenario: Scenario) -> None:
+    """Each obstacle is a vehicle inserted at its stop at ``begin``, standing ``duration``."""
+    for o in scenario.obstacles:
+        duration = scenario.simulation.end + 1.0 if o.duration == UNTIL_END else o.duration
+        session.add_vehicle(o.id, [o.edge], depart=o.begin, vtype=f"obstacle_{o.id}",
+                            depart_pos=f"{max(o.pos - 0.5, o.length):g}",
+                            depart_lane=str(o.lane_index))  # fmt: skip
+        session.park(o.id, o.lane, o.pos, duration)
+
+
+def ego_route(session: SumoSession, scenario: Scenario, vtype: str) -> list[str]:
+    ego = scenario.ego
+    if ego.route is not None:
+        return list(ego.route)
+    route = session.find_route(ego.from_edge, ego.to_edge, vtype)
+    if not route:
+        raise DcppError(f"ego: SUMO finds no route from {ego.from_edge} to {ego.to_edge}")
+    return route
+
+
+CENTRE_LINK_SEED_OFFSET = 6007
+"""The link's outages draw from ``seed + this`` (apart from the demand's and the centre's)."""
+
+
+def control_centre(scenario: Scenario) -> ControlCentre:
+    """The run's control centre: ``[operators]`` count and discipline, ``[operator]``'s policy
+    and response time, seeded like the ego's own operator; the ``[link]`` (outages drawn over
+    the run), else a link with ``[operator]``'s fixed latency."""
+    setup, op, sim = scenario.fleet, scenario.operator, scenario.simulation
+    if "link" in setup.given:
+        link = setup.link.build(sim.end, sim.seed + CENTRE_LINK_SEED_OFFSET)
+    else:
+        link = Link(ro.Fixed(op.latency) if op.latency > 0 else None)
+    params = {"preference_order": op.preference_order} if op.preference_order else {}
+    return ControlCentre(setup.operators.count, op.policy, op.response_time, sim.seed,
+                         setup.operators.discipline, link, params)  # fmt: skip
+
+
+def fleet_for(session: SumoSession, scenario: Scenario, segment_map: SegmentMap, plan: Strategy,
+           centre: ControlCentre | None) -> Fleet | None:  # fmt: skip
+    """The automated vehicles besides the ego (None: no ``[fleet] automated_share``, or a
+    strategy without automated vehicles)."""
+    share = scenario.fleet.fleet.automated_share
+    if not plan.automated or share <= 0.0:
+        return None
+    return Fleet(
+        session, segment_map, scenario.odd, scenario.assistance, plan.mode, share,
+        scenario.simulation.seed, scenario.simulation.step_length,
+        scenario.ego.vtype.min_turning_radius, centre, AV_STANDING_GAP,
+        link=centre.link if centre is not None else None,
+    )  # fmt: skip
