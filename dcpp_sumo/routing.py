@@ -178,7 +178,9 @@ class _Graph:
     obstacles (:func:`_bulk` may mirror it). ``lock``: held while a search re-weights the start
     node's moves in place (views of a cached graph share its lock: they share its inner dicts).
     ``rows``: what :func:`_route` reads of a node, as tuples, filled as routes are built
-    (:func:`_row`; never for a search's start node, whose moves the search re-weights).
+    (:func:`_row`; never for a search's start node, whose moves the search re-weights); a view
+    of the cached graph with obstacles reads and fills the cached graph's (``shared_rows``) for
+    the nodes it shares unchanged with it (all but ``changed``).
     """
 
     node: Mapping[str, dict]
@@ -194,6 +196,8 @@ class _Graph:
     free: bool = False
     lock: threading.Lock = field(default_factory=threading.Lock, repr=False)
     rows: dict[str, tuple] = field(default_factory=dict, repr=False)
+    shared_rows: dict[str, tuple] | None = field(default=None, repr=False)
+    changed: frozenset[str] = field(default=frozenset(), repr=False)
 
     def node_at(self, loc: Location) -> str:
         return _node_at(self.pieces, self.node, loc, "the drivable area")
@@ -546,7 +550,8 @@ def _drivable_graph(area: DrivableArea) -> _Graph:
     transitions = {u: moves for u, moves in transitions.items() if moves}
     special = (base.special - gone) | {n for n in new if n != segment[n]}
     return _Graph(node, data, succ, pred, all_pieces, segment, params_at, transitions, special,
-                  spans, False, base.lock)  # fmt: skip
+                  spans, False, base.lock, shared_rows=base.rows,
+                  changed=frozenset(copied))  # fmt: skip
 
 
 @contextmanager
@@ -704,6 +709,17 @@ def _row(g: _Graph, u: str, w1: float) -> tuple:
     return moves, attrs, attrs["s0"], g.spans[u], max(attrs["s1"] - attrs["s0"], 0.0)
 
 
+def _cached_row(g: _Graph, v: str, w1: float) -> tuple:
+    """:func:`_row` of v, kept in ``g.rows`` (or the cached graph's, v unchanged there)."""
+    rows = g.shared_rows
+    if rows is None or v in g.changed:
+        rows = g.rows
+    row = rows.get(v)
+    if row is None:
+        row = rows[v] = _row(g, v, w1)
+    return row
+
+
 def _route(g: _Graph, area: DrivableArea, nodes: list[str], start: Location, target: Location):
     """The Route along ``nodes``: costs from the edge data, metres and ODD modifications.
 
@@ -726,7 +742,7 @@ def _route(g: _Graph, area: DrivableArea, nodes: list[str], start: Location, tar
         d, pref, successor, transition, frame = moves[v]
         row = rows.get(v)
         if row is None:
-            row = rows[v] = _row(g, v, w1)
+            row = _cached_row(g, v, w1)
         d_sum += d
         pref_sum += pref
         if transition:
