@@ -467,6 +467,13 @@ def _free_graph(area: DrivableArea) -> _Graph:
     return cached[3]
 
 
+def prepare(area: DrivableArea) -> None:
+    """Build what the map and the profile make of Phase I's graph (the cache every request of
+    that map and profile then reads): the co-simulation calls it before the clock starts, as
+    an automated vehicle loads its map before it drives, so no assistance request pays for it."""
+    _free_graph(area)
+
+
 def _drivable_graph(area: DrivableArea) -> _Graph:
     """The whole graph of ``area``: the cached free graph with the blocked segments split.
 

@@ -64,7 +64,10 @@ def run_strategy(scenario: Scenario, strategy: str, folder: Path, command: Seque
     routes = demand_files(scenario, net, folder)
     segment_map = load_segment_map(net, scenario.network.additional, cache=segment_cache())
     if plan.mode == Mode.ASSIST:  # what the profile makes of the map, once, before the clock
-        calculate_drivable_area(segment_map, update_map(segment_map, ()), scenario.odd)
+        from dcpp_sumo import routing
+
+        routing.prepare(calculate_drivable_area(segment_map, update_map(segment_map, ()),
+                                                scenario.odd))  # fmt: skip
     placed = scenario.obstacles if plan.obstacles else ()
     end = scenario.simulation.end
     rec = RunRecord(scene=SceneRecorder.for_obstacles(segment_map, placed, end) if placed else None)
