@@ -30,9 +30,9 @@ from dcpp_sumo.dcpp import candidates, odd  # noqa: E402
 from dcpp_sumo.dcpp.drivable import calculate_drivable_area, lane_obstacle, update_map  # noqa: E402
 from dcpp_sumo.dcpp.occupancy import build_occupancy  # noqa: E402
 from dcpp_sumo.dcpp.planning import PlannerSettings  # noqa: E402
+from dcpp_sumo.dcpp.routing import Location  # noqa: E402
 from dcpp_sumo.errors import NoCandidates  # noqa: E402
 from dcpp_sumo.network.segments import load_segment_map  # noqa: E402
-from dcpp_sumo.routing import Location  # noqa: E402
 
 BUNDLED = [
     ("urban_street", "urban", "E2_1", 60.0),

@@ -2,7 +2,7 @@
 
 ``find_routes`` (``routing.route_search``) searches the whole drivable area from the graph
 cached per map and profile, the request's obstacles applied to copies of what they change,
-with the sidetrack enumeration of ``dcpp_sumo.ksp`` finished by scipy's Dijkstra. The
+with the sidetrack enumeration of ``dcpp_sumo.dcpp.ksp`` finished by scipy's Dijkstra. The
 reference builds the networkx cost graph of the whole drivable area for the pair
 (``routing.build_cost_graph``, one per net and profile for the pairs without obstacle) and
 searches it with ``routing.search_routes`` (the reverse Dijkstra in Python, no cache).
@@ -33,9 +33,9 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from dcpp_sumo import routing  # noqa: E402
+from dcpp_sumo.dcpp import routing  # noqa: E402
+from dcpp_sumo.dcpp.routing import NoRoute  # noqa: E402
 from dcpp_sumo.errors import InputError  # noqa: E402
-from dcpp_sumo.routing import NoRoute  # noqa: E402
 from tests import window_pairs as wp  # noqa: E402
 
 PROFILES = ("nominal", "urban")

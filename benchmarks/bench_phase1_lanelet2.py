@@ -5,7 +5,7 @@ Bologna ones), each net's segment map is exported with our exporter
 (``dcpp_sumo.network.lanelet2_export``) to a temporary ``.osm``, loaded with the real lanelet2
 (``UtmProjector`` at the export's origin, German traffic rules for a vehicle, ``RoutingGraph``)
 and both tools are timed side by side in this process, interleaved pair by pair (the order
-alternating), on the same seeded random start/target lanes: ``dcpp_sumo.routing.find_routes``
+alternating), on the same seeded random start/target lanes: ``dcpp_sumo.dcpp.routing.find_routes``
 with k = 3 under the nominal profile (as ``bench_routing.py``), from the middle of the start
 lane to the middle of the target lane, and ``RoutingGraph.shortestPath`` between the two
 lanes' lanelets (found by their ``sumo:id``). Pairs where either tool finds no route are
@@ -42,9 +42,9 @@ sys.path.insert(0, str(ROOT))
 
 from dcpp_sumo.dcpp import odd  # noqa: E402
 from dcpp_sumo.dcpp.drivable import calculate_drivable_area, update_map  # noqa: E402
+from dcpp_sumo.dcpp.routing import Location, NoRoute, find_routes  # noqa: E402
 from dcpp_sumo.network.lanelet2_export import export_lanelet2  # noqa: E402
 from dcpp_sumo.network.segments import load_segment_map  # noqa: E402
-from dcpp_sumo.routing import Location, NoRoute, find_routes  # noqa: E402
 
 NETWORKS = {
     "tavf-hamburg": "TAVF-Hamburg/network.net.xml.gz",

@@ -29,11 +29,9 @@ import networkx as nx
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from dcpp_sumo import ksp  # noqa: E402
-from dcpp_sumo.dcpp import odd  # noqa: E402
+from dcpp_sumo.dcpp import ksp, odd  # noqa: E402
 from dcpp_sumo.dcpp.drivable import calculate_drivable_area, update_map  # noqa: E402
-from dcpp_sumo.network.segments import load_segment_map  # noqa: E402
-from dcpp_sumo.routing import (  # noqa: E402
+from dcpp_sumo.dcpp.routing import (  # noqa: E402
     Location,
     NoRoute,
     build_cost_graph,
@@ -41,6 +39,7 @@ from dcpp_sumo.routing import (  # noqa: E402
     route_search,
     search_routes,
 )
+from dcpp_sumo.network.segments import load_segment_map  # noqa: E402
 
 NETWORKS = {
     "tavf-hamburg": "TAVF-Hamburg/network.net.xml.gz",

@@ -227,7 +227,7 @@ def _obstacles(segment_map, specs: Sequence[str], with_width: bool) -> list:
 
 def _target_past_obstacle(segment_map, spec: str, distance: float):
     """``distance`` [m] past the front of obstacle ``spec``, straight ahead from its lane."""
-    from dcpp_sumo import routing
+    from dcpp_sumo.dcpp import routing
 
     lane, pos, _, _ = _obstacle_box(spec)
     ahead = routing.straight_ahead(segment_map, lane, pos + distance + 1.0)
@@ -237,8 +237,7 @@ def _target_past_obstacle(segment_map, spec: str, distance: float):
 def cmd_routes(args: argparse.Namespace) -> int:
     import time
 
-    from dcpp_sumo import routing
-    from dcpp_sumo.dcpp import drivable, odd
+    from dcpp_sumo.dcpp import drivable, odd, routing
 
     t0 = time.perf_counter()
     segment_map = _load(args)
@@ -300,7 +299,7 @@ def cmd_routes(args: argparse.Namespace) -> int:
 
 
 def _resolve(segment_map, text: str, option: str, default_pos: float | None):
-    from dcpp_sumo.routing import Location
+    from dcpp_sumo.dcpp.routing import Location
 
     lane, numbers = _split_numbers(text, 1)
     pos = numbers[0] if numbers else None
@@ -425,7 +424,7 @@ simulated ego never asked for assistance (SUMO's default minGap)."""
 def _demo_start(dcpp_run: Path):
     """Where the simulated ego stood when it asked for candidates (the first round): its
     front on its lane and its centre pose; None when it never asked."""
-    from dcpp_sumo import routing
+    from dcpp_sumo.dcpp import routing
     from dcpp_sumo.dcpp.planning import Pose
     from dcpp_sumo.run import folder as runs
 
@@ -441,8 +440,7 @@ def _demo_start(dcpp_run: Path):
 def _demo_candidates(segment_map, scenario, dcpp_run: Path):
     """FindPathCandidates for the demo scenario's own scene: its obstacles, its ego's vehicle
     type and ODD profile, the ego where the dcpp run stopped it; without the traffic around."""
-    from dcpp_sumo import routing
-    from dcpp_sumo.dcpp import candidates, drivable
+    from dcpp_sumo.dcpp import candidates, drivable, routing
 
     profile = scenario.odd
     obstacles = [

@@ -262,8 +262,7 @@ def parameters(candidate: dict) -> set[str]:
 def plan(scene: Scene, segment_map, profile, seed: int = 1):
     """FindPathCandidates for ``scene`` as ``dcpp-sumo plan`` runs it (target: the profile's
     ``target_distance`` past the obstacle's front, straight ahead). Raises what it raises."""
-    from dcpp_sumo import routing
-    from dcpp_sumo.dcpp import candidates, drivable
+    from dcpp_sumo.dcpp import candidates, drivable, routing
     from dcpp_sumo.dcpp.planning import Vehicle
 
     front, distance = scene.obstacle_front, profile.target_distance

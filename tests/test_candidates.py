@@ -14,9 +14,9 @@ from dcpp_sumo.dcpp import candidates, odd
 from dcpp_sumo.dcpp.drivable import box_obstacle, calculate_drivable_area, lane_obstacle, update_map
 from dcpp_sumo.dcpp.odd import AREA_PARAMETERS
 from dcpp_sumo.dcpp.planning import PlannerSettings, Vehicle
+from dcpp_sumo.dcpp.routing import Location
 from dcpp_sumo.errors import NoCandidates
 from dcpp_sumo.network.segments import load_segment_map
-from dcpp_sumo.routing import Location
 from tests.conftest import NETWORKS, ROOT, shared_network
 
 PROFILES = ROOT / "odd_profiles"

@@ -11,8 +11,8 @@ from dcpp_sumo.cosim.controller import PathTracker, speed_profile
 from dcpp_sumo.cosim.session import EGO_ID, SumoSession, sumo_command
 from dcpp_sumo.dcpp import candidates, odd
 from dcpp_sumo.dcpp.drivable import lane_obstacle
+from dcpp_sumo.dcpp.routing import Location
 from dcpp_sumo.network.segments import load_segment_map
-from dcpp_sumo.routing import Location
 from tests.conftest import NETWORKS, ROOT
 
 NET = NETWORKS / "two_way_single" / "net.net.xml"

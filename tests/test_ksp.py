@@ -10,7 +10,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from dcpp_sumo.ksp import ReverseDijkstra, shortest_simple_paths
+from dcpp_sumo.dcpp.ksp import ReverseDijkstra, shortest_simple_paths
 
 
 @st.composite
@@ -64,7 +64,7 @@ def test_known_graph():
 
 
 class _Given:
-    """A :class:`dcpp_sumo.ksp.Completion` of known distances (networkx's, on the reversed
+    """A :class:`dcpp_sumo.dcpp.ksp.Completion` of known distances (networkx's, on the reversed
     graph), handed over in increasing distance; counts the calls."""
 
     def __init__(self, dist: dict) -> None:

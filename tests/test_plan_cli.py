@@ -16,8 +16,8 @@ import pytest
 from dcpp_sumo.cli import main
 from dcpp_sumo.dcpp.candidates import pose_at
 from dcpp_sumo.dcpp.planning import Vehicle
+from dcpp_sumo.dcpp.routing import Location
 from dcpp_sumo.network.segments import load_segment_map
-from dcpp_sumo.routing import Location
 from tests.conftest import NETWORKS, ROOT
 
 PROFILES = ROOT / "odd_profiles"

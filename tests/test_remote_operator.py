@@ -14,9 +14,9 @@ import pytest
 
 from dcpp_sumo.dcpp.candidates import Candidate, CandidateSet
 from dcpp_sumo.dcpp.planning import PlannedPath, Vehicle
+from dcpp_sumo.dcpp.routing import OddModification, Route
 from dcpp_sumo.errors import InputError
 from dcpp_sumo.operators import remote_operator as ro
-from dcpp_sumo.routing import OddModification, Route
 
 ORDER = ["bus_lane", "parking", "opposite_lane", "sidewalk"]
 

@@ -9,9 +9,9 @@ import pytest
 
 from dcpp_sumo.dcpp import odd
 from dcpp_sumo.dcpp.drivable import calculate_drivable_area, lane_obstacle, update_map
+from dcpp_sumo.dcpp.routing import Location, NoRoute, find_routes
 from dcpp_sumo.errors import InputError
 from dcpp_sumo.network.segments import load_segment_map
-from dcpp_sumo.routing import Location, NoRoute, find_routes
 from tests.conftest import NETWORKS
 
 PROFILES = NETWORKS.parent / "odd_profiles"

@@ -26,12 +26,11 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from dcpp_sumo import routing
-from dcpp_sumo.dcpp import odd
+from dcpp_sumo.dcpp import odd, routing
 from dcpp_sumo.dcpp.drivable import calculate_drivable_area, lane_obstacle, update_map
+from dcpp_sumo.dcpp.routing import Location, NoRoute, build_cost_graph, find_routes, search_routes
 from dcpp_sumo.errors import InputError
 from dcpp_sumo.network.segments import SegmentMap, load_segment_map
-from dcpp_sumo.routing import Location, NoRoute, build_cost_graph, find_routes, search_routes
 from tests.conftest import NETWORKS
 
 PROFILES = NETWORKS.parent / "odd_profiles"

@@ -19,8 +19,7 @@ import pytest
 from hypothesis import HealthCheck, assume, event, given, settings
 from hypothesis import strategies as st
 
-from dcpp_sumo import routing
-from dcpp_sumo.dcpp import odd
+from dcpp_sumo.dcpp import odd, routing
 from dcpp_sumo.dcpp.drivable import (
     OBSTACLE_BUFFER,
     DrivableArea,
@@ -29,9 +28,7 @@ from dcpp_sumo.dcpp.drivable import (
     lane_obstacle,
     update_map,
 )
-from dcpp_sumo.errors import Unfeasible
-from dcpp_sumo.network.segments import SegmentMap, load_segment_map
-from dcpp_sumo.routing import (
+from dcpp_sumo.dcpp.routing import (
     Location,
     NoRoute,
     Route,
@@ -40,6 +37,8 @@ from dcpp_sumo.routing import (
     search_routes,
     window_around,
 )
+from dcpp_sumo.errors import Unfeasible
+from dcpp_sumo.network.segments import SegmentMap, load_segment_map
 from tests.conftest import NETWORKS
 
 PROFILES = NETWORKS.parent / "odd_profiles"

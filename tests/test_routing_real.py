@@ -49,8 +49,8 @@ import sumolib
 
 from dcpp_sumo.dcpp import odd
 from dcpp_sumo.dcpp.drivable import DrivableArea, calculate_drivable_area, update_map
+from dcpp_sumo.dcpp.routing import Location, NoRoute, Route, build_cost_graph, find_routes
 from dcpp_sumo.network.segments import SegmentMap, load_segment_map
-from dcpp_sumo.routing import Location, NoRoute, Route, build_cost_graph, find_routes
 from tests.conftest import NETWORKS, shared_network
 
 NETS = {

@@ -17,12 +17,9 @@ import dataclasses
 
 import pytest
 
-from dcpp_sumo import routing
-from dcpp_sumo.dcpp import odd
+from dcpp_sumo.dcpp import odd, routing
 from dcpp_sumo.dcpp.drivable import calculate_drivable_area, lane_obstacle, update_map
-from dcpp_sumo.network.netconvert import run_netconvert
-from dcpp_sumo.network.segments import load_segment_map
-from dcpp_sumo.routing import (
+from dcpp_sumo.dcpp.routing import (
     Location,
     NoRoute,
     build_cost_graph,
@@ -31,6 +28,8 @@ from dcpp_sumo.routing import (
     search_routes,
     window_around,
 )
+from dcpp_sumo.network.netconvert import run_netconvert
+from dcpp_sumo.network.segments import load_segment_map
 from tests import window_pairs
 from tests.conftest import NETWORKS, SHARED_NETWORKS
 

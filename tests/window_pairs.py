@@ -17,12 +17,11 @@ from dataclasses import dataclass, field
 from functools import cache
 from pathlib import Path
 
-from dcpp_sumo import routing
-from dcpp_sumo.dcpp import odd
+from dcpp_sumo.dcpp import odd, routing
 from dcpp_sumo.dcpp.drivable import DrivableArea, calculate_drivable_area, lane_obstacle, update_map
+from dcpp_sumo.dcpp.routing import CostGraph, Location, NoRoute, Route
 from dcpp_sumo.errors import InputError
 from dcpp_sumo.network.segments import SegmentMap, load_segment_map
-from dcpp_sumo.routing import CostGraph, Location, NoRoute, Route
 
 ROOT = Path(__file__).resolve().parents[1]
 SHARED = ROOT.parent / "shared" / "networks"

@@ -47,7 +47,7 @@ from dcpp_sumo.network.geometry import cumulative_length
 from dcpp_sumo.network.segments import Segment, SegmentMap
 
 if TYPE_CHECKING:  # imported where used: planning (scipy), routing (networkx), candidates
-    from dcpp_sumo import routing
+    from dcpp_sumo.dcpp import routing
     from dcpp_sumo.dcpp.candidates import Candidate, CandidateSet
     from dcpp_sumo.dcpp.planning import PlannerSettings, Pose, Vehicle
 
@@ -254,7 +254,7 @@ class AutomatedEgo:
     def _route_lane(self, ego: VehicleState) -> routing.Location | None:
         """Where on its route the ego is: the route's lane nearest its front within
         ROUTE_REACH heading its way, and the front's position along it (None: none near)."""
-        from dcpp_sumo import routing
+        from dcpp_sumo.dcpp import routing
 
         front = Point(ego.x, ego.y)
         seg = self.segment_map.segments.get(ego.lane)
@@ -284,8 +284,7 @@ class AutomatedEgo:
         first obstacle ahead on its route, with ``request.k`` × the profile's routes and
         ``request.budget`` × the planner's iterations; after reversing ``request.reverse`` m
         first where there is room behind (the candidates' paths then begin with it)."""
-        from dcpp_sumo import routing
-        from dcpp_sumo.dcpp import candidates
+        from dcpp_sumo.dcpp import candidates, routing
 
         request = request or Request()
         ego = self.state()
@@ -316,7 +315,7 @@ class AutomatedEgo:
         """The start of a plan: the ego's real pose, and its place on its route (the front's
         position on the route's lane beside it; inside a stretch the obstacles block, its
         start, so that the routes lead around them)."""
-        from dcpp_sumo import routing
+        from dcpp_sumo.dcpp import routing
         from dcpp_sumo.dcpp.planning import Pose
 
         pose = Pose(*ego.centre, ego.yaw)
@@ -330,7 +329,7 @@ class AutomatedEgo:
                        users: list[Polygon]):  # fmt: skip
         """(reverse poses, start location, start pose) ``distance`` m (or less) straight back
         in the ego's lane where nobody is; None when there is no room."""
-        from dcpp_sumo import routing
+        from dcpp_sumo.dcpp import routing
         from dcpp_sumo.dcpp.planning import Pose
 
         seg = self.segment_map.segments.get(start.segment)

@@ -28,8 +28,7 @@ import shapely
 from shapely.geometry import LineString, Point, Polygon, box
 from shapely.geometry.base import BaseGeometry
 
-from dcpp_sumo import routing
-from dcpp_sumo.dcpp import bypass, planning
+from dcpp_sumo.dcpp import bypass, planning, routing
 from dcpp_sumo.dcpp.drivable import (
     DrivableArea,
     Obstacle,
@@ -45,10 +44,10 @@ from dcpp_sumo.dcpp.occupancy import (
 )
 from dcpp_sumo.dcpp.odd import AREA_PARAMETERS, OddProfile
 from dcpp_sumo.dcpp.planning import PlannedPath, PlannerSettings, Pose, Vehicle, footprints
+from dcpp_sumo.dcpp.routing import OPPOSITE, Location, Route
 from dcpp_sumo.errors import NoCandidates
 from dcpp_sumo.network.geometry import steps
 from dcpp_sumo.network.segments import SegmentMap
-from dcpp_sumo.routing import OPPOSITE, Location, Route
 
 log = logging.getLogger(__name__)
 

@@ -194,7 +194,7 @@ def modification_label(mod: Any) -> str:
     """An ODD modification for people: ``parking 47 m``, ``solid line ×2``.
 
     ``mod`` has ``parameter``, ``length_m`` and ``count`` (a
-    :class:`~dcpp_sumo.routing.OddModification` or its JSON dict). The count is shown when
+    :class:`~dcpp_sumo.dcpp.routing.OddModification` or its JSON dict). The count is shown when
     there are no metres to show or when it is above one.
     """
     get = mod.get if isinstance(mod, Mapping) else lambda key: getattr(mod, key)

@@ -64,7 +64,7 @@ def run_strategy(scenario: Scenario, strategy: str, folder: Path, command: Seque
     routes = demand_files(scenario, net, folder)
     segment_map = load_segment_map(net, scenario.network.additional, cache=segment_cache())
     if plan.mode == Mode.ASSIST:  # what the profile makes of the map, once, before the clock
-        from dcpp_sumo import routing
+        from dcpp_sumo.dcpp import routing
 
         routing.prepare(calculate_drivable_area(segment_map, update_map(segment_map, ()),
                                                 scenario.odd))  # fmt: skip

@@ -35,7 +35,7 @@ a few dozen nodes; on the graph without obstacles it is scipy's compiled Dijkstr
 weights (:data:`COMPLETE_AFTER`), whose distances the search takes in increasing order only
 as far as it needs them. :func:`build_cost_graph` builds the same graph as a networkx
 ``DiGraph`` (also over a window only), for inspection and as the reference: the search's
-order depends on the weights and node ids only (:mod:`dcpp_sumo.ksp`), so both give the same
+order depends on the weights and node ids only (:mod:`dcpp_sumo.dcpp.ksp`), so both give the same
 routes, equal costs included.
 """
 
@@ -56,7 +56,7 @@ from types import MappingProxyType
 import networkx as nx
 from shapely.geometry import MultiPoint, Polygon
 
-from dcpp_sumo import ksp
+from dcpp_sumo.dcpp import ksp
 from dcpp_sumo.dcpp.drivable import DrivableArea, MapOverlay
 from dcpp_sumo.errors import InputError, NoCandidates
 
@@ -169,7 +169,7 @@ class _Graph:
     ``node[n]``: the node's attributes (``segment``, ``s0``, ``s1``, ``params``, ``pref``);
     ``data[u][v]``: the edge's (``weight``, ``d``, ``move``, ``transition``, lateral moves also
     ``frame``); ``succ[u][v]`` and ``pred[v][u]``: its weight; ``pieces[segment]``: its nodes.
-    (The search's order does not depend on the order of these dicts: :mod:`dcpp_sumo.ksp`.)
+    (The search's order does not depend on the order of these dicts: :mod:`dcpp_sumo.dcpp.ksp`.)
 
     For building routes quickly: ``segment[n]``; ``params_at[n]`` (only the nodes with O+
     parameters); ``transitions[u][v]`` (only the moves with a transition); ``special``: the
@@ -592,7 +592,7 @@ _BULKS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 class _Bulk:
     """A cached graph's reverse adjacency as a compressed sparse matrix, for scipy's compiled
-    Dijkstra: the same weights, so the same distances (:func:`dcpp_sumo.ksp.LazyDijkstra`)."""
+    Dijkstra: the same weights, so the same distances (:func:`dcpp_sumo.dcpp.ksp.LazyDijkstra`)."""
 
     def __init__(self, g: _Graph, replaced: Mapping[tuple[str, str], float]) -> None:
         import numpy as np
@@ -639,7 +639,7 @@ class _Bulk:
 
 class _Sorted:
     """A compiled Dijkstra's distances, handed over in increasing distance
-    (:class:`dcpp_sumo.ksp.Completion`): a search converts only the nodes it looks at."""
+    (:class:`dcpp_sumo.dcpp.ksp.Completion`): a search converts only the nodes it looks at."""
 
     def __init__(self, bulk: _Bulk, dist) -> None:
         order = dist.argsort()  # ties in any order: they are taken together
@@ -919,7 +919,7 @@ def find_routes(
     """The k best loopless routes from ``start`` to ``target``, by cost, none costing more
     than ``max_ratio`` times the best.
 
-    The routes come from :func:`dcpp_sumo.ksp.shortest_simple_paths`: the same sequence as
+    The routes come from :func:`dcpp_sumo.dcpp.ksp.shortest_simple_paths`: the same sequence as
     Yen's algorithm, for about the price of one Dijkstra. They are the whole drivable area's
     best, at any distance: the search runs on the whole graph (module docstring).
 
