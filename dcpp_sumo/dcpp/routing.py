@@ -41,6 +41,7 @@ routes, equal costs included.
 
 from __future__ import annotations
 
+import contextlib
 import itertools
 import logging
 import math
@@ -58,7 +59,7 @@ from shapely.geometry import MultiPoint, Polygon
 
 from dcpp_sumo.dcpp import ksp
 from dcpp_sumo.dcpp.drivable import DrivableArea, MapOverlay
-from dcpp_sumo.errors import InputError, NoCandidates
+from dcpp_sumo.errors import DcppError, InputError, NoCandidates
 
 log = logging.getLogger(__name__)
 
@@ -468,10 +469,19 @@ def _free_graph(area: DrivableArea) -> _Graph:
 
 
 def prepare(area: DrivableArea) -> None:
-    """Build what the map and the profile make of Phase I's graph (the cache every request of
-    that map and profile then reads): the co-simulation calls it before the clock starts, as
-    an automated vehicle loads its map before it drives, so no assistance request pays for it."""
-    _free_graph(area)
+    """Build what the map and the profile make of Phase I (the graph every request of that map
+    and profile then reads, and what a first search fills lazily): the co-simulation calls it
+    before the clock starts, as an automated vehicle loads its map before it drives, so no
+    assistance request pays for it. One search between two lanes far apart warms the rest."""
+    graph = _free_graph(area)
+    lanes = sorted(
+        (s for s in area.segment_map if s.kind == "lane" and s.id in graph.node and s.length > 2.0),
+        key=lambda s: (s.centerline.coords[0][0], s.id),
+    )
+    if len(lanes) < 2:
+        return
+    with contextlib.suppress(DcppError):  # a map without a way across: nothing more to warm
+        find_routes(area, Location(lanes[0].id, 1.0), Location(lanes[-1].id, 1.0))
 
 
 def _drivable_graph(area: DrivableArea) -> _Graph:
