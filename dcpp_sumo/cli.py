@@ -1022,17 +1022,25 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+QUICK_EXIT_COMMANDS = frozenset({"run"})
+"""Commands after which the console script ends at once (:func:`main`)."""
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``dcpp-sumo`` console script; returns the exit code.
 
-    Called without ``argv`` (the console script, ``python -m dcpp_sumo.cli``) after a command
-    that imported OMPL, the process ends here through :func:`os._exit`: OMPL's nanobind
+    Called without ``argv`` (the console script, ``python -m dcpp_sumo.cli``), the process
+    ends here through :func:`os._exit` after a command that imported OMPL (OMPL's nanobind
     bindings report every OMPL object still alive at interpreter shutdown as a reference leak
-    on stderr, and nanobind offers no Python switch to silence that. Every output file is
-    written and closed by then; stdout, stderr and the log handlers are flushed first.
+    on stderr, and nanobind offers no Python switch to silence that) and after
+    :data:`QUICK_EXIT_COMMANDS` (their run processes joined and their folders renamed:
+    interpreter shutdown with numpy, shapely, pyproj and the validated net loaded added ~0.08 s
+    to a run, issue 12). Every output file is written and closed by then; stdout, stderr and
+    the log handlers are flushed first.
     """
-    code = _run(argv)
-    if argv is None and "ompl" in sys.modules:
+    args = build_parser().parse_args(argv)
+    code = _run(args)
+    if argv is None and ("ompl" in sys.modules or args.command in QUICK_EXIT_COMMANDS):
         _exit_now(code)
     return code
 
@@ -1046,8 +1054,7 @@ def _exit_now(code: int) -> None:
     os._exit(code)
 
 
-def _run(argv: Sequence[str] | None) -> int:
-    args = build_parser().parse_args(argv)
+def _run(args: argparse.Namespace) -> int:
     level = logging.WARNING - 10 * min(args.verbose, 2)
     logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s")
     logging.captureWarnings(True)  # library warnings (shapely, matplotlib) only with -v

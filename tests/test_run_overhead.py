@@ -279,3 +279,24 @@ def test_a_baseline_run_loads_nothing_heavy(tmp_path):
     )
     assert _loaded_after(code) == []
     assert runs.read_summary(tmp_path)["status"] == "no_assistance_needed"
+
+
+@pytest.mark.slow
+def test_the_console_script_ends_at_once_with_everything_written(tmp_path):
+    """``run`` leaves through os._exit (no interpreter shutdown): its lines still reach a pipe
+    and its folder is complete."""
+    text = SCENARIO.read_text().replace('"../', f'"{ROOT}/')
+    for old, new in (("end = 1200.0", "end = 120.0"), ("end = 1200 }", "end = 120 }")):
+        assert old in text
+        text = text.replace(old, new)
+    scenario, out = tmp_path / "short.toml", tmp_path / "out"
+    scenario.write_text(text)
+    argv = [sys.executable, "-m", "dcpp_sumo.cli", "run", str(scenario), "--strategy",
+            "baseline", "--out", str(out)]  # fmt: skip
+    proc = subprocess.run(argv, cwd=ROOT, capture_output=True, text=True, timeout=300,
+                          check=False)  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    lines = proc.stdout.splitlines()
+    assert lines == ["run: baseline: no_assistance_needed", f"run: wrote {out}/"], proc.stdout
+    assert runs.read_summary(out)["status"] == "no_assistance_needed"
+    assert not list(tmp_path.glob(".out*"))  # no temporary folder or lock left
