@@ -560,7 +560,7 @@ def test_positions_on_the_end_lanes_match_sumolibs_positioned_route(name):
     assert items, f"{name}: no exact pair to place positions on"
     bad, same_edges, same_internal = [], 0, 0
     for x in items:
-        whole = find_routes(rn.area, x.start, x.target, k=1, window_margin=None)[0]
+        whole = find_routes(rn.area, x.start, x.target, k=1)[0]
         if x.route.cost != pytest.approx(whole.cost, rel=1e-12, abs=1e-9):
             bad.append(f"  {x.pair}: windowed {x.route.cost:.3f} != whole graph {whole.cost:.3f}")
         distance, gaps, stubs, edges, problems = _route_breakdown(rn, x.route)

@@ -923,7 +923,6 @@ def find_routes(
     k: int | None = None,
     distinct: bool = True,
     share: float | None = None,
-    window_margin: float | None = WINDOW_MARGIN,
     max_ratio: float = MAX_COST_RATIO,
 ) -> list[Route]:
     """The k best loopless routes from ``start`` to ``target``, by cost, none costing more
@@ -939,8 +938,6 @@ def find_routes(
     search) its mirror as a sparse matrix for scipy's Dijkstra.
     Everything that depends on the request (the overlay's blocked segments, the start
     position, the search and its trees, heaps and detours) is computed per call.
-    ``window_margin`` is accepted for the callers of the windowed search of before and no
-    longer used.
 
     With ``distinct``, routes that an operator would not see as different (same O+
     parameters, more than ``share`` of their segments in common; default: the profile's
@@ -954,7 +951,7 @@ def find_routes(
     NoRoute
         No route exists ("Zero candidates found").
     """
-    search = route_search(area, start, target, k, distinct, share, window_margin, max_ratio)
+    search = route_search(area, start, target, k, distinct, share, max_ratio)
     return list(search.routes)
 
 
@@ -965,11 +962,9 @@ def route_search(
     k: int | None = None,
     distinct: bool = True,
     share: float | None = None,
-    window_margin: float | None = WINDOW_MARGIN,
     max_ratio: float = MAX_COST_RATIO,
 ) -> RouteSearch:
-    """:func:`find_routes` with the cost graph the routes come from (``window_margin``: unused)."""
-    del window_margin  # the whole graph is searched: nothing to prove
+    """:func:`find_routes` with the cost graph the routes come from."""
     g = _drivable_graph(area)
     routes = _search(g, area, start, target, k, distinct, share, max_ratio)
     return RouteSearch(tuple(_result(routes, area, start, target)), None, 1, g, area, start)
