@@ -166,3 +166,33 @@ def test_outages_are_a_seeded_poisson_process():
     assert all(e - s >= 20.0 - 1e-9 for s, e in a)
     assert all(a[i][1] < a[i + 1][0] for i in range(len(a) - 1))
     assert outage_intervals(0.0, Fixed(20.0), 1e6, np.random.default_rng(2)) == ()
+
+
+def test_a_withdrawn_request_leaves_the_queue_and_frees_its_operator():
+    centre = ControlCentre(1, "recommended", Fixed(10.0), seed=1)
+    handled = centre.port("a").request(_Set(), 0.0)  # operator busy 0..10
+    queued = centre.port("b").request(_Set(), 1.0)
+    behind = centre.port("c").request(_Set(), 2.0)
+    centre.port("b").withdraw(queued, 4.0)  # b's way cleared while it waited
+    centre.port("a").withdraw(handled, 6.0)  # a's too, while the operator handled it
+    centre.advance(100.0)
+    assert queued.assigned is None and queued.outcome() == "withdrawn"
+    assert (handled.decided, handled.outcome()) == (6.0, "withdrawn")
+    assert (behind.assigned, behind.operator, behind.decided) == (6.0, 0, 16.0)
+    assert centre.utilisation(20.0) == [0.8]  # 0..6 and 6..16
+    assert busy_overlaps([k.record() for k in centre.tickets]) == []
+    # a decided request stays as it was
+    centre.port("c").withdraw(behind, 110.0)
+    assert behind.outcome() == "approved"
+
+
+def test_waits_of_requests_never_assigned_count_until_withdrawn_or_the_end():
+    centre = ControlCentre(1, "recommended", Fixed(300.0), seed=1)
+    centre.port("a").request(_Set(), 0.0)  # assigned at once, wait 0, decided after the end
+    early = centre.port("b").request(_Set(), 1.0)
+    centre.port("c").request(_Set(), 2.0)  # still queued at the end (200): 198 s at least
+    centre.port("b").withdraw(early, 11.0)  # withdrawn after 10 s: below 30, outcome unknown
+    summary = centre.summary(200.0, automated=3)
+    assert (summary["withdrawn"], summary["pending"], summary["answered"]) == (1, 2, 0)
+    assert summary["mean_wait_s"] == pytest.approx((0.0 + 10.0 + 198.0) / 3, abs=1e-3)
+    assert summary["p_wait_over_30s"] == 0.5  # of a (0 s) and c (> 30 s); b is left out

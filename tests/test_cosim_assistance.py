@@ -41,6 +41,7 @@ class FakeOperator:
     think: float = 2.0
     requests: int = 0
     resets: int = 0
+    withdrawn: list = field(default_factory=list)
 
     def request(self, candidate_set, now):
         self.requests += 1
@@ -49,6 +50,9 @@ class FakeOperator:
     def poll(self, pending, now):
         due, choice = pending
         return FakeDecision(choice) if now >= due else None
+
+    def withdraw(self, pending, now):
+        self.withdrawn.append((pending, now))
 
     def reset_case(self):
         self.resets += 1
@@ -199,6 +203,17 @@ def test_blockage_that_clears_needs_no_assistance():
     run(loop, vehicle, until=20.0)
     assert [e.kind for e in loop.events] == ["blocked", "cleared"]
     assert loop.phase == Phase.NOMINAL
+
+
+def test_a_request_is_withdrawn_when_the_way_clears_while_it_waits():
+    vehicle = FakeVehicle(blocked_until=8.0)  # asks at 5 s, the operator would answer at 25 s
+    operator = FakeOperator([0], think=20.0)
+    loop = AssistanceLoop(vehicle, operator, AssistanceConfig(blocked_time=5.0))
+    kinds = run(loop, vehicle, until=40.0)
+    assert kinds == ["blocked", "assistance_requested", "candidates_ready", "cleared"]
+    assert [now for _, now in operator.withdrawn] == [8.0]
+    assert loop.phase == Phase.NOMINAL and operator.resets == 1
+    assert not any(entry[0] == "start" for entry in vehicle.log)  # nothing executed
 
 
 def test_observe_mode_never_asks_and_logs_when_the_way_clears():

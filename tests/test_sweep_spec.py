@@ -45,6 +45,22 @@ def test_grid_expansion_and_shared_runs(tmp_path):
     assert all(len(ids) == 2 for (strategy, _), ids in by.items() if strategy == "dcpp")
 
 
+def test_staffing_sweeps_share_the_runs_that_ask_no_operator(tmp_path):
+    path = tmp_path / "staffing.toml"
+    path.write_text(
+        f'scenario = "{ROOT}/scenarios/grid_town_fleet.toml"\n'
+        'strategies = ["baseline", "wait", "dcpp"]\n'
+        '[grid]\n"operators.count" = [1, 2, 4]\n"fleet.automated_share" = [0.1, 0.3]\n'
+    )
+    specs = spec.expand(spec.load_sweep(path))
+    ids = {}
+    for s in specs:
+        ids.setdefault(s.strategy, set()).add(s.id)
+    assert len(ids["dcpp"]) == 6  # every staffing is its own run
+    assert len(ids["baseline"]) == len(ids["wait"]) == 2  # one per automated share
+    assert len(spec.unique_runs(specs)) == 6 + 2 + 2
+
+
 def test_ids_are_stable_and_follow_the_values(tmp_path):
     first = spec.expand(spec.load_sweep(write_sweep(tmp_path, PROFILES)))
     again = spec.expand(spec.load_sweep(write_sweep(tmp_path, PROFILES, "copy.toml")))

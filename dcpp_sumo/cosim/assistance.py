@@ -175,6 +175,7 @@ class OperatorPort(Protocol):
 
     def request(self, candidate_set: Any, now: float) -> Any: ...
     def poll(self, pending: Any, now: float) -> Any: ...  # a Decision or None
+    def withdraw(self, pending: Any, now: float) -> None: ...  # no longer needed
     def reset_case(self) -> None: ...
 
 
@@ -330,7 +331,13 @@ class AssistanceLoop:
         self._mrm(now, f"zero candidates: {exc}")
 
     def _on_waiting(self, now: float) -> None:
-        self._keep(now)
+        here = self._keep(now)
+        if here is None and not self.vehicle.stopped_behind_obstacle():
+            self.operator.withdraw(self._pending, now)  # the way cleared while it waited
+            self._log(now, "cleared", "the obstacle left while the request waited")
+            self._end_case(now)
+            self._enter(Phase.NOMINAL, now)
+            return
         decision = self.operator.poll(self._pending, now)
         if decision is None:
             return
@@ -443,7 +450,10 @@ class AssistanceLoop:
 
     def _on_mrm(self, now: float) -> None:
         here = self._keep(now)
-        gone = self.vehicle.obstacles_gone()
+        # standing where SUMO left it: free once nothing ahead blocks it (other obstacles in
+        # the network do not hold it); off its lanes: once its obstacles have left
+        gone = (not self.vehicle.stopped_behind_obstacle() if here is None
+                else self.vehicle.obstacles_gone())  # fmt: skip
         if gone and not self._stranded and (here is None or here.on_route):
             self._release(now)
             if self._hand_back(now, quiet=True):

@@ -138,11 +138,25 @@ class Fleet:
         self.kept_human = 0  # chosen, but the route leaves the automated class's lanes
         self.stepped = 0  # loop steps taken (the cost: grows with vehicles in assistance)
         self.running = self.peak = 0  # automated vehicles in the network now / at most
+        self._service = (0.0, 0.0)  # automated vehicle-seconds in the network up to a time [s]
 
     # --- the runner's notifications ------------------------------------------------------
 
-    def departed(self, vid: str) -> None:
-        """A vehicle entered the network: make it automated if it is one of the fleet's."""
+    def _count(self, now: float, change: int) -> None:
+        """The automated vehicles running change by ``change`` at ``now`` [s]."""
+        total, since = self._service
+        self._service = (total + self.running * (now - since), now)
+        self.running += change
+        self.peak = max(self.peak, self.running)
+
+    def in_service_s(self, end: float) -> float:
+        """Automated vehicle-seconds in the network over the run up to ``end`` [s]."""
+        total, since = self._service
+        return total + self.running * max(end - since, 0.0)
+
+    def departed(self, vid: str, now: float) -> None:
+        """A vehicle entered the network at ``now`` [s]: make it automated if it is one of the
+        fleet's."""
         if vid in self.members or not is_automated(vid, self.seed, self.share):
             return
         if self.session.vehicle_class(vid) != self.profile.vehicle_class:
@@ -156,8 +170,7 @@ class Fleet:
             return
         self.session.follow(vid)
         self.members[vid] = self._member(vid, route)
-        self.running += 1
-        self.peak = max(self.peak, self.running)
+        self._count(now, +1)
 
     def _member(self, vid: str, route: Sequence[str]) -> Member:
         dyn = self.session.size_and_dynamics(vid)
@@ -182,7 +195,7 @@ class Fleet:
         member = self.members.get(vid)
         if member is not None:
             member.arrived = True
-            self.running -= 1
+            self._count(now, -1)
             member.loop.events.append(Event(round(now, 3), "arrived"))
             self.active.pop(vid, None)
 

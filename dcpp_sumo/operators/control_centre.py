@@ -10,7 +10,9 @@ waiting out an outage) and joins the queue. An operator who is free takes the ne
 the queue (``fifo``: the earliest arrival; ``most_blocked_first``: the one holding up the most
 vehicles, then the earliest); the operator decides with the policy and takes a response time
 drawn from the response-time model; the decision crosses the link back. An operator serves one
-request at a time. Rejections and retries are new requests: they queue again.
+request at a time. Rejections and retries are new requests: they queue again. A vehicle whose
+way clears while it waits withdraws its request (:meth:`ControlCentre.withdraw`): it leaves the
+queue, or its operator stops handling it and is free at once.
 
 The centre is a discrete-event simulation advanced to the loop's current time by every call
 (:meth:`ControlCentre.advance`): events happen at their own times between simulation steps, so
@@ -47,10 +49,12 @@ if TYPE_CHECKING:
 
 REQUEST_COLUMNS = (
     "request", "vehicle", "requested", "arrived", "assigned", "operator", "decided",
-    "delivered", "outcome", "wait_s", "handling_s", "candidates", "chosen_rank",
+    "delivered", "withdrawn", "outcome", "wait_s", "handling_s", "candidates", "chosen_rank",
     "odd_modifications", "reason",
 )  # fmt: skip
 """The columns of ``requests.csv`` (:meth:`Ticket.record`'s keys, in order)."""
+WAIT_TARGET = 30.0
+"""The wait [s] the centre is judged by (``p_wait_over_30s``)."""
 DISCIPLINES = ("fifo", "most_blocked_first")
 """Queue disciplines: who of the waiting requests a free operator takes."""
 
@@ -126,16 +130,38 @@ class Ticket:
     delivered: float | None = None
     choice: int | None = None
     reason: str = ""
+    withdrawn: float | None = None
 
     @property
     def due(self) -> float:
         """When the decision reaches the vehicle [s] (infinity while it is not made)."""
         return math.inf if self.delivered is None else self.delivered
 
-    def record(self) -> dict[str, Any]:
-        """One row of ``requests.csv``."""
+    def outcome(self, end: float = math.inf) -> str:
+        """``approved``, ``rejected``, ``withdrawn`` (the vehicle no longer needed it) or
+        ``pending`` (not decided by ``end`` [s], the run's end)."""
+        if self.withdrawn is not None:
+            return "withdrawn"
+        if self.decided is None or self.decided > end:
+            return "pending"
+        return "rejected" if self.choice is None else "approved"
+
+    def wait(self, end: float) -> tuple[float, bool]:
+        """The request's wait for an operator [s] and whether it is complete (assigned); a
+        request never assigned waited until it was withdrawn or the run ended at ``end`` [s]
+        (at least that long: censored)."""
+        if self.assigned is not None:
+            return self.assigned - self.requested, True
+        stop = self.withdrawn if self.withdrawn is not None else end
+        return max(stop - self.requested, 0.0), False
+
+    def record(self, end: float = math.inf) -> dict[str, Any]:
+        """One row of ``requests.csv`` for a run that ended at ``end`` [s] (what would happen
+        later is left blank)."""
+        outcome = self.outcome(end)
+        decided = None if outcome == "pending" else self.decided
         chosen = None
-        if self.choice is not None:
+        if self.choice is not None and decided is not None:
             chosen = self.candidate_set.candidates[self.choice]
         return {
             "request": self.number,
@@ -144,19 +170,18 @@ class Ticket:
             "arrived": self.arrived,
             "assigned": self.assigned,
             "operator": self.operator,
-            "decided": self.decided,
-            "delivered": self.delivered,
-            "outcome": "pending"
-            if self.decided is None
-            else ("rejected" if self.choice is None else "approved"),
+            "decided": decided,
+            "delivered": None if decided is None else self.delivered,
+            "withdrawn": self.withdrawn,
+            "outcome": outcome,
             "wait_s": None if self.assigned is None else self.assigned - self.requested,
-            "handling_s": None if self.decided is None else self.decided - self.assigned,
+            "handling_s": None if decided is None else decided - self.assigned,
             "candidates": len(self.candidate_set.candidates),
             "chosen_rank": None if chosen is None else chosen.rank,
             "odd_modifications": ""
             if chosen is None
             else ";".join(m.parameter for m in chosen.odd_modifications),
-            "reason": self.reason,
+            "reason": self.reason if decided is not None else "",
         }
 
 
@@ -227,6 +252,33 @@ class ControlCentre:
         heapq.heappush(self._arrivals, (arrived, ticket.number, ticket))
         return ticket
 
+    def withdraw(self, ticket: Ticket, now: float) -> None:
+        """The vehicle no longer needs ``ticket`` at ``now`` [s]: out of the queue (or off the
+        link), or its operator stops handling it and takes the next one; nothing when it is
+        decided already."""
+        self.advance(now)
+        if ticket.decided is not None and ticket.decided <= now + TIME_TOLERANCE:
+            return
+        ticket.withdrawn = float(now)
+        if ticket.assigned is None:
+            if ticket in self._queue:
+                self._queue.remove(ticket)
+            else:
+                self._arrivals = [a for a in self._arrivals if a[2] is not ticket]
+                heapq.heapify(self._arrivals)
+            return
+        op = ticket.operator
+        ticket.decided = ticket.delivered = float(now)
+        ticket.choice, ticket.reason = None, "withdrawn: the way cleared"
+        self._free_at[op] = float(now)
+        start, _ = self._busy[op][-1]
+        self._busy[op][-1] = (start, float(now))
+        self.advance(now)
+
+    def close(self, end: float) -> None:
+        """The run ended at ``end`` [s]: every assignment up to then is made."""
+        self.advance(max(end, self._now))
+
     def advance(self, now: float) -> None:
         """Process every arrival and assignment up to ``now`` [s], in time order."""
         if now < self._now - TIME_TOLERANCE:
@@ -282,18 +334,32 @@ class ControlCentre:
         ]
 
     def summary(self, horizon: float, automated: int) -> dict[str, Any]:
-        """The ``fleet`` block of ``summary.json`` for a run of ``horizon`` [s]."""
-        waits = np.array([t.assigned - t.requested for t in self.tickets if t.assigned is not None])
+        """The ``fleet`` block of ``summary.json`` for a run of ``horizon`` [s].
+
+        Waits [s] are from the request to an operator taking it; a request never taken counts
+        with its wait until it was withdrawn or the run ended (a lower bound), so an overloaded
+        centre's queue is not left out. ``p_wait_over_30s``: the share of requests that waited
+        longer than 30 s, of those whose wait is known to be above or below (a request
+        withdrawn or pending after less than 30 s is left out).
+        """
+        self.close(horizon)
+        spans = [t.wait(horizon) for t in self.tickets]
+        waits = np.array([w for w, _ in spans])
+        over = sum(1 for w, _ in spans if w > WAIT_TARGET)
+        known = over + sum(1 for w, done in spans if done and w <= WAIT_TARGET)
         util = self.utilisation(horizon)
+        outcomes = [t.outcome(horizon) for t in self.tickets]
         return {
             "automated": automated,
             "operators": self.count,
             "discipline": self.discipline,
             "requests": len(self.tickets),
-            "answered": sum(1 for t in self.tickets if t.decided is not None),
+            "answered": sum(1 for o in outcomes if o in ("approved", "rejected")),
+            "withdrawn": outcomes.count("withdrawn"),
+            "pending": outcomes.count("pending"),
             "mean_wait_s": round(float(waits.mean()), 3) if len(waits) else None,
             "p95_wait_s": round(float(np.percentile(waits, 95)), 3) if len(waits) else None,
-            "p_wait_over_30s": round(float((waits > 30.0).mean()), 4) if len(waits) else None,
+            "p_wait_over_30s": round(over / known, 4) if known else None,
             "operator_utilisation": round(float(np.mean(util)), 4),
             "per_operator": [
                 {"operator": i, "requests": len(self._busy[i]), "utilisation": round(u, 4)}
@@ -325,6 +391,10 @@ class Port:
         if now < ticket.due - TIME_TOLERANCE:
             return None
         return Decision(ticket.choice, ticket.reason, ticket.due, ticket.due - ticket.requested)
+
+    def withdraw(self, ticket: Ticket, now: float) -> None:
+        """The vehicle's way cleared at ``now`` [s]: it no longer needs ``ticket``."""
+        self.centre.withdraw(ticket, now)
 
     def reset_case(self) -> None:
         """End the assistance case: the next request is the first of a new case."""

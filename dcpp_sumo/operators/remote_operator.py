@@ -298,6 +298,10 @@ class RemoteOperator:
         choice, reason = pending._decision
         return Decision(choice, reason, due, due - pending.requested_at)
 
+    def withdraw(self, pending: PendingRequest, now: float) -> None:
+        """The vehicle no longer needs ``pending`` (its way cleared): an operator of its own
+        has nothing else to do, so nothing changes."""
+
     def reset_case(self) -> None:
         """End the assistance case: the next request is the first of a new case."""
         self.request_count = 0

@@ -38,6 +38,7 @@ TTC_THRESHOLD = 3.0
 NEAR_WINDOW = 30.0
 """Conflicts count when their minimum TTC falls within the blockage ± this [s]."""
 SWEEP_FILE, SWEEP_TABLE, SWEEP_RUNS = "sweep.json", "runs.parquet", "runs"
+WAIT_COLUMNS = ["run_id", "wait_s", "complete"]
 
 
 @dataclass(frozen=True)
@@ -65,6 +66,9 @@ class Collected:
     skipped: list[tuple[RunRef, str]] = field(default_factory=list)  # unreadable: the reason
     noise: dict[int, np.ndarray] = field(default_factory=dict)  # table row → noise draws
     near_radius: float = exposure.NEAR_RADIUS
+    waits: pd.DataFrame = field(default_factory=lambda: pd.DataFrame(columns=WAIT_COLUMNS))
+    """The control centre's requests of every run: ``run_id``, ``wait_s`` and ``complete``
+    (:func:`request_waits`)."""
 
     def cases(self) -> dict[int, list[RunRef]]:
         """Case number → its runs (every replicate), in the order of the table."""
@@ -147,12 +151,17 @@ def _discover(folder: Path) -> tuple[str, list[RunRef], list[str]]:
     )
 
 
+def _simulated(summary: dict, manifest: dict) -> float:
+    """The run's simulated time [s]."""
+    return float(
+        summary.get("timing", {}).get("simulated_s") or manifest["scenario"]["simulation"]["end"]
+    )
+
+
 def _blockage(summary: dict, manifest: dict) -> tuple[float, float]:
     """The obstacles' time window [s]: from the first begin to the last end (or the run's end)."""
     obstacles = manifest["scenario"].get("obstacle", [])
-    end = float(
-        summary.get("timing", {}).get("simulated_s") or manifest["scenario"]["simulation"]["end"]
-    )
+    end = _simulated(summary, manifest)
     if not obstacles:
         return (0.0, end)
     begin = min(o["begin"] for o in obstacles)
@@ -205,13 +214,36 @@ def _run_row(ref: RunRef) -> dict[str, Any]:
         else:
             row[f"ego.{key}"] = value
     row.update({f"traffic.{k}": v for k, v in summary["traffic"].items()})
+    row.update({f"fleet.{k}": v for k, v in summary.get("fleet", {}).items()
+                if isinstance(v, int | float | str | None)})  # fmt: skip
     samples = _edge_samples(ref.folder)
     inside = samples[samples["time"].between(*window)]
     hours = max(window[1] - window[0], 1.0) / 3600.0
     row["throughput_veh_h"] = round(inside["vehicle"].nunique() / hours, 2)
     row["ssm_conflicts"], row["ssm_conflicts_ego"] = _ssm(ref.folder, window)
     row["window_begin"], row["window_end"] = window
+    row["simulated_s"] = _simulated(summary, manifest)
     return row
+
+
+def request_waits(requests: pd.DataFrame, end: float) -> pd.DataFrame:
+    """Each request's wait for an operator [s] from ``requests.csv``: ``assigned −
+    requested``, or for one never assigned until it was withdrawn or the run ended at ``end``
+    [s] (``complete`` False: a lower bound)."""
+    complete = requests["assigned"].notna()
+    stop = requests["withdrawn"].fillna(end) if "withdrawn" in requests else end
+    wait = requests["assigned"].where(complete, stop) - requests["requested"]
+    return pd.DataFrame({"wait_s": wait.clip(lower=0.0).to_numpy(dtype=float),
+                         "complete": complete.to_numpy(dtype=bool)})  # fmt: skip
+
+
+def _waits(ref: RunRef, row: dict[str, Any]) -> pd.DataFrame | None:
+    """The run's request waits (None without a control centre)."""
+    if row["status"] == "failed" or not (ref.folder / runs.REQUESTS).is_file():
+        return None
+    out = request_waits(runs.read_requests(ref.folder), row["simulated_s"])
+    out.insert(0, "run_id", ref.run_id)
+    return out
 
 
 def _readable(ref: RunRef, row: dict[str, Any]) -> pd.DataFrame | None:
@@ -231,12 +263,13 @@ def _readable(ref: RunRef, row: dict[str, Any]) -> pd.DataFrame | None:
     return trips
 
 
-def _read_run(ref: RunRef) -> tuple[dict[str, Any], pd.DataFrame | None]:
-    """:func:`_run_row` and the run's tripinfo; READ_ERRORS when the folder is corrupt."""
+def _read_run(ref: RunRef) -> tuple[dict[str, Any], pd.DataFrame | None, pd.DataFrame | None]:
+    """:func:`_run_row`, the run's tripinfo and its request waits; READ_ERRORS when the folder
+    is corrupt."""
     row = _run_row(ref)
     if not isinstance(row["status"], str):
         raise ValueError(f"summary.json: status: expected a string, got {row['status']!r}")
-    return row, _readable(ref, row)
+    return row, _readable(ref, row), _waits(ref, row)
 
 
 def _case_numbers(refs: Sequence[RunRef], params: Sequence[str]) -> dict[int, int]:
@@ -303,10 +336,13 @@ def collect(folder: Path, baseline: str = "baseline",
     unique = {r.run_id: r for r in refs}
     rows: dict[str, dict[str, Any]] = {}
     trips: dict[str, pd.DataFrame | None] = {}
+    waits: list[pd.DataFrame] = []
     skipped: dict[str, str] = {}
     for rid, ref in unique.items():
         try:
-            rows[rid], trips[rid] = _read_run(ref)
+            rows[rid], trips[rid], run_waits = _read_run(ref)
+            if run_waits is not None:
+                waits.append(run_waits)
         except READ_ERRORS as exc:
             plain = isinstance(exc, InputError)
             skipped[rid] = str(exc) if plain else f"{type(exc).__name__}: {exc}"
@@ -361,7 +397,10 @@ def collect(folder: Path, baseline: str = "baseline",
     )
     readable = [r for r in refs if r.run_id not in skipped]
     lost = [(unique[rid], reason) for rid, reason in skipped.items()]
-    return Collected(kind, Path(folder), table, frame, params, readable, lost, noise, near_radius)
+    waits_frame = (pd.concat(waits, ignore_index=True) if waits
+                   else pd.DataFrame(columns=WAIT_COLUMNS))  # fmt: skip
+    return Collected(kind, Path(folder), table, frame, params, readable, lost, noise, near_radius,
+                     waits_frame)  # fmt: skip
 
 
 def strategies_in(table: pd.DataFrame, order: Sequence[str]) -> list[str]:

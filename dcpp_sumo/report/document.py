@@ -22,7 +22,7 @@ import pandas as pd
 from dcpp_sumo import __version__
 from dcpp_sumo.errors import InputError
 from dcpp_sumo.fileio import atomic_dir
-from dcpp_sumo.report import exposure, figures, tables
+from dcpp_sumo.report import exposure, figures, staffing, tables
 from dcpp_sumo.report.data import Collected, RunRef, collect, strategies_in
 
 log = logging.getLogger(__name__)
@@ -187,6 +187,33 @@ SAFETY_TEXT = (
 )
 
 
+def _staffing_text() -> str:
+    return (
+        "A sweep over operators.count: one curve per fleet (a strategy that asks the control "
+        "centre and the other swept values), one point per staffing (labels: operators on "
+        "duty), against operators per 100 automated vehicles in service (their mean number in "
+        "the network). Waits for an operator are pooled over the replicates' requests (a "
+        "request never assigned counts with its wait until it was withdrawn or the run ended); "
+        f"within_{staffing.WAIT_TARGET:g}s: the share of the requests an operator took within "
+        f"{staffing.WAIT_TARGET:g} s. Their 95 % intervals resample whole runs; the time loss "
+        "against the baseline of the same case, the automated vehicles' blocked time per hour "
+        "in service and the operators' utilisation are means over the runs with bootstrap "
+        "95 % intervals."
+    )
+
+
+def _staffing_section(data: Collected, folder: Path) -> tuple[list[str], list[Section]]:
+    """The staffing curves, their table and headline sentences (nothing without them)."""
+    if not staffing.applies(data):
+        return [], []
+    frame, draws = staffing.curves(data)
+    keys = ["strategy", *staffing.fleet_keys(data)]
+    figure = figures.staffing_curves(frame, keys, staffing.WAIT_TARGET, folder / "staffing.png")
+    section = Section("Staffing", _staffing_text(), staffing.table(frame, keys), "staffing",
+                      figure, table_id="staffing")  # fmt: skip
+    return staffing.sentences(frame, draws, keys), [section]
+
+
 def _sections(data: Collected, folder: Path, options: Options,
               rendered: dict | None = None) -> tuple[list[str], list[Section]]:  # fmt: skip
     summary = tables.by_strategy(data, options.ci_half_width)
@@ -253,7 +280,8 @@ def _sections(data: Collected, folder: Path, options: Options,
         )
     sections.append(Section("Runs", _runs_text(data), data.table, "runs"))
     text = tables.headline_sentences(summary, safety, options.near_radius, options.ci_half_width)
-    return text, sections
+    staffing_text, staffing_sections = _staffing_section(data, folder)
+    return staffing_text + text, staffing_sections + sections
 
 
 def _figure(rendered: dict[str, Path | None], name: str, draw, out: Path) -> Path | None:

@@ -182,6 +182,52 @@ def sensitivity_plot(key: str, frame: pd.DataFrame, out: Path) -> Path | None:
     return _save(fig, out)
 
 
+STAFFING_PANELS = (
+    ("p95_wait_s", "p95_wait_low_s", "p95_wait_high_s", "95th percentile wait [s]"),
+    ("time_loss_vs_baseline_s", "time_loss_low_s", "time_loss_high_s",
+     "traffic time loss vs baseline [s]"),
+    ("blocked_s_per_av_h", "blocked_low_s", "blocked_high_s",
+     "AV blocked time [s per AV-hour]"),
+    ("utilisation", "utilisation_low", "utilisation_high", "operator utilisation"),
+)  # fmt: skip
+"""The staffing figure's panels: column, its interval's columns, the axis label."""
+
+
+def staffing_curves(frame: pd.DataFrame, keys: Sequence[str], target_s: float,
+                    out: Path) -> Path | None:  # fmt: skip
+    """Four panels against operators per 100 automated vehicles in service, one line per
+    fleet (95 % intervals as bars): the 95th percentile wait (the target wait dashed), the
+    traffic's time loss against the baseline, the automated vehicles' blocked time, the
+    operators' utilisation."""
+    from dcpp_sumo.report import staffing
+
+    groups = staffing.fleets(frame, keys)
+    if not groups:
+        return None
+    plt = _plt()
+    fig, axes = plt.subplots(2, 2, figsize=(9.6, 6.6), layout="constrained")
+    colours = plt.get_cmap("viridis")(np.linspace(0.0, 0.85, len(groups)))
+    for ax, (col, lo, hi, name) in zip(axes.flat, STAFFING_PANELS, strict=True):
+        for colour, (values, g) in zip(colours, groups, strict=True):
+            x, y = g["operators_per_100"].to_numpy(float), g[col].to_numpy(float)
+            err = np.vstack([y - g[lo].to_numpy(float), g[hi].to_numpy(float) - y])
+            ax.errorbar(x, y, yerr=np.clip(np.nan_to_num(err), 0, None), fmt="o-",
+                        color=colour, capsize=3, label=staffing.label(keys, values))  # fmt: skip
+            for xi, yi, n in zip(x, y, g["operators"], strict=True):
+                ax.annotate(str(int(n)), (xi, yi), textcoords="offset points", xytext=(4, 4),
+                            fontsize=7, color=colour)  # fmt: skip
+        ax.set_ylabel(name)
+        ax.set_xlabel("operators per 100 automated vehicles in service")
+        ax.grid(alpha=0.3)
+    axes[0][0].axhline(target_s, color="0.3", linestyle="--", linewidth=1)
+    axes[0][0].annotate(f"{target_s:g} s", (0.99, target_s), xycoords=("axes fraction", "data"),
+                        ha="right", va="bottom", fontsize=8, color="0.3")  # fmt: skip
+    axes[1][1].set_ylim(0.0, 1.0)
+    axes[0][0].legend(fontsize=7, loc="upper right", title="fleet (labels: operators)",
+                      title_fontsize=7)  # fmt: skip
+    return _save(fig, out)
+
+
 @functools.lru_cache(maxsize=4)
 def _segment_map(net: str, additional: tuple[str, ...]):
     from dcpp_sumo.network.segments import load_segment_map

@@ -15,7 +15,7 @@ from dcpp_sumo.cosim.fleet import Fleet
 from dcpp_sumo.cosim.scene import SceneRecorder
 from dcpp_sumo.cosim.session import EGO_ID, SumoSession
 from dcpp_sumo.network.segments import SegmentMap
-from dcpp_sumo.study.scenario import Scenario
+from dcpp_sumo.study.scenario import UNTIL_END, Scenario
 
 log = logging.getLogger(__name__)
 
@@ -93,6 +93,19 @@ def simulate(session: SumoSession, scenario: Scenario, loop: AssistanceLoop, ego
     sim = scenario.simulation
     obstacle_ids = {o.id for o in scenario.obstacles}
     obstacle_lane = {o.id: o.lane for o in scenario.obstacles}
+    placed = {o.id: f"{o.id} on {o.lane} at {o.pos:g} m" for o in scenario.obstacles}
+    stands = {o.id: o.duration for o in scenario.obstacles}
+    release: dict[str, float] = {}  # obstacle standing now → when its stop ends [s]
+
+    def gone(vid: str) -> None:
+        """Obstacle ``vid``'s stop is over: from now on it is traffic like any other (it
+        drives off to the end of its edge and may queue there)."""
+        release.pop(vid, None)
+        loop.events.append(_event(now, "obstacle_removed", vid))
+        ego.obstacle_ids = [o for o in ego.obstacle_ids if o != vid]
+        if fleet is not None:
+            fleet.obstacle_removed(vid)
+
     obstacle_edges = sorted({o.edge for o in scenario.obstacles})
     obstacle_lanes = sorted({o.lane for o in scenario.obstacles})
     label = _parameter_labels(segment_map, scenario, ego.route)
@@ -122,21 +135,23 @@ def simulate(session: SumoSession, scenario: Scenario, loop: AssistanceLoop, ego
                     ego.restrict_to_nominal()
             elif vid in obstacle_ids:
                 session.follow(vid)
-                loop.events.append(_event(now, "obstacle_placed", vid))
+                if stands[vid] != UNTIL_END:
+                    release[vid] = now + stands[vid]
+                loop.events.append(_event(now, "obstacle_placed", placed[vid]))
                 if fleet is not None:
                     fleet.obstacle_placed(vid, obstacle_lane[vid])
             elif fleet is not None:
-                fleet.departed(vid)
+                fleet.departed(vid, now)
         for vid in session.arrived():
             if vid == ego_id:
                 rec.ego_arrived = now
                 loop.events.append(_event(now, "arrived"))
-            elif vid in obstacle_ids:
-                loop.events.append(_event(now, "obstacle_removed", vid))
-                if fleet is not None:
-                    fleet.obstacle_removed(vid)
-            elif fleet is not None:
+            elif vid in release:  # it left before its stop was over
+                gone(vid)
+            elif fleet is not None and vid not in obstacle_ids:
                 fleet.arrived(vid, now)
+        for vid in [v for v, t in release.items() if now >= t - 1e-9]:
+            gone(vid)
         if now >= next_sample - 1e-9:
             next_sample = now + EDGE_SAMPLE_PERIOD
             _sample_edges(session, obstacle_edges, now, rec)

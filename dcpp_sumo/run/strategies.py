@@ -22,26 +22,35 @@ class Strategy:
     automated: bool
     mode: Mode
     colour: str
+    independent_of: tuple[str, ...] = ()
+    """The scenario sections its runs do not depend on: a sweep runs it once for values that
+    differ there only (the ODD profile's vehicle class stays part of every run's identity)."""
     default: bool = True
     """In ``simulation.strategies`` when the scenario gives none."""
 
 
+NO_OPERATOR = ("odd", "operator", "assistance", "operators", "link")
+"""The sections only a strategy that asks remote operators reads."""
 STRATEGIES: dict[str, Strategy] = {
     "baseline": Strategy(
         "no obstacle: the traffic the others are compared with",
         obstacles=False, automated=True, mode=Mode.OBSERVE, colour="#7f7f7f",
+        independent_of=(*NO_OPERATOR, "obstacle_process"),
     ),
     "human": Strategy(
         "the ego drives like the other SUMO drivers (bypasses as SUMO lets them)",
         obstacles=True, automated=False, mode=Mode.OBSERVE, colour="#1f77b4",
+        independent_of=NO_OPERATOR,
     ),
     "wait": Strategy(
         "the automated ego waits in its nominal ODD until the obstacle is gone",
         obstacles=True, automated=True, mode=Mode.OBSERVE, colour="#d62728",
+        independent_of=NO_OPERATOR,
     ),
     "nominal_reroute": Strategy(
         "the automated ego reroutes around the blocked edge within its nominal ODD",
         obstacles=True, automated=True, mode=Mode.REROUTE, colour="#9467bd", default=False,
+        independent_of=("odd", "operator", "operators", "link"),
     ),
     "dcpp": Strategy(
         "the automated ego asks the remote operator; DCPP plans the bypass candidates",

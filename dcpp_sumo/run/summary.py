@@ -182,7 +182,8 @@ def fleet_outputs(folder: Path, scenario: Scenario, plan: Strategy, ego_events,
                    rec: RunRecord) -> dict[str, Any]:  # fmt: skip
     """Write ``requests.csv`` and ``fleet_events.csv``; return ``summary.json``'s ``fleet``."""
     if centre is not None:
-        rows = [[t.record()[c] for c in REQUEST_COLUMNS] for t in centre.tickets]
+        centre.close(rec.end_time)
+        rows = [[t.record(rec.end_time)[c] for c in REQUEST_COLUMNS] for t in centre.tickets]
         runs.write_rows(folder / runs.REQUESTS, REQUEST_COLUMNS, rows)
     events = {scenario.ego.id: list(ego_events)} if plan.automated else {}
     if fleet is not None:
@@ -190,6 +191,11 @@ def fleet_outputs(folder: Path, scenario: Scenario, plan: Strategy, ego_events,
     runs.write_rows(folder / runs.FLEET_EVENTS, runs.FLEET_EVENT_COLUMNS, fleet_event_rows(events))
     automated = len(fleet.members) if fleet is not None else 0
     out = fleet_summary(centre, events, rec.end_time, automated + int(plan.automated))
+    service = fleet.in_service_s(rec.end_time) if fleet is not None else 0.0
+    if plan.automated:  # the ego, from its departure to its arrival (or the end)
+        arrival = rec.ego_arrived if rec.ego_arrived is not None else rec.end_time
+        service += max(arrival - scenario.ego.depart, 0.0)
+    out["mean_automated"] = round(service / rec.end_time, 3) if rec.end_time > 0 else 0.0
     if fleet is not None:
         out["kept_human"] = fleet.kept_human
         out["peak_automated"] = fleet.peak + int(plan.automated)

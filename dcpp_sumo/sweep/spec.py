@@ -41,15 +41,6 @@ PLACEMENT_KEY = "placement.lane"
 PATH_KEYS = frozenset({"odd.profile", "network.net", "network.additional", "demand.route_files",
                        "operator.response_time.file"})  # fmt: skip
 """Axis keys whose values are paths (relative to the sweep file)."""
-INDEPENDENT: dict[str, tuple[str, ...]] = {
-    "baseline": ("odd", "operator", "assistance"),
-    "human": ("odd", "operator", "assistance"),
-    "wait": ("odd", "operator", "assistance"),
-    "nominal_reroute": ("odd", "operator"),
-    "dcpp": (),
-}
-"""Strategy → the scenario sections its runs do not depend on (the ODD profile's vehicle
-class excepted: it stays part of every run's identity)."""
 VALIDATE_ALL_BELOW = 200
 """Sweeps with fewer combinations have every combination parsed before anything runs."""
 REPLICATE_KEY = "replicate"
@@ -231,15 +222,20 @@ def _identity_parts(sweep: Sweep) -> dict[str, str]:
     contents = _input_files(sweep.base_doc)
     out = {}
     for strategy in sweep.strategies:
-        part = {k: v for k, v in base.items() if k not in INDEPENDENT[strategy]}
+        part = {k: v for k, v in base.items() if k not in _independent(strategy)}
         part["vehicle_class"] = sweep.base.odd.vehicle_class
-        part["contents"] = {k: v for k, v in contents.items() if k not in INDEPENDENT[strategy]}
+        part["contents"] = {k: v for k, v in contents.items() if k not in _independent(strategy)}
         out[strategy] = _digest(part)
     return out
 
 
+def _independent(strategy: str) -> tuple[str, ...]:
+    """The scenario sections runs of ``strategy`` do not depend on (the registry's)."""
+    return STRATEGIES[strategy].independent_of
+
+
 def _run_id(strategy: str, base: str, params: Sequence[tuple[str, Any]], sweep: Sweep) -> str:
-    skip = INDEPENDENT[strategy]
+    skip = _independent(strategy)
     own = []
     for key, value in params:
         if key.split(".")[0] in skip:
