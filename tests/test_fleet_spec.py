@@ -136,3 +136,23 @@ def test_a_scenario_with_fleet_tables(tmp_path):
             {k: v for k, v in data.items() if k not in fleet.TABLES}, path
         ).resolved()
     )
+
+
+def test_no_obstacle_appears_where_another_stands(tmp_path):
+    """The bundled fleet scenario's process never puts a parked car on the lane of its fixed
+    breakdown while that stands, nor two of its own at once."""
+    from dcpp_sumo.study.scenario import UNTIL_END, load_scenario
+    from tests.conftest import ROOT
+
+    base = load_scenario(ROOT / "scenarios" / "grid_town_fleet.toml")
+    end = base.simulation.end
+    for seed in range(1, 13):
+        scenario = base.with_overrides(seed=seed)
+        by_lane: dict[str, list[tuple[float, float]]] = {}
+        for o in scenario.obstacles:
+            stop = end if o.duration == UNTIL_END else o.begin + o.duration
+            by_lane.setdefault(o.lane, []).append((o.begin, stop))
+        assert sum(o.process is not None for o in scenario.obstacles) > 10
+        for spans in by_lane.values():
+            spans.sort()
+            assert all(a1 >= b0 - 0.15 for (_, b0), (a1, _) in itertools.pairwise(spans)), spans

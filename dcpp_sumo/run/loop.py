@@ -84,12 +84,14 @@ def _parameter_labels(segment_map: SegmentMap, scenario: Scenario, route: Sequen
 
 def simulate(session: SumoSession, scenario: Scenario, loop: AssistanceLoop, ego: AutomatedEgo,
               segment_map: SegmentMap, automated: bool, rec: RunRecord,
-              clock: Any = None, fleet: Fleet | None = None) -> None:  # fmt: skip
+              clock: Any = None, fleet: Fleet | None = None,
+              appearing: Any = None) -> None:  # fmt: skip
     """The simulation loop. ``clock`` (a shared array, when given) holds the simulated time [s]
     of the last completed step, the vehicles running and the index of the ego's phase in
     :data:`PHASES`: the parent process shows them as progress and reads the time when SUMO
     crashes. ``fleet``: the automated vehicles besides the ego (told of departures, arrivals
-    and obstacles, and stepped after the ego)."""
+    and obstacles, and stepped after the ego). ``appearing``: the obstacles inserted while the
+    run goes on (``run.setup.Appearing``), given each step's time."""
     sim = scenario.simulation
     obstacle_ids = {o.id for o in scenario.obstacles}
     obstacle_lane = {o.id: o.lane for o in scenario.obstacles}
@@ -168,11 +170,13 @@ def simulate(session: SumoSession, scenario: Scenario, loop: AssistanceLoop, ego
             watching = _watch(session, ego_id, False, rec)
         if fleet is not None:
             fleet.step(now)
+        if appearing is not None:
+            appearing.step(now)
         remaining = session.remaining()
         if now >= next_beat - 1e-9:
             next_beat += HEARTBEAT_PERIOD
             log.info("t=%.1f s: %d vehicles running or to come", now, remaining)
-        if remaining == 0:
+        if remaining == 0 and not (appearing is not None and appearing.waiting):
             break
     rec.clearance.pause()
     rec.end_time = session.time

@@ -27,6 +27,7 @@ from dcpp_sumo.run.loop import EDGE_COLUMNS, TRAJECTORY_COLUMNS, RunRecord, simu
 from dcpp_sumo.run.setup import (
     AV_TYPE,
     HUMAN_TYPE,
+    Appearing,
     ReplayConfig,
     add_types,
     control_centre,
@@ -87,8 +88,9 @@ def run_strategy(scenario: Scenario, strategy: str, folder: Path, command: Seque
             replay.finish()
             session.add_vehicle(scenario.ego.id, route, scenario.ego.depart, vtype,
                                 depart_lane=str(scenario.ego.depart_lane))  # fmt: skip
-            if placed:
-                place_obstacles(session, scenario)
+            place_obstacles(session, scenario, [o for o in placed if o.process is None])
+            appearing = Appearing(session, segment_map,
+                                  [o for o in placed if o.process is not None], end)  # fmt: skip
             planned = plan.mode == Mode.ASSIST  # only dcpp plans (and loads the planner)
             vehicle = scenario.ego.vtype.planning_vehicle() if planned else None
             ego = AutomatedEgo(
@@ -111,7 +113,7 @@ def run_strategy(scenario: Scenario, strategy: str, folder: Path, command: Seque
                 loop = AssistanceLoop(ego, operator, scenario.assistance, plan.mode)
             sim_started = time.perf_counter()
             simulate(session, scenario, loop, ego, segment_map, plan.automated, rec, clock,
-                      fleet)  # fmt: skip
+                      fleet, appearing)  # fmt: skip
             sim_wall = time.perf_counter() - sim_started
     finally:
         replay.cancel()

@@ -15,7 +15,7 @@ from typing import Any
 from dcpp_sumo.cosim.ego import AV_CLASS
 from dcpp_sumo.cosim.fleet import Fleet
 from dcpp_sumo.cosim.session import SumoSession, sumo_command
-from dcpp_sumo.dcpp.drivable import default_width
+from dcpp_sumo.dcpp.drivable import default_width, lane_obstacle
 from dcpp_sumo.errors import DcppError, ToolError
 from dcpp_sumo.fileio import write_text
 from dcpp_sumo.network.netconvert import sumo_binary
@@ -275,14 +275,65 @@ def add_types(session: SumoSession, types: Mapping[str, Mapping[str, Any]]) -> N
         session.add_type(type_id, **params)
 
 
-def place_obstacles(session: SumoSession, scenario: Scenario) -> None:
-    """Each obstacle is a vehicle inserted at its stop at ``begin``, standing ``duration``."""
-    for o in scenario.obstacles:
-        duration = scenario.simulation.end + 1.0 if o.duration == UNTIL_END else o.duration
-        session.add_vehicle(o.id, [o.edge], depart=o.begin, vtype=f"obstacle_{o.id}",
-                            depart_pos=f"{max(o.pos - 0.5, o.length):g}",
-                            depart_lane=str(o.lane_index))  # fmt: skip
-        session.park(o.id, o.lane, o.pos, duration)
+def _insert_obstacle(session: SumoSession, o, end: float, depart: float) -> None:
+    """Obstacle ``o`` as a vehicle inserted at its stop at ``depart`` [s], standing for its
+    ``duration`` (past the run's ``end`` [s] when it stands until the end)."""
+    duration = end + 1.0 if o.duration == UNTIL_END else o.duration
+    session.add_vehicle(o.id, [o.edge], depart=depart, vtype=f"obstacle_{o.id}",
+                        depart_pos=f"{max(o.pos - 0.5, o.length):g}",
+                        depart_lane=str(o.lane_index))  # fmt: skip
+    session.park(o.id, o.lane, o.pos, duration)
+
+
+def place_obstacles(session: SumoSession, scenario: Scenario, obstacles: Sequence) -> None:
+    """The listed ``[[obstacle]]`` ones: each a vehicle inserted at its stop at ``begin``."""
+    for o in obstacles:
+        _insert_obstacle(session, o, scenario.simulation.end, o.begin)
+
+
+APPEAR_MARGIN = 0.5
+"""[m] Room an appearing obstacle needs around its footprint free of every road user."""
+
+
+class Appearing:
+    """The obstacles of ``[[obstacle_process]]`` tables, inserted while the run goes on: at
+    their ``begin``, or at the first step after it when their place is free of every road user
+    (a parked car does not appear under a vehicle driving by, which SUMO's insertion does not
+    see when the vehicle is off its lane under remote control)."""
+
+    def __init__(self, session: SumoSession, segment_map: SegmentMap, obstacles: Sequence,
+                 end: float) -> None:  # fmt: skip
+        self.session, self.end = session, end
+        self.waiting = sorted(obstacles, key=lambda o: o.begin)
+        self._area = {
+            o.id: lane_obstacle(segment_map, o.lane, o.pos, o.length, o.width).polygon.buffer(
+                APPEAR_MARGIN, join_style="mitre"
+            )
+            for o in obstacles
+        }
+
+    def step(self, now: float) -> None:
+        """Insert the obstacles due by ``now`` [s] whose place is free."""
+        if not self.waiting or self.waiting[0].begin > now + 1e-9:
+            return
+        for o in [o for o in self.waiting if o.begin <= now + 1e-9]:
+            if self._free(self._area[o.id]):
+                _insert_obstacle(self.session, o, self.end, now)
+                self.waiting.remove(o)
+
+    def _free(self, area) -> bool:
+        c = area.centroid
+        x0, y0, x1, y1 = area.bounds
+        reach = 0.5 * ((x1 - x0) ** 2 + (y1 - y0) ** 2) ** 0.5 + NEIGHBOUR_REACH
+        around = self.session.neighbours((c.x, c.y), reach)
+        if any(v.footprint().intersects(area) for v in around):
+            return False
+        return not any(p.intersects(area) for p in self.session.persons((c.x, c.y), reach))
+
+
+NEIGHBOUR_REACH = 10.0
+"""[m] Beyond the half-diagonal of an obstacle's place: vehicles whose front is farther cannot
+reach into it (a vehicle's length is below this)."""
 
 
 def ego_route(session: SumoSession, scenario: Scenario, vtype: str) -> list[str]:

@@ -274,10 +274,13 @@ def obstacle_events(
     end: float,
     seed: int,
     taken: Sequence[str] = (),
+    occupied: dict[str, list[tuple[float, float]]] | None = None,
 ) -> list[ProcessObstacle]:
     """The obstacles process ``index`` puts into a run of ``end`` [s]: Poisson arrival times,
-    each on a lane drawn uniformly from the qualifying ones that no obstacle of the process
-    occupies at that time (skipped when every lane is taken). Ids ``proc<index>_<n>``."""
+    each on a lane drawn uniformly from the qualifying ones where no other obstacle stands
+    during its time (``occupied``: lane → (begin, end) [s] of the obstacles there already, the
+    listed ones and other processes'; the new ones are added to it); skipped when every lane
+    is taken. Ids ``proc<index>_<n>``."""
     from dcpp_sumo.study.placement import qualifying_lanes
 
     lanes = sorted(qualifying_lanes(net, vclass, process.where, process.length),
@@ -285,7 +288,7 @@ def obstacle_events(
     if not lanes:
         return []
     rng = np.random.default_rng(seed + PROCESS_SEED_OFFSET * (index + 1))
-    busy: dict[str, float] = {}  # lane → until
+    occupied = {} if occupied is None else occupied
     out: list[ProcessObstacle] = []
     t = 0.0
     while True:
@@ -293,11 +296,13 @@ def obstacle_events(
         if t >= end:
             return out
         duration = max(float(process.duration.sample(rng)), 1.0)
-        free = [p for p in lanes if busy.get(p.lane, -1.0) <= t]
+        stop = t + duration
+        free = [p for p in lanes
+                if all(b <= t or a >= stop for a, b in occupied.get(p.lane, ()))]  # fmt: skip
         if not free:
             continue
         place = free[int(rng.integers(len(free)))]
-        busy[place.lane] = t + duration
+        occupied.setdefault(place.lane, []).append((t, stop))
         name = f"proc{index}_{len(out)}"
         if name in taken:
             raise ValueError(f"obstacle id {name} is taken")

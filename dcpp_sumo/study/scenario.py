@@ -250,7 +250,7 @@ class Scenario:
             listed = tuple(o for o in obstacles if o.process is None)
             obstacles = listed + _process_obstacles(
                 self.fleet, _cached_net(self.network.net), self.odd.vehicle_class,
-                sim, [EGO_SUMO_ID, self.ego.id, *(o.id for o in listed)],
+                sim, [EGO_SUMO_ID, self.ego.id, *(o.id for o in listed)], listed,
             )  # fmt: skip
         if strategies is not None:
             names = [strategies] if isinstance(strategies, str) else list(strategies)
@@ -705,14 +705,19 @@ def _obstacles(
 
 
 def _process_obstacles(setup: fleet.FleetSetup, net: NetRecord, vclass: str,
-                       simulation: SimulationSpec,
-                       taken: Sequence[str]) -> tuple[ObstacleSpec, ...]:  # fmt: skip
+                       simulation: SimulationSpec, taken: Sequence[str],
+                       listed: Sequence[ObstacleSpec]) -> tuple[ObstacleSpec, ...]:  # fmt: skip
     """The obstacles the ``[[obstacle_process]]`` tables put into a run (seeded with the
-    simulation's seed)."""
+    simulation's seed), never on a lane while another obstacle stands there (the ``listed``
+    ones, or another process's)."""
+    occupied: dict[str, list[tuple[float, float]]] = {}
+    for o in listed:
+        until = simulation.end if o.duration == UNTIL_END else o.begin + o.duration
+        occupied.setdefault(o.lane, []).append((o.begin, until))
     out = []
     for i, process in enumerate(setup.processes):
         for e in fleet.obstacle_events(process, i, net, vclass, simulation.end,
-                                       simulation.seed, taken):  # fmt: skip
+                                       simulation.seed, taken, occupied):  # fmt: skip
             out.append(ObstacleSpec(e.id, e.lane, e.pos, e.length, e.width, e.begin,
                                     e.duration, e.kind, process=i))  # fmt: skip
     return tuple(out)
@@ -810,7 +815,8 @@ def parse_scenario(data: Mapping[str, Any], source: str | Path) -> Scenario:
         network=network,
         demand=_demand(data, base, end, src),
         ego=ego,
-        obstacles=listed + _process_obstacles(setup, net, profile.vehicle_class, simulation, taken),
+        obstacles=listed
+        + _process_obstacles(setup, net, profile.vehicle_class, simulation, taken, listed),
         assistance=_assistance(data, src),
         odd=profile,
         operator=_operator(data, base, src),
