@@ -17,6 +17,7 @@ reads the networks by file name.
 
 from __future__ import annotations
 
+import os
 from importlib import resources
 from pathlib import Path
 
@@ -103,3 +104,16 @@ def scenario(name: str) -> Path:
 def sweep(name: str) -> Path:
     """The bundled sweep ``name`` (``sweeps/<name>.toml``)."""
     return _find("sweeps", name)
+
+
+def cache_root() -> Path:
+    """Where the caches are (prepared nets, generated demand, segment maps, net records):
+    ``$DCPP_SUMO_CACHE`` (read when used, so setting it after import takes effect), else
+    ``~/.cache/dcpp_sumo``."""
+    return Path(os.environ.get("DCPP_SUMO_CACHE", Path.home() / ".cache" / "dcpp_sumo"))
+
+
+def net_cache() -> Path:
+    """The records of the nets scenario validation has read (``sumo_reader.read_net``), by
+    net content and reader code."""
+    return cache_root() / "nets"

@@ -36,12 +36,9 @@ Attributes of a lane (several may hold; "the ego" is :data:`EGO_CLASS`, the pass
 
 from __future__ import annotations
 
-import hashlib
-import io
 import itertools
 import logging
 import math
-import pickle
 import sys
 from collections import defaultdict
 from collections.abc import Iterable, Iterator, Mapping
@@ -55,9 +52,8 @@ import shapely
 from shapely.geometry import LineString, MultiPolygon, Polygon
 from shapely.geometry.base import BaseGeometry
 
-from dcpp_sumo import fileio
 from dcpp_sumo.errors import InputError, NetworkFileError, located
-from dcpp_sumo.network import geo, sumo_reader
+from dcpp_sumo.network import cache, geo, sumo_reader
 from dcpp_sumo.network import geometry as geom
 from dcpp_sumo.network.geo import NetProjection, projection_of
 from dcpp_sumo.network.sumo_reader import (
@@ -743,15 +739,9 @@ def _code_digest() -> bytes:
     repairs)."""
     global _code
     if _code is None:
-        h = hashlib.sha256()
-        for module in (sys.modules[__name__], sumo_reader, geom, geo):
-            try:
-                h.update(Path(module.__file__).read_bytes())
-            except (OSError, TypeError):  # no source file: the module's name stands for it
-                h.update(module.__name__.encode())
-        h.update(" ".join(sorted(ALL_CLASSES)).encode())
-        h.update(f"{shapely.__version__} {shapely.geos_version_string}".encode())
-        _code = h.digest()
+        extra = " ".join(sorted(ALL_CLASSES))
+        extra += f"{shapely.__version__} {shapely.geos_version_string}"
+        _code = cache.code_digest((sys.modules[__name__], sumo_reader, geom, geo), extra)
     return _code
 
 
@@ -759,37 +749,26 @@ def cache_key(net_path: Path, additional: Iterable[Path], off_road_width: float)
     """The key a map is cached under: the content of the net and of each additional file (in
     order), ``off_road_width`` and :func:`_code_digest` (hex). InputError when a file cannot
     be read."""
-    h = hashlib.sha256(f"{CACHE_FORMAT} {off_road_width!r}".encode())
-    h.update(_code_digest())
-    for path in (net_path, *additional):
-        data = fileio.read_input_bytes(path, sumo_reader.MAX_XML_BYTES)
-        h.update(len(data).to_bytes(8, "little"))
-        h.update(data)
-    return h.hexdigest()
+    return cache.content_key((net_path, *additional), _code_digest(),
+                             f"{CACHE_FORMAT} {off_road_width!r}",
+                             sumo_reader.MAX_XML_BYTES)  # fmt: skip
 
 
 def _cached_segment_map(net_path: Path, additional: list[Path], off_road_width: float,
-                        cache: Path) -> SegmentMap:  # fmt: skip
-    """The map from ``cache`` when a file there has its key; else built and stored there. A
-    cache file that cannot be read (truncated, corrupted, another layout) is rebuilt; one that
-    cannot be written is only a warning."""
+                        folder: Path) -> SegmentMap:  # fmt: skip
+    """The map from ``folder`` when a file there has its key; else built and stored there
+    (:func:`.cache.cached`)."""
     try:
         key = cache_key(net_path, additional, off_road_width)
     except InputError:  # the reader names the file and the problem
         return load_segment_map(net_path, additional, off_road_width)
-    path = cache / f"{net_path.name.split('.')[0]}-{key[:20]}.segments"
-    if path.is_file():
-        try:
-            return decode_segment_map(path.read_bytes(), key, str(net_path))
-        except Exception as exc:  # whatever a damaged file does to the decoder: rebuild it
-            log.warning("%s: unreadable cached segment map, rebuilt (%s)", path, exc)
-    segment_map = load_segment_map(net_path, additional, off_road_width)
-    try:
-        with fileio.atomic_path(path) as tmp:
-            tmp.write_bytes(encode_segment_map(segment_map, key))
-    except OSError as exc:
-        log.warning("%s: segment map not cached: %s", path, exc)
-    return segment_map
+    return cache.cached(
+        folder / f"{net_path.name.split('.')[0]}-{key[:20]}.segments",
+        lambda: load_segment_map(net_path, additional, off_road_width),
+        lambda segment_map: encode_segment_map(segment_map, key),
+        lambda data: decode_segment_map(data, key, str(net_path)),
+        "segment map", log,
+    )  # fmt: skip
 
 
 def encode_segment_map(segment_map: SegmentMap, key: str) -> bytes:
@@ -821,30 +800,14 @@ def encode_segment_map(segment_map: SegmentMap, key: str) -> bytes:
         "skipped": segment_map.skipped,
         "location": (loc.net_offset, loc.conv_boundary, loc.proj),
     }
-    payload = pickle.dumps(state, protocol=pickle.HIGHEST_PROTOCOL)
-    digest = hashlib.sha256(payload).hexdigest()
-    return CACHE_MAGIC + f"{key}\n{digest}\n".encode() + payload
-
-
-class _PlainData(pickle.Unpickler):
-    """Unpickles builtin data only: a cache file can never name a class or a function."""
-
-    def find_class(self, module: str, name: str):
-        raise pickle.UnpicklingError(f"{module}.{name}: not plain data")
+    return cache.encode(CACHE_MAGIC, key, state)
 
 
 def decode_segment_map(data: bytes, key: str, source: str) -> SegmentMap:
     """The map of a cache file made by :func:`encode_segment_map` under ``key`` (its net now
     read from ``source``). ValueError (or another exception of the decoder) when the file is
     not that: another key, a damaged payload, another layout."""
-    head, _, rest = data.partition(b"\n")
-    found_key, _, rest = rest.partition(b"\n")
-    digest, _, payload = rest.partition(b"\n")
-    if head + b"\n" != CACHE_MAGIC or found_key.decode() != key:
-        raise ValueError("not the cached map of these files")
-    if hashlib.sha256(payload).hexdigest() != digest.decode():
-        raise ValueError("damaged (checksum)")
-    state = _PlainData(io.BytesIO(payload)).load()
+    state = cache.decode(CACHE_MAGIC, data, key)
     if tuple(state["fields"]) != _SEGMENT_FIELDS:
         raise ValueError("another layout")
     shapes = shapely.from_wkb(state["wkb"])

@@ -11,11 +11,13 @@ from __future__ import annotations
 import functools
 import gzip
 import io
+import logging
 import math
+import sys
 import xml.etree.ElementTree as ET
 import zlib
 from collections.abc import Iterable, Iterator
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 
 import numpy as np
@@ -23,6 +25,9 @@ from sumolib.net.lane import SUMO_VEHICLE_CLASSES, get_allowed
 
 from dcpp_sumo import fileio
 from dcpp_sumo.errors import InputError, NetworkFileError, located
+from dcpp_sumo.network import cache as cache_mod
+
+log = logging.getLogger(__name__)
 
 ALL_CLASSES = frozenset(SUMO_VEHICLE_CLASSES)
 DEFAULT_LANE_WIDTH = 3.2
@@ -327,8 +332,13 @@ def _lane_types(edge_type: str | None) -> list[str]:
     return edge_type.split("|")
 
 
-def read_net(path: str | Path) -> NetRecord:
+def read_net(path: str | Path, cache: str | Path | None = None) -> NetRecord:
     """Read a SUMO network (``.net.xml`` or ``.net.xml.gz``) into a :class:`NetRecord`.
+
+    ``cache``: a folder where the record is kept under the hash of the net's content and of
+    this module's code (:mod:`.cache`), and read from while they are unchanged (the 2,750
+    lanes of Doerpfeldstr: ~15 ms instead of ~100 ms; scenario validation reads the net of
+    every scenario it checks).
 
     Raises
     ------
@@ -336,6 +346,19 @@ def read_net(path: str | Path) -> NetRecord:
         Missing, unreadable, malformed or not a SUMO net.
     """
     path = Path(path)
+    if cache is not None:
+        try:
+            key = cache_mod.content_key((path,), _code_digest(), f"{NET_CACHE_FORMAT}",
+                                        MAX_XML_BYTES)  # fmt: skip
+        except InputError:
+            return read_net(path)  # raises, naming the file and the problem
+        return cache_mod.cached(
+            Path(cache) / f"{path.name.split('.')[0]}-{key[:20]}.net",
+            lambda: read_net(path),
+            lambda net: cache_mod.encode(NET_CACHE_MAGIC, key, _net_state(net)),
+            lambda data: _net_of(cache_mod.decode(NET_CACHE_MAGIC, data, key), str(path)),
+            "net record", log,
+        )  # fmt: skip
     root = _parse(path, "net")
     edges: dict[str, EdgeRecord] = {}
     lanes: dict[str, LaneRecord] = {}
@@ -361,6 +384,104 @@ def read_net(path: str | Path) -> NetRecord:
         for j in root.iter("junction")
     }
     return NetRecord(str(path), _location(root, path), edges, lanes, connections, junctions)
+
+
+# --- the cache of net records ----------------------------------------------------------------
+
+NET_CACHE_FORMAT = 1
+"""Version of the cached records' layout (part of the key)."""
+NET_CACHE_MAGIC = b"dcpp_sumo net record\n"
+_LANE_FIELDS = tuple(f.name for f in fields(LaneRecord))
+_LANE_ARRAYS = ("shape", "outline")
+_code: bytes | None = None
+
+
+def _code_digest() -> bytes:
+    """Hash of what a record is made by: this module's source and the vehicle classes."""
+    global _code
+    if _code is None:
+        _code = cache_mod.code_digest((sys.modules[__name__],), " ".join(sorted(ALL_CLASSES)))
+    return _code
+
+
+def _net_state(net: NetRecord) -> dict:
+    """``net`` as plain data: records as tuples, every point array into one float64 buffer
+    (``points``: the point count of each array in order, -1 for a missing outline)."""
+    arrays: list[np.ndarray] = []
+    counts: list[int] = []
+
+    def put(array: np.ndarray | None) -> None:
+        counts.append(-1 if array is None else len(array))
+        if array is not None:
+            arrays.append(np.asarray(array, dtype=np.float64).reshape(-1, 2))
+
+    lanes = []
+    for lane in net.lanes.values():
+        row = []
+        for name in _LANE_FIELDS:
+            if name in _LANE_ARRAYS:
+                put(getattr(lane, name))
+                row.append(None)
+            else:
+                row.append(getattr(lane, name))
+        lanes.append(tuple(row))
+    junctions = []
+    for j in net.junctions.values():
+        put(j.shape)
+        junctions.append((j.id, j.type))
+    buffer = np.concatenate(arrays).tobytes() if arrays else b""
+    loc = net.location
+    edges = [(e.id, e.from_node, e.to_node, e.function, e.type, e.lanes)
+             for e in net.edges.values()]  # fmt: skip
+    return {
+        "lane_fields": _LANE_FIELDS,
+        "location": (loc.net_offset, loc.conv_boundary, loc.proj),
+        "edges": edges,
+        "lanes": lanes,
+        "connections": [(c.from_lane, c.to_lane, c.via, c.direction) for c in net.connections],
+        "junctions": junctions,
+        "points": counts,
+        "buffer": buffer,
+    }
+
+
+def _net_of(state: dict, path: str) -> NetRecord:
+    """The record of :func:`_net_state`'s data (read from ``path``)."""
+    if tuple(state["lane_fields"]) != _LANE_FIELDS:
+        raise ValueError("another layout")
+    points = np.frombuffer(state["buffer"], dtype=np.float64).reshape(-1, 2).copy()
+    counts = iter(state["points"])
+    start = 0
+
+    def take() -> np.ndarray | None:
+        nonlocal start
+        n = next(counts)
+        if n < 0:
+            return None
+        start += n
+        return points[start - n : start]
+
+    at = {name: i for i, name in enumerate(_LANE_FIELDS)}
+    lanes: dict[str, LaneRecord] = {}
+    for row in state["lanes"]:
+        values = dict(zip(_LANE_FIELDS, row, strict=True))
+        for name in _LANE_ARRAYS:
+            values[name] = take()
+        lanes[row[at["id"]]] = LaneRecord(**values)
+    junctions = {}
+    for jid, jtype in state["junctions"]:
+        junctions[jid] = JunctionRecord(jid, jtype, take())  # type: ignore[arg-type]
+    if start != len(points) or next(counts, None) is not None:
+        raise ValueError("the point arrays do not add up")
+    offset, boundary, proj = state["location"]
+    return NetRecord(
+        path=path,
+        location=Location(tuple(offset), tuple(boundary), proj),
+        edges={e[0]: EdgeRecord(*e) for e in state["edges"]},
+        lanes=lanes,
+        connections=tuple(ConnectionRecord(*c) for c in state["connections"]),
+        junctions=junctions,
+    )
 
 
 def _connections(elems: Iterable[ET.Element]) -> Iterator[ConnectionRecord]:

@@ -23,6 +23,7 @@ from dcpp_sumo.network.prepare import prepared_net
 from dcpp_sumo.network.segments import SegmentMap
 from dcpp_sumo.operators import remote_operator as ro
 from dcpp_sumo.operators.control_centre import ControlCentre, Link
+from dcpp_sumo.resources import cache_root
 from dcpp_sumo.run import demand
 from dcpp_sumo.run import folder as runs
 from dcpp_sumo.run.strategies import Strategy
@@ -43,12 +44,6 @@ AV_STANDING_GAP = 12.0
 SSM_OPTIONS = ["--device.ssm.measures", "TTC DRAC PET", "--device.ssm.thresholds", "3.0 3.0 2.0"]
 REPLAY_PREFIX = "replay-"
 """``sumo -c sumo.sumocfg`` writes its outputs with this prefix (the run's own stay intact)."""
-
-
-def cache_root() -> Path:
-    """Where prepared nets and generated demand are kept: ``$DCPP_SUMO_CACHE`` (read when
-    used, so setting it after import takes effect), else ``~/.cache/dcpp_sumo``."""
-    return Path(os.environ.get("DCPP_SUMO_CACHE", Path.home() / ".cache" / "dcpp_sumo"))
 
 
 def prepared_cache() -> Path:

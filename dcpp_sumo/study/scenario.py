@@ -470,12 +470,13 @@ def _stamp(path: Path) -> tuple:
 
 
 def _cached_net(path: Path) -> NetRecord:
-    """read_net, reusing the record while the file is unchanged (same mtime and size)."""
+    """read_net, reusing the record while the file is unchanged (same mtime and size), and
+    through the disk cache of records (``resources.net_cache``: by content) the first time."""
     key = _stamp(path)
     if key not in _NET_CACHE:
         if len(_NET_CACHE) >= NET_CACHE_SIZE:
             _NET_CACHE.pop(next(iter(_NET_CACHE)))
-        _NET_CACHE[key] = read_net(path)
+        _NET_CACHE[key] = read_net(path, cache=resources.net_cache())
     return _NET_CACHE[key]
 
 
