@@ -18,14 +18,12 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from dcpp_sumo import __version__
+from dcpp_sumo.console import RunProgress, paired_table, rows_table
 from dcpp_sumo.errors import DcppError, InputError, located
 from dcpp_sumo.run import strategies as registry
 
 log = logging.getLogger("dcpp_sumo")
 
-DEMO_SCENARIO = "two_way_single"
-"""The bundled scenario of ``demo`` (:func:`dcpp_sumo.resources.scenario`): a car parked in the
-only eastbound lane of a two-way street, where the drivers behind a waiting ego cannot pass."""
 MIN_RESOLUTION, MAX_RESOLUTION = 0.05, 1.0
 """Occupancy grid cell sizes ``plan --resolution`` accepts [m]."""
 MAX_SEED = 2**32 - 1
@@ -93,22 +91,9 @@ def _load(args: argparse.Namespace):
     return load_segment_map(args.net, args.additional, off_road_width=args.off_road_width)
 
 
-def network_info(segment_map) -> dict:
-    """The summary printed by ``network info --json`` (documented in docs/network.md)."""
-    return {
-        "net": segment_map.source,
-        "segments": len(segment_map),
-        "by_kind": segment_map.count_by_kind(),
-        "by_attribute": segment_map.count_by_attribute(),
-        "solid_line_sides": segment_map.solid_line_sides,
-        "opposite_lanes": len(segment_map.opposite),
-        "skipped": len(segment_map.skipped),
-        "projected": segment_map.projection is not None,
-        "bounds": [round(v, 2) for v in segment_map.bounds],
-    }
-
-
 def cmd_info(args: argparse.Namespace) -> int:
+    from dcpp_sumo.network.export import network_info
+
     info = network_info(_load(args))
     if args.json:
         print(json.dumps(info, indent=2))
@@ -123,23 +108,6 @@ def cmd_info(args: argparse.Namespace) -> int:
     return 0
 
 
-def convert(segment_map, out_dir: Path, lanelet2: bool, force: bool) -> list[Path]:
-    """Write segments.geojson, info.json (and lanelet2.osm) into ``out_dir``."""
-    from dcpp_sumo.fileio import check_writable, write_json
-    from dcpp_sumo.network.geojson import write_geojson
-
-    names = ["segments.geojson", "info.json"] + (["lanelet2.osm"] if lanelet2 else [])
-    for name in names:
-        check_writable(out_dir / name, force)
-    written = [write_geojson(segment_map, out_dir / "segments.geojson")]
-    written.append(write_json(out_dir / "info.json", network_info(segment_map)))
-    if lanelet2:
-        from dcpp_sumo.network.lanelet2_export import export_lanelet2
-
-        written.append(Path(export_lanelet2(segment_map, out_dir / "lanelet2.osm").path))
-    return written
-
-
 def _check_out_folder(path: Path | None, option: str) -> None:
     """An output folder option must not name an existing file (nor a folder in a file)."""
     if path is None:
@@ -152,6 +120,8 @@ def _check_out_folder(path: Path | None, option: str) -> None:
 
 
 def cmd_convert(args: argparse.Namespace) -> int:
+    from dcpp_sumo.network.export import convert
+
     _check_out_folder(args.output, "-o")
     for path in convert(_load(args), args.output, args.lanelet2, args.force):
         print(path)
@@ -407,6 +377,12 @@ def cmd_plan(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_demo(args: argparse.Namespace) -> int:
+    from dcpp_sumo.demo import run_demo
+
+    return run_demo(args.out)
+
+
 def cmd_prepare(args: argparse.Namespace) -> int:
     from dcpp_sumo.fileio import check_writable
     from dcpp_sumo.network.prepare import prepare_net
@@ -416,224 +392,12 @@ def cmd_prepare(args: argparse.Namespace) -> int:
     return 0
 
 
-DEMO_STANDSTILL_GAP = 2.5
-"""[m] between the ego's front and the obstacle in the demo's candidates picture when the
-simulated ego never asked for assistance (SUMO's default minGap)."""
-
-
-def _demo_start(dcpp_run: Path):
-    """Where the simulated ego stood when it asked for candidates (the first round): its
-    front on its lane and its centre pose; None when it never asked."""
-    from dcpp_sumo.dcpp import routing
-    from dcpp_sumo.dcpp.planning import Pose
-    from dcpp_sumo.run import folder as runs
-
-    events = runs.read_events(dcpp_run)
-    asked = events[events["kind"] == "candidates_ready"]["time"]
-    if asked.empty:
-        return None
-    track = runs.read_trajectory(dcpp_run)
-    row = track.iloc[(track["time"] - asked.iloc[0]).abs().argmin()]
-    return routing.Location(row["lane"], float(row["pos"])), Pose(row["x"], row["y"], row["yaw"])
-
-
-def _demo_candidates(segment_map, scenario, dcpp_run: Path):
-    """FindPathCandidates for the demo scenario's own scene: its obstacles, its ego's vehicle
-    type and ODD profile, the ego where the dcpp run stopped it; without the traffic around."""
-    from dcpp_sumo.dcpp import candidates, drivable, routing
-
-    profile = scenario.odd
-    obstacles = [
-        drivable.lane_obstacle(segment_map, o.lane, o.pos, o.length, o.width, o.kind)
-        for o in scenario.obstacles
-    ]
-    first = scenario.obstacles[0]
-    start = _demo_start(dcpp_run)
-    ego, pose = start or (
-        routing.Location(first.lane, first.pos - first.length - DEMO_STANDSTILL_GAP),
-        None,
-    )
-    lanes = routing.straight_ahead(segment_map, first.lane, first.pos + profile.target_distance)
-    target = routing.target_past(segment_map, lanes, first.lane, first.pos, profile.target_distance)
-    vehicle = scenario.ego.vtype.planning_vehicle()
-    return candidates.find_path_candidates(
-        segment_map, obstacles, profile, ego, target, vehicle=vehicle,
-        seed=scenario.simulation.seed, start_pose=pose,
-    )  # fmt: skip
-
-
-def _demo_report(out: Path) -> tuple[Path, str]:
-    """The traffic-impact report of the demo's runs, its files in ``out`` beside the demo's
-    own; (the path of report.html, the headline). Written once the runs are in place, so that
-    the report names their folder as it stays."""
-    from dcpp_sumo.report.document import build_report
-
-    folder = build_report(out / "runs", out / "report", ("html", "md"))
-    for item in sorted(folder.iterdir()):
-        if (out / item.name).exists():
-            raise DcppError(f"{out / item.name}: the report would replace a file of the demo")
-        item.rename(out / item.name)
-    folder.rmdir()
-    lines = (out / "report.md").read_text(encoding="utf-8").splitlines()
-    headline = next(line for line in lines if line.strip() and not line.startswith("#"))
-    return out / "report.html", headline
-
-
-def cmd_demo(args: argparse.Namespace) -> int:
-    from dcpp_sumo import resources
-    from dcpp_sumo.dcpp import candidates, odd
-    from dcpp_sumo.fileio import atomic_dir, write_json
-    from dcpp_sumo.network.segments import load_segment_map
-    from dcpp_sumo.report.plotting import modification_label, plot_candidates, plot_odd_map
-    from dcpp_sumo.run.paired import run_paired
-    from dcpp_sumo.study.scenario import load_scenario
-
-    out: Path = args.out
-    if out.exists() and not (out / "demo.json").exists():
-        raise InputError(f"{out}: exists and is not a demo folder (choose another --out)")
-    scenario = load_scenario(resources.scenario(DEMO_SCENARIO))
-    network = scenario.network.net.parent.name
-    segment_map = load_segment_map(scenario.network.net, scenario.network.additional)
-    with atomic_dir(out, replace=True) as tmp:
-        convert(segment_map, tmp, lanelet2=True, force=False)
-        plot_odd_map(
-            segment_map,
-            odd_classes(segment_map, None),
-            tmp / "nominal_odd.png",
-            title=f"{network} — nominal ODD",
-        )
-        print(f"demo: simulating {DEMO_SCENARIO} with every strategy in SUMO ...", flush=True)
-        paired = run_paired(
-            scenario, tmp / "runs", ["dcpp-sumo", "demo"], workers=os.cpu_count() or 1
-        )
-        print("demo: the operator's candidates where the simulated ego stopped ...", flush=True)
-        result = _demo_candidates(segment_map, scenario, tmp / "runs" / "dcpp")
-        write_json(tmp / "candidates.json", candidates.to_json(result))
-        plot_candidates(
-            segment_map,
-            odd.classify(segment_map, scenario.odd),
-            result,
-            tmp / "candidates.png",
-            title=f"{DEMO_SCENARIO} — the operator's candidates ({scenario.odd.name} ODD)",
-        )
-        write_json(
-            tmp / "demo.json",
-            {"command": "demo", "scenario": DEMO_SCENARIO, "network": network,
-             "version": __version__},
-        )  # fmt: skip
-    print("demo: the traffic-impact report of the runs ...", flush=True)
-    report, headline = _demo_report(out)
-    info = network_info(segment_map)
-    print(
-        f"demo: {network}: {info['segments']} segments "
-        f"({info['by_attribute']['sidewalk']} sidewalk, "
-        f"{info['by_attribute']['bus_stop']} bus stop, "
-        f"{info['by_attribute']['parking']} parking), {info['opposite_lanes']} opposite lanes"
-    )
-    for c in result.candidates:
-        mods = ", ".join(modification_label(m) for m in c.odd_modifications) or "nominal ODD"
-        star = " (recommended)" if c.recommended else ""
-        length = c.cost_terms["length"]
-        print(f"demo: candidate {c.rank}{star}: cost {c.cost:.1f}, {length:.1f} m, {mods}")
-    print(f"demo: {scenario.description}")
-    for line in paired_table(paired):
-        print(f"demo: {line}")
-    print(
-        f"demo: wrote {out}/ (segments.geojson, lanelet2.osm, info.json, nominal_odd.png, "
-        "candidates.json, candidates.png, runs/ with one run folder per strategy and "
-        "paired.json, the report: report.html, report.md, PNGs, tables/)"
-    )
-    print(f"demo: report: {report}")
-    print(f"demo: {headline}")
-    failed = sum(1 for e in paired["strategies"].values() if e["status"] == "failed")
-    return 3 if failed else 0
-
-
-def _modifications_text(mods: list[dict]) -> str:
-    """``sidewalk 24 m, solid_line ×2`` (metres on areas, crossings of lines)."""
-    parts = [
-        f"{m['parameter']} {m['length_m']:.0f} m" if m["length_m"] > 0
-        else f"{m['parameter']} ×{m['count']}"
-        for m in mods
-    ]  # fmt: skip
-    return ", ".join(parts) or "-"
-
-
-def _seconds(value: float | None) -> str:
-    return "-" if value is None else f"{value:.1f}"
-
-
-def paired_table(paired: dict) -> list[str]:
-    """The per-strategy lines ``run`` and ``demo`` print (ego, traffic vs baseline, safety)."""
-    head = ("strategy", "status", "ego blocked s", "ego resolved s", "traffic loss s",
-            "vs baseline s", "affected", "ODD modifications", "collisions",
-            "teleports")  # fmt: skip
-    rows = [head]
-    for name, entry in paired["strategies"].items():
-        if "traffic" not in entry:
-            rows.append((name, entry["status"], *["-"] * 7, entry.get("error") or ""))
-            continue
-        ego, traffic, diff = entry["ego"], entry["traffic"], entry.get("vs_baseline") or {}
-        rows.append((
-            name, entry["status"], _seconds(ego["blocked_s"]), _seconds(ego["resolution_s"]),
-            f"{traffic['time_loss_s']:.0f}", _seconds(diff.get("time_loss_diff_s")),
-            str(diff.get("affected", "-")), _modifications_text(ego["odd_modifications"]),
-            str(traffic["collisions"]), str(traffic["teleports"]),
-        ))  # fmt: skip
-    widths = [max(len(str(r[i])) for r in rows) for i in range(len(head))]
-    return [
-        "  ".join(str(c).ljust(w) for c, w in zip(r, widths, strict=True)).rstrip() for r in rows
-    ]
-
-
 def _scenario_for_run(args: argparse.Namespace):
     from dcpp_sumo.study.scenario import load_scenario
 
     scenario = load_scenario(args.scenario)
     strategies = args.strategy or None
     return scenario.with_overrides(seed=args.seed, strategies=strategies)
-
-
-class RunProgress:
-    """The progress of running runs on stderr: one line kept up to date on a terminal, else a
-    line each time a run passes another :data:`STEP_PERCENT` % of its simulated time."""
-
-    STEP_PERCENT = 10
-
-    def __init__(self, end: float, stream=None) -> None:
-        import threading
-
-        self.end = end
-        self.stream = stream or sys.stderr
-        self.live = self.stream.isatty()
-        self.state: dict[str, tuple[float, int, object]] = {}
-        self.shown: dict[str, int] = {}
-        self.lock = threading.Lock()
-
-    def watch(self, strategy: str, now: float, running: int, phase) -> None:
-        """A run's simulated time [s], vehicles in the network and the ego's phase."""
-        with self.lock:
-            self.state[strategy] = (now, running, phase)
-            percent = int(100 * min(now / self.end, 1.0)) if self.end > 0 else 100
-            if self.live:
-                parts = [f"{s} {int(100 * min(t / self.end, 1.0))} % ({n} vehicles"
-                         + (f", ego {p}" if p is not None else "") + ")"
-                         for s, (t, n, p) in self.state.items()]  # fmt: skip
-                self.stream.write("\r\x1b[Krun: " + " | ".join(parts))
-                self.stream.flush()
-            elif percent // self.STEP_PERCENT > self.shown.get(strategy, 0):
-                self.shown[strategy] = percent // self.STEP_PERCENT
-                ego = f", ego {phase}" if phase is not None else ""
-                print(f"run: {strategy}: {percent} % (t = {now:.0f} of {self.end:.0f} s, "
-                      f"{running} vehicles{ego})", file=self.stream, flush=True)  # fmt: skip
-
-    def done(self, strategy: str) -> None:
-        """A run has ended: its line goes (the terminal's line is rewritten by the others)."""
-        with self.lock:
-            self.state.pop(strategy, None)
-            if self.live:
-                self.stream.write("\r\x1b[K")
-                self.stream.flush()
 
 
 def cmd_run(args: argparse.Namespace) -> int:
@@ -721,13 +485,6 @@ FAILED_RUNS_EXIT = 100
 DRY_RUN_ROWS = 10
 
 
-def _rows_table(rows: list[dict]) -> list[str]:
-    keys = list(dict.fromkeys(k for r in rows for k in r))
-    cells = [keys] + [[str(r.get(k, "")) for k in keys] for r in rows]
-    widths = [max(len(c[i]) for c in cells) for i in range(len(keys))]
-    return ["  ".join(c.ljust(w) for c, w in zip(r, widths, strict=True)).rstrip() for r in cells]
-
-
 def cmd_sweep(args: argparse.Namespace) -> int:
     from dcpp_sumo.sweep import execute, spec
 
@@ -738,7 +495,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         shared = len(specs) - len(unique)
         print(f"sweep: {sweep.name}: {len(specs)} runs ({len(unique)} to simulate, {shared} "
               f"shared), strategies {', '.join(sweep.strategies)}")  # fmt: skip
-        for line in _rows_table(list(spec.iter_rows(sweep, specs[:DRY_RUN_ROWS]))):
+        for line in rows_table(list(spec.iter_rows(sweep, specs[:DRY_RUN_ROWS]))):
             print(line)
         if len(specs) > DRY_RUN_ROWS:
             print(f"... and {len(specs) - DRY_RUN_ROWS} more")

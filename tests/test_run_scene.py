@@ -10,7 +10,7 @@ import pandas as pd
 import pytest
 import sumolib
 
-from dcpp_sumo.cli import RunProgress
+from dcpp_sumo.console import RunProgress
 from dcpp_sumo.cosim import scene
 from dcpp_sumo.run import folder as runs
 from dcpp_sumo.run import loop, process
