@@ -1,70 +1,126 @@
-"""Algorithm 1 in real SUMO: an automated ego blocked by a parked car, the remote operator,
-the manoeuvre through the oncoming lane with gap checks, and the traffic around."""
+"""The runner's simulation loop (:func:`dcpp_sumo.run.loop.simulate`) in real SUMO, checked
+against SUMO's own outputs of the same run.
+
+The scenario is the bundled two_way_single (a car parked in the only eastbound lane, followers
+and oncoming traffic from randomTrips) with an operator who answers after exactly 4 s and a car
+that leaves after 250 s, so that the run ends before ``simulation.end`` when the last vehicle
+has left. One dcpp run, through the real set-up, loop and summary, in its own process.
+"""
 
 from __future__ import annotations
 
+import xml.etree.ElementTree as ET
+
+import numpy as np
+import pandas as pd
 import pytest
 
-from dcpp_sumo.cosim.assistance import AssistanceConfig, AssistanceLoop
-from dcpp_sumo.cosim.ego import AutomatedEgo
-from dcpp_sumo.cosim.session import EGO_ID, SumoSession, sumo_command
-from dcpp_sumo.dcpp import odd
-from dcpp_sumo.dcpp.planning import Vehicle
-from dcpp_sumo.network.segments import load_segment_map
-from dcpp_sumo.operators.remote_operator import operator_from_config
-from tests.conftest import NETWORKS, ROOT
+from dcpp_sumo.run import folder as runs
+from dcpp_sumo.run import process
+from dcpp_sumo.run.loop import EDGE_SAMPLE_PERIOD
+from dcpp_sumo.study.scenario import load_scenario, parse_scenario
+from tests.conftest import ROOT
 
-NET = NETWORKS / "two_way_single" / "net.net.xml"
 pytestmark = pytest.mark.slow
+SCENARIO = ROOT / "scenarios" / "two_way_single.toml"
+END = 900.0
+STEP = 0.1
+RESPONSE = 4.0
+PARKED_FOR = 250.0
+OBSTACLE = "parked_car"
+OBSTACLE_EDGE = "E0"
 
 
-def test_blocked_ego_is_assisted_through_the_oncoming_lane(tmp_path):
-    m = load_segment_map(NET)
-    profile = odd.load_profile(ROOT / "odd_profiles" / "urban.toml")
-    command = sumo_command(NET, [], [], seed=1, step_length=0.1, end=400.0, outputs=tmp_path)
-    collisions, brakes = 0, set()
-    with SumoSession(command) as s:
-        s.add_type("car", length=4.6, width=1.9, max_speed=13.9)
-        # an automated vehicle keeps room to manoeuvre behind a standing obstacle
-        s.add_type("av", length=4.6, width=1.9, max_speed=13.9, min_gap=12.0)
-        s.add_vehicle(
-            "parked", ["E0", "Estub"], depart=0.0, vtype="car", depart_pos="90", depart_lane="1"
-        )
-        s.park("parked", "E0_1", 100.0, 10_000.0)
-        route = ["Wstub", "E0", "Estub"]
-        s.add_vehicle(EGO_ID, route, depart=5.0, vtype="av")
-        for i in range(8):  # followers behind the ego and oncoming traffic
-            s.add_vehicle(f"follow{i}", route, depart=10.0 + 6 * i, vtype="car")
-            s.add_vehicle(
-                f"oncoming{i}", ["-Estub", "-E0", "-Wstub"], depart=2.0 + 25 * i, vtype="car"
-            )
-        ego = AutomatedEgo(s, m, profile, Vehicle(), ["parked"], route=route[1:], seed=1)
-        operator = operator_from_config(
-            {"policy": "recommended", "response_time": {"dist": "fixed", "value": 4.0}}, 1, tmp_path
-        )
-        loop = AssistanceLoop(ego, operator, AssistanceConfig(blocked_time=5.0))
-        arrived = False
-        while s.time < 400.0 and not arrived:
-            s.step()
-            collisions += s.collisions()
-            brakes |= set(s.emergency_brakes()) - {EGO_ID}
-            arrived = EGO_ID in s.arrived()
-            if EGO_ID in s.departed():
-                ego.restrict_to_nominal()
-            if s.present(EGO_ID):
-                loop.step(s.time)
-    kinds = [e.kind for e in loop.events]
-    assert kinds[:5] == [
-        "blocked",
-        "assistance_requested",
-        "candidates_ready",
-        "operator_decision",
-        "executing",
-    ]
-    assert "resumed" in kinds and arrived
-    assert collisions == 0
-    chosen = loop.rounds[0].recommended
-    assert "opposite_lane" in {mod.parameter for mod in chosen.odd_modifications}
-    times = {e.kind: e.time for e in loop.events}
-    assert times["operator_decision"] - times["candidates_ready"] == pytest.approx(4.0, abs=0.11)
-    assert not brakes, f"road users braked hard: {brakes}"
+@pytest.fixture(scope="module")
+def run(tmp_path_factory):
+    base = load_scenario(SCENARIO)
+    doc = base.resolved()
+    doc["simulation"].update(end=END, step_length=STEP)
+    doc["demand"]["random_trips"]["end"] = 200.0
+    doc["operator"].update(response_time={"dist": "fixed", "value": RESPONSE}, latency=0.0)
+    (obstacle,) = doc["obstacle"]
+    obstacle.update(begin=0.0, duration=PARKED_FOR)
+    folder = tmp_path_factory.mktemp("loop") / "dcpp"
+    summary = process.run_isolated(parse_scenario(doc, base.source), "dcpp", folder)
+    assert summary["status"] == "resolved", summary
+    tripinfo = runs.read_tripinfo(folder / runs.TRIPINFO)
+    return folder, summary, tripinfo
+
+
+def test_the_timeline_is_algorithm_1_in_simulation_time(run):
+    folder, _, tripinfo = run
+    events = runs.read_events(folder)
+    kinds = list(events["kind"])
+    core = [k for k in kinds if k in {"blocked", "assistance_requested", "candidates_ready",
+                                      "operator_decision", "executing", "resumed"}]  # fmt: skip
+    assert core == ["blocked", "assistance_requested", "candidates_ready", "operator_decision",
+                    "executing", "resumed"]  # fmt: skip
+    assert kinds[0] == "obstacle_placed" and kinds[-1] == "obstacle_removed"
+    assert kinds.index("arrived") > kinds.index("resumed")
+    assert events["time"].is_monotonic_increasing
+    at = dict(zip(events["kind"], events["time"], strict=False))
+    # the operator's fixed response time, counted in simulated seconds
+    assert at["operator_decision"] - at["candidates_ready"] == pytest.approx(RESPONSE, abs=STEP)
+    # the loop hears of an arrival or a removal in the step SUMO carries it out
+    assert at["arrived"] == pytest.approx(tripinfo.loc["ego", "arrival"] + STEP, abs=1e-6)
+    assert at["obstacle_removed"] == pytest.approx(tripinfo.loc[OBSTACLE, "arrival"] + STEP,
+                                                   abs=1e-6)  # fmt: skip
+    assert at["obstacle_removed"] > PARKED_FOR  # it stood for 250 s, then drove off the edge
+
+
+def test_the_trajectory_is_the_ego_every_step_from_departure_to_arrival(run):
+    folder, summary, tripinfo = run
+    trajectory = runs.read_trajectory(folder)
+    times = trajectory["time"].to_numpy()
+    assert np.allclose(np.diff(times), STEP)  # no step left out, none twice
+    assert times[0] == pytest.approx(tripinfo.loc["ego", "depart"] + STEP)
+    assert times[-1] == pytest.approx(tripinfo.loc["ego", "arrival"])
+    assert summary["ego"]["arrived"]
+    assert summary["ego"]["arrival"] == pytest.approx(times[-1] + STEP)
+    # assisted rows are the executing phase, between the executing and the resumed events
+    events = runs.read_events(folder)
+    at = dict(zip(events["kind"], events["time"], strict=False))
+    assisted = trajectory[trajectory["assisted"]]
+    assert (trajectory["assisted"] == (trajectory["phase"] == "executing")).all()
+    assert len(assisted) > 0
+    assert at["executing"] <= assisted["time"].min() <= assisted["time"].max() <= at["resumed"]
+    first = trajectory.groupby("phase")["time"].min()
+    assert first["blocked"] == pytest.approx(at["blocked"])
+    assert first["nominal"] < first["blocked"] < first["executing"] < first["resumed"]
+    # the O+ label: the oncoming lane while assisted, nothing on the ego's own lanes
+    on_opposite = assisted["lane"] == "-E0_1"
+    assert on_opposite.any()
+    assert (assisted.loc[on_opposite, "odd_parameter"] == "opposite_lane").all()
+    assert (trajectory.loc[trajectory["lane"] != "-E0_1", "odd_parameter"] == "").all()
+    # it drove the whole route and left at the route's end
+    assert trajectory["lane"].iloc[-1].rsplit("_", 1)[0] == "Estub"
+
+
+def test_the_obstacle_edge_is_sampled_every_second_with_everybody_on_it(run):
+    folder, summary, _ = run
+    samples = pd.read_parquet(folder / runs.EDGE_SAMPLES)
+    ticks = np.unique(samples["time"].to_numpy())
+    assert np.allclose(np.diff(ticks), EDGE_SAMPLE_PERIOD)  # (the parked car is always there)
+    assert ticks[0] == pytest.approx(STEP) and ticks[-1] > PARKED_FOR
+    assert set(samples["lane"].str.rsplit("_", n=1).str[0]) == {OBSTACLE_EDGE}
+    # every vehicle whose route leads over the edge (all have arrived: the run ran out)
+    routes = ET.parse(folder / runs.DEMAND_ROUTES).getroot()
+    through = {v.get("id") for v in routes.iter("vehicle")
+               if OBSTACLE_EDGE in v.find("route").get("edges").split()}  # fmt: skip
+    assert through and set(samples["vehicle"]) == through | {"ego", OBSTACLE}
+    assert summary["traffic"]["obstacle_edge_vehicles"] == len(through)
+    # the longest queue on the obstacle's lane, every step, is at least any sampled one
+    standing = samples[(samples["lane"] == "E0_1") & (samples["speed"] < 0.1)]
+    sampled_max = standing.groupby("time").size().max()
+    assert summary["traffic"]["max_queue_vehicles"] >= sampled_max >= 2  # a follower queued
+
+
+def test_the_run_ends_when_the_last_vehicle_has_left_and_nobody_braked_hard(run):
+    folder, summary, tripinfo = run
+    last = tripinfo["arrival"].max()
+    assert last < END - 100
+    assert summary["timing"]["simulated_s"] == pytest.approx(last + STEP)
+    assert summary["traffic"]["arrived"] == summary["traffic"]["vehicles"] == len(tripinfo) - 2
+    assert summary["traffic"]["emergency_brakes"] == 0
+    assert summary["traffic"]["ego_emergency_brakes"] == 0
+    assert len(runs.read_collisions(folder / runs.COLLISIONS)) == 0
