@@ -81,22 +81,22 @@ def animate(refs: Sequence[RunRef], out_gif: Path, out_still: Path) -> tuple[Pat
     ego_id = scenario["ego"].get("id", "ego")
     obstacle_ids = {o["id"] for o in scenario.get("obstacle", [])}
     net, additional = scenario["network"]["net"], tuple(scenario["network"]["additional"])
-    segment_map = figures._segment_map(net, additional)
-    _, classes = figures._odd_classes(net, additional, scenario["odd"]["profile"])
+    segment_map = figures.segment_map_for(net, additional)
+    _, classes = figures.odd_classes(net, additional, scenario["odd"]["profile"])
     first = fcd["dcpp"]
     parked = first[first["vehicle"].isin(obstacle_ids)]
     if parked.empty:
         return None
     cx, cy = float(parked["x"].iloc[-1]), float(parked["y"].iloc[-1])
     view = (cx - VIEW, cy - VIEW * 0.3, cx + VIEW, cy + VIEW * 0.3)
-    plt = plotting._pyplot()
+    plt = plotting.pyplot()
     fig, axes = plt.subplots(1, 2, figsize=(11, 2.4), dpi=DPI)
     fig.subplots_adjust(left=0.02, right=0.98, bottom=0.04, top=0.86, wspace=0.04)
     moving, paths, clocks = {}, {}, None
     from shapely.geometry import box
 
     for ax, strategy in zip(axes, STRATEGIES, strict=True):
-        plotting._draw_segments(ax, segment_map, classes, box(*view), alpha=0.4)
+        plotting.draw_segments(ax, segment_map, classes, box(*view), alpha=0.4)
         ax.set_xlim(view[0], view[2])
         ax.set_ylim(view[1], view[3])
         ax.set_aspect("equal")

@@ -18,14 +18,7 @@ from dcpp_sumo.report.tables import STRATEGY_ORDER
 from dcpp_sumo.run import folder as runs
 from dcpp_sumo.run import strategies as registry
 
-
-def _plt():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
+_plt = plotting.pyplot
 
 
 FIGURE_DPI = 110
@@ -183,20 +176,21 @@ def sensitivity_plot(key: str, frame: pd.DataFrame, out: Path) -> Path | None:
 
 
 @functools.lru_cache(maxsize=4)
-def _segment_map(net: str, additional: tuple[str, ...]):
+def segment_map_for(net: str, additional: tuple[str, ...]):
+    """The segment map of a run's net (a few kept: the cases of a sweep share them)."""
     from dcpp_sumo.network.segments import load_segment_map
 
     return load_segment_map(net, list(additional))
 
 
 @functools.lru_cache(maxsize=8)
-def _odd_classes(net: str, additional: tuple[str, ...], profile_path: str):
+def odd_classes(net: str, additional: tuple[str, ...], profile_path: str):
     """The profile and the ODD class of every segment (one computation per net and profile:
     every case of a sweep shares them)."""
     from dcpp_sumo.dcpp import odd
 
     profile = odd.load_profile(profile_path)
-    return profile, odd.classify(_segment_map(net, additional), profile)
+    return profile, odd.classify(segment_map_for(net, additional), profile)
 
 
 def scene(ref: RunRef, out: Path) -> Path | None:
@@ -212,10 +206,10 @@ def scene(ref: RunRef, out: Path) -> Path | None:
         return None
     scenario = runs.read_json(ref.folder / runs.MANIFEST)["scenario"]
     net, additional = scenario["network"]["net"], tuple(scenario["network"]["additional"])
-    profile, classes = _odd_classes(net, additional, scenario["odd"]["profile"])
+    profile, classes = odd_classes(net, additional, scenario["odd"]["profile"])
     candidates = json.loads(rounds[-1].read_text())
     return plotting.plot_executed_path(
-        _segment_map(net, additional),
+        segment_map_for(net, additional),
         classes,
         candidates,
         driven[["x", "y"]].to_numpy(),

@@ -56,7 +56,8 @@ def _scale_length(width_m: float) -> float:
     return float(max(m * magnitude for m in (1, 2, 5) if m * magnitude <= target))
 
 
-def _pyplot():
+def pyplot():
+    """``matplotlib.pyplot``, imported on first use with the non-interactive Agg backend."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -65,7 +66,7 @@ def _pyplot():
     return plt
 
 
-def _draw_segments(
+def draw_segments(
     ax,
     segment_map: SegmentMap,
     classes: Mapping[str, str],
@@ -149,7 +150,7 @@ PNG_COMPRESSION = 1
 
 def save_png(fig, out: str | Path, dpi: int) -> Path:
     """Write the figure as a PNG atomically and close it."""
-    plt = _pyplot()
+    plt = pyplot()
     out = Path(out)
     try:
         with atomic_path(out) as tmp:
@@ -177,12 +178,12 @@ def plot_odd_map(
     bbox
         (x0, y0, x1, y1) view in net XY [m]; the whole map when None.
     """
-    plt = _pyplot()
+    plt = pyplot()
     view = box(*bbox) if bbox else None
     x0, y0, x1, y1 = bbox or segment_map.bounds
     aspect = max((y1 - y0) / max(x1 - x0, 1e-6), 0.15)
     fig, ax = plt.subplots(figsize=(10, min(max(10 * aspect + 1.0, 3.5), 12)))
-    _draw_segments(ax, segment_map, classes, view)
+    draw_segments(ax, segment_map, classes, view)
     _frame(ax, x0, y0, x1, y1, title or Path(segment_map.source).name, 0.02 * max(x1 - x0, y1 - y0))
     fig.legend(handles=_class_handles(), loc="lower center", ncol=3, fontsize=8, frameon=False)
     _scale_bar(ax, x1 - x0)
@@ -272,14 +273,14 @@ def plot_candidates(
 
     from dcpp_sumo.dcpp.candidates import footprints
 
-    plt = _pyplot()
+    plt = pyplot()
     x0, y0, x1, y1 = bbox or _candidate_bounds(result, SCENE_MARGIN)
     view = box(x0, y0, x1, y1)
     fig, ax, side = _candidate_figure(plt, (y1 - y0) / max(x1 - x0, 1e-6))
     best = result.recommended.path.poses
     oncoming = _oncoming_lanes(segment_map, view, float(best[0, 2]))
     shown = {**classes, **dict.fromkeys(oncoming, EXTENDED)}  # driving them is O+
-    _draw_segments(ax, segment_map, shown, view, alpha=0.45, edge_alpha=0.6, edge_width=0.4)
+    draw_segments(ax, segment_map, shown, view, alpha=0.45, edge_alpha=0.6, edge_width=0.4)
     for sid in oncoming:
         for ring in _rings(segment_map[sid].polygon):
             patch = PolygonPatch(ring, closed=True, fill=False, hatch="//", linewidth=0,
@@ -501,7 +502,7 @@ def plot_executed_path(
 ) -> Path:
     """The path the ego really drove (its centre, from ``ego.parquet``) over the candidates it
     was offered (one ``candidates/round-N.json``) and the obstacles, on the ODD map."""
-    plt = _pyplot()
+    plt = pyplot()
     paths = [np.asarray(c["path"], dtype=float) for c in candidates_json["candidates"]]
     obstacles = [np.asarray(o["polygon"], dtype=float) for o in candidates_json["obstacles"]]
     points = np.vstack([p[:, :2] for p in paths] + obstacles + [executed[:, :2]])
@@ -510,7 +511,7 @@ def plot_executed_path(
     view = box(x0 - SCENE_MARGIN, y0 - SCENE_MARGIN, x1 + SCENE_MARGIN, y1 + SCENE_MARGIN)
     fig, ax = plt.subplots(figsize=(9, 4.8))
     fig.subplots_adjust(left=0.08, right=0.98, bottom=0.1, top=0.92)  # (a layout engine costs
-    _draw_segments(ax, segment_map, classes, view, alpha=0.45)  # more than the drawing)
+    draw_segments(ax, segment_map, classes, view, alpha=0.45)  # more than the drawing)
     for line in _solid_lines(segment_map, view):
         ax.plot(line[:, 0], line[:, 1], color="white", linewidth=2.0)
     for ring in obstacles:
@@ -538,7 +539,7 @@ def plot_network_values(
 ) -> Path:
     """One map per panel (e.g. per strategy): the network in grey and a dot at each location
     (``points``: key → net XY), coloured by the panel's value there (one shared colour scale)."""
-    plt = _pyplot()
+    plt = pyplot()
     from matplotlib.collections import PolyCollection
 
     values = [v for panel in panels.values() for v in panel.values() if v == v]
