@@ -5,8 +5,8 @@ The scenes and the check are those of ``tests/real_streets.py`` (the shared tool
 ``real_street_check.py``'s scenes, checked with shapely and sumolib only): one-lane streets of
 the real networks in ``../shared/networks`` with one oncoming lane, a 5 m × 2 m parked car in
 the middle, the ego standing 2.5 m and 8 m behind it, the urban profile. Unlike the shared
-tool, everything runs in one process per seed, each net's segment map loaded once. OMPL takes
-its seed once per process, so every seed gets a process of its own.
+tool, everything runs in one process per seed, each net's segment map loaded once (every
+request restarts OMPL's RNG from its seed; a process per seed keeps the seeds' timings apart).
 
     python benchmarks/bench_phase2_real.py [--scenes 5] [--seeds 1,2,3] [--networks DIR]
 """

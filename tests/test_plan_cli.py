@@ -50,10 +50,7 @@ def test_candidates_json(planned):
     out, _, _ = planned
     data = json.loads(out.read_text())
     assert data["schema"] == 1
-    # OMPL takes one seed per process: the JSON records the one in effect
-    from dcpp_sumo.dcpp.planning import seed_in_effect
-
-    assert data["seed"] == seed_in_effect()
+    assert data["seed"] == 1  # the plan command's default
     assert data["vehicle"] == {"length": 4.6, "width": 1.9, "min_turning_radius": 5.0}
     assert len(data["obstacles"]) == 1 and len(data["obstacles"][0]["polygon"]) == 5
     assert set(data["timing_ms"]) == {"map_update", "phase1", "phase2", "total"}

@@ -6,9 +6,11 @@ check reads the grid's clearance map (distance to the nearest cell that is not a
 centre alone decides most states, the covering circles most others, and the exact rectangle
 (its perimeter points) the rest, so the Python callback stays a few microseconds on average.
 
-Determinism: OMPL's global RNG is seeded once per process (:func:`seed`) before anything is
-sampled, and every solve stops on an iteration count, so a seed gives the same paths in every
-process. A wall-clock cap is only a safety net (a capped solve is logged as not reproducible).
+Determinism: :func:`seed` restarts OMPL's RNG (each request for candidates calls it before it
+builds anything that samples) and every solve stops on an iteration count, so the paths of a
+request depend on its seed and problem only: the same in every process, whatever the process
+planned before. A wall-clock cap is only a safety net (a capped solve is logged as not
+reproducible).
 """
 
 from __future__ import annotations
@@ -23,7 +25,7 @@ import numpy as np
 import shapely
 
 from dcpp_sumo.dcpp.occupancy import GridFrame
-from dcpp_sumo.errors import InputError, Unfeasible
+from dcpp_sumo.errors import InputError, ToolError, Unfeasible
 from dcpp_sumo.network.geometry import cumulative_length, steps
 
 log = logging.getLogger(__name__)
@@ -39,8 +41,6 @@ MOTION_CHECK_STEP = 0.1
 """Distance between validity checks along a motion [m]."""
 HEADING_WINDOW = 0.4
 """Heading changes are measured over at least this much driving [m] (:func:`heading_rate`)."""
-
-_seeded: int | None = None
 
 PLANNERS = {
     "rrt_star": lambda og: og.RRTstar,
@@ -112,27 +112,36 @@ class PlannedPath:
 
 
 def seed(value: int) -> int:
-    """Seed OMPL's RNG and return the seed in effect.
+    """Restart OMPL's RNG from ``value`` and return it (OMPL has no seed 0).
 
-    Only the first seed of a process takes effect (OMPL's rule); OMPL has no seed 0.
+    The solves that follow sample as in a fresh process seeded with ``value``, whatever was
+    planned before; any seed may follow any other.
+
+    Every OMPL object that samples (state sampler, planner, path simplifier) makes its own
+    ``RNG``, seeded from one process-wide sequence that ``RNG.setSeed`` starts, and the binding
+    exposes no seed of those RNGs; so the sequence is restarted. OMPL 2 restarts it on a later
+    ``setSeed`` too and only logs that sampling "already started" (silenced here). That it
+    really restarts is checked each time (two RNGs made after two restarts draw the same
+    seed): should a version of OMPL stop doing so, this raises rather than let paths depend on
+    what the process planned before.
     """
-    global _seeded
     if int(value) < 1:
         raise InputError(f"seed: must be an integer >= 1, got {value}")
-    if _seeded is None:
-        from ompl import util as ou
+    from ompl import util as ou
 
+    ou.setLogLevel(ou.LOG_NONE)
+    try:
         ou.RNG.setSeed(int(value))
+        first = ou.RNG().getLocalSeed()
+        ou.RNG.setSeed(int(value))
+        again = ou.RNG().getLocalSeed()
+        ou.RNG.setSeed(int(value))
+    finally:
         ou.setLogLevel(ou.LOG_ERROR)  # the simplifier's "may touch" notes: we re-check paths
-        _seeded = int(value)
-    elif _seeded != int(value):
-        log.warning("OMPL was seeded with %d in this process; seed %d ignored", _seeded, value)
-    return _seeded
-
-
-def seed_in_effect() -> int | None:
-    """The seed OMPL's RNG was given in this process (None before the first plan)."""
-    return _seeded
+    if first != again:
+        raise ToolError("OMPL's RNG.setSeed no longer restarts its seed sequence: paths "
+                        "would depend on what the process planned before")  # fmt: skip
+    return int(value)
 
 
 def footprints(poses: np.ndarray, vehicle: Vehicle) -> np.ndarray:
