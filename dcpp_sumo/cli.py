@@ -276,11 +276,7 @@ def cmd_routes(args: argparse.Namespace) -> int:
             for o in obstacles
         ],
         "routes": routing.routes_to_json(routes),
-        "search": {
-            "graphs": search.graphs,
-            "whole_graph": search.window is None,
-            "nodes": search.graph.graph.number_of_nodes(),
-        },
+        "search": {"nodes": search.graph.graph.number_of_nodes()},
         "timing_ms": timing,
     }
     if args.json:

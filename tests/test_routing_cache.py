@@ -130,7 +130,7 @@ def test_fast_path_equals_the_networkx_reference(net, prof, data):
         return
     assert find_routes(area, start, target) == expected
     search = routing.route_search(area, start, target)
-    assert list(search.routes) == expected and search.window is None
+    assert list(search.routes) == expected
     _assert_same_graph(area)  # the start's moves are restored in the cached graph
     # the graph the search saw (start node re-weighted) gives the same routes again
     assert search_routes(search.graph, start, target) == expected

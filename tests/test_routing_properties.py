@@ -35,7 +35,6 @@ from dcpp_sumo.dcpp.routing import (
     build_cost_graph,
     find_routes,
     search_routes,
-    window_around,
 )
 from dcpp_sumo.errors import Unfeasible
 from dcpp_sumo.network.segments import SegmentMap, load_segment_map
@@ -268,7 +267,6 @@ def test_routes_around_a_random_obstacle(net, prof_name, data):
         return
     routes = list(search.routes)
     assert find_routes(area, start, target) == routes
-    event("first window" if search.graphs == 1 and search.window else f"{search.graphs} graphs")
     assert 1 <= len(routes) <= area.profile.k
     event(f"{len(routes)} routes")
     for r in routes:
@@ -282,9 +280,6 @@ def test_routes_around_a_random_obstacle(net, prof_name, data):
     _check_routes(m, area, cg, routes, start, target)
     whole = search_routes(build_cost_graph(area), start, target)
     assert [r.cost for r in whole] == pytest.approx([r.cost for r in routes], rel=1e-12, abs=1e-9)
-    if search.window is not None:  # the first window is the one of window_around
-        first = build_cost_graph(area, window_around(area, start, target))
-        assert search.graphs > 1 or set(first.graph) == set(cg.graph)
 
     # (c) distinct=False is plain k-shortest: Dijkstra for the first, Yen for the first k.
     pure = search_routes(cg, start, target, k=PURE_K, distinct=False)

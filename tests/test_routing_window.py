@@ -86,7 +86,7 @@ def test_the_first_window_cuts_the_only_route(loop_map, nominal_area):
     with pytest.raises(NoRoute):  # what Phase I used to answer
         search_routes(first, start, target)
     search = route_search(nominal_area, start, target)
-    assert search.window is None and "turn_0" in search.graph.graph
+    assert "turn_0" in search.graph.graph
     (route,) = search.routes[:1]
     assert "turn_0" in route.segments
     # w1 = 1, w2 = 0: the metres from 10 m on east to 690 m on west, junction lanes included
@@ -186,7 +186,7 @@ def test_cli_routes_far_along_the_road_on_a_real_city(capsys):
          f"--from={start.segment}:{start.pos}", f"--to={target.segment}:{target.pos}"]
     )  # fmt: skip
     result = json.loads(capsys.readouterr().out)
-    assert code == 0 and result["search"]["whole_graph"]
+    assert code == 0 and result["routes"]  # the route the first window cut off
     net = sumolib.net.readNet(str(path), withInternal=True)
     m = area.segment_map
     edges, length = net.getShortestPath(

@@ -55,7 +55,7 @@ from functools import cached_property
 from types import MappingProxyType
 
 import networkx as nx
-from shapely.geometry import MultiPoint, Polygon
+from shapely.geometry import MultiPoint
 
 from dcpp_sumo.dcpp import ksp
 from dcpp_sumo.dcpp.drivable import DrivableArea, MapOverlay
@@ -86,14 +86,7 @@ def node_segment(node: str) -> str:
 
 
 class NoRoute(NoCandidates):
-    """Zero candidates found: no route from start to target in the drivable area.
-
-    ``graphs``: the cost graphs :func:`route_search` searched to know it (``whole_graph``: the
-    last was the whole drivable area's); 0 when raised elsewhere.
-    """
-
-    graphs: int = 0
-    whole_graph: bool = False
+    """Zero candidates found: no route from start to target in the (whole) drivable area."""
 
 
 @dataclass(frozen=True)
@@ -896,13 +889,10 @@ class RouteSearch:
 
     ``graph``: the whole drivable area's cost graph as the search saw it (the start node's
     successor moves counted from the start), as a networkx :class:`CostGraph` built when first
-    asked for; ``window``: None (the routes are the whole graph's; kept for the callers of the
-    windowed search of before); ``graphs``: cost graphs searched (1).
+    asked for.
     """
 
     routes: tuple[Route, ...]
-    window: Polygon | None
-    graphs: int
     searched: _Graph = field(repr=False)
     area: DrivableArea = field(repr=False)
     start: Location | None = field(default=None, repr=False)
@@ -967,7 +957,7 @@ def route_search(
     """:func:`find_routes` with the cost graph the routes come from."""
     g = _drivable_graph(area)
     routes = _search(g, area, start, target, k, distinct, share, max_ratio)
-    return RouteSearch(tuple(_result(routes, area, start, target)), None, 1, g, area, start)
+    return RouteSearch(tuple(_result(routes, area, start, target)), g, area, start)
 
 
 def search_routes(
@@ -990,12 +980,10 @@ def search_routes(
 
 def _result(routes: list[Route], area: DrivableArea, start: Location, target: Location):
     if not routes:
-        error = NoRoute(
+        raise NoRoute(
             f"Zero candidates found: no route from {start.segment}:{start.pos:g} to "
             f"{target.segment}:{target.pos:g} under profile {area.profile.name}"
         )
-        error.graphs, error.whole_graph = 1, True
-        raise error
     return routes
 
 
