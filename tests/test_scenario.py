@@ -11,8 +11,8 @@ import shutil
 import networkx as nx
 import pytest
 
-from dcpp_sumo.cosim.assistance import AssistanceConfig
 from dcpp_sumo.dcpp import odd
+from dcpp_sumo.dcpp.assistance_settings import AssistanceConfig
 from dcpp_sumo.errors import InputError, NetworkFileError
 from dcpp_sumo.network.sumo_reader import read_net
 from dcpp_sumo.operators import remote_operator as ro
@@ -784,3 +784,19 @@ def test_odd_profile_is_the_loaded_value(tmp_path):
     s = load(tmp_path, {"odd.profile": str(PROFILES / "urban.toml")})
     assert isinstance(s.odd, odd.OddProfile)
     assert s.odd.allows("opposite_lane")
+
+
+def test_reading_a_scenario_imports_no_co_simulation():
+    """study sits beside cosim (docs/architecture.md): a scenario is read and validated
+    without the state machine, libsumo or the planner loaded."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys; from dcpp_sumo.study import fleet, scenario; "
+        f"scenario.load_scenario({str(ROOT / 'scenarios' / 'two_way_single.toml')!r}); "
+        "print(sorted(m for m in sys.modules if m.startswith(('dcpp_sumo.cosim', 'libsumo', "
+        "'ompl', 'dcpp_sumo.dcpp.planning'))))"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]"

@@ -44,6 +44,7 @@ from dataclasses import dataclass, field, fields
 from enum import StrEnum
 from typing import Any, Protocol
 
+from dcpp_sumo.dcpp.assistance_settings import AssistanceConfig, Mode
 from dcpp_sumo.errors import NoCandidates
 
 log = logging.getLogger(__name__)
@@ -57,12 +58,6 @@ class Phase(StrEnum):
     EXECUTING = "executing"
     MRM = "mrm"
     RESUMED = "resumed"
-
-
-class Mode(StrEnum):
-    ASSIST = "assist"
-    OBSERVE = "observe"
-    REROUTE = "reroute"
 
 
 class Drive(StrEnum):
@@ -176,18 +171,6 @@ class OperatorPort(Protocol):
     def request(self, candidate_set: Any, now: float) -> Any: ...
     def poll(self, pending: Any, now: float) -> Any: ...  # a Decision or None
     def reset_case(self) -> None: ...
-
-
-@dataclass(frozen=True)
-class AssistanceConfig:
-    """Times [s] and limits of the loop (the scenario's ``[assistance]`` table)."""
-
-    blocked_time: float = 5.0
-    max_rejections: int = 3
-    retry_after: float = 30.0
-    hold_timeout: float = 20.0
-    deadlock_after: float = 10.0
-    hold_traffic: bool = True
 
 
 @dataclass(frozen=True)

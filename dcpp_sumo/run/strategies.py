@@ -1,15 +1,15 @@
 """The strategies: the one registry that scenario validation, the runner, the report and the CLI
 help read. Adding a strategy is one entry of :data:`STRATEGIES`.
 
-A leaf: it imports only the loop's :class:`~dcpp_sumo.cosim.assistance.Mode` (itself a leaf),
-so ``study`` reads it without importing the runner.
+A leaf: it imports only the loop's :class:`~dcpp_sumo.dcpp.assistance_settings.Mode` (itself
+a leaf), so ``study`` reads it without importing the runner or the co-simulation.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
-from dcpp_sumo.cosim.assistance import Mode
+from dcpp_sumo.dcpp.assistance_settings import Mode
 
 
 @dataclass(frozen=True)

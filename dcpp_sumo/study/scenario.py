@@ -40,8 +40,8 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from dcpp_sumo import resources, validate
-from dcpp_sumo.cosim.assistance import AssistanceConfig
 from dcpp_sumo.dcpp import odd
+from dcpp_sumo.dcpp.assistance_settings import AssistanceConfig
 from dcpp_sumo.errors import InputError, located
 from dcpp_sumo.ids import DEFAULT_EGO_ID
 from dcpp_sumo.network.sumo_reader import NetRecord, read_additional, read_net
