@@ -149,6 +149,8 @@ class AutomatedEgo:
     max_speed: float = 13.9
     seed: int = 1
     vid: str = EGO_ID  # its SUMO vehicle id
+    known_classes: dict[str, str] | None = field(default=None, repr=False)
+    """The profile's classification of the map when the caller has it (else computed)."""
     tracker: PathTracker | None = None
     chosen: Candidate | None = None
     oncoming: dict[str, OncomingStretch] = field(default_factory=dict)
@@ -165,7 +167,6 @@ class AutomatedEgo:
     _behind: dict[str, float] = field(default_factory=dict)  # lanes leading to the origin
     _against: bool = False  # its front is on a lane against its heading (an oncoming one)
     _speed_mode: int | None = None  # SUMO's speed mode before the ego was taken over
-    _classes: dict[str, str] | None = None
 
     # --- perception ----------------------------------------------------------------------
 
@@ -236,9 +237,9 @@ class AutomatedEgo:
     @property
     def classes(self) -> dict[str, str]:
         """Segment → ``nominal`` | ``extended`` | ``outside`` under the profile (cached)."""
-        if self._classes is None:
-            self._classes = odd.classify(self.segment_map, self.profile)
-        return self._classes
+        if self.known_classes is None:
+            self.known_classes = odd.classify(self.segment_map, self.profile)
+        return self.known_classes
 
     def _on_route(self, lane: str, depth: int = 3) -> bool:
         """``lane`` is on an edge of the route, or a junction lane leading onto one."""

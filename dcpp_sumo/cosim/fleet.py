@@ -182,9 +182,8 @@ class Fleet:
         ego = AutomatedEgo(
             self.session, self.segment_map, self.profile, vehicle, [], route=tuple(route),
             step_length=self.step_length, accel=dyn["accel"], decel=dyn["decel"],
-            max_speed=dyn["max_speed"], seed=self.seed + 1, vid=vid,
+            max_speed=dyn["max_speed"], seed=self.seed + 1, vid=vid, known_classes=self.classes,
         )  # fmt: skip
-        ego._classes = self.classes
         if self.centre is not None:
             port = self.centre.port(vid, lambda: queue_behind(self.session, vid, self.obstacles_on))
         else:
