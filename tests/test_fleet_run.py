@@ -151,3 +151,39 @@ def test_one_operator_makes_them_wait_longer_than_four(staffed):
     assert one["mean_wait_s"] > four["mean_wait_s"] + 5.0
     assert one["p95_wait_s"] > four["p95_wait_s"]
     assert one["operator_utilisation"] > four["operator_utilisation"]
+
+
+@pytest.mark.slow
+def test_vehicles_under_remote_control_touch_nobody(staffed):
+    for folder, summary in staffed.values():
+        fleet = summary["fleet"]
+        events = pd.read_csv(folder / runs.FLEET_EVENTS)
+        assert fleet["contacts"] == 0, events[events["kind"] == "contact"]
+        assert fleet["min_clearance_m"] is not None and fleet["min_clearance_m"] > 0.0
+
+
+def test_the_fleet_contact_check_finds_overlapping_footprints():
+    from types import SimpleNamespace
+
+    from dcpp_sumo.cosim.fleet import Fleet
+    from dcpp_sumo.cosim.session import VehicleState
+
+    def car(vid, x):  # heading east (SUMO angle 90), front at x
+        return VehicleState(vid, "l_0", 0.0, 0.0, x, 0.0, 90.0, 5.0, 2.0)
+
+    others = {"near": car("near", 14.0), "apart": car("apart", 30.0)}
+    session = SimpleNamespace(
+        observed=lambda vid: car(vid, 10.0),
+        neighbours=lambda at, r, skip: [v for v in others.values() if abs(v.x - at[0]) <= r],
+    )
+    moved = SimpleNamespace(ego=SimpleNamespace(moved=True))
+    standing = SimpleNamespace(ego=SimpleNamespace(moved=False))
+    fleet = SimpleNamespace(session=session, active={"av": moved, "still": standing},
+                            contacts={}, min_clearance=float("inf"))  # fmt: skip
+    Fleet._check_contacts(fleet, 12.5)
+    assert fleet.contacts == {("av", "near"): 12.5}  # 5-m cars 4 m apart overlap
+    assert fleet.min_clearance == 0.0
+    others["near"] = car("near", 16.0)  # 1 m between them
+    fleet.contacts, fleet.min_clearance = {}, float("inf")
+    Fleet._check_contacts(fleet, 13.0)
+    assert fleet.contacts == {} and fleet.min_clearance == pytest.approx(1.0)

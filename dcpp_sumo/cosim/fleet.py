@@ -23,6 +23,7 @@ with an obstacle). Nothing scans every vehicle.
 from __future__ import annotations
 
 import logging
+import math
 import zlib
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
@@ -139,6 +140,8 @@ class Fleet:
         self.stepped = 0  # loop steps taken (the cost: grows with vehicles in assistance)
         self.running = self.peak = 0  # automated vehicles in the network now / at most
         self._service = (0.0, 0.0)  # automated vehicle-seconds in the network up to a time [s]
+        self.contacts: dict[tuple[str, str], float] = {}  # (member, other) → first touch [s]
+        self.min_clearance = math.inf  # [m] of a vehicle under remote control to anybody
 
     # --- the runner's notifications ------------------------------------------------------
 
@@ -225,6 +228,7 @@ class Fleet:
                 if vid not in self.active:  # room to manoeuvre behind the obstacle
                     member.gap = self.session.set_min_gap(vid, self.min_gap)
                 self.active[vid] = member
+        self._check_contacts(now)
         for vid, member in list(self.active.items()):
             phase = member.loop.step(now)
             self.stepped += 1
@@ -232,6 +236,23 @@ class Fleet:
                 del self.active[vid]
                 if member.gap is not None and not member.arrived:
                     self.session.set_min_gap(vid, member.gap)
+
+    def _check_contacts(self, now: float) -> None:
+        """The geometric safety check of the vehicles under remote control (away from where
+        they stood): their footprints against every vehicle around, as of this step (SUMO's
+        collision records see their lane boxes, not where they are)."""
+        for vid, member in self.active.items():
+            if not member.ego.moved:
+                continue
+            me = self.session.observed(vid)
+            if me is None:
+                continue
+            mine = me.footprint()
+            for other in self.session.neighbours((me.x, me.y), CONTACT_REACH, (vid,)):
+                gap = mine.distance(other.footprint())
+                self.min_clearance = min(self.min_clearance, gap)
+                if gap <= 0.0:
+                    self.contacts.setdefault((vid, other.id), round(now, 3))
 
     # --- outputs -------------------------------------------------------------------------
 
@@ -242,7 +263,15 @@ class Fleet:
 
     def events(self) -> dict[str, list[Event]]:
         """Vehicle id → its loop's events, in time order."""
-        return {vid: sorted(m.loop.events, key=lambda e: e.time) for vid, m in self.members.items()}
+        touched: dict[str, list[Event]] = {}
+        for (vid, other), t in self.contacts.items():
+            touched.setdefault(vid, []).append(Event(t, "contact", other))
+        return {vid: sorted([*m.loop.events, *touched.get(vid, [])], key=lambda e: e.time)
+                for vid, m in self.members.items()}  # fmt: skip
+
+
+CONTACT_REACH = 12.0
+"""[m] Vehicles whose front is within this of a checked vehicle's front can touch it."""
 
 
 def fleet_event_rows(events: Mapping[str, Iterable[Event]]) -> list[tuple]:

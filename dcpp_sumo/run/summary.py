@@ -197,6 +197,9 @@ def fleet_outputs(folder: Path, scenario: Scenario, plan: Strategy, ego_events,
         service += max(arrival - scenario.ego.depart, 0.0)
     out["mean_automated"] = round(service / rec.end_time, 3) if rec.end_time > 0 else 0.0
     if fleet is not None:
+        out["contacts"] = len(fleet.contacts)
+        out["min_clearance_m"] = (round(fleet.min_clearance, 3)
+                                  if math.isfinite(fleet.min_clearance) else None)  # fmt: skip
         out["kept_human"] = fleet.kept_human
         out["peak_automated"] = fleet.peak + int(plan.automated)
     return out
