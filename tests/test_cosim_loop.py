@@ -61,11 +61,12 @@ def test_the_timeline_is_algorithm_1_in_simulation_time(run):
     at = dict(zip(events["kind"], events["time"], strict=False))
     # the operator's fixed response time, counted in simulated seconds
     assert at["operator_decision"] - at["candidates_ready"] == pytest.approx(RESPONSE, abs=STEP)
-    # the loop hears of an arrival or a removal in the step SUMO carries it out
+    # the loop hears of an arrival in the step SUMO carries it out
     assert at["arrived"] == pytest.approx(tripinfo.loc["ego", "arrival"] + STEP, abs=1e-6)
-    assert at["obstacle_removed"] == pytest.approx(tripinfo.loc[OBSTACLE, "arrival"] + STEP,
-                                                   abs=1e-6)  # fmt: skip
-    assert at["obstacle_removed"] > PARKED_FOR  # it stood for 250 s, then drove off the edge
+    # the parked car pulls out when its 250 s are over (nobody beside it), then drives off
+    assert at["obstacle_removed"] == pytest.approx(at["obstacle_placed"] + PARKED_FOR,
+                                                   abs=STEP + 1e-6)  # fmt: skip
+    assert tripinfo.loc[OBSTACLE, "arrival"] > at["obstacle_removed"]
 
 
 def test_the_trajectory_is_the_ego_every_step_from_departure_to_arrival(run):

@@ -60,6 +60,9 @@ LOOKAHEAD = 8.0
 SEARCH_MARGIN = 20.0
 """The gap check looks for road users this much farther [m] from the ego than the path it
 checks reaches (a road user's centre may lie beyond that while its footprint reaches it)."""
+KEEP_LANE_RADIUS = 15.0
+"""Drivers whose front is this close [m] to the ego's change no lane while it is under remote
+control."""
 FOLLOW_GAP = 2.5
 """Drivers behind are held this far [m] behind where the ego stood before its manoeuvre."""
 FOLLOW_RANGE = 100.0
@@ -160,6 +163,7 @@ class AutomatedEgo:
     in_the_way: tuple[str, ...] = ()
     gap_wait: bool = False  # only the gap acceptance before an oncoming lane holds it
     held: dict[str, float] = field(default_factory=dict)  # drivers held → their speed cap
+    kept_in_lane: dict[str, int] = field(default_factory=dict)  # drivers → their lane-change mode
     profiles: list = field(default_factory=list)  # (poses, speed profile) of every path driven
     _pose: tuple[float, float, float] | None = None  # where it stands under remote control
     _remapped: bool = False
@@ -700,7 +704,23 @@ class AutomatedEgo:
             room = self._behind_origin(v)
             if room is not None:
                 rooms[v.id] = (min(room, rooms.get(v.id, (math.inf, 0.0))[0]), v.speed)
+        self._keep_in_lane(ego, others)
         return self._hold(rooms)
+
+    def _keep_in_lane(self, ego: VehicleState, others: Sequence[VehicleState]) -> None:
+        """The drivers within KEEP_LANE_RADIUS of the ego change no lane while it is under
+        remote control (SUMO's lane change is a jump sideways, blind to a vehicle off its
+        lane: one cut back from the oncoming lane into a vehicle passing an obstacle)."""
+        near = {v.id for v in others if math.hypot(v.x - ego.x, v.y - ego.y) <= KEEP_LANE_RADIUS}
+        for vid in [v for v in self.kept_in_lane if v not in near]:
+            self._free_lanes(vid)
+        for vid in near - self.kept_in_lane.keys():
+            self.kept_in_lane[vid] = self.session.set_lane_change_mode(vid, 0)
+
+    def _free_lanes(self, vid: str) -> None:
+        mode = self.kept_in_lane.pop(vid)
+        if self.session.present(vid):
+            self.session.set_lane_change_mode(vid, mode)
 
     def _hold(
         self, rooms: dict[str, tuple[float, float]]
@@ -743,6 +763,8 @@ class AutomatedEgo:
             if self.session.present(vid):
                 self.session.set_speed(vid, -1)
         self.held.clear()
+        for vid in list(self.kept_in_lane):
+            self._free_lanes(vid)
         return released
 
     def minimal_risk(self) -> None:

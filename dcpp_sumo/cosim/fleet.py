@@ -206,6 +206,11 @@ class Fleet:
         self.obstacles_on.setdefault(lane, set()).add(oid)
 
     def obstacle_removed(self, oid: str) -> None:
+        """Obstacle ``oid``'s time is over: traffic for everybody from now on (the vehicles
+        in assistance see it as a road user, their gap checks included)."""
+        for member in self.active.values():
+            if oid in member.ego.obstacle_ids:
+                member.ego.obstacle_ids = [o for o in member.ego.obstacle_ids if o != oid]
         lane = self.obstacle_lane.pop(oid, None)
         if lane is not None:
             self.obstacles_on.get(lane, set()).discard(oid)

@@ -208,6 +208,10 @@ class SumoSession:
         edge, index = lane.rsplit("_", 1)
         ts.vehicle.setStop(vid, edge, pos=pos, laneIndex=int(index), duration=duration)
 
+    def resume(self, vid: str) -> None:
+        """End ``vid``'s current stop: it drives on."""
+        _ts().vehicle.resume(vid)
+
     def present(self, vid: str) -> bool:
         """True while ``vid`` is in the network (a followed vehicle: as of the last step)."""
         if vid in self._followed:
@@ -470,6 +474,14 @@ class SumoSession:
                 raise SimulationError(f"{vid}: cannot be put back onto {lane}: {exc}") from exc
             return True
         return False
+
+    def set_lane_change_mode(self, vid: str, mode: int) -> int:
+        """SUMO's lane-change mode of ``vid`` (0: it changes lanes only when told); returns
+        the previous mode."""
+        v = _ts().vehicle
+        before = v.getLaneChangeMode(vid)
+        v.setLaneChangeMode(vid, mode)
+        return before
 
     def set_speed_mode(self, vid: str, mode: int) -> int:
         """SUMO's speed mode of ``vid`` (bits: 1 safe speed, 2 max acceleration, 4 max

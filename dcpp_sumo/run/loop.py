@@ -15,7 +15,7 @@ from dcpp_sumo.cosim.fleet import Fleet
 from dcpp_sumo.cosim.scene import SceneRecorder
 from dcpp_sumo.cosim.session import EGO_ID, SumoSession
 from dcpp_sumo.network.segments import SegmentMap
-from dcpp_sumo.study.scenario import UNTIL_END, Scenario
+from dcpp_sumo.study.scenario import Scenario
 
 log = logging.getLogger(__name__)
 
@@ -85,24 +85,21 @@ def _parameter_labels(segment_map: SegmentMap, scenario: Scenario, route: Sequen
 def simulate(session: SumoSession, scenario: Scenario, loop: AssistanceLoop, ego: AutomatedEgo,
               segment_map: SegmentMap, automated: bool, rec: RunRecord,
               clock: Any = None, fleet: Fleet | None = None,
-              appearing: Any = None) -> None:  # fmt: skip
+              timetable: Any = None) -> None:  # fmt: skip
     """The simulation loop. ``clock`` (a shared array, when given) holds the simulated time [s]
     of the last completed step, the vehicles running and the index of the ego's phase in
     :data:`PHASES`: the parent process shows them as progress and reads the time when SUMO
     crashes. ``fleet``: the automated vehicles besides the ego (told of departures, arrivals
-    and obstacles, and stepped after the ego). ``appearing``: the obstacles inserted while the
-    run goes on (``run.setup.Appearing``), given each step's time."""
+    and obstacles, and stepped after the ego). ``timetable``: when the obstacles appear and pull
+    out (``run.setup.ObstacleTimetable``; None: the run has none)."""
     sim = scenario.simulation
     obstacle_ids = {o.id for o in scenario.obstacles}
     obstacle_lane = {o.id: o.lane for o in scenario.obstacles}
     placed = {o.id: f"{o.id} on {o.lane} at {o.pos:g} m" for o in scenario.obstacles}
-    stands = {o.id: o.duration for o in scenario.obstacles}
-    release: dict[str, float] = {}  # obstacle standing now → when its stop ends [s]
 
     def gone(vid: str) -> None:
         """Obstacle ``vid``'s stop is over: from now on it is traffic like any other (it
         drives off to the end of its edge and may queue there)."""
-        release.pop(vid, None)
         loop.events.append(_event(now, "obstacle_removed", vid))
         ego.obstacle_ids = [o for o in ego.obstacle_ids if o != vid]
         if fleet is not None:
@@ -137,8 +134,8 @@ def simulate(session: SumoSession, scenario: Scenario, loop: AssistanceLoop, ego
                     ego.restrict_to_nominal()
             elif vid in obstacle_ids:
                 session.follow(vid)
-                if stands[vid] != UNTIL_END:
-                    release[vid] = now + stands[vid]
+                if timetable is not None:
+                    timetable.placed(vid, now)
                 loop.events.append(_event(now, "obstacle_placed", placed[vid]))
                 if fleet is not None:
                     fleet.obstacle_placed(vid, obstacle_lane[vid])
@@ -148,12 +145,11 @@ def simulate(session: SumoSession, scenario: Scenario, loop: AssistanceLoop, ego
             if vid == ego_id:
                 rec.ego_arrived = now
                 loop.events.append(_event(now, "arrived"))
-            elif vid in release:  # it left before its stop was over
+            elif timetable is not None and vid in timetable.release:  # before its time was over
+                timetable.forget(vid)
                 gone(vid)
             elif fleet is not None and vid not in obstacle_ids:
                 fleet.arrived(vid, now)
-        for vid in [v for v, t in release.items() if now >= t - 1e-9]:
-            gone(vid)
         if now >= next_sample - 1e-9:
             next_sample = now + EDGE_SAMPLE_PERIOD
             _sample_edges(session, obstacle_edges, now, rec)
@@ -170,13 +166,14 @@ def simulate(session: SumoSession, scenario: Scenario, loop: AssistanceLoop, ego
             watching = _watch(session, ego_id, False, rec)
         if fleet is not None:
             fleet.step(now)
-        if appearing is not None:
-            appearing.step(now)
+        if timetable is not None:
+            for vid in timetable.step(now):
+                gone(vid)
         remaining = session.remaining()
         if now >= next_beat - 1e-9:
             next_beat += HEARTBEAT_PERIOD
             log.info("t=%.1f s: %d vehicles running or to come", now, remaining)
-        if remaining == 0 and not (appearing is not None and appearing.waiting):
+        if remaining == 0 and not (timetable is not None and timetable.pending):
             break
     rec.clearance.pause()
     rec.end_time = session.time

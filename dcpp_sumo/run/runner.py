@@ -27,7 +27,7 @@ from dcpp_sumo.run.loop import EDGE_COLUMNS, TRAJECTORY_COLUMNS, RunRecord, simu
 from dcpp_sumo.run.setup import (
     AV_TYPE,
     HUMAN_TYPE,
-    Appearing,
+    ObstacleTimetable,
     ReplayConfig,
     add_types,
     control_centre,
@@ -89,8 +89,10 @@ def run_strategy(scenario: Scenario, strategy: str, folder: Path, command: Seque
             session.add_vehicle(scenario.ego.id, route, scenario.ego.depart, vtype,
                                 depart_lane=str(scenario.ego.depart_lane))  # fmt: skip
             place_obstacles(session, scenario, [o for o in placed if o.process is None])
-            appearing = Appearing(session, segment_map,
-                                  [o for o in placed if o.process is not None], end)  # fmt: skip
+            timetable = ObstacleTimetable(
+                session, segment_map, [o for o in placed if o.process is not None],
+                {o.id: o.duration for o in placed}, end,
+            )  # fmt: skip
             planned = plan.mode == Mode.ASSIST  # only dcpp plans (and loads the planner)
             vehicle = scenario.ego.vtype.planning_vehicle() if planned else None
             ego = AutomatedEgo(
@@ -113,7 +115,7 @@ def run_strategy(scenario: Scenario, strategy: str, folder: Path, command: Seque
                 loop = AssistanceLoop(ego, operator, scenario.assistance, plan.mode)
             sim_started = time.perf_counter()
             simulate(session, scenario, loop, ego, segment_map, plan.automated, rec, clock,
-                      fleet, appearing)  # fmt: skip
+                      fleet, timetable)  # fmt: skip
             sim_wall = time.perf_counter() - sim_started
     finally:
         replay.cancel()

@@ -271,13 +271,12 @@ def add_types(session: SumoSession, types: Mapping[str, Mapping[str, Any]]) -> N
 
 
 def _insert_obstacle(session: SumoSession, o, end: float, depart: float) -> None:
-    """Obstacle ``o`` as a vehicle inserted at its stop at ``depart`` [s], standing for its
-    ``duration`` (past the run's ``end`` [s] when it stands until the end)."""
-    duration = end + 1.0 if o.duration == UNTIL_END else o.duration
+    """Obstacle ``o`` as a vehicle inserted at its stop at ``depart`` [s]; it stands until the
+    run resumes it (:class:`ObstacleTimetable`), past the run's ``end`` [s] at most."""
     session.add_vehicle(o.id, [o.edge], depart=depart, vtype=f"obstacle_{o.id}",
                         depart_pos=f"{max(o.pos - 0.5, o.length):g}",
                         depart_lane=str(o.lane_index))  # fmt: skip
-    session.park(o.id, o.lane, o.pos, duration)
+    session.park(o.id, o.lane, o.pos, end + 1.0)
 
 
 def place_obstacles(session: SumoSession, scenario: Scenario, obstacles: Sequence) -> None:
@@ -286,49 +285,83 @@ def place_obstacles(session: SumoSession, scenario: Scenario, obstacles: Sequenc
         _insert_obstacle(session, o, scenario.simulation.end, o.begin)
 
 
-APPEAR_MARGIN = 0.5
-"""[m] Room an appearing obstacle needs around its footprint free of every road user."""
+PLACE_MARGIN = 1.0
+"""[m] Room an obstacle needs around its footprint, free of every road user, to appear there
+or to pull out when its time is over."""
+NEIGHBOUR_REACH = 10.0
+"""[m] Beyond the half-diagonal of a footprint: vehicles whose front is farther cannot reach
+into it (a vehicle's length is below this)."""
 
 
-class Appearing:
-    """The obstacles of ``[[obstacle_process]]`` tables, inserted while the run goes on: at
-    their ``begin``, or at the first step after it when their place is free of every road user
-    (a parked car does not appear under a vehicle driving by, which SUMO's insertion does not
-    see when the vehicle is off its lane under remote control)."""
+def place_free(session: SumoSession, area, exclude: Sequence[str] = ()) -> bool:
+    """No road user's footprint (vehicles but ``exclude``, persons) reaches into ``area``, as
+    of the last step."""
+    c = area.centroid
+    x0, y0, x1, y1 = area.bounds
+    reach = 0.5 * ((x1 - x0) ** 2 + (y1 - y0) ** 2) ** 0.5 + NEIGHBOUR_REACH
+    if any(v.footprint().intersects(area) for v in session.neighbours((c.x, c.y), reach, exclude)):
+        return False
+    return not any(p.intersects(area) for p in session.persons((c.x, c.y), reach))
 
-    def __init__(self, session: SumoSession, segment_map: SegmentMap, obstacles: Sequence,
-                 end: float) -> None:  # fmt: skip
+
+class ObstacleTimetable:
+    """When the obstacles appear and leave, as a parked car does: each stands its
+    ``duration`` from when it appeared, then pulls out once nobody is within
+    :data:`PLACE_MARGIN` of it (SUMO would drive it off into a vehicle passing it under remote
+    control, which its lane logic does not see). The ``[[obstacle_process]]`` ones
+    (``appearing``) are inserted while the run goes on: at their ``begin``, or at the first step
+    after it when their place is free.
+
+    The loop tells it :meth:`placed` (the obstacle entered the network) and calls :meth:`step`
+    every step, which returns the obstacles that pulled out then.
+    """
+
+    def __init__(self, session: SumoSession, segment_map: SegmentMap, appearing: Sequence,
+                 durations: Mapping[str, float], end: float) -> None:  # fmt: skip
         self.session, self.end = session, end
-        self.waiting = sorted(obstacles, key=lambda o: o.begin)
+        self.waiting = sorted(appearing, key=lambda o: o.begin)
         self._area = {
             o.id: lane_obstacle(segment_map, o.lane, o.pos, o.length, o.width).polygon.buffer(
-                APPEAR_MARGIN, join_style="mitre"
+                PLACE_MARGIN, join_style="mitre"
             )
-            for o in obstacles
+            for o in appearing
         }
+        self.durations = dict(durations)
+        self.release: dict[str, float] = {}  # standing obstacle → when its time is over [s]
 
-    def step(self, now: float) -> None:
-        """Insert the obstacles due by ``now`` [s] whose place is free."""
-        if not self.waiting or self.waiting[0].begin > now + 1e-9:
-            return
-        for o in [o for o in self.waiting if o.begin <= now + 1e-9]:
-            if self._free(self._area[o.id]):
-                _insert_obstacle(self.session, o, self.end, now)
-                self.waiting.remove(o)
+    @property
+    def pending(self) -> bool:
+        """Obstacles still to appear."""
+        return bool(self.waiting)
 
-    def _free(self, area) -> bool:
-        c = area.centroid
-        x0, y0, x1, y1 = area.bounds
-        reach = 0.5 * ((x1 - x0) ** 2 + (y1 - y0) ** 2) ** 0.5 + NEIGHBOUR_REACH
-        around = self.session.neighbours((c.x, c.y), reach)
-        if any(v.footprint().intersects(area) for v in around):
-            return False
-        return not any(p.intersects(area) for p in self.session.persons((c.x, c.y), reach))
+    def placed(self, oid: str, now: float) -> None:
+        """Obstacle ``oid`` entered the network at ``now`` [s]."""
+        if self.durations.get(oid, UNTIL_END) != UNTIL_END:
+            self.release[oid] = now + self.durations[oid]
 
+    def forget(self, oid: str) -> None:
+        """Obstacle ``oid`` left the network before its time was over."""
+        self.release.pop(oid, None)
 
-NEIGHBOUR_REACH = 10.0
-"""[m] Beyond the half-diagonal of an obstacle's place: vehicles whose front is farther cannot
-reach into it (a vehicle's length is below this)."""
+    def step(self, now: float) -> list[str]:
+        """Insert the obstacles due by ``now`` [s] whose place is free; resume the ones whose
+        time is over and who have room; returns those."""
+        if self.waiting and self.waiting[0].begin <= now + 1e-9:
+            for o in [o for o in self.waiting if o.begin <= now + 1e-9]:
+                if place_free(self.session, self._area[o.id]):
+                    _insert_obstacle(self.session, o, self.end, now)
+                    self.waiting.remove(o)
+        left = []
+        for oid, at in list(self.release.items()):
+            if now < at - 1e-9:
+                continue
+            st = self.session.observed(oid)
+            if st is None or place_free(self.session, st.footprint().buffer(PLACE_MARGIN), (oid,)):
+                if st is not None:
+                    self.session.resume(oid)
+                del self.release[oid]
+                left.append(oid)
+        return left
 
 
 def ego_route(session: SumoSession, scenario: Scenario, vtype: str) -> list[str]:
