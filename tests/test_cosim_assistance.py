@@ -490,13 +490,27 @@ def test_link_outage_stops_a_manoeuvre_and_it_goes_on_after():
     assert stands and min(stands) >= 9.0 and max(stands) <= 20.0  # stood through the outage
 
 
+def test_a_manoeuvre_the_way_cleared_before_is_given_up():
+    """SUMO drove the vehicle on before the manoeuvre moved it (the obstacle left while a gap
+    check held it): the case ends as cleared, nothing is executed further."""
+    vehicle = FakeVehicle(blocked_until=9.2, drive_steps=[HOLD, HOLD, Drive.VOID])
+    operator = FakeOperator([0])
+    loop = AssistanceLoop(vehicle, operator, AssistanceConfig(blocked_time=5.0))
+    kinds = run(loop, vehicle, until=60.0)
+    assert kinds == ["blocked", "assistance_requested", "candidates_ready", "operator_decision",
+                     "executing", "cleared"]  # fmt: skip
+    assert details(loop, "cleared") == ["the obstacle left before the manoeuvre began"]
+    assert loop.phase == Phase.NOMINAL and operator.resets == 1 and vehicle.drives == 3
+    assert not any(kind == "resume" for kind, _ in vehicle.log)  # nothing to hand back
+
+
 def test_drive_answers_and_execution_ends_are_the_event_words():
     """drive()'s answers are enum members equal to their words; an ``executing`` span ends at
     the events of EXECUTION_ENDS (the summary's execution_s), a set, not a "a|b" string."""
     from dcpp_sumo.cosim.assistance import EXECUTION_ENDS
 
-    assert [str(d) for d in Drive] == ["running", "hold", "done"]
-    assert {"resumed", "mrm"} == EXECUTION_ENDS
+    assert [str(d) for d in Drive] == ["running", "hold", "done", "void"]
+    assert {"resumed", "mrm", "cleared"} == EXECUTION_ENDS
     vehicle = FakeVehicle()
     kinds = run(AssistanceLoop(vehicle, FakeOperator([0])), vehicle)
     after = kinds[kinds.index("executing") + 1 :]

@@ -66,11 +66,13 @@ class Drive(StrEnum):
     RUNNING = "running"  # under way along the path
     HOLD = "hold"  # a gap check holds it (standing, or braking to stand)
     DONE = "done"  # the path is driven to its end
+    VOID = "void"  # before it moved, SUMO drove it on: the way cleared, the manoeuvre is moot
 
 
-EXECUTION_ENDS: frozenset[str] = frozenset({Phase.RESUMED.value, Phase.MRM.value})
+EXECUTION_ENDS: frozenset[str] = frozenset({Phase.RESUMED.value, Phase.MRM.value, "cleared"})
 """The event kinds that end an ``executing`` span (the ego handed back, or a minimal-risk
-manoeuvre): the summary's ``execution_s`` counts from ``executing`` to the next of them."""
+manoeuvre, or the way cleared before it began): the summary's ``execution_s`` counts from
+``executing`` to the next of them."""
 
 
 @dataclass(frozen=True)
@@ -354,6 +356,11 @@ class AssistanceLoop:
         status = self.vehicle.drive()
         if status == Drive.DONE:
             self._finish(now)
+            return
+        if status == Drive.VOID:
+            self._log(now, "cleared", "the obstacle left before the manoeuvre began")
+            self._end_case(now)
+            self._enter(Phase.NOMINAL, now)
             return
         here = self.vehicle.situation()
         self._priority_step(now, here)

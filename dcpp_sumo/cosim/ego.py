@@ -60,6 +60,9 @@ LOOKAHEAD = 8.0
 SEARCH_MARGIN = 20.0
 """The gap check looks for road users this much farther [m] from the ego than the path it
 checks reaches (a road user's centre may lie beyond that while its footprint reaches it)."""
+START_DRIFT = 1.0
+"""[m] A manoeuvre whose vehicle SUMO has moved this far from the path's start before it began
+is moot (the obstacle left and SUMO drove it on)."""
 KEEP_LANE_RADIUS = 15.0
 """Drivers whose front is this close [m] to the ego's change no lane while it is under remote
 control."""
@@ -487,15 +490,19 @@ class AutomatedEgo:
         """One step of the manoeuvre: ``DONE`` at the end (SUMO drives the last step itself at
         the hand-back speed); ``HOLD`` while a gap check holds the ego (before it moves: SUMO
         keeps it standing behind the obstacle; under way: it brakes to stand before the road
-        user, as far as it can within its deceleration)."""
+        user, as far as it can within its deceleration); ``VOID`` when SUMO drove it away
+        from the path's start before it moved (the obstacle left: the manoeuvre is moot)."""
         t = self.tracker
         assert t is not None
         dt = self.step_length
+        ego = self.state()
+        if not self.moved and math.dist(ego.centre, t.poses[0][:2]) > START_DRIFT:
+            self.tracker, self.driving = None, False  # SUMO drove it on: the way cleared
+            return Drive.VOID
         self.driving = True
         if t.done or (self.moved and t.end_speed > STANDING_STILL and t.remaining < t.speed * dt):
             return Drive.DONE
         stop_at, self.in_the_way = self._conflict(t)
-        ego = self.state()
         seg = self.segment_map.segments.get(ego.lane)
         self._against = seg is not None and not self._along(seg, ego.pos, ego.yaw)
         if stop_at is not None and not self.moved and t.speed <= STANDING_STILL:

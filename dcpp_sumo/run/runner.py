@@ -88,9 +88,11 @@ def run_strategy(scenario: Scenario, strategy: str, folder: Path, command: Seque
             replay.finish()
             session.add_vehicle(scenario.ego.id, route, scenario.ego.depart, vtype,
                                 depart_lane=str(scenario.ego.depart_lane))  # fmt: skip
-            place_obstacles(session, scenario, [o for o in placed if o.process is None])
+            # those there from the start are inserted with the traffic; the later ones appear
+            # when their place is free (a listed one, too, may come while a vehicle passes)
+            place_obstacles(session, scenario, [o for o in placed if o.begin <= 0.0])
             timetable = ObstacleTimetable(
-                session, segment_map, [o for o in placed if o.process is not None],
+                session, segment_map, [o for o in placed if o.begin > 0.0],
                 {o.id: o.duration for o in placed}, end,
             )  # fmt: skip
             planned = plan.mode == Mode.ASSIST  # only dcpp plans (and loads the planner)

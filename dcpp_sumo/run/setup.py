@@ -280,7 +280,8 @@ def _insert_obstacle(session: SumoSession, o, end: float, depart: float) -> None
 
 
 def place_obstacles(session: SumoSession, scenario: Scenario, obstacles: Sequence) -> None:
-    """The listed ``[[obstacle]]`` ones: each a vehicle inserted at its stop at ``begin``."""
+    """Each of ``obstacles`` a vehicle inserted at its stop at its ``begin`` (the ones there
+    from the start; the later ones appear through :class:`ObstacleTimetable`)."""
     for o in obstacles:
         _insert_obstacle(session, o, scenario.simulation.end, o.begin)
 
@@ -308,9 +309,10 @@ class ObstacleTimetable:
     """When the obstacles appear and leave, as a parked car does: each stands its
     ``duration`` from when it appeared, then pulls out once nobody is within
     :data:`PLACE_MARGIN` of it (SUMO would drive it off into a vehicle passing it under remote
-    control, which its lane logic does not see). The ``[[obstacle_process]]`` ones
-    (``appearing``) are inserted while the run goes on: at their ``begin``, or at the first step
-    after it when their place is free.
+    control, which its lane logic does not see). Those that come later than the start
+    (``appearing``: of ``[[obstacle_process]]`` tables, or listed with a ``begin`` > 0) are
+    inserted while the run goes on: at their ``begin``, or at the first step after it when
+    their place is free.
 
     The loop tells it :meth:`placed` (the obstacle entered the network) and calls :meth:`step`
     every step, which returns the obstacles that pulled out then.
