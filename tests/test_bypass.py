@@ -184,8 +184,13 @@ def test_the_lateral_profile_is_smooth_and_meets_its_knots(raw):
     step = np.diff(grid)[0]
     jumps = np.abs(np.diff(d)) / step
     assert jumps.max() <= np.abs(slope).max() + 1.0  # no step in the offset
-    # the slope the profile reports is the derivative of its offset
-    assert np.allclose(np.gradient(d, grid)[5:-5], slope[5:-5], atol=0.05, rtol=0.01)
+    # the slope the profile reports is the derivative of its offset (away from the knots,
+    # where the curvature jumps and a central difference is off by about step × the jump)
+    away = np.ones(len(grid), dtype=bool)
+    away[:5] = away[-5:] = False
+    for k in knots:
+        away &= np.abs(grid - k.s) > 3 * step
+    assert np.allclose(np.gradient(d, grid)[away], slope[away], atol=0.05, rtol=0.01)
 
 
 @settings(max_examples=40, deadline=None)
