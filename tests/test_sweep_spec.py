@@ -234,3 +234,18 @@ def test_bad_replicates_option(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "--replicates: must be an integer from 1 to 1000, got 0" in err
     assert str(path) in err and len(err.strip().splitlines()) == 1
+
+
+def test_a_second_sweep_into_a_folder_in_use_is_refused(tmp_path):
+    """Another sweep running into the folder holds it: this one would remove its runs in
+    progress as stale. The lock goes with the sweep (here: the context's end)."""
+    from dcpp_sumo.sweep import execute
+
+    sweep = spec.load_sweep(write_sweep(tmp_path, PROFILES))
+    out = tmp_path / "out"
+    with execute.exclusive(out):
+        with pytest.raises(InputError, match="another sweep is running into this folder"):
+            execute.run_sweep(sweep, out)
+        assert not (out / execute.RUNS_DIR).exists()  # nothing touched
+    with execute.exclusive(out):  # free again
+        pass

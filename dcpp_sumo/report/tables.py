@@ -391,6 +391,7 @@ def headline_sentences(
         first = "No run has a baseline to compare with: the report shows the runs' own figures."
         return [first, *filter(None, [_collision_sentence(safety)])]
     first = "; ".join(parts) + " of time loss per run, against the baseline without its obstacles."
+    first = first[0].upper() + first[1:]  # (a sweep without wait begins with dcpp's words)
     rest = (_noise_sentence(by, radius), _runs_needed_sentence(by, half_width),
             _collision_sentence(safety))  # fmt: skip
     return [first, *filter(None, rest)]

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import contextlib
 import logging
+import os
 import shutil
 import signal
 import sys
@@ -84,6 +85,26 @@ def prepare_folder(out: Path, sweep: Sweep, specs: Sequence[RunSpec], force: boo
         "placements": [p.lane for p in sweep.placements] if sweep.placements else None,
         "replicates": sweep.replicates, "dcpp_sumo": __version__,
     })  # fmt: skip
+
+
+@contextlib.contextmanager
+def exclusive(out: Path) -> Iterator[None]:
+    """Hold the sweep folder ``out`` for this sweep alone (an advisory lock on the folder,
+    released when the sweep ends or its process dies): a second sweep into it would remove
+    the first one's runs in progress as stale. InputError when another sweep holds it."""
+    import fcntl
+
+    out.mkdir(parents=True, exist_ok=True)
+    fd = os.open(out, os.O_RDONLY)
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise InputError(f"{out}: another sweep is running into this folder (wait for it "
+                             "to end, or choose another --out)") from None  # fmt: skip
+        yield
+    finally:
+        os.close(fd)
 
 
 def _remove_stale(runs_dir: Path) -> None:
@@ -174,6 +195,14 @@ def run_sweep(sweep: Sweep, out: Path, backend: str = "local", workers: int = 1,
         raise InputError("--ray-address: only with --backend ray")
     clear_cancelled()  # a new sweep: an earlier Ctrl-C is over
     specs = expand(sweep)
+    with exclusive(out):
+        return _run_locked(sweep, specs, out, backend, workers, ray_address, force, retry_failed,
+                           command)  # fmt: skip
+
+
+def _run_locked(sweep: Sweep, specs: Sequence[RunSpec], out: Path, backend: str, workers: int,
+                ray_address: str | None, force: bool, retry_failed: bool,
+                command: Sequence[str]) -> Outcome:  # fmt: skip
     unique = unique_runs(specs)
     prepare_folder(out, sweep, specs, force)
     runs_dir = out / RUNS_DIR
