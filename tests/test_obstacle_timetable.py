@@ -52,8 +52,14 @@ def test_obstacles_appear_and_pull_out_only_with_room():
     table = ObstacleTimetable(session, segment_map, [o], {"p": 30.0}, end=900.0)
     table.step(10.0)
     assert session.inserted == [] and table.pending  # not under the car
-    session.vehicles.pop("car")
-    table.step(10.5)
+    # nor 6 m ahead of a car coming its way (it could not stop for it)
+    session.vehicles["car"] = VehicleState("car", "A2B2_1", 49.0, 8.0, front.x - 11.0, front.y,
+                                           90.0, 5.0, 1.8)  # fmt: skip
+    table.step(10.1)
+    assert session.inserted == []
+    session.vehicles["car"] = VehicleState("car", "A2B2_1", 49.0, 0.0, front.x - 11.0, front.y,
+                                           90.0, 5.0, 1.8)  # fmt: skip
+    table.step(10.5)  # standing there, it is no danger
     assert session.inserted == [("p", 10.5)] and not table.pending
     table.placed("p", 10.6)  # the loop saw it enter
     # the obstacle stands; at 40.6 s its time is over but a car passes beside it, 0.5 m away

@@ -289,27 +289,36 @@ def place_obstacles(session: SumoSession, scenario: Scenario, obstacles: Sequenc
 PLACE_MARGIN = 1.0
 """[m] Room an obstacle needs around its footprint, free of every road user, to appear there
 or to pull out when its time is over."""
+MOVING_REACH = 10.0
+"""[m] ... and free of moving vehicles this far around (one coming its way could not stop for
+it, or it would pull out in front of one)."""
+MOVING_SPEED = 0.5
+"""[m/s] A road user at least this fast is moving."""
 NEIGHBOUR_REACH = 10.0
 """[m] Beyond the half-diagonal of a footprint: vehicles whose front is farther cannot reach
 into it (a vehicle's length is below this)."""
 
 
-def place_free(session: SumoSession, area, exclude: Sequence[str] = ()) -> bool:
-    """No road user's footprint (vehicles but ``exclude``, persons) reaches into ``area``, as
-    of the last step."""
-    c = area.centroid
-    x0, y0, x1, y1 = area.bounds
-    reach = 0.5 * ((x1 - x0) ** 2 + (y1 - y0) ** 2) ** 0.5 + NEIGHBOUR_REACH
-    if any(v.footprint().intersects(area) for v in session.neighbours((c.x, c.y), reach, exclude)):
-        return False
-    return not any(p.intersects(area) for p in session.persons((c.x, c.y), reach))
+def place_free(session: SumoSession, footprint, exclude: Sequence[str] = ()) -> bool:
+    """No road user (vehicles but ``exclude``, persons) within :data:`PLACE_MARGIN` of
+    ``footprint`` and no moving vehicle within :data:`MOVING_REACH` of it, as of the last
+    step."""
+    c = footprint.centroid
+    x0, y0, x1, y1 = footprint.bounds
+    reach = 0.5 * ((x1 - x0) ** 2 + (y1 - y0) ** 2) ** 0.5 + MOVING_REACH + NEIGHBOUR_REACH
+    for v in session.neighbours((c.x, c.y), reach, exclude):
+        gap = footprint.distance(v.footprint())
+        if gap <= PLACE_MARGIN or (gap <= MOVING_REACH and v.speed >= MOVING_SPEED):
+            return False
+    near = PLACE_MARGIN + NEIGHBOUR_REACH
+    return not any(footprint.distance(p) <= PLACE_MARGIN for p in session.persons((c.x, c.y), near))
 
 
 class ObstacleTimetable:
     """When the obstacles appear and leave, as a parked car does: each stands its
-    ``duration`` from when it appeared, then pulls out once nobody is within
-    :data:`PLACE_MARGIN` of it (SUMO would drive it off into a vehicle passing it under remote
-    control, which its lane logic does not see). Those that come later than the start
+    ``duration`` from when it appeared, then pulls out once it has room (:func:`place_free`:
+    SUMO would drive it off into a vehicle passing it under remote control, which its lane
+    logic does not see). Those that come later than the start
     (``appearing``: of ``[[obstacle_process]]`` tables, or listed with a ``begin`` > 0) are
     inserted while the run goes on: at their ``begin``, or at the first step after it when
     their place is free.
@@ -323,9 +332,7 @@ class ObstacleTimetable:
         self.session, self.end = session, end
         self.waiting = sorted(appearing, key=lambda o: o.begin)
         self._area = {
-            o.id: lane_obstacle(segment_map, o.lane, o.pos, o.length, o.width).polygon.buffer(
-                PLACE_MARGIN, join_style="mitre"
-            )
+            o.id: lane_obstacle(segment_map, o.lane, o.pos, o.length, o.width).polygon
             for o in appearing
         }
         self.durations = dict(durations)
@@ -358,7 +365,7 @@ class ObstacleTimetable:
             if now < at - 1e-9:
                 continue
             st = self.session.observed(oid)
-            if st is None or place_free(self.session, st.footprint().buffer(PLACE_MARGIN), (oid,)):
+            if st is None or place_free(self.session, st.footprint(), (oid,)):
                 if st is not None:
                     self.session.resume(oid)
                 del self.release[oid]
