@@ -250,7 +250,12 @@ def summary_line(lines: dict) -> dict:
     )
     key = "simulation_wall_without_planning_s"
     dcpp, wait = lines["dcpp"].get(key), lines["wait"].get(key)
-    pair_ratio = round(dcpp / wait, 3) if dcpp and wait else None
+    medians_ratio = round(dcpp / wait, 3) if dcpp and wait else None
+    # each round runs dcpp and wait back to back: the median of the rounds' own ratios is
+    # what the load of the machine changes least (a busy round slows both of its runs)
+    rounds = [a / b for a, b in zip(lines["dcpp"]["samples_s"], lines["wait"]["samples_s"],
+                                    strict=False) if a and b]  # fmt: skip
+    pair_ratio = round(_median(rounds), 3) if rounds else None
     failed = [s for s in PAIR if lines[s]["status"] == "failed"] + (["baseline"] * cli["failures"])
     return {
         "bench": "run_overhead_summary",
@@ -266,6 +271,8 @@ def summary_line(lines: dict) -> dict:
         "dcpp_s": dcpp,
         "wait_s": wait,
         "dcpp_wait_ratio": pair_ratio,
+        "dcpp_wait_round_ratios": [round(r, 3) for r in rounds],
+        "dcpp_wait_ratio_of_medians": medians_ratio,
         "target_dcpp_wait_ratio": TARGET_DCPP_WAIT_RATIO,
         "failed": failed,
         "ok": (

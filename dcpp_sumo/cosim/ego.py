@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import logging
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING
 
@@ -707,10 +707,11 @@ class AutomatedEgo:
                 ):
                     room = to_exit - HOLD_STAND_OFF
                     rooms[v.id] = (min(room, rooms.get(v.id, (math.inf, 0.0))[0]), v.speed)
+        under = self._lanes_under(ego) if self.moved else {}
         for v in others:
-            room = self._behind_origin(v)
-            if room is not None:
-                rooms[v.id] = (min(room, rooms.get(v.id, (math.inf, 0.0))[0]), v.speed)
+            for room in (self._behind_origin(v), self._behind_body(v, under)):
+                if room is not None:
+                    rooms[v.id] = (min(room, rooms.get(v.id, (math.inf, 0.0))[0]), v.speed)
         self._keep_in_lane(ego, others)
         return self._hold(rooms)
 
@@ -760,6 +761,27 @@ class AutomatedEgo:
             room = self._behind[v.lane] + (self.segment_map[v.lane].length - v.pos) + stop
         else:
             return None
+        slack = self.vehicle.length if v.id in self.held else 1.0  # no flapping at the mark
+        return room if room > -slack else None
+
+    def _lanes_under(self, ego: VehicleState) -> dict[str, float]:
+        """The lanes the ego's body covers → the position [m along the lane] of its rearmost
+        point there (SUMO's drivers see a vehicle moved off its lane on one lane only)."""
+        body = ego.footprint()
+        out = {}
+        for seg in self.segment_map.query(body):
+            line = seg.centerline
+            scale = seg.length / line.length if line.length > 0 else 1.0
+            out[seg.id] = min(line.project(Point(c)) for c in body.exterior.coords) * scale
+        return out
+
+    def _behind_body(self, v: VehicleState, under: Mapping[str, float]) -> float | None:
+        """Room [m] a driver has up to FOLLOW_GAP behind the ego's body on a lane the body
+        covers (None: not on one, or level with the body or past it)."""
+        rear = under.get(v.lane)
+        if rear is None:
+            return None
+        room = rear - FOLLOW_GAP - v.pos
         slack = self.vehicle.length if v.id in self.held else 1.0  # no flapping at the mark
         return room if room > -slack else None
 
