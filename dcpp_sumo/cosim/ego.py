@@ -174,6 +174,7 @@ class AutomatedEgo:
     _behind: dict[str, float] = field(default_factory=dict)  # lanes leading to the origin
     _against: bool = False  # its front is on a lane against its heading (an oncoming one)
     _speed_mode: int | None = None  # SUMO's speed mode before the ego was taken over
+    _under: tuple[tuple, dict[str, float]] | None = None  # pose → lanes its body covers
 
     # --- perception ----------------------------------------------------------------------
 
@@ -767,12 +768,16 @@ class AutomatedEgo:
     def _lanes_under(self, ego: VehicleState) -> dict[str, float]:
         """The lanes the ego's body covers → the position [m along the lane] of its rearmost
         point there (SUMO's drivers see a vehicle moved off its lane on one lane only)."""
+        key = (round(ego.x, 2), round(ego.y, 2), round(ego.angle, 1))
+        if self._under is not None and self._under[0] == key:  # standing: as last step
+            return self._under[1]
         body = ego.footprint()
         out = {}
         for seg in self.segment_map.query(body):
             line = seg.centerline
             scale = seg.length / line.length if line.length > 0 else 1.0
             out[seg.id] = min(line.project(Point(c)) for c in body.exterior.coords) * scale
+        self._under = (key, out)
         return out
 
     def _behind_body(self, v: VehicleState, under: Mapping[str, float]) -> float | None:

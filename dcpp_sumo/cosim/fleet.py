@@ -252,8 +252,14 @@ class Fleet:
             me = self.session.observed(vid)
             if me is None:
                 continue
-            mine = me.footprint()
+            mine, mx, my = me.footprint(), *me.centre
             for other in self.session.neighbours((me.x, me.y), CONTACT_REACH, (vid,)):
+                ox, oy = other.centre
+                apart = math.hypot(ox - mx, oy - my) - 0.5 * (
+                    math.hypot(me.length, me.width) + math.hypot(other.length, other.width)
+                )  # a lower bound of the gap between the bodies [m]
+                if apart >= self.min_clearance:
+                    continue
                 gap = mine.distance(other.footprint())
                 self.min_clearance = min(self.min_clearance, gap)
                 if gap <= 0.0:

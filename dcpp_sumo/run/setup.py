@@ -5,6 +5,7 @@ fleet of automated vehicles; the caches under ``$DCPP_SUMO_CACHE``."""
 from __future__ import annotations
 
 import logging
+import math
 import os
 import subprocess
 import xml.etree.ElementTree as ET
@@ -306,7 +307,12 @@ def place_free(session: SumoSession, footprint, exclude: Sequence[str] = ()) -> 
     c = footprint.centroid
     x0, y0, x1, y1 = footprint.bounds
     reach = 0.5 * ((x1 - x0) ** 2 + (y1 - y0) ** 2) ** 0.5 + MOVING_REACH + NEIGHBOUR_REACH
+    own = 0.5 * ((x1 - x0) ** 2 + (y1 - y0) ** 2) ** 0.5  # its centre to its corners [m]
     for v in session.neighbours((c.x, c.y), reach, exclude):
+        vx, vy = v.centre
+        apart = math.hypot(vx - c.x, vy - c.y) - own - 0.5 * math.hypot(v.length, v.width)
+        if apart > (MOVING_REACH if v.speed >= MOVING_SPEED else PLACE_MARGIN):
+            continue  # (a lower bound of the gap between the bodies)
         gap = footprint.distance(v.footprint())
         if gap <= PLACE_MARGIN or (gap <= MOVING_REACH and v.speed >= MOVING_SPEED):
             return False
