@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from functools import cache
 from pathlib import Path
 
 import pytest
@@ -9,6 +10,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT / "tests" / "data"
 NETWORKS = ROOT / "networks"
+PROFILES = ROOT / "odd_profiles"
 SHARED_NETWORKS = ROOT.parent / "shared" / "networks"
 
 
@@ -20,6 +22,24 @@ def tiny_net() -> Path:
 @pytest.fixture
 def tiny_add() -> Path:
     return DATA / "tiny.add.xml"
+
+
+@cache
+def bundled_map(name: str):
+    """The segment map of bundled network ``name`` (``networks/NAME``, with its additional
+    file), once per test session."""
+    from dcpp_sumo.network.segments import load_segment_map
+
+    folder = NETWORKS / name
+    return load_segment_map(folder / "net.net.xml", [folder / f"{name}.add.xml"])
+
+
+@cache
+def bundled_profile(name: str):
+    """The bundled ODD profile ``odd_profiles/NAME.toml``, once per test session."""
+    from dcpp_sumo.dcpp import odd
+
+    return odd.load_profile(PROFILES / f"{name}.toml")
 
 
 def shared_network(relative: str) -> Path:

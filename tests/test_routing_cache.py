@@ -19,35 +19,24 @@ from __future__ import annotations
 import contextlib
 import itertools
 import threading
-from functools import cache
 
 import networkx as nx
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from dcpp_sumo.dcpp import odd, routing
+from dcpp_sumo.dcpp import routing
 from dcpp_sumo.dcpp.drivable import calculate_drivable_area, lane_obstacle, update_map
 from dcpp_sumo.dcpp.routing import Location, NoRoute, build_cost_graph, find_routes, search_routes
 from dcpp_sumo.errors import InputError
-from dcpp_sumo.network.segments import SegmentMap, load_segment_map
+from dcpp_sumo.network.segments import load_segment_map
 from tests.conftest import NETWORKS
+from tests.conftest import bundled_map as segment_map
+from tests.conftest import bundled_profile as profile
 
-PROFILES = NETWORKS.parent / "odd_profiles"
 NET_NAMES = ("urban_street", "grid_town", "two_way_single")
 PROFILE_NAMES = ("nominal", "urban", "paper")
 YEN_K = 5
-
-
-@cache
-def segment_map(name: str) -> SegmentMap:
-    folder = NETWORKS / name
-    return load_segment_map(folder / "net.net.xml", [folder / f"{name}.add.xml"])
-
-
-@cache
-def profile(name: str) -> odd.OddProfile:
-    return odd.load_profile(PROFILES / f"{name}.toml")
 
 
 def _area(net: str, prof: str, obstacles=()):

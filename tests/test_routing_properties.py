@@ -37,10 +37,10 @@ from dcpp_sumo.dcpp.routing import (
     search_routes,
 )
 from dcpp_sumo.errors import Unfeasible
-from dcpp_sumo.network.segments import SegmentMap, load_segment_map
-from tests.conftest import NETWORKS
+from dcpp_sumo.network.segments import SegmentMap
+from tests.conftest import bundled_map as segment_map
+from tests.conftest import bundled_profile as profile
 
-PROFILES = NETWORKS.parent / "odd_profiles"
 NET_NAMES = ("urban_street", "grid_town")
 PROFILE_NAMES = ("urban", "paper")
 OBSTACLE_LENGTH = 5.0  # [m]
@@ -48,17 +48,6 @@ AHEAD = 30.0  # [m] target past the obstacle's front
 PURE_K = 4  # routes compared with Yen's k shortest paths
 OPPOSITE = "~opposite"
 EXAMPLES = 150  # per (net, profile): the whole file runs in well under 20 s
-
-
-@cache
-def segment_map(name: str) -> SegmentMap:
-    folder = NETWORKS / name
-    return load_segment_map(folder / "net.net.xml", [folder / f"{name}.add.xml"])
-
-
-@cache
-def profile(name: str) -> odd.OddProfile:
-    return odd.load_profile(PROFILES / f"{name}.toml")
 
 
 @cache

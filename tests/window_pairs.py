@@ -17,15 +17,15 @@ from dataclasses import dataclass, field
 from functools import cache
 from pathlib import Path
 
-from dcpp_sumo.dcpp import odd, routing
+from dcpp_sumo.dcpp import routing
 from dcpp_sumo.dcpp.drivable import DrivableArea, calculate_drivable_area, lane_obstacle, update_map
 from dcpp_sumo.dcpp.routing import CostGraph, Location, NoRoute, Route
 from dcpp_sumo.errors import InputError
 from dcpp_sumo.network.segments import SegmentMap, load_segment_map
+from tests.conftest import SHARED_NETWORKS
+from tests.conftest import bundled_profile as profile
 
-ROOT = Path(__file__).resolve().parents[1]
-SHARED = ROOT.parent / "shared" / "networks"
-PROFILES = ROOT / "odd_profiles"
+SHARED = SHARED_NETWORKS
 NETS = {
     "carla-town03": "carla-town03/Town03.net.xml",
     "bologna-acosta": "bologna/acosta/acosta_buslanes.net.xml",
@@ -41,11 +41,6 @@ COST_TOLERANCE = 1e-9  # relative
 @cache
 def segment_map(name: str, shared: Path = SHARED) -> SegmentMap:
     return load_segment_map(shared / NETS[name])
-
-
-@cache
-def profile(name: str) -> odd.OddProfile:
-    return odd.load_profile(PROFILES / f"{name}.toml")
 
 
 @cache

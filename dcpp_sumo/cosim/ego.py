@@ -43,7 +43,7 @@ from dcpp_sumo.dcpp import odd
 from dcpp_sumo.dcpp.drivable import Obstacle, update_map
 from dcpp_sumo.dcpp.odd import OddProfile
 from dcpp_sumo.errors import InputError, NoCandidates
-from dcpp_sumo.network.geometry import cumulative_length
+from dcpp_sumo.network.geometry import cumulative_length, locate
 from dcpp_sumo.network.segments import Segment, SegmentMap
 
 if TYPE_CHECKING:  # imported where used: planning (scipy), routing (networkx), candidates
@@ -762,7 +762,12 @@ class AutomatedEgo:
             room = self._behind[v.lane] + (self.segment_map[v.lane].length - v.pos) + stop
         else:
             return None
-        slack = self.vehicle.length if v.id in self.held else 1.0  # no flapping at the mark
+        return self._unless_past(v, room)
+
+    def _unless_past(self, v: VehicleState, room: float) -> float | None:
+        """``room`` [m], or None when the driver is past its mark (a held one a vehicle's
+        length past it: no flapping at the mark)."""
+        slack = self.vehicle.length if v.id in self.held else 1.0
         return room if room > -slack else None
 
     def _lanes_under(self, ego: VehicleState) -> dict[str, float]:
@@ -772,11 +777,12 @@ class AutomatedEgo:
         if self._under is not None and self._under[0] == key:  # standing: as last step
             return self._under[1]
         body = ego.footprint()
+        corners = np.asarray(body.exterior.coords)
         out = {}
         for seg in self.segment_map.query(body):
             line = seg.centerline
             scale = seg.length / line.length if line.length > 0 else 1.0
-            out[seg.id] = min(line.project(Point(c)) for c in body.exterior.coords) * scale
+            out[seg.id] = float(locate(np.asarray(line.coords), corners).min()) * scale
         self._under = (key, out)
         return out
 
@@ -786,9 +792,7 @@ class AutomatedEgo:
         rear = under.get(v.lane)
         if rear is None:
             return None
-        room = rear - FOLLOW_GAP - v.pos
-        slack = self.vehicle.length if v.id in self.held else 1.0  # no flapping at the mark
-        return room if room > -slack else None
+        return self._unless_past(v, rear - FOLLOW_GAP - v.pos)
 
     def release_traffic(self) -> tuple[str, ...]:
         """Give the held drivers back to SUMO."""

@@ -126,6 +126,8 @@ def curves(data: Collected, resamples: int = BOOTSTRAP // 4, seed: int = 0
         util = bootstrap_ci(g["fleet.operator_utilisation"])
         row = dict(zip(keys, key[:-1], strict=True))
         operators = int(key[-1])
+        p95_low, p95_high = _interval(p95_draws, p95)
+        share_low, share_high = _interval(share_draws, share)
         row.update(
             {
                 "operators": operators,
@@ -135,11 +137,11 @@ def curves(data: Collected, resamples: int = BOOTSTRAP // 4, seed: int = 0
                 "requests": requests,
                 "mean_wait_s": mean_wait,
                 "p95_wait_s": p95,
-                "p95_wait_low_s": _interval(p95_draws, p95)[0],
-                "p95_wait_high_s": _interval(p95_draws, p95)[1],
+                "p95_wait_low_s": p95_low,
+                "p95_wait_high_s": p95_high,
                 "within_target": share,
-                "within_target_low": _interval(share_draws, share)[0],
-                "within_target_high": _interval(share_draws, share)[1],
+                "within_target_low": share_low,
+                "within_target_high": share_high,
                 "time_loss_vs_baseline_s": loss[0],
                 "time_loss_low_s": loss[1],
                 "time_loss_high_s": loss[2],

@@ -6,7 +6,7 @@ import logging
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from dcpp_sumo.cosim import clearance
 from dcpp_sumo.cosim.assistance import AssistanceLoop, Event, Phase
@@ -16,6 +16,9 @@ from dcpp_sumo.cosim.scene import SceneRecorder
 from dcpp_sumo.cosim.session import EGO_ID, SumoSession
 from dcpp_sumo.network.segments import SegmentMap
 from dcpp_sumo.study.scenario import Scenario
+
+if TYPE_CHECKING:
+    from dcpp_sumo.run.setup import ObstacleTimetable
 
 log = logging.getLogger(__name__)
 
@@ -85,7 +88,7 @@ def _parameter_labels(segment_map: SegmentMap, scenario: Scenario, route: Sequen
 def simulate(session: SumoSession, scenario: Scenario, loop: AssistanceLoop, ego: AutomatedEgo,
               segment_map: SegmentMap, automated: bool, rec: RunRecord,
               clock: Any = None, fleet: Fleet | None = None,
-              timetable: Any = None) -> None:  # fmt: skip
+              timetable: ObstacleTimetable | None = None) -> None:  # fmt: skip
     """The simulation loop. ``clock`` (a shared array, when given) holds the simulated time [s]
     of the last completed step, the vehicles running and the index of the ego's phase in
     :data:`PHASES`: the parent process shows them as progress and reads the time when SUMO
@@ -96,10 +99,12 @@ def simulate(session: SumoSession, scenario: Scenario, loop: AssistanceLoop, ego
     obstacle_ids = {o.id for o in scenario.obstacles}
     obstacle_lane = {o.id: o.lane for o in scenario.obstacles}
     placed = {o.id: f"{o.id} on {o.lane} at {o.pos:g} m" for o in scenario.obstacles}
+    standing: set[str] = set()  # obstacles in the network whose stop is not over
 
     def gone(vid: str) -> None:
         """Obstacle ``vid``'s stop is over: from now on it is traffic like any other (it
         drives off to the end of its edge and may queue there)."""
+        standing.discard(vid)
         loop.events.append(_event(now, "obstacle_removed", vid))
         ego.obstacle_ids = [o for o in ego.obstacle_ids if o != vid]
         if fleet is not None:
@@ -134,6 +139,7 @@ def simulate(session: SumoSession, scenario: Scenario, loop: AssistanceLoop, ego
                     ego.restrict_to_nominal()
             elif vid in obstacle_ids:
                 session.follow(vid)
+                standing.add(vid)
                 if timetable is not None:
                     timetable.placed(vid, now)
                 loop.events.append(_event(now, "obstacle_placed", placed[vid]))
@@ -145,8 +151,9 @@ def simulate(session: SumoSession, scenario: Scenario, loop: AssistanceLoop, ego
             if vid == ego_id:
                 rec.ego_arrived = now
                 loop.events.append(_event(now, "arrived"))
-            elif timetable is not None and vid in timetable.release:  # before its time was over
-                timetable.forget(vid)
+            elif vid in standing:  # it left before its time was over
+                if timetable is not None:
+                    timetable.forget(vid)
                 gone(vid)
             elif fleet is not None and vid not in obstacle_ids:
                 fleet.arrived(vid, now)
