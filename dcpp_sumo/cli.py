@@ -18,9 +18,9 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from dcpp_sumo import __version__
-from dcpp_sumo.console import RunProgress, paired_table, rows_table
 from dcpp_sumo.errors import DcppError, InputError, located
 from dcpp_sumo.run import strategies as registry
+from dcpp_sumo.terminal import RunProgress, paired_table, rows_table
 
 log = logging.getLogger("dcpp_sumo")
 

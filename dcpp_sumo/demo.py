@@ -9,9 +9,9 @@ import os
 from pathlib import Path
 
 from dcpp_sumo import __version__
-from dcpp_sumo.console import paired_table
 from dcpp_sumo.errors import DcppError, InputError
 from dcpp_sumo.network.export import convert, network_info
+from dcpp_sumo.terminal import paired_table
 
 DEMO_SCENARIO = "two_way_single"
 """The bundled scenario of ``demo`` (:func:`dcpp_sumo.resources.scenario`): a car parked in the

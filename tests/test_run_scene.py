@@ -10,11 +10,11 @@ import pandas as pd
 import pytest
 import sumolib
 
-from dcpp_sumo.console import RunProgress
 from dcpp_sumo.cosim import scene
 from dcpp_sumo.run import folder as runs
 from dcpp_sumo.run import loop, process
 from dcpp_sumo.study.scenario import load_scenario
+from dcpp_sumo.terminal import RunProgress
 from tests.conftest import ROOT
 
 SCENARIO = ROOT / "scenarios" / "two_way_single.toml"
