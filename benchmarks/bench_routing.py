@@ -2,13 +2,14 @@
 
 Prints JSON lines (nothing else on stdout):
 
-- ``{"bench": "cost_graph", ...}``: building the cost graph of the whole network;
+- ``{"bench": "cost_graph", ...}``: building the cost graph of the whole network (what the
+  cache keeps per map and profile, built afresh here);
 - ``{"bench": "routing", ...}``: per network, over ``--pairs`` start/target pairs: median and
-  p95 of ``find_routes`` (the window graphs built, searched and proved the whole graph's) for
-  k routes; medians of the search alone (``search_routes``: distinct options and Route
-  objects), of the k shortest loopless paths alone (``ksp``), and of one networkx Dijkstra on
-  the graph that proved the routes; and the median ratios search / Dijkstra
-  (``ratio_median``) and k paths / Dijkstra (``ratio_k_paths_median``).
+  p95 of ``route_search`` (the cached graph, the whole drivable area) for k routes; medians of
+  the k shortest loopless paths alone (``ksp`` on the same graph), and of one networkx
+  Dijkstra on a networkx copy of that graph (the yardstick: one Dijkstra in Python); and the
+  median ratios search / Dijkstra (``ratio_median``) and k paths / Dijkstra
+  (``ratio_k_paths_median``).
 
     python benchmarks/bench_routing.py [--networks DIR] [--pairs 50] [--k 3] [--seed 1]
 """
@@ -29,16 +30,9 @@ import networkx as nx
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from dcpp_sumo.dcpp import ksp, odd  # noqa: E402
+from dcpp_sumo.dcpp import cost_graph, ksp, odd  # noqa: E402
 from dcpp_sumo.dcpp.drivable import calculate_drivable_area, update_map  # noqa: E402
-from dcpp_sumo.dcpp.routing import (  # noqa: E402
-    Location,
-    NoRoute,
-    build_cost_graph,
-    find_routes,
-    route_search,
-    search_routes,
-)
+from dcpp_sumo.dcpp.routing import Location, NoRoute, find_routes, route_search  # noqa: E402
 from dcpp_sumo.network.segments import load_segment_map  # noqa: E402
 
 NETWORKS = {
@@ -97,36 +91,37 @@ def bench(name: str, path: Path, args: argparse.Namespace) -> list[dict]:
     profile = odd.load_profile(ROOT / "odd_profiles" / "nominal.toml")
     area = calculate_drivable_area(segment_map, update_map(segment_map, []), profile)
     builds = []
+    usable = {sid for sid in segment_map.segments if area.usable(sid)}
     for _ in range(3):
         t0 = time.perf_counter()
-        cg = build_cost_graph(area)
+        graph = cost_graph.build(area, usable, free=True)
         builds.append(_ms(t0))
+    twin = nx.DiGraph()
+    twin.add_weighted_edges_from((u, v, e["weight"]) for u, v, e in graph.edges())
     graph_line = {
         "bench": "cost_graph",
         "network": name,
-        "nodes": cg.graph.number_of_nodes(),
-        "edges": cg.graph.number_of_edges(),
+        "nodes": len(graph),
+        "edges": twin.number_of_edges(),
         "build_ms": round(min(builds), 2),
         "target_ms": 500,
     }
     pairs = _pairs(segment_map, random.Random(args.seed), args.pairs, area)
-    total, search, dijkstra, paths, ratio, ratio_paths = [], [], [], [], [], []
+    total, dijkstra, paths, ratio, ratio_paths = [], [], [], [], []
     for start, target in pairs:
         t0 = time.perf_counter()
         found = route_search(area, start, target, k=args.k)
         total.append(_ms(t0))
-        window_graph = found.graph  # the window (or the whole graph) that proved the routes
+        g = found.graph
+        source, sink = g.node_at(start), g.node_at(target)
         t0 = time.perf_counter()
-        search_routes(window_graph, start, target, k=args.k)
-        search.append(_ms(t0))
-        source, sink = window_graph.node_at(start), window_graph.node_at(target)
-        t0 = time.perf_counter()
-        nx.dijkstra_path(window_graph.graph, source, sink, weight="weight")
+        nx.dijkstra_path(twin, source, sink, weight="weight")
         dijkstra.append(_ms(t0))
         t0 = time.perf_counter()
-        list(itertools.islice(ksp.shortest_simple_paths(window_graph.graph, source, sink), args.k))
+        enumeration = ksp.shortest_simple_paths(ksp.Weighted(g.succ, g.pred), source, sink)
+        list(itertools.islice(enumeration, args.k))
         paths.append(_ms(t0))
-        ratio.append(search[-1] / dijkstra[-1])
+        ratio.append(total[-1] / dijkstra[-1])
         ratio_paths.append(paths[-1] / dijkstra[-1])
     route_line = {
         "bench": "routing",
@@ -136,7 +131,6 @@ def bench(name: str, path: Path, args: argparse.Namespace) -> list[dict]:
         "seed": args.seed,
         "median_ms": round(statistics.median(total), 3),
         "p95_ms": round(_p95(total), 3),
-        "search_median_ms": round(statistics.median(search), 3),
         "dijkstra_median_ms": round(statistics.median(dijkstra), 3),
         "k_paths_median_ms": round(statistics.median(paths), 3),
         "ratio_median": round(statistics.median(ratio), 2),

@@ -246,7 +246,7 @@ def cmd_routes(args: argparse.Namespace) -> int:
             for o in obstacles
         ],
         "routes": routing.routes_to_json(routes),
-        "search": {"nodes": search.graph.graph.number_of_nodes()},
+        "search": {"nodes": len(search.graph)},
         "timing_ms": timing,
     }
     if args.json:

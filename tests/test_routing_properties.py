@@ -19,7 +19,7 @@ import pytest
 from hypothesis import HealthCheck, assume, event, given, settings
 from hypothesis import strategies as st
 
-from dcpp_sumo.dcpp import odd, routing
+from dcpp_sumo.dcpp import cost_graph, odd, routing
 from dcpp_sumo.dcpp.drivable import (
     OBSTACLE_BUFFER,
     DrivableArea,
@@ -28,18 +28,12 @@ from dcpp_sumo.dcpp.drivable import (
     lane_obstacle,
     update_map,
 )
-from dcpp_sumo.dcpp.routing import (
-    Location,
-    NoRoute,
-    Route,
-    build_cost_graph,
-    find_routes,
-    search_routes,
-)
+from dcpp_sumo.dcpp.routing import Location, NoRoute, Route, find_routes
 from dcpp_sumo.errors import Unfeasible
 from dcpp_sumo.network.segments import SegmentMap
 from tests.conftest import bundled_map as segment_map
 from tests.conftest import bundled_profile as profile
+from tests.cost_graph_oracle import oracle
 
 NET_NAMES = ("urban_street", "grid_town")
 PROFILE_NAMES = ("urban", "paper")
@@ -92,8 +86,8 @@ def _free(m: SegmentMap, area: DrivableArea, loc: Location) -> bool:
         return True
     b0, b1 = area.overlay.blocked[loc.segment]
     length = m[loc.segment].length
-    before = loc.pos <= b0 and b0 >= routing.MIN_PIECE
-    after = loc.pos >= b1 and length - b1 >= routing.MIN_PIECE
+    before = loc.pos <= b0 and b0 >= cost_graph.MIN_PIECE
+    after = loc.pos >= b1 and length - b1 >= cost_graph.MIN_PIECE
     return before or after
 
 
@@ -126,11 +120,11 @@ def _node_params(area: DrivableArea, node: str) -> set[str]:
     return params
 
 
-def _tail(cg, route: Route, start: Location, target: Location) -> float:
+def _tail(g, route: Route, start: Location, target: Location) -> float:
     """Metres into the target node: from its start, or from the start position."""
     if len(route.nodes) == 1:
         return target.pos - start.pos
-    return target.pos - cg.graph.nodes[route.nodes[-1]]["s0"]
+    return target.pos - g.nodes[route.nodes[-1]]["s0"]
 
 
 # ---------------------------------------------------------------------------------------------
@@ -161,31 +155,32 @@ def _setup(net: str, prof_name: str, lane: str, pos: float, behind: float):
     return m, area, start, target
 
 
-def _graph_cost(cg, nodes) -> float:
-    return sum(cg.graph[u][v]["weight"] for u, v in itertools.pairwise(nodes))
+def _graph_cost(g, nodes) -> float:
+    return sum(g[u][v]["weight"] for u, v in itertools.pairwise(nodes))
 
 
-def _check_routes(m, area, cg, routes, start, target) -> None:
-    """(a), (b), (d), (e), (f), (g) for one list of routes."""
-    prof, g = area.profile, cg.graph
+def _check_routes(m, area, ref, g, routes, start, target) -> None:
+    """(a), (b), (d), (e), (f), (g) for one list of routes (``ref``: the reference graph,
+    ``g``: it with the start's moves counted from the start)."""
+    prof = area.profile
     w1, w2 = prof.w1, prof.w2
     classes = odd.classify(m, prof)
-    source = cg.node_at(start)
+    source = ref.node_at(start)
     # (b) sorted by cost, ranked 1..n
     assert [r.rank for r in routes] == list(range(1, len(routes) + 1))
     assert [r.cost for r in routes] == sorted(r.cost for r in routes)
     for r in routes:
         # (a) loopless, from the start node to the target node, along graph edges
         assert len(set(r.nodes)) == len(r.nodes), r.nodes
-        assert r.nodes[0] == source and r.nodes[-1] == cg.node_at(target)
+        assert r.nodes[0] == source and r.nodes[-1] == ref.node_at(target)
         assert all(g.has_edge(u, v) for u, v in itertools.pairwise(r.nodes))
         assert r.segments == tuple(dict.fromkeys(g.nodes[n]["segment"] for n in r.nodes))
         # (d) the cost from the graph's edge and node data alone
-        from_graph = w1 * _tail(cg, r, start, target)
+        from_graph = w1 * _tail(g, r, start, target)
         for u, v in itertools.pairwise(r.nodes):
             e = g.edges[u, v]
-            from_graph += w1 * e["d"] + w2 / g.nodes[u]["pref"]
-            if e["transition"] == "solid_line":
+            from_graph += w1 * e["d"] + w2 / ref.preference(u)
+            if e["solid"]:
                 from_graph += w2 / prof.preference("solid_line")
         assert r.cost == pytest.approx(from_graph, rel=1e-12, abs=1e-9)
         # (d) ... and from the map, overlay and profile, independently of the graph's data
@@ -251,8 +246,8 @@ def test_routes_around_a_random_obstacle(net, prof_name, data):
         # means that the target cannot be reached in the whole drivable area.
         assert isinstance(exc, NoRoute)
         event("no route")
-        cg = build_cost_graph(area)
-        assert not nx.has_path(cg.graph, cg.node_at(start), cg.node_at(target))
+        ref = oracle(area)
+        assert not nx.has_path(ref.graph, ref.node_at(start), ref.node_at(target))
         return
     routes = list(search.routes)
     assert find_routes(area, start, target) == routes
@@ -262,32 +257,29 @@ def test_routes_around_a_random_obstacle(net, prof_name, data):
         for p in r.parameters:
             event(f"uses {p}")
 
-    # The same routes from the graph they were proved in, on which networkx can check them,
-    # and the same costs from the whole graph.
-    cg = search.graph
-    assert search_routes(cg, start, target) == routes
-    _check_routes(m, area, cg, routes, start, target)
-    whole = search_routes(build_cost_graph(area), start, target)
-    assert [r.cost for r in whole] == pytest.approx([r.cost for r in routes], rel=1e-12, abs=1e-9)
+    # Paths of the reference graph (the tests' own), costing what it says.
+    ref = oracle(area)
+    g = ref.started(start)
+    _check_routes(m, area, ref, g, routes, start, target)
 
     # (c) distinct=False is plain k-shortest: Dijkstra for the first, Yen for the first k.
-    pure = search_routes(cg, start, target, k=PURE_K, distinct=False)
-    _check_routes(m, area, cg, pure, start, target)
-    source, sink = cg.node_at(start), cg.node_at(target)
+    pure = find_routes(area, start, target, k=PURE_K, distinct=False)
+    _check_routes(m, area, ref, g, pure, start, target)
+    source, sink = ref.node_at(start), ref.node_at(target)
     if source == sink:
         assert len(pure) == 1 and pure[0].nodes == (source,)
         return
-    best = nx.dijkstra_path_length(cg.graph, source, sink, weight="weight")
-    assert _graph_cost(cg, pure[0].nodes) == pytest.approx(best, rel=1e-12, abs=1e-9)
-    assert pure[0].cost == pytest.approx(best + area.profile.w1 * _tail(cg, pure[0], start, target))
+    best = nx.dijkstra_path_length(g, source, sink, weight="weight")
+    assert _graph_cost(g, pure[0].nodes) == pytest.approx(best, rel=1e-12, abs=1e-9)
+    assert pure[0].cost == pytest.approx(best + area.profile.w1 * _tail(g, pure[0], start, target))
     yen = [
-        _graph_cost(cg, p)
+        _graph_cost(g, p)
         for p in itertools.islice(
-            nx.shortest_simple_paths(cg.graph, source, sink, weight="weight"), PURE_K
+            nx.shortest_simple_paths(g, source, sink, weight="weight"), PURE_K
         )
     ]
     # routes beyond MAX_COST_RATIO × the best are not offered
     yen = [c for c in yen if c <= routing.MAX_COST_RATIO * best + 1e-9]
-    assert [_graph_cost(cg, r.nodes) for r in pure] == pytest.approx(yen, rel=1e-12, abs=1e-9)
+    assert [_graph_cost(g, r.nodes) for r in pure] == pytest.approx(yen, rel=1e-12, abs=1e-9)
     # distinct routes are a cost-ordered selection of the loopless paths: never cheaper
     assert routes[0].cost == pytest.approx(pure[0].cost)

@@ -49,9 +49,10 @@ import sumolib
 
 from dcpp_sumo.dcpp import odd
 from dcpp_sumo.dcpp.drivable import DrivableArea, calculate_drivable_area, update_map
-from dcpp_sumo.dcpp.routing import Location, NoRoute, Route, build_cost_graph, find_routes
+from dcpp_sumo.dcpp.routing import Location, NoRoute, Route, find_routes
 from dcpp_sumo.network.segments import SegmentMap, load_segment_map
 from tests.conftest import NETWORKS, shared_network
+from tests.cost_graph_oracle import oracle
 
 NETS = {
     "tavf-hamburg": "TAVF-Hamburg/network.net.xml.gz",
@@ -336,9 +337,9 @@ def _compare(rn: RealNet, a: str, b: str) -> Pair:
     path, cost = net.getShortestPath(net.getEdge(a), net.getEdge(b), vClass=VCLASS)
     if path is None:
         pair = Pair(a, b, None, None, kind="both-none")
-        cg = build_cost_graph(rn.area)
+        ref = oracle(rn.area).graph
         for la, lb in itertools.product(_drivable_lanes(rn, a), _drivable_lanes(rn, b)):
-            if la in cg.graph and lb in cg.graph and nx.has_path(cg.graph, la, lb):
+            if la in ref and lb in ref and nx.has_path(ref, la, lb):
                 pair.kind = "ours-only"
                 pair.problems.append(f"sumolib: no route, ours: {la} reaches {lb}")
             if _lane_distance(rn.lane_graph, net, la, lb) < float("inf"):
@@ -549,20 +550,25 @@ def positioned(name: str) -> tuple[Positioned, ...]:
 @pytest.mark.parametrize("name", NETS)
 def test_positions_on_the_end_lanes_match_sumolibs_positioned_route(name):
     """Random positions on the first and last lane of the pairs whose full-lane routes match:
-    the windowed route equals the whole graph's; its cost is the lane metres from the start
-    position to the target position (the start lane counted from the position when the route
-    leaves it straight on, the target lane up to the position); and where it drives sumolib's
-    normal edges (``getShortestPath`` with ``withInternal``, ``fromPos``, ``toPos``), the cost
-    differs from sumolib's by no more than the lane-level terms (lateral gaps, metres its
-    internal lanes exceed sumolib's shortest chain, dropped stubs)."""
+    the route is the reference graph's cheapest (``tests/cost_graph_oracle.py``); its cost is
+    the lane metres from the start position to the target position (the start lane counted
+    from the position when the route leaves it straight on, the target lane up to the
+    position); and where it drives sumolib's normal edges (``getShortestPath`` with
+    ``withInternal``, ``fromPos``, ``toPos``), the cost differs from sumolib's by no more than
+    the lane-level terms (lateral gaps, metres its internal lanes exceed sumolib's shortest
+    chain, dropped stubs)."""
     rn = real_net(name)
     items = positioned(name)
     assert items, f"{name}: no exact pair to place positions on"
     bad, same_edges, same_internal = [], 0, 0
+    ref = oracle(rn.area)
     for x in items:
-        whole = find_routes(rn.area, x.start, x.target, k=1)[0]
-        if x.route.cost != pytest.approx(whole.cost, rel=1e-12, abs=1e-9):
-            bad.append(f"  {x.pair}: windowed {x.route.cost:.3f} != whole graph {whole.cost:.3f}")
+        g = ref.started(x.start)
+        (best,) = ref.k_shortest(x.start, x.target, 1)
+        if ref.edge_cost(g, x.route.nodes) != pytest.approx(best, rel=1e-12, abs=1e-9):
+            bad.append(f"  {x.pair}: {ref.edge_cost(g, x.route.nodes):.3f} != reference {best:.3f}")
+        if x.route.cost != pytest.approx(ref.route_cost(g, x.route), abs=ref.cost_tolerance()):
+            bad.append(f"  {x.pair}: cost {x.route.cost:.3f} is not the reference's")
         distance, gaps, stubs, edges, problems = _route_breakdown(rn, x.route)
         bad += [f"  {x.pair}: {p}" for p in problems]
         expected = distance - (0.0 if x.lateral_start else x.start.pos)

@@ -29,6 +29,7 @@ from shapely.geometry import LineString, Point, Polygon, box
 from shapely.geometry.base import BaseGeometry
 
 from dcpp_sumo.dcpp import bypass, planning, routing
+from dcpp_sumo.dcpp.cost_graph import OPPOSITE, Location, node_segment
 from dcpp_sumo.dcpp.drivable import (
     DrivableArea,
     Obstacle,
@@ -44,7 +45,7 @@ from dcpp_sumo.dcpp.occupancy import (
 )
 from dcpp_sumo.dcpp.odd import AREA_PARAMETERS, OddProfile
 from dcpp_sumo.dcpp.planning import PlannedPath, PlannerSettings, Pose, Vehicle, footprints
-from dcpp_sumo.dcpp.routing import OPPOSITE, Location, Route
+from dcpp_sumo.dcpp.routing import Route
 from dcpp_sumo.errors import NoCandidates
 from dcpp_sumo.network.geometry import steps
 from dcpp_sumo.network.segments import SegmentMap
@@ -338,7 +339,7 @@ def home_lanes(m: SegmentMap, route: Route, start: Pose, behind: float) -> list[
     ``behind`` [m] behind the start: predecessors back from the target, the route's own first,
     then the straightest."""
     on_route = set(route.segments)
-    chain = [routing.node_segment(route.nodes[-1])]
+    chain = [node_segment(route.nodes[-1])]
     point = Point(start.x, start.y)
     for _ in range(MAX_HOME_LANES):
         line = LineString(np.vstack([np.asarray(m[s].centerline.coords) for s in chain]))
@@ -376,11 +377,11 @@ def _waypoints(m: SegmentMap, route: Route, checker, vehicle: Vehicle) -> list[P
     use of the O+ area); None when there is none (the route is too narrow for the vehicle: no
     RRT* budget is spent on it).
     """
-    own = routing.node_segment(route.nodes[0])
+    own = node_segment(route.nodes[0])
     home = m[own].centerline
     out = []
     for node, (a, b) in zip(route.nodes[1:-1], route.intervals[1:-1], strict=True):
-        segment = routing.node_segment(node)
+        segment = node_segment(node)
         if segment == own:
             continue  # back in the ego's lane past the obstacle: the bypass's exit leads there
         reverse = node.endswith(OPPOSITE)
@@ -543,8 +544,8 @@ def _preference_cost(area: DrivableArea, route: Route, poses: np.ndarray) -> flo
     """Σ w2 / p(i) over the route segments the path's centre passes through, in order."""
     m, w2 = area.segment_map, area.profile.w2
     points = shapely.points(poses[:, :2])
-    keys = [n if n.endswith(OPPOSITE) else routing.node_segment(n) for n in route.nodes]
-    covered = np.array([shapely.covers(m[routing.node_segment(n)].polygon, points)
+    keys = [n if n.endswith(OPPOSITE) else node_segment(n) for n in route.nodes]
+    covered = np.array([shapely.covers(m[node_segment(n)].polygon, points)
                         for n in route.nodes])  # fmt: skip
     sequence: list[str] = []
     for i in np.flatnonzero(covered.any(axis=0)):  # the first route node covering each point

@@ -1,13 +1,14 @@
-"""Start/target pairs on the shared networks, and Phase I on the whole graph to compare with.
+"""Start/target pairs on the shared networks, and Phase I checked against the reference graph.
 
-Shared by ``tests/test_routing_window.py`` and ``benchmarks/bench_phase1_exact.py``:
+Shared by ``tests/test_routing_exact.py`` and ``benchmarks/bench_phase1_exact.py``:
 
 - :func:`pairs`: seeded random pairs of one kind: ``near`` (lanes 30–300 m apart), ``far``
   (any two lanes) or ``dcpp`` (an obstacle on a driving lane, the start a few metres behind
   its blocked stretch, the target 30 m past its front straight ahead, as the CLI places it);
-- :func:`whole_graph_routes`: the routes of the whole drivable area (one cost graph per net
-  and profile for the pairs without obstacle, restored after each search);
-- :func:`compare`: the windowed result (``find_routes``) against the whole graph's.
+- :func:`compare`: ``route_search`` against networkx on the tests' own reference graph of the
+  whole drivable area (``tests/cost_graph_oracle.py``; one per net and profile for the pairs
+  without obstacle): the same outcome, the best route its Dijkstra's, every route a path of it
+  costing what it says.
 """
 
 from __future__ import annotations
@@ -19,11 +20,12 @@ from pathlib import Path
 
 from dcpp_sumo.dcpp import routing
 from dcpp_sumo.dcpp.drivable import DrivableArea, calculate_drivable_area, lane_obstacle, update_map
-from dcpp_sumo.dcpp.routing import CostGraph, Location, NoRoute, Route
+from dcpp_sumo.dcpp.routing import Location, NoRoute
 from dcpp_sumo.errors import InputError
 from dcpp_sumo.network.segments import SegmentMap, load_segment_map
 from tests.conftest import SHARED_NETWORKS
 from tests.conftest import bundled_profile as profile
+from tests.cost_graph_oracle import Oracle, oracle
 
 SHARED = SHARED_NETWORKS
 NETS = {
@@ -50,8 +52,8 @@ def free_area(name: str, profile_name: str, shared: Path = SHARED) -> DrivableAr
 
 
 @cache
-def whole_graph(name: str, profile_name: str, shared: Path = SHARED) -> CostGraph:
-    return routing.build_cost_graph(free_area(name, profile_name, shared))
+def whole_graph(name: str, profile_name: str, shared: Path = SHARED) -> Oracle:
+    return oracle(free_area(name, profile_name, shared))
 
 
 @dataclass(frozen=True)
@@ -60,7 +62,7 @@ class Pair:
     area: DrivableArea
     start: Location
     target: Location
-    graph: CostGraph | None = field(default=None, compare=False)  # the whole graph, if shared
+    graph: Oracle | None = field(default=None, compare=False)  # the reference, if shared
 
     @property
     def label(self) -> str:
@@ -98,7 +100,7 @@ def pairs(
     return out
 
 
-def _free_pair(area: DrivableArea, kind: str, rng: random.Random, graph: CostGraph) -> Pair | None:
+def _free_pair(area: DrivableArea, kind: str, rng: random.Random, graph: Oracle) -> Pair | None:
     m = area.segment_map
     lanes = _lanes(area)
     a = rng.choice(lanes)
@@ -136,7 +138,7 @@ def _dcpp_pair(name: str, profile_name: str, rng: random.Random, shared: Path) -
     return Pair("dcpp", area, start, target)
 
 
-def windowed(pair: Pair, k: int | None = None) -> routing.RouteSearch | None:
+def searched(pair: Pair, k: int | None = None) -> routing.RouteSearch | None:
     """``route_search`` as ``find_routes`` runs it (None: NoRoute)."""
     try:
         return routing.route_search(pair.area, pair.start, pair.target, k=k)
@@ -144,68 +146,50 @@ def windowed(pair: Pair, k: int | None = None) -> routing.RouteSearch | None:
         return None
 
 
-def whole_graph_routes(pair: Pair, k: int | None = None) -> list[Route] | None:
-    """The whole drivable area's routes (None: NoRoute)."""
-    cg = pair.graph if pair.graph is not None else routing.build_cost_graph(pair.area)
-    source = cg.node_at(pair.start)
-    saved = {  # search_routes re-weights the start node's moves in place
-        v: (d["d"], d["weight"])
-        for v, d in cg.graph.succ[source].items()
-        if d["move"] == "successor"
-    }
-    try:
-        return routing.search_routes(cg, pair.start, pair.target, k=k)
-    except NoRoute:
-        return None
-    finally:
-        for v, (d, w) in saved.items():
-            cg.graph.succ[source][v].update(d=d, weight=w)
-
-
 @dataclass
 class Comparison:
     pair: Pair
     search: routing.RouteSearch | None
-    whole: list[Route] | None
+    best: float | None  # the reference's cheapest path (edge costs), None: no route
     problems: list[str]
-    ties: int = 0  # routes whose nodes differ between two equal-cost options
 
 
 def compare(pair: Pair, k: int | None = None) -> Comparison | None:
-    """Windowed against whole graph: the same outcome, costs, and nodes (up to equal-cost
-    ties). None when the pair's start or target is not drivable."""
+    """Phase I against the reference: the same outcome, the cheapest path's cost among the
+    routes, every route a path of the reference costing what it says. None when the pair's
+    start or target is not drivable."""
+    ref = pair.graph if pair.graph is not None else oracle(pair.area)
+    if ref.node_at(pair.start) is None or ref.node_at(pair.target) is None:
+        return None
     try:
-        search, whole = windowed(pair, k), whole_graph_routes(pair, k)
+        search = searched(pair, k)
     except InputError:
         return None
-    return compare_results(pair, search, whole)
+    best = ref.k_shortest(pair.start, pair.target, 1)
+    return compare_results(pair, search, None if best is None else best[0], ref)
 
 
 def compare_results(
-    pair: Pair, search: routing.RouteSearch | None, whole: list[Route] | None
+    pair: Pair, search: routing.RouteSearch | None, best: float | None, ref: Oracle
 ) -> Comparison:
     """:func:`compare` on results computed already."""
-    out = Comparison(pair, search, whole, [])
-    if (search is None) != (whole is None):
-        out.problems.append(f"windowed {'none' if search is None else 'routes'}, whole "
-                            f"{'none' if whole is None else 'routes'}")  # fmt: skip
+    out = Comparison(pair, search, best, [])
+    if (search is None) != (best is None):
+        out.problems.append(f"ours {'none' if search is None else 'routes'}, reference "
+                            f"{'none' if best is None else 'routes'}")  # fmt: skip
         return out
     if search is None:
         return out
-    mine, theirs = list(search.routes), whole
-    costs_a, costs_b = [r.cost for r in mine], [r.cost for r in theirs]
-    if len(mine) != len(theirs) or any(
-        abs(a - b) > COST_TOLERANCE * max(abs(b), 1.0)
-        for a, b in zip(costs_a, costs_b, strict=True)
-    ):
-        out.problems.append(f"costs {costs_a} != whole graph {costs_b}")
-        return out
-    inside = search.graph.graph
-    for a, b in zip(mine, theirs, strict=True):
-        if a.nodes != b.nodes:
-            # the same cost (checked above): two equal options the enumeration may order either
-            # way, provided the whole graph's one is in the window too
-            if not all(n in inside for n in b.nodes):
-                out.problems.append(f"rank {a.rank}: the whole graph's route leaves the window")
-            out.ties += 1
+    g = ref.started(pair.start)
+    costs = []
+    for r in search.routes:
+        if not all(g.has_edge(u, v) for u, v in zip(r.nodes, r.nodes[1:], strict=False)):
+            out.problems.append(f"rank {r.rank}: not a path of the reference graph")
+            return out
+        costs.append(ref.edge_cost(g, r.nodes))
+        expected = ref.route_cost(g, r)
+        if abs(r.cost - expected) > ref.cost_tolerance():
+            out.problems.append(f"rank {r.rank}: cost {r.cost} != reference {expected}")
+    if abs(min(costs) - best) > COST_TOLERANCE * max(abs(best), 1.0):
+        out.problems.append(f"cheapest path {min(costs)} != reference {best}")
     return out
