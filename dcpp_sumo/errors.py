@@ -31,6 +31,16 @@ class NoCandidates(Unfeasible):
     """Zero candidates found: no path through the extended ODD (the paper's error)."""
 
 
+class StaleAnswer(DcppError, ValueError):
+    """An answer the control centre refuses (an unknown or stale request id, a request of
+    another seat, a duplicate, a rank that does not exist, an unknown action); ``reason``
+    says which in words. The centre is unchanged."""
+
+    def __init__(self, reason: str) -> None:
+        super().__init__(reason)
+        self.reason = reason
+
+
 def located(path: object, key: str | None, reason: str) -> str:
     """Format ``"<path>: <key>: <reason>"`` for error messages (key optional)."""
     return f"{path}: {key}: {reason}" if key else f"{path}: {reason}"

@@ -41,6 +41,14 @@ def test_a_full_fleet_table_reads(net):
     link = fleet.read_link(data, Path("."), SRC)
     assert link.latency == Fixed(0.1) and link.outage_rate_per_h == 0.5
     assert fleet.read_operators({}, SRC) == fleet.OperatorsSpec(1, "fifo")
+    mixed = {"operators": {"count": 3, "seats": ["alice", "bob"], "human_timeout_s": 60.0,
+                           "on_timeout": "simulated"}}  # fmt: skip
+    spec = fleet.read_operators(mixed, SRC)
+    assert (spec.count, spec.seats, spec.human_timeout_s, spec.on_timeout) == (
+        3, ("alice", "bob"), 60.0, "simulated",
+    )  # fmt: skip
+    people = fleet.read_operators({"operators": {"seats": ["alice"]}}, SRC)
+    assert (people.count, people.timeout_policy) == (0, "recommended")  # no simulated ones
 
 
 @pytest.mark.parametrize(
@@ -52,6 +60,19 @@ def test_a_full_fleet_table_reads(net):
         ({"operators": {"count": True}}, "operators.count: expected an integer >= 1, got True"),
         ({"operators": {"count": 10**30}}, "operators.count: too large"),
         ({"operators": {"discipline": "lifo"}}, "operators.discipline: unknown discipline 'lifo'"),
+        ({"operators": {"seats": "alice"}}, "operators.seats: expected a list, got 'alice'"),
+        ({"operators": {"seats": ["a", "a"]}}, "operators.seats[1]: 'a' listed twice"),
+        ({"operators": {"seats": ["al ice"]}}, "operators.seats[0]: 'al ice': 1 to 40 letters"),
+        ({"operators": {"seats": [3]}}, "operators.seats[0]: expected a seat name, got 3"),
+        ({"operators": {"seats": ["a"], "count": -1}},
+         "operators.count: expected an integer >= 0, got -1"),
+        ({"operators": {"human_timeout_s": 0}}, "operators.human_timeout_s: must be > 0, got 0"),
+        ({"operators": {"human_timeout_s": "1m"}},
+         "operators.human_timeout_s: expected a number, got '1m'"),
+        ({"operators": {"on_timeout": "mrm"}},
+         "operators.on_timeout: unknown on_timeout 'mrm' (valid: reject, simulated)"),
+        ({"operators": {"timeout_policy": "human"}},
+         "operators.timeout_policy: unknown policy 'human'"),
         ({"obstacle_process": [{"duration": {"dist": "fixed", "value": 1}}]},
          "obstacle_process[0].rate_per_h: missing"),
         ({"obstacle_process": [{"rate_per_h": 5, "duration": {"dist": "normal"}}]},

@@ -331,7 +331,7 @@ FIXED = {"dist": "fixed", "value": 1.0}
             "random, reject_first, reject_all)",
         ),
         ({"policy": 3, "response_time": FIXED}, "operator.policy: unknown policy 3"),
-        ({"policy": "human", "response_time": FIXED}, "operator.policy: 'human' is not available"),
+        ({"policy": "human", "response_time": FIXED}, "operator.policy: 'human' has no simulated"),
         ({"policy": "recommended"}, "operator.response_time: missing"),
         ({"policy": "recommended", "response_time": 2.0}, "operator.response_time: expected"),
         (
@@ -445,10 +445,12 @@ def test_validation_errors(config, message):
     assert isinstance(info.value, ValueError)
 
 
-def test_human_policy_says_not_available_yet():
-    with pytest.raises(InputError, match="not available yet") as info:
+def test_human_policy_has_no_simulated_operator():
+    """People answer in a control centre's seat: a simulated operator of policy human is an
+    error that says where to use it and what to use instead."""
+    with pytest.raises(InputError, match="has no simulated operator") as info:
         make("human")
-    assert "recommended" in str(info.value)  # and what can be used instead
+    assert "seat" in str(info.value) and "recommended" in str(info.value)
 
 
 @pytest.mark.parametrize(

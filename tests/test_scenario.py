@@ -490,7 +490,13 @@ CASES = [
         {"operator.policy": "best"},
         "operator.policy",
         "unknown policy 'best' (valid: recommended, preference_order, random, reject_first, "
-        "reject_all)",
+        "reject_all, human)",
+    ),
+    (
+        {"operator.policy": "human", "operators.count": 2},
+        "operators.count",
+        "simulated operators need a simulated operator.policy (it is 'human': the seats are "
+        "the people)",
     ),
     (
         {"operator.policy": "preference_order"},

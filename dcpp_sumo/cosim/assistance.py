@@ -326,13 +326,18 @@ class AssistanceLoop:
         decision = self.operator.poll(self._pending, now)
         if decision is None:
             return
-        self._log(
-            now,
-            "operator_decision",
-            "reject"
-            if decision.choice is None
-            else f"candidate {decision.choice + 1}: {decision.reason}",
-        )
+        person = getattr(decision, "operator", "")  # a seat's answer says who and why
+        replan = getattr(decision, "replan", False)  # (operators of tests may lack both)
+        if decision.choice is not None:
+            details = f"candidate {decision.choice + 1}: {decision.reason}"
+        else:
+            details = ("replan" if replan else "reject") + (
+                f": {decision.reason}" if person else ""
+            )
+        self._log(now, "operator_decision", details)
+        if decision.choice is None and replan:
+            self._ask(now, "re-plan asked by the operator")
+            return
         if decision.choice is None:
             self._rejections += 1
             if self._rejections >= self.config.max_rejections:

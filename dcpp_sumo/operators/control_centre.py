@@ -30,12 +30,13 @@ import itertools
 import math
 from collections import deque
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from types import MappingProxyType
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from dcpp_sumo.errors import StaleAnswer
 from dcpp_sumo.operators.remote_operator import (
     POLICIES,
     REQUEST_NUMBER,
@@ -43,16 +44,19 @@ from dcpp_sumo.operators.remote_operator import (
     Decision,
     ResponseTime,
 )
+from dcpp_sumo.operators.requests import (
+    ACTIONS,
+    HUMAN_PREFIX,
+    ON_TIMEOUT,
+    REQUEST_COLUMNS,
+    Offer,
+    QueueEntry,
+    Ticket,
+)
 
 if TYPE_CHECKING:
     from dcpp_sumo.dcpp.candidates import CandidateSet
 
-REQUEST_COLUMNS = (
-    "request", "vehicle", "requested", "arrived", "assigned", "operator", "decided",
-    "delivered", "withdrawn", "outcome", "wait_s", "handling_s", "candidates", "chosen_rank",
-    "odd_modifications", "reason",
-)  # fmt: skip
-"""The columns of ``requests.csv`` (:meth:`Ticket.record`'s keys, in order)."""
 WAIT_TARGET = 30.0
 """The wait [s] the centre is judged by (``p_wait_over_30s``)."""
 DISCIPLINES = ("fifo", "most_blocked_first")
@@ -110,102 +114,36 @@ def outage_intervals(
     return tuple((a, b) for a, b in out)
 
 
-# --- requests and their records --------------------------------------------------------------
-
-
-@dataclass(eq=False)
-class Ticket:
-    """One request in the centre. Times [s]; None until they happen."""
-
-    number: int
-    vehicle: str
-    candidate_set: CandidateSet = field(repr=False)
-    requested: float
-    arrived: float
-    request_number: int
-    held_up: Callable[[], int] = field(repr=False, default=lambda: 0)
-    assigned: float | None = None
-    operator: int | None = None
-    decided: float | None = None
-    delivered: float | None = None
-    choice: int | None = None
-    reason: str = ""
-    withdrawn: float | None = None
-
-    @property
-    def due(self) -> float:
-        """When the decision reaches the vehicle [s] (infinity while it is not made)."""
-        return math.inf if self.delivered is None else self.delivered
-
-    def outcome(self, end: float = math.inf) -> str:
-        """``approved``, ``rejected``, ``withdrawn`` (the vehicle no longer needed it) or
-        ``pending`` (not decided by ``end`` [s], the run's end)."""
-        if self.withdrawn is not None:
-            return "withdrawn"
-        if self.decided is None or self.decided > end:
-            return "pending"
-        return "rejected" if self.choice is None else "approved"
-
-    def wait(self, end: float) -> tuple[float, bool]:
-        """The request's wait for an operator [s] and whether it is complete (assigned); a
-        request never assigned waited until it was withdrawn or the run ended at ``end`` [s]
-        (at least that long: censored)."""
-        if self.assigned is not None:
-            return self.assigned - self.requested, True
-        stop = self.withdrawn if self.withdrawn is not None else end
-        return max(stop - self.requested, 0.0), False
-
-    def record(self, end: float = math.inf) -> dict[str, Any]:
-        """One row of ``requests.csv`` for a run that ended at ``end`` [s] (what would happen
-        later is left blank)."""
-        outcome = self.outcome(end)
-        decided = None if outcome == "pending" else self.decided
-        chosen = None
-        if self.choice is not None and decided is not None:
-            chosen = self.candidate_set.candidates[self.choice]
-        return {
-            "request": self.number,
-            "vehicle": self.vehicle,
-            "requested": self.requested,
-            "arrived": self.arrived,
-            "assigned": self.assigned,
-            "operator": self.operator,
-            "decided": decided,
-            "delivered": None if decided is None else self.delivered,
-            "withdrawn": self.withdrawn,
-            "outcome": outcome,
-            "wait_s": None if self.assigned is None else self.assigned - self.requested,
-            "handling_s": None if decided is None else decided - self.assigned,
-            "candidates": len(self.candidate_set.candidates),
-            "chosen_rank": None if chosen is None else chosen.rank,
-            "odd_modifications": ""
-            if chosen is None
-            else ";".join(m.parameter for m in chosen.odd_modifications),
-            "reason": self.reason if decided is not None else "",
-        }
-
-
 # --- the centre ------------------------------------------------------------------------------
 
 
 class ControlCentre:
-    """``count`` operators who decide with ``policy`` after a ``response_time`` each.
+    """``count`` simulated operators who decide with ``policy`` after a ``response_time``
+    each, and the human ``seats`` (names) whose decisions come from :meth:`answer`.
 
     Parameters
     ----------
     count
-        Operators on duty (≥ 1).
+        Simulated operators on duty (≥ 0; with the seats at least one operator).
     policy, params
-        The decision policy (a name in
-        :data:`~dcpp_sumo.operators.remote_operator.POLICIES`) and what it needs.
+        The simulated operators' policy (a name in
+        :data:`~dcpp_sumo.operators.remote_operator.POLICIES`; ``human`` when there are none)
+        and what it needs.
     response_time
-        The handling time of one request [s].
+        The handling time of one request by a simulated operator [s].
     seed
         Seed of the centre's generator.
     discipline
         One of :data:`DISCIPLINES`.
     link
         The vehicle–centre link (none: instantaneous, never down).
+    seats
+        Names of the human seats (``requests.csv``: ``human:NAME``).
+    timeout
+        A seat that leaves a request unanswered this long [s] loses it (None: never).
+    on_timeout, timeout_policy
+        Then (:data:`ON_TIMEOUT`): ``reject`` it, or hand it to a ``simulated`` operator of
+        the pool (first in line), or, with none, decide it at once with ``timeout_policy``.
     """
 
     def __init__(
@@ -217,25 +155,47 @@ class ControlCentre:
         discipline: str = "fifo",
         link: Link | None = None,
         params: Mapping[str, Any] | None = None,
+        *,
+        seats: Sequence[str] = (),
+        timeout: float | None = None,
+        on_timeout: str = "reject",
+        timeout_policy: str = "recommended",
     ) -> None:
-        if count < 1:
-            raise ValueError(f"count must be >= 1, got {count}")
+        if count < 0 or count + len(seats) < 1:
+            raise ValueError(f"count must be >= 1 (or >= 0 with seats), got {count}")
         if discipline not in DISCIPLINES:
             raise ValueError(f"discipline must be one of {DISCIPLINES}, got {discipline!r}")
+        if count and policy not in POLICIES:
+            raise ValueError(f"simulated operators need a policy of {tuple(POLICIES)}")
+        if on_timeout not in ON_TIMEOUT or timeout_policy not in POLICIES:
+            raise ValueError(f"on_timeout {on_timeout!r} / timeout_policy {timeout_policy!r}")
+        if len(set(seats)) != len(seats):
+            raise ValueError(f"seat names repeat: {list(seats)}")
         self.count = count
         self.policy = policy
-        self._policy = POLICIES[policy]
+        self._policy = POLICIES.get(policy)
         self.response_time = response_time
         self.discipline = discipline
         self.link = link or Link()
         self.params = MappingProxyType(dict(params or {}))
+        self.seats = tuple(seats)
+        self.timeout, self.on_timeout = timeout, on_timeout
+        self.timeout_policy = timeout_policy
         self.rng = np.random.default_rng(seed)
         self.tickets: list[Ticket] = []
         self._arrivals: list[tuple[float, int, Ticket]] = []  # crossing the link (heap)
         self._queue: deque[Ticket] = deque()  # arrived, waiting for an operator
-        self._free_at = [0.0] * count  # per operator: when the current request is done
-        self._busy: list[list[tuple[float, float]]] = [[] for _ in range(count)]
+        self._handover: deque[Ticket] = deque()  # timed out at a seat, for a simulated one
+        slots = count + len(self.seats)
+        self._free_at = [0.0] * slots  # per operator: when the current request is done
+        self._busy: list[list[tuple[float, float]]] = [[] for _ in range(slots)]
+        self._held: dict[int, Ticket] = {}  # seat slot → the request on its screen
         self._now = -math.inf
+
+    def operator_name(self, slot: int) -> int | str:
+        """``requests.csv``'s operator of slot ``slot``: the simulated operator's index, or
+        ``human:NAME``."""
+        return slot if slot < self.count else HUMAN_PREFIX + self.seats[slot - self.count]
 
     def port(self, vehicle: str, held_up: Callable[[], int] | None = None) -> Port:
         """The interface one vehicle's Algorithm 1 loop uses (``held_up``: how many vehicles
@@ -247,7 +207,7 @@ class ControlCentre:
         self.advance(now)
         arrived = self.link.cross(now, self.rng)
         ticket = Ticket(len(self.tickets) + 1, requested=float(now), arrived=arrived,
-                        **ticket_args)  # fmt: skip
+                        ready=arrived, **ticket_args)  # fmt: skip
         self.tickets.append(ticket)
         heapq.heappush(self._arrivals, (arrived, ticket.number, ticket))
         return ticket
@@ -261,73 +221,246 @@ class ControlCentre:
             return
         ticket.withdrawn = float(now)
         if ticket.assigned is None:
-            if ticket in self._queue:
-                self._queue.remove(ticket)
-            else:
-                self._arrivals = [a for a in self._arrivals if a[2] is not ticket]
-                heapq.heapify(self._arrivals)
+            for waiting in (self._queue, self._handover):
+                if ticket in waiting:
+                    waiting.remove(ticket)
+                    return
+            self._arrivals = [a for a in self._arrivals if a[2] is not ticket]
+            heapq.heapify(self._arrivals)
             return
-        op = ticket.operator
+        if self._held.get(ticket.slot) is ticket:
+            del self._held[ticket.slot]
         ticket.decided = ticket.delivered = float(now)
         ticket.choice, ticket.reason = None, "withdrawn: the way cleared"
-        self._free_at[op] = float(now)
-        start, _ = self._busy[op][-1]
-        self._busy[op][-1] = (start, float(now))
+        self._release(ticket.slot, float(now))
         self.advance(now)
 
     def close(self, end: float) -> None:
         """The run ended at ``end`` [s]: every assignment up to then is made."""
         self.advance(max(end, self._now))
 
+    def records(self, end: float) -> list[dict[str, Any]]:
+        """``requests.csv``'s rows (:data:`REQUEST_COLUMNS`) of a run that ended at ``end``."""
+        self.close(end)
+        return [{c: r[c] for c in REQUEST_COLUMNS} for r in (t.record(end) for t in self.tickets)]
+
     def advance(self, now: float) -> None:
-        """Process every arrival and assignment up to ``now`` [s], in time order."""
+        """Process every arrival, timeout and assignment up to ``now`` [s], in time order."""
         if now < self._now - TIME_TOLERANCE:
             raise ValueError(f"time went back: {now} < {self._now}")
         self._now = max(self._now, now)
         while True:
             t_arrival = self._arrivals[0][0] if self._arrivals else math.inf
-            op = min(range(self.count), key=lambda i: (self._free_at[i], i))
-            t_assign = math.inf  # an operator is free and somebody waits
-            if self._queue:  # in the order of arrival
-                t_assign = max(self._free_at[op], self._queue[0].arrived)
-            t_next = min(t_arrival, t_assign)
+            t_timeout, seat = self._next_timeout()
+            t_assign, op = self._next_assignment()
+            t_next = min(t_arrival, t_timeout, t_assign)
             if t_next == math.inf or t_next > now + TIME_TOLERANCE:
                 return
-            if t_arrival <= t_assign:  # arrivals first: one arriving as an operator frees up
-                _, _, ticket = heapq.heappop(self._arrivals)  # competes for that operator
-                self._queue.append(ticket)
+            if t_arrival <= min(t_timeout, t_assign):  # arrivals first: one arriving as an
+                _, _, ticket = heapq.heappop(self._arrivals)  # operator frees up competes
+                self._queue.append(ticket)  # for that operator
+            elif t_timeout <= t_assign:
+                self._time_out(seat, t_timeout)
             else:
                 self._assign(op, t_assign)
 
+    def _next_timeout(self) -> tuple[float, int]:
+        if self.timeout is None or not self._held:
+            return math.inf, -1
+        return min((t.assigned + self.timeout, slot) for slot, t in self._held.items())
+
+    def _next_assignment(self) -> tuple[float, int]:
+        """When the next request is taken [s], and by whom: the operator free first (a seat
+        before a simulated operator free at the same time; the longest idle, the lowest
+        index); seats take only from the queue, simulated operators hand-overs too."""
+        queued = self._queue[0].arrived if self._queue else math.inf  # in arrival order
+        handed = self._handover[0].ready if self._handover else math.inf
+        best: tuple[float, bool, float, int] = (math.inf, True, math.inf, -1)
+        for i, free in enumerate(self._free_at):
+            seat = i >= self.count
+            head = queued if seat else min(queued, handed)
+            if head < math.inf and free < math.inf:
+                best = min(best, (max(free, head), not seat, free, i))
+        return best[0], best[3]
+
     def _assign(self, op: int, at: float) -> None:
-        """Operator ``op`` takes the next request at ``at`` [s] and decides it."""
-        if self.discipline == "most_blocked_first":
+        """Operator ``op`` takes the next request at ``at`` [s]; a simulated one decides it."""
+        seat = op >= self.count
+        if not seat and self._handover and self._handover[0].ready <= at + TIME_TOLERANCE:
+            ticket = self._handover.popleft()
+        elif self.discipline == "most_blocked_first":
             ticket = max(self._queue, key=lambda t: (t.held_up(), -t.arrived, -t.number))
             self._queue.remove(ticket)
         else:
             ticket = self._queue.popleft()
+        ticket.assigned, ticket.slot, ticket.operator = at, op, self.operator_name(op)
+        if seat:  # busy until the person answers (or the timeout)
+            self._free_at[op] = math.inf
+            self._held[op] = ticket
+            self._busy[op].append((at, math.inf))
+            return
         handling = max(float(self.response_time.sample(self.rng)), 0.0)
-        ticket.assigned, ticket.operator = at, op
         ticket.decided = at + handling
-        ticket.choice, ticket.reason = self._decide(ticket)
+        ticket.choice, ticket.reason = self._decide(ticket, self._policy, self.policy)
+        if ticket.timed_out is not None:
+            ticket.reason = f"{ticket.timed_out} did not answer in {self.timeout:g} s; " + (
+                ticket.reason
+            )
+        ticket.action = "reject" if ticket.choice is None else "approve"
         ticket.delivered = self.link.cross(ticket.decided, self.rng)
         self._free_at[op] = ticket.decided
         self._busy[op].append((at, ticket.decided))
 
-    def _decide(self, ticket: Ticket) -> tuple[int | None, str]:
+    def _release(self, op: int, at: float) -> None:
+        """Operator ``op`` is done with its request at ``at`` [s]."""
+        self._free_at[op] = at
+        start, _ = self._busy[op][-1]
+        self._busy[op][-1] = (start, at)
+
+    def _time_out(self, slot: int, at: float) -> None:
+        """Seat ``slot`` did not answer by ``at`` [s]: the request is rejected, handed to a
+        simulated operator (first in line) or decided by the timeout policy at once."""
+        ticket = self._held.pop(slot)
+        self._release(slot, at)
+        name = ticket.timed_out = str(self.operator_name(slot))
+        late = f"{name} did not answer in {self.timeout:g} s"
+        if self.on_timeout == "simulated" and self.count > 0:
+            ticket.assigned = ticket.slot = ticket.operator = None
+            ticket.ready = at
+            self._handover.append(ticket)
+            return
+        ticket.action, ticket.decided = "timeout", at
+        if self.on_timeout == "simulated":
+            policy = POLICIES[self.timeout_policy]
+            choice, reason = self._decide(ticket, policy, self.timeout_policy)
+            ticket.choice, ticket.reason = choice, f"{late}; {reason}"
+        else:
+            ticket.choice, ticket.reason = None, f"timeout: {late}"
+        ticket.delivered = self.link.cross(at, self.rng)
+
+    def _decide(self, ticket: Ticket, policy: Callable, name: str) -> tuple[int | None, str]:
         n = len(ticket.candidate_set.candidates)
         if n == 0:
             return None, "no candidates to choose from"
         params = MappingProxyType({**self.params, REQUEST_NUMBER: ticket.request_number})
-        choice, reason = self._policy(ticket.candidate_set, self.rng, params)
+        choice, reason = policy(ticket.candidate_set, self.rng, params)
         if choice is not None and not 0 <= choice < n:
-            raise ValueError(f"policy {self.policy!r} chose {choice}, not in 0..{n - 1}")
+            raise ValueError(f"policy {name!r} chose {choice}, not in 0..{n - 1}")
         return choice, reason
 
+    # --- the seats' side -----------------------------------------------------------------
+
+    def _seat(self, seat: str) -> int:
+        if seat not in self.seats:
+            raise StaleAnswer(f"no seat {seat!r} (seats: {', '.join(self.seats) or 'none'})")
+        return self.count + self.seats.index(seat)
+
+    def offers(self, seat: str, now: float) -> list[Offer]:
+        """The requests assigned to ``seat`` and not answered at ``now`` [s] (one at most: a
+        seat handles one request at a time)."""
+        self.advance(now)
+        ticket = self._held.get(self._seat(seat))
+        if ticket is None:
+            return []
+        cands = ticket.candidate_set.candidates
+        rec = ticket.candidate_set.recommended.rank if cands else 0
+        return [Offer(ticket.number, ticket.vehicle, ticket.candidate_set, rec, ticket.assigned)]
+
+    def answer(self, seat: str, request: int, action: str, rank: int | None,
+               shown_wall_s: float, answered_wall_s: float, now: float) -> Ticket:  # fmt: skip
+        """``seat``'s answer to request number ``request`` at ``now`` [s]: ``action`` of
+        :data:`ACTIONS`, ``rank`` (1-based) of the candidate for ``approve`` (None
+        otherwise); the wall-clock times [s] when the candidates were on screen and when the
+        person answered. The decision crosses the link back; the seat takes the next request.
+
+        Raises
+        ------
+        StaleAnswer
+            An unknown seat or action, a request not on that seat's screen (unknown, stale,
+            another seat's, answered already, timed out, withdrawn), a rank that does not
+            exist, wall times out of order; nothing changes then.
+        """
+        self.advance(now)
+        slot = self._seat(seat)
+        ticket = self._answerable(slot, request)
+        choice = self._choice(ticket, action, rank)
+        for value in (shown_wall_s, answered_wall_s):
+            if (
+                isinstance(value, bool)
+                or not isinstance(value, int | float)
+                or not math.isfinite(value)
+            ):
+                raise StaleAnswer(f"wall-clock times must be numbers, got {value!r}")
+        if answered_wall_s < shown_wall_s:
+            raise StaleAnswer("answered_wall_s is before shown_wall_s")
+        del self._held[slot]
+        self._release(slot, float(now))
+        name = self.operator_name(slot)
+        ticket.action, ticket.choice, ticket.decided = action, choice, float(now)
+        ticket.shown_wall, ticket.answered_wall = float(shown_wall_s), float(answered_wall_s)
+        rec = ticket.candidate_set.recommended.rank if ticket.candidate_set.candidates else 0
+        ticket.reason = {
+            "approve": f"{name}: approved rank {rank} (recommended: rank {rec})",
+            "reject": f"{name}: rejected",
+            "replan": f"{name}: asked for a re-plan",
+        }[action]
+        ticket.delivered = self.link.cross(float(now), self.rng)
+        self.advance(now)
+        return ticket
+
+    def _answerable(self, slot: int, request: Any) -> Ticket:
+        """The ticket ``request`` names, if it is on seat ``slot``'s screen."""
+        if isinstance(request, bool) or not isinstance(request, int):
+            raise StaleAnswer(f"unknown request {request!r}")
+        if not 1 <= request <= len(self.tickets):
+            raise StaleAnswer(f"unknown request {request}")
+        ticket, name = self.tickets[request - 1], self.operator_name(slot)
+        if self._held.get(slot) is ticket:
+            return ticket
+        if ticket.withdrawn is not None:
+            raise StaleAnswer(f"request {request} was withdrawn (the vehicle's way cleared)")
+        if ticket.timed_out == name:
+            raise StaleAnswer(f"request {request} timed out at {name}")
+        if ticket.operator == name:
+            raise StaleAnswer(f"request {request} was answered already")
+        if ticket.operator is not None:
+            raise StaleAnswer(f"request {request} is handled by {ticket.operator}")
+        raise StaleAnswer(f"request {request} is not assigned to {name}")
+
+    @staticmethod
+    def _choice(ticket: Ticket, action: Any, rank: Any) -> int | None:
+        """The candidate index ``approve`` of ``rank`` names (None for the other actions)."""
+        if action not in ACTIONS:
+            raise StaleAnswer(f"unknown action {action!r} (valid: {', '.join(ACTIONS)})")
+        if action != "approve":
+            if rank is not None:
+                raise StaleAnswer(f"a rank goes with approve only, got {action} {rank!r}")
+            return None
+        cands = ticket.candidate_set.candidates
+        for i, c in enumerate(cands):
+            if not isinstance(rank, bool) and isinstance(rank, int) and c.rank == rank:
+                return i
+        ranks = f"ranks 1..{len(cands)}" if cands else "no candidates: reject or replan"
+        raise StaleAnswer(f"request {ticket.number} has no candidate of rank {rank!r} ({ranks})")
+
+    def queue_view(self, now: float) -> list[QueueEntry]:
+        """Every request not decided at ``now`` [s], in the order they were sent."""
+        self.advance(now)
+        out = []
+        for t in self.tickets:
+            if t.withdrawn is not None or (t.decided is not None and t.decided <= now):
+                continue
+            state = "link" if t.arrived > now else "queued" if t.assigned is None else "handling"
+            out.append(QueueEntry(t.number, t.vehicle, state, now - t.requested, t.operator))
+        return out
+
+    # --- figures ---------------------------------------------------------------------------
+
     def utilisation(self, horizon: float) -> list[float]:
-        """Per operator: the share of ``[0, horizon]`` [s] spent handling requests."""
+        """Per operator (the seats after the simulated ones): the share of ``[0, horizon]``
+        [s] spent handling requests."""
         if horizon <= 0:
-            return [0.0] * self.count
+            return [0.0] * len(self._busy)
         return [
             sum(max(0.0, min(b, horizon) - a) for a, b in spans if a < horizon) / horizon
             for spans in self._busy
@@ -349,12 +482,12 @@ class ControlCentre:
         known = over + sum(1 for w, done in spans if done and w <= WAIT_TARGET)
         util = self.utilisation(horizon)
         outcomes = [t.outcome(horizon) for t in self.tickets]
-        return {
+        out = {
             "automated": automated,
-            "operators": self.count,
+            "operators": len(self._busy),
             "discipline": self.discipline,
             "requests": len(self.tickets),
-            "answered": sum(1 for o in outcomes if o in ("approved", "rejected")),
+            "answered": sum(1 for o in outcomes if o in ("approved", "rejected", "replan")),
             "withdrawn": outcomes.count("withdrawn"),
             "pending": outcomes.count("pending"),
             "mean_wait_s": round(float(waits.mean()), 3) if len(waits) else None,
@@ -362,10 +495,18 @@ class ControlCentre:
             "p_wait_over_30s": round(over / known, 4) if known else None,
             "operator_utilisation": round(float(np.mean(util)), 4),
             "per_operator": [
-                {"operator": i, "requests": len(self._busy[i]), "utilisation": round(u, 4)}
+                {
+                    "operator": self.operator_name(i),
+                    "requests": len(self._busy[i]),
+                    "utilisation": round(u, 4),
+                }
                 for i, u in enumerate(util)
             ],
         }
+        if self.seats:
+            out["seats"] = len(self.seats)
+            out["timeouts"] = sum(1 for t in self.tickets if t.timed_out is not None)
+        return out
 
 
 class Port:
@@ -390,7 +531,9 @@ class Port:
         self.centre.advance(now)
         if now < ticket.due - TIME_TOLERANCE:
             return None
-        return Decision(ticket.choice, ticket.reason, ticket.due, ticket.due - ticket.requested)
+        person = ticket.operator if isinstance(ticket.operator, str) else ""
+        return Decision(ticket.choice, ticket.reason, ticket.due, ticket.due - ticket.requested,
+                        replan=ticket.action == "replan", operator=person)  # fmt: skip
 
     def withdraw(self, ticket: Ticket, now: float) -> None:
         """The vehicle's way cleared at ``now`` [s]: it no longer needs ``ticket``."""

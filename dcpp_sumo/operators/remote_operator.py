@@ -49,8 +49,9 @@ MAX_EMPIRICAL_BYTES = 8 * 1024 * 1024
 """Largest empirical response-time file read [bytes] (about a million values)."""
 REQUEST_NUMBER = "request_number"
 """Key the operator adds to a policy's params: 1 for the first request of a case, 2, ..."""
-NOT_YET = {"human": "a console can join later behind the same interface"}
-"""Policy names that are reserved but not implemented, with the reason."""
+HUMAN = "human"
+"""The policy of people: their decisions come from a control-centre seat
+(:meth:`~dcpp_sumo.operators.control_centre.ControlCentre.answer`), not from a policy."""
 
 
 @dataclass(frozen=True)
@@ -68,12 +69,18 @@ class Decision:
     latency
         ``decided_at`` minus the time of the request [s]: both network legs and the
         response time.
+    replan
+        With ``choice`` None: the operator asked the vehicle to plan again (not a rejection).
+    operator
+        Who decided when it was a person (``human:NAME``), else empty.
     """
 
     choice: int | None
     reason: str
     decided_at: float
     latency: float
+    replan: bool = False
+    operator: str = ""
 
 
 @dataclass(frozen=True)
@@ -429,14 +436,18 @@ def response_time_from_config(table: Any, base_dir: Path) -> ResponseTime:
     return distribution_from_config(table, base_dir, f"{PREFIX}.response_time")
 
 
-def _policy(config: Mapping[str, Any]) -> str:
+def _policy(config: Mapping[str, Any], human: bool = False) -> str:
     valid = ", ".join(POLICIES)
     if "policy" not in config:
         raise _fail("policy", f"missing (one of: {valid})")
     policy = config["policy"]
-    if isinstance(policy, str) and policy in NOT_YET:
-        raise _fail("policy", f"{policy!r} is not available yet: {NOT_YET[policy]} (use {valid})")
+    if policy == HUMAN and human:
+        return policy
+    if policy == HUMAN:
+        reason = "people answer in a control centre's seat: use it in a scenario file"
+        raise _fail("policy", f"{policy!r} has no simulated operator ({reason}; or use {valid})")
     if not isinstance(policy, str) or policy not in POLICIES:
+        valid += f", {HUMAN}" if human else ""
         raise _fail("policy", f"unknown policy {policy!r} (valid: {valid})")
     return policy
 
@@ -466,9 +477,38 @@ def _params(config: Mapping[str, Any], policy: str) -> dict[str, Any]:
     return params
 
 
+@dataclass(frozen=True)
+class OperatorSettings:
+    """A validated ``operator`` table: ``policy`` (``human`` when allowed), the
+    ``response_time`` distribution [s], the one-way ``latency`` [s] and the policy's
+    ``params``."""
+
+    policy: str
+    response_time: ResponseTime
+    latency: float
+    params: Mapping[str, Any]
+
+
+def operator_settings(config: Mapping[str, Any], base_dir: Path,
+                      human: bool = False) -> OperatorSettings:  # fmt: skip
+    """Validate an ``operator`` table (``policy``, ``response_time``, ``latency``,
+    ``preference_order``); ``human``: the policy may be ``human`` (a scenario's control centre
+    gets a seat for it). Relative files are resolved against ``base_dir``. Raises
+    ``InputError("operator.<key>: <reason>")``."""
+    if not isinstance(config, Mapping):
+        raise InputError(f"{PREFIX}: expected a table, got {config!r}")
+    _check_keys(config, _KEYS)
+    policy = _policy(config, human)
+    params = _params(config, policy)
+    if "response_time" not in config:
+        raise _fail("response_time", f"missing (a table with dist = {', '.join(DISTRIBUTIONS)})")
+    response_time = response_time_from_config(config["response_time"], base_dir)
+    latency = _number(config, "latency", PREFIX) if "latency" in config else 0.0
+    return OperatorSettings(policy, response_time, latency, MappingProxyType(params))
+
+
 def operator_from_config(config: Mapping[str, Any], seed: int, base_dir: Path) -> RemoteOperator:
-    """The operator of an ``operator`` table (``policy``, ``response_time``, ``latency``,
-    ``preference_order``); relative files are resolved against ``base_dir``.
+    """The operator of an ``operator`` table (:func:`operator_settings`; not ``human``).
 
     Raises
     ------
@@ -476,15 +516,7 @@ def operator_from_config(config: Mapping[str, Any], seed: int, base_dir: Path) -
         ``"operator.<key>: <reason>"`` (the caller prefixes the file); ``"seed: <reason>"``
         for a seed that is not a non-negative integer.
     """
-    if not isinstance(config, Mapping):
-        raise InputError(f"{PREFIX}: expected a table, got {config!r}")
     if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
         raise InputError(f"seed: expected a non-negative integer, got {seed!r}")
-    _check_keys(config, _KEYS)
-    policy = _policy(config)
-    params = _params(config, policy)
-    if "response_time" not in config:
-        raise _fail("response_time", f"missing (a table with dist = {', '.join(DISTRIBUTIONS)})")
-    response_time = response_time_from_config(config["response_time"], base_dir)
-    latency = _number(config, "latency", PREFIX) if "latency" in config else 0.0
-    return RemoteOperator(policy, response_time, int(seed), latency, params)
+    s = operator_settings(config, base_dir)
+    return RemoteOperator(s.policy, s.response_time, int(seed), s.latency, dict(s.params))

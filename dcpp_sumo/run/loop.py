@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import logging
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
@@ -88,13 +88,15 @@ def _parameter_labels(segment_map: SegmentMap, scenario: Scenario, route: Sequen
 def simulate(session: SumoSession, scenario: Scenario, loop: AssistanceLoop, ego: AutomatedEgo,
               segment_map: SegmentMap, automated: bool, rec: RunRecord,
               clock: Any = None, fleet: Fleet | None = None,
-              timetable: ObstacleTimetable | None = None) -> None:  # fmt: skip
+              timetable: ObstacleTimetable | None = None,
+              on_step: Callable[[float], bool] | None = None) -> None:  # fmt: skip
     """The simulation loop. ``clock`` (a shared array, when given) holds the simulated time [s]
     of the last completed step, the vehicles running and the index of the ego's phase in
     :data:`PHASES`: the parent process shows them as progress and reads the time when SUMO
     crashes. ``fleet``: the automated vehicles besides the ego (told of departures, arrivals
     and obstacles, and stepped after the ego). ``timetable``: when the obstacles appear and pull
-    out (``run.setup.ObstacleTimetable``; None: the run has none)."""
+    out (``run.setup.ObstacleTimetable``; None: the run has none). ``on_step(now)``: called
+    after every step (``run.hooks``); True ends the run there."""
     sim = scenario.simulation
     obstacle_ids = {o.id for o in scenario.obstacles}
     obstacle_lane = {o.id: o.lane for o in scenario.obstacles}
@@ -181,6 +183,8 @@ def simulate(session: SumoSession, scenario: Scenario, loop: AssistanceLoop, ego
             next_beat += HEARTBEAT_PERIOD
             log.info("t=%.1f s: %d vehicles running or to come", now, remaining)
         if remaining == 0 and not (timetable is not None and timetable.pending):
+            break
+        if on_step is not None and on_step(now):
             break
     rec.clearance.pause()
     rec.end_time = session.time

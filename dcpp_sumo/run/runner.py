@@ -9,6 +9,7 @@ from __future__ import annotations
 import logging
 import time
 from collections.abc import Sequence
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -23,6 +24,7 @@ from dcpp_sumo.fileio import write_json, write_text
 from dcpp_sumo.network.prepare import has_opposites
 from dcpp_sumo.network.segments import load_segment_map
 from dcpp_sumo.run import folder as runs
+from dcpp_sumo.run.hooks import RunContext, RunHooks
 from dcpp_sumo.run.loop import EDGE_COLUMNS, TRAJECTORY_COLUMNS, RunRecord, simulate
 from dcpp_sumo.run.setup import (
     AV_TYPE,
@@ -50,13 +52,15 @@ log = logging.getLogger(__name__)
 
 
 def run_strategy(scenario: Scenario, strategy: str, folder: Path, command: Sequence[str] = (),
-                 clock: Any = None) -> dict[str, Any]:  # fmt: skip
+                 clock: Any = None, hooks: RunHooks | None = None) -> dict[str, Any]:  # fmt: skip
     """Simulate ``scenario`` with ``strategy`` in this process; write the run into ``folder``.
 
     Before the first step the folder gets ``sumo.sumocfg`` and ``replay.rou.xml`` (plain
-    SUMO's replay of the run). ``clock``: see :func:`.loop.simulate`. Returns the summary (also
-    written last, as ``summary.json``).
+    SUMO's replay of the run). ``clock``: see :func:`.loop.simulate`; ``hooks``: a caller
+    that steps along (:mod:`.hooks`). Returns the summary (also written last, as
+    ``summary.json``).
     """
+    hooks = hooks or RunHooks()
     plan = strategy_plan(strategy)
     started = time.perf_counter()
     folder.mkdir(parents=True, exist_ok=True)
@@ -104,7 +108,7 @@ def run_strategy(scenario: Scenario, strategy: str, folder: Path, command: Seque
                 max_speed=scenario.ego.vtype.max_speed, seed=scenario.simulation.seed + 1,
                 vid=scenario.ego.id,
             )  # fmt: skip
-            centre = control_centre(scenario) if scenario.fleet.shared_centre else None
+            centre = control_centre(scenario, hooks.seat) if scenario.shared_centre else None
             fleet = fleet_for(session, scenario, segment_map, plan, centre)
             if centre is not None:  # the ego asks the shared centre too, over the same link
                 on = fleet.obstacles_on if fleet is not None else {}
@@ -115,9 +119,13 @@ def run_strategy(scenario: Scenario, strategy: str, folder: Path, command: Seque
             else:
                 operator = scenario.operator.build(scenario.simulation.seed)
                 loop = AssistanceLoop(ego, operator, scenario.assistance, plan.mode)
+            ctx = RunContext(scenario, session, segment_map, loop, ego, fleet, centre)
+            if hooks.on_start is not None:
+                hooks.on_start(ctx)
+            on_step = None if hooks.on_step is None else partial(hooks.on_step, ctx)
             sim_started = time.perf_counter()
             simulate(session, scenario, loop, ego, segment_map, plan.automated, rec, clock,
-                      fleet, timetable)  # fmt: skip
+                      fleet, timetable, on_step)  # fmt: skip
             sim_wall = time.perf_counter() - sim_started
     finally:
         replay.cancel()

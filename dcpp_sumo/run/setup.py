@@ -17,7 +17,7 @@ from dcpp_sumo.cosim.ego import AV_CLASS
 from dcpp_sumo.cosim.fleet import Fleet
 from dcpp_sumo.cosim.session import SumoSession, sumo_command
 from dcpp_sumo.dcpp.drivable import default_width, lane_obstacle
-from dcpp_sumo.errors import DcppError, ToolError
+from dcpp_sumo.errors import DcppError, InputError, ToolError
 from dcpp_sumo.fileio import write_text
 from dcpp_sumo.network.netconvert import sumo_binary
 from dcpp_sumo.network.prepare import prepared_net
@@ -28,6 +28,7 @@ from dcpp_sumo.resources import cache_root
 from dcpp_sumo.run import demand
 from dcpp_sumo.run import folder as runs
 from dcpp_sumo.run.strategies import Strategy
+from dcpp_sumo.study.fleet import SEAT_NAME
 from dcpp_sumo.study.scenario import UNTIL_END, Scenario
 
 log = logging.getLogger(__name__)
@@ -393,18 +394,28 @@ CENTRE_LINK_SEED_OFFSET = 6007
 """The link's outages draw from ``seed + this`` (apart from the demand's and the centre's)."""
 
 
-def control_centre(scenario: Scenario) -> ControlCentre:
-    """The run's control centre: ``[operators]`` count and discipline, ``[operator]``'s policy
-    and response time, seeded like the ego's own operator; the ``[link]`` (outages drawn over
-    the run), else a link with ``[operator]``'s fixed latency."""
+DEFAULT_SEAT = "operator"
+"""The seat of a scenario whose ``[operator]`` is a person and that names no seats."""
+
+
+def control_centre(scenario: Scenario, seat: str = DEFAULT_SEAT) -> ControlCentre:
+    """The run's control centre: ``[operators]`` count, seats, timeout and discipline,
+    ``[operator]``'s policy and response time, seeded like the ego's own operator; the
+    ``[link]`` (outages drawn over the run), else a link with ``[operator]``'s fixed latency.
+    ``[operator] policy = "human"`` without ``[operators] seats``: one seat named ``seat``."""
     setup, op, sim = scenario.fleet, scenario.operator, scenario.simulation
     if "link" in setup.given:
         link = setup.link.build(sim.end, sim.seed + CENTRE_LINK_SEED_OFFSET)
     else:
         link = Link(ro.Fixed(op.latency) if op.latency > 0 else None)
     params = {"preference_order": op.preference_order} if op.preference_order else {}
-    return ControlCentre(setup.operators.count, op.policy, op.response_time, sim.seed,
-                         setup.operators.discipline, link, params)  # fmt: skip
+    ops = setup.operators
+    if op.policy == ro.HUMAN and not ops.seats and not SEAT_NAME.fullmatch(seat):
+        raise InputError(f"seat: {seat!r}: 1 to 40 letters, digits, '_', '.' or '-'")
+    seats = ops.seats or ((seat,) if op.policy == ro.HUMAN else ())
+    return ControlCentre(ops.count, op.policy, op.response_time, sim.seed, ops.discipline, link,
+                         params, seats=seats, timeout=ops.human_timeout_s,
+                         on_timeout=ops.on_timeout, timeout_policy=ops.timeout_policy)  # fmt: skip
 
 
 def fleet_for(session: SumoSession, scenario: Scenario, segment_map: SegmentMap, plan: Strategy,

@@ -100,7 +100,9 @@ def ego_summary(events, rounds, completed, mode: Mode, end: float, moved_at=None
         "resolution_s": round(min(done) - blocked, 3) if blocked is not None and done else None,
         "rounds": len(rounds),
         "rejections": sum(
-            1 for e in events if e.kind == "operator_decision" and e.details == "reject"
+            1
+            for e in events
+            if e.kind == "operator_decision" and e.details.split(":")[0] == "reject"
         ),
         "invalid": sum(1 for e in events if e.kind == "invalid"),
         "mrm": sum(1 for e in events if e.kind == "mrm"),
@@ -177,14 +179,19 @@ def traffic_summary(tripinfo: Sequence[Mapping[str, Any]], exclude: set[str], re
     }
 
 
+def write_requests(folder: Path, centre: ControlCentre, end: float) -> None:
+    """``requests.csv`` of a run with a control centre that ended at ``end`` [s]."""
+    rows = [list(r.values()) for r in centre.records(end)]
+    runs.write_rows(folder / runs.REQUESTS, REQUEST_COLUMNS, rows)
+
+
 def fleet_outputs(folder: Path, scenario: Scenario, plan: Strategy, ego_events,
                    centre: ControlCentre | None, fleet: Fleet | None,
                    rec: RunRecord) -> dict[str, Any]:  # fmt: skip
     """Write ``requests.csv`` and ``fleet_events.csv``; return ``summary.json``'s ``fleet``."""
     if centre is not None:
         centre.close(rec.end_time)
-        rows = [[t.record(rec.end_time)[c] for c in REQUEST_COLUMNS] for t in centre.tickets]
-        runs.write_rows(folder / runs.REQUESTS, REQUEST_COLUMNS, rows)
+        write_requests(folder, centre, rec.end_time)
     events = {scenario.ego.id: list(ego_events)} if plan.automated else {}
     if fleet is not None:
         events.update(fleet.events())

@@ -6,8 +6,11 @@ centre's operators, obstacles appearing over time, the vehicle–centre link.
     [fleet]
     automated_share = 0.2          # share of the background passenger trips driven automated
     [operators]
-    count = 2                      # remote operators on duty
+    count = 2                      # simulated remote operators on duty
     discipline = "fifo"            # fifo | most_blocked_first
+    seats = ["alice", "bob"]       # human seats (the console), beside the simulated ones
+    human_timeout_s = 60.0         # a seat's unanswered request is then ...
+    on_timeout = "reject"          # ... rejected, or handed to a "simulated" operator
     [[obstacle_process]]
     rate_per_h = 60.0              # new obstacles per hour (Poisson, seeded)
     where = "single_lane_roads"    # the placement rules of sweeps
@@ -25,6 +28,7 @@ the same scenario and seed give the same obstacles in every strategy). Pure: no 
 
 from __future__ import annotations
 
+import re
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -36,10 +40,18 @@ from dcpp_sumo import validate
 from dcpp_sumo.errors import InputError, located
 from dcpp_sumo.network.sumo_reader import NetRecord
 from dcpp_sumo.operators import remote_operator as ro
-from dcpp_sumo.operators.control_centre import DISCIPLINES, Link, outage_intervals
+from dcpp_sumo.operators.control_centre import (
+    DISCIPLINES,
+    ON_TIMEOUT,
+    Link,
+    outage_intervals,
+)
 
 FLEET_KEYS = ("automated_share",)
-OPERATORS_KEYS = ("count", "discipline")
+OPERATORS_KEYS = ("count", "discipline", "seats", "human_timeout_s", "on_timeout",
+                  "timeout_policy")  # fmt: skip
+SEAT_NAME = re.compile(r"[A-Za-z0-9_.-]{1,40}")
+"""A seat's name: letters, digits, ``_ . -`` (``requests.csv`` writes ``human:NAME``)."""
 PROCESS_KEYS = ("rate_per_h", "where", "duration", "length", "width", "kind")
 LINK_KEYS = ("latency", "outage")
 OUTAGE_KEYS = ("rate_per_h", "duration")
@@ -60,10 +72,29 @@ class FleetSpec:
 
 @dataclass(frozen=True)
 class OperatorsSpec:
-    """``count`` operators in the control centre serving requests in ``discipline`` order."""
+    """``count`` simulated operators and the human ``seats`` (names) of the control centre,
+    serving requests in ``discipline`` order; a seat's request unanswered for
+    ``human_timeout_s`` [s] (None: never) is ``on_timeout`` rejected or handed to a simulated
+    operator (with none in the pool: decided by ``timeout_policy``)."""
 
     count: int = 1
     discipline: str = "fifo"
+    seats: tuple[str, ...] = ()
+    human_timeout_s: float | None = None
+    on_timeout: str = "reject"
+    timeout_policy: str = "recommended"
+
+    def resolved(self) -> dict[str, Any]:
+        """The table after defaults; the seats' keys only where they differ from the defaults
+        (a table without seats keeps the form it had before seats existed)."""
+        out: dict[str, Any] = {"count": self.count, "discipline": self.discipline}
+        extra = {"seats": list(self.seats), "human_timeout_s": self.human_timeout_s,
+                 "on_timeout": self.on_timeout, "timeout_policy": self.timeout_policy}  # fmt: skip
+        defaults = OperatorsSpec()
+        for key, value in extra.items():
+            if value != getattr(defaults, key) and value != []:
+                out[key] = value
+        return out
 
 
 @dataclass(frozen=True)
@@ -125,8 +156,7 @@ class FleetSetup:
         if "fleet" in self.given:
             out["fleet"] = {"automated_share": self.fleet.automated_share}
         if "operators" in self.given:
-            out["operators"] = {"count": self.operators.count,
-                                "discipline": self.operators.discipline}  # fmt: skip
+            out["operators"] = self.operators.resolved()
         if self.processes:
             out["obstacle_process"] = [_resolved_process(p) for p in self.processes]
         if "link" in self.given:
@@ -162,7 +192,7 @@ def read_setup(data: Mapping[str, Any], base: Path, net: NetRecord, source: str)
     """The fleet tables of a scenario document."""
     return FleetSetup(
         read_fleet(data, source),
-        read_operators(data, source),
+        read_operators(data, source, human=_human(data)),
         read_processes(data, base, net, source),
         read_link(data, base, source),
         frozenset(k for k in TABLES if k in data),
@@ -182,13 +212,33 @@ def read_fleet(data: Mapping[str, Any], source: str) -> FleetSpec:
     return FleetSpec(validate.number(share, source, "fleet.automated_share", at_most=1.0))
 
 
-def read_operators(data: Mapping[str, Any], source: str) -> OperatorsSpec:
+def _human(data: Mapping[str, Any]) -> bool:
+    """The scenario's operator is a person (``[operator] policy = "human"``)."""
+    table = data.get("operator")
+    return isinstance(table, Mapping) and table.get("policy") == ro.HUMAN
+
+
+def read_operators(data: Mapping[str, Any], source: str, human: bool = False) -> OperatorsSpec:
+    """``[operators]``; ``human``: the operator is a person (no simulated ones by default)."""
     table = validate.section(data, "operators", OPERATORS_KEYS, source)
-    count = validate.integer(table.get("count", 1), source, "operators.count", minimum=1,
-                             maximum=MAX_OPERATORS)  # fmt: skip
+    seats = validate.names(table.get("seats", []), source, "operators.seats", what="seat name")
+    for i, name in enumerate(seats):
+        if not SEAT_NAME.fullmatch(name):
+            reason = f"{name!r}: 1 to 40 letters, digits, '_', '.' or '-'"
+            raise validate.fail(source, f"operators.seats[{i}]", reason)
+    people = bool(seats) or human
+    count = validate.integer(table.get("count", 0 if people else 1), source, "operators.count",
+                             minimum=0 if people else 1, maximum=MAX_OPERATORS)  # fmt: skip
     discipline = validate.choice(table.get("discipline", "fifo"), DISCIPLINES, source,
                                  "operators.discipline", "discipline")  # fmt: skip
-    return OperatorsSpec(count, discipline)
+    timeout = table.get("human_timeout_s")
+    if timeout is not None:
+        timeout = validate.number(timeout, source, "operators.human_timeout_s", positive=True)
+    on_timeout = validate.choice(table.get("on_timeout", "reject"), ON_TIMEOUT, source,
+                                 "operators.on_timeout", "on_timeout")  # fmt: skip
+    policy = validate.choice(table.get("timeout_policy", "recommended"), tuple(ro.POLICIES),
+                             source, "operators.timeout_policy", "policy")  # fmt: skip
+    return OperatorsSpec(count, discipline, seats, timeout, on_timeout, policy)
 
 
 def _where(value: Any, net: NetRecord, source: str, key: str) -> str | tuple[str, ...]:

@@ -236,6 +236,12 @@ class Scenario:
     simulation: SimulationSpec
     fleet: fleet.FleetSetup = fleet.NO_FLEET
 
+    @property
+    def shared_centre(self) -> bool:
+        """Requests go to a control centre: the fleet tables ask for one, or the operator is
+        a person (``[operator] policy = "human"``: a centre with a seat)."""
+        return self.fleet.shared_centre or self.operator.policy == ro.HUMAN
+
     def with_overrides(
         self, *, seed: int | None = None, strategies: Sequence[str] | None = None
     ) -> Scenario:
@@ -758,7 +764,7 @@ def _operator(data: Mapping[str, Any], base: Path, source: str) -> OperatorSpec:
         file = (base / Path(rt["file"]).expanduser()).resolve()
         table["response_time"] = {**rt, "file": str(file)}
     try:
-        operator = ro.operator_from_config(table, 0, base)
+        operator = ro.operator_settings(table, base, human=True)
     except InputError as exc:
         raise InputError(located(source, None, str(exc))) from exc
     order = operator.params.get("preference_order", ())
@@ -768,6 +774,16 @@ def _operator(data: Mapping[str, Any], base: Path, source: str) -> OperatorSpec:
             key = f"operator.preference_order[{i}]"
             raise validate.fail(source, key, f"unknown O+ parameter {name!r} (valid: {valid})")
     return OperatorSpec(operator.policy, operator.response_time, operator.latency, tuple(order))
+
+
+def _human_pool(operator: OperatorSpec, setup: fleet.FleetSetup, source: str) -> OperatorSpec:
+    """``policy = "human"``: the centre's operators are people (its seats, or one seat the
+    caller names), so no simulated ones."""
+    if operator.policy == ro.HUMAN and setup.operators.count > 0:
+        reason = ("simulated operators need a simulated operator.policy (it is 'human': "
+                  "the seats are the people)")  # fmt: skip
+        raise validate.fail(source, "operators.count", reason)
+    return operator
 
 
 def _simulation(data: Mapping[str, Any], source: str) -> SimulationSpec:
@@ -820,7 +836,7 @@ def parse_scenario(data: Mapping[str, Any], source: str | Path) -> Scenario:
         + _process_obstacles(setup, net, profile.vehicle_class, simulation, taken, listed),
         assistance=_assistance(data, src),
         odd=profile,
-        operator=_operator(data, base, src),
+        operator=_human_pool(_operator(data, base, src), setup, src),
         simulation=simulation,
         fleet=setup,
     )
