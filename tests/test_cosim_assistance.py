@@ -515,3 +515,28 @@ def test_drive_answers_and_execution_ends_are_the_event_words():
     kinds = run(AssistanceLoop(vehicle, FakeOperator([0])), vehicle)
     after = kinds[kinds.index("executing") + 1 :]
     assert next(k for k in after if k in EXECUTION_ENDS | {"executing"}) in EXECUTION_ENDS
+
+
+def test_a_replan_asks_again_without_counting_as_a_rejection():
+    """A seat's ``replan`` (a Decision with ``replan``): the vehicle plans again at once, the
+    event says who asked, and no MRM follows however often (rejections would end in one)."""
+    from dcpp_sumo.operators.remote_operator import Decision
+
+    class Replanning(FakeOperator):
+        def poll(self, pending, now):
+            due, choice = pending
+            if now < due:
+                return None
+            if choice == "replan":
+                return Decision(None, "human:ann: asked for a re-plan", due, 2.0, True, "human:ann")
+            return FakeDecision(choice)
+
+    vehicle = FakeVehicle()
+    operator = Replanning(["replan", "replan", "replan", 0])
+    loop = AssistanceLoop(vehicle, operator, AssistanceConfig(max_rejections=2))
+    kinds = run(loop, vehicle)
+    assert "mrm" not in kinds and kinds[-1] == "resumed" and operator.requests == 4
+    asked = details(loop, "assistance_requested")
+    assert sum("re-plan asked by the operator" in d for d in asked) == 3
+    decided = details(loop, "operator_decision")
+    assert decided[:3] == ["replan: human:ann: asked for a re-plan"] * 3

@@ -177,3 +177,29 @@ def test_no_obstacle_appears_where_another_stands(tmp_path):
         for spans in by_lane.values():
             spans.sort()
             assert all(a1 >= b0 - 0.15 for (_, b0), (a1, _) in itertools.pairwise(spans)), spans
+
+
+def test_seats_and_the_human_policy_in_a_scenario(tmp_path):
+    """Mixed pools and ``policy = "human"`` read, survive ``resolved`` and build the centre."""
+    from dcpp_sumo.run.setup import control_centre
+    from dcpp_sumo.study.scenario import parse_scenario
+
+    data, path = _grid_town_with_fleet(tmp_path)
+    data["operators"] = {"count": 3, "seats": ["alice", "bob"], "human_timeout_s": 45.0,
+                         "on_timeout": "simulated"}  # fmt: skip
+    s = parse_scenario(data, path)
+    again = parse_scenario(s.resolved(), path)
+    assert again.resolved() == s.resolved() and again.fleet.operators == s.fleet.operators
+    centre = control_centre(s)
+    assert (centre.count, centre.seats, centre.timeout) == (3, ("alice", "bob"), 45.0)
+    single, _ = _grid_town_with_fleet(tmp_path)
+    for key in ("fleet", "operators", "obstacle_process", "link"):
+        single.pop(key)
+    single["operator"] = {"policy": "human"}
+    s = parse_scenario(single, path)
+    assert s.shared_centre and not s.fleet.shared_centre
+    centre = control_centre(s, seat="ann")
+    assert (centre.count, centre.seats) == (0, ("ann",))
+    assert parse_scenario(s.resolved(), path).resolved() == s.resolved()
+    with pytest.raises(InputError, match="seat: 'a b'"):
+        control_centre(s, seat="a b")

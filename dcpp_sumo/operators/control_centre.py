@@ -21,6 +21,16 @@ at the time of the call that processes the assignment (within one step of it).
 
 Draws come from one generator per centre, in event order (response time, then the policy's
 draws), so a seed and a sequence of requests give the same decisions and times.
+
+Human seats (``seats``: names) take requests from the queue as simulated operators do (a free
+seat before a simulated operator free at the same time), but their decision comes from
+outside: :meth:`ControlCentre.offers` lists what is on a seat's screen,
+:meth:`ControlCentre.answer` decides it (``approve`` a rank, ``reject``, ``replan``) and the
+decision crosses the link back; a bad answer raises
+:class:`~dcpp_sumo.errors.StaleAnswer` and changes nothing. A seat that does not answer within
+``timeout`` [s] loses the request (``on_timeout``). :meth:`ControlCentre.queue_view` is the
+control-centre panel. All of it is single-threaded: the caller (the run's step hook,
+:mod:`dcpp_sumo.run.hooks`) calls it between simulation steps.
 """
 
 from __future__ import annotations
