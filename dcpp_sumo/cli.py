@@ -532,6 +532,19 @@ def cmd_report(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_operator_fit(args: argparse.Namespace) -> int:
+    from dcpp_sumo.operators.fit import fit_operator, output_names
+
+    report = fit_operator(args.runs, args.out, force=args.force)
+    rt, choice = report["response_time"], report["choice"]
+    print(f"operator fit: {rt['n']} decisions in {len(report['runs'])} run(s) "
+          f"({len(report['practice_runs_left_out'])} practice left out): lognormal median "
+          f"{rt['median']:.2f} s, sigma {rt['sigma']:.3f}; policy {choice['policy']}")  # fmt: skip
+    extra = ", ".join(output_names(args.out).values())
+    print(f"operator fit: wrote {args.out} ({extra} beside it)")
+    return 0
+
+
 def version_text() -> str:
     """``--version``: ours, the libsumo of the co-simulation and the ``sumo`` binary whose
     installation runs netconvert, duarouter and randomTrips."""
@@ -648,6 +661,15 @@ def build_parser() -> argparse.ArgumentParser:
                         help="runs needed for a 95 %% CI this wide either side [s] "
                         "(default 100)")  # fmt: skip
     report.set_defaults(func=cmd_report)
+
+    operator = sub.add_parser("operator", help="operator models: fit one to people's decisions")
+    osub = operator.add_subparsers(dest="operator_command", required=True, metavar="ACTION")
+    fit = osub.add_parser("fit", help="an [operator] table fitted to the human decisions of runs")
+    fit.add_argument("runs", type=Path, nargs="+", metavar="RUN_DIR",
+                     help="run folders, or folders of runs (a study's output)")  # fmt: skip
+    fit.add_argument("--out", type=Path, required=True, help="the operator table to write (TOML)")
+    fit.add_argument("--force", action="store_true", help="replace existing output files")
+    fit.set_defaults(func=cmd_operator_fit)
 
     network = sub.add_parser(
         "network", help="SUMO network → segment map: info, convert, plot, prepare"
