@@ -594,3 +594,29 @@ def test_non_finite_options_give_one_line(tmp_path, capsys, args):
     assert args[-1].split("=")[0] in err[-1] or args[-2] in err[-1], err
     assert sum("error" in line for line in err) == 1, err  # one line says what is wrong
     assert not (tmp_path / "new").exists()  # no folder left behind
+
+
+# --- human seats (issue 23): the new keys through the same validation ------------------------
+
+
+@pytest.mark.parametrize(
+    ("extra", "key", "reason"),
+    [
+        ('[operators]\nseats = ["al ice"]\n', "operators.seats[0]", "1 to 40 letters"),
+        ('[operators]\nseats = ["a"]\nhuman_timeout_s = -5\n', "operators.human_timeout_s",
+         "must be > 0"),
+        ('[operators]\nseats = ["a"]\non_timeout = "ignore"\n', "operators.on_timeout",
+         "unknown on_timeout 'ignore'"),
+        ('[operators]\nseats = ["a"]\ncount = true\n', "operators.count", "expected an integer"),
+    ],
+)  # fmt: skip
+def test_bad_seat_keys(capsys, tmp_path, extra, key, reason):
+    path = scenario_file(tmp_path, extra=extra)
+    assert_bad_input(capsys, tmp_path, ["run", path, "--out", tmp_path / "out"], path, key, reason)
+
+
+def test_a_human_operator_with_simulated_ones_is_refused(capsys, tmp_path):
+    path = scenario_file(tmp_path, ('policy = "preference_order"', 'policy = "human"'),
+                         extra="[operators]\ncount = 2\n")  # fmt: skip
+    argv = ["run", path, "--out", tmp_path / "out"]
+    assert_bad_input(capsys, tmp_path, argv, path, "operators.count", "the seats are the people")

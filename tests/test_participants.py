@@ -123,3 +123,23 @@ def test_study_json_and_resume_at_the_first_unfinished_sitting(tmp_path):
     (plan[0].folder / "study.json").write_text("{not json")
     with pytest.raises(InputError, match="not valid JSON"):
         read_study_json(plan[0].folder)
+
+
+def test_a_sitting_gives_the_study_s_seats_and_timeout_to_a_human_scenario(tmp_path):
+    from dcpp_sumo.run.setup import control_centre
+    from dcpp_sumo.study.participants import sitting_scenario
+    from dcpp_sumo.study.scenario import load_scenario, parse_scenario
+    from tests.conftest import ROOT
+
+    study = load_study(_study(tmp_path, seats='["ann", "ben"]', human_timeout_s="45.0"))
+    base = load_scenario(ROOT / "scenarios" / "two_way_single.toml")
+    doc = base.resolved()
+    doc["operator"]["policy"] = "human"
+    human = sitting_scenario(study, parse_scenario(doc, base.source))
+    centre = control_centre(human)
+    assert (centre.seats, centre.timeout, centre.count) == (("ann", "ben"), 45.0, 0)
+    again = parse_scenario(human.resolved(), base.source)  # the manifest keeps them
+    assert again.fleet.operators == human.fleet.operators
+    (tmp_path / "plain").mkdir()
+    plain = load_study(_study(tmp_path / "plain"))  # no timeout; base's operator simulated
+    assert sitting_scenario(plain, base) is base

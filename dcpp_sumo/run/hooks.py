@@ -17,7 +17,8 @@ simulation steps: nothing of the run is touched concurrently, so a server in ano
 hands its messages over (a queue) and the step callback applies them; pacing to the wall
 clock is the step callback's too (it may sleep). An exception in a callback fails the run
 like any other. A run ended by ``on_step`` writes its folder as one that reached its end
-(``summary.json``'s ``timing.simulated_s`` says when).
+(``summary.json``'s ``timing.simulated_s`` says when). For a folder that is complete or absent,
+run into ``fileio.atomic_dir(out)`` (as ``run.process.run_isolated`` does).
 """
 
 from __future__ import annotations

@@ -20,9 +20,9 @@ from __future__ import annotations
 import json
 import re
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from dcpp_sumo import validate
 from dcpp_sumo.errors import InputError
@@ -30,6 +30,9 @@ from dcpp_sumo.fileio import read_input_text, write_json
 from dcpp_sumo.run import folder as runs
 from dcpp_sumo.run import strategies as registry
 from dcpp_sumo.study.fleet import SEAT_NAME
+
+if TYPE_CHECKING:
+    from dcpp_sumo.study.scenario import Scenario
 
 STUDY_KEYS = ("name", "output", "practice", "scenarios", "seats", "speed", "human_timeout_s",
               "strategy")  # fmt: skip
@@ -185,3 +188,20 @@ def next_unfinished(plan: Sequence[Sitting]) -> Sitting | None:
     """The first sitting of ``plan`` whose run folder is not complete (no ``summary.json``):
     where a participant's study resumes; None when every sitting is done."""
     return next((s for s in plan if not runs.is_complete(s.folder)), None)
+
+
+def sitting_scenario(study: Study, scenario: Scenario) -> Scenario:
+    """``scenario`` as a sitting of ``study`` plays it: the study's ``human_timeout_s`` (when
+    given) for its seats, and the study's ``seats`` when its operator is a person
+    (``policy = "human"``) and it names none."""
+    from dcpp_sumo.operators.remote_operator import HUMAN
+
+    ops = scenario.fleet.operators
+    if study.human_timeout_s is not None:
+        ops = replace(ops, human_timeout_s=study.human_timeout_s)
+    if scenario.operator.policy == HUMAN and not ops.seats:
+        ops = replace(ops, seats=study.seats)
+    if ops == scenario.fleet.operators:
+        return scenario
+    setup = replace(scenario.fleet, operators=ops, given=scenario.fleet.given | {"operators"})
+    return replace(scenario, fleet=setup)
