@@ -88,12 +88,11 @@ class OperatorsSpec:
         """The table after defaults; the seats' keys only where they differ from the defaults
         (a table without seats keeps the form it had before seats existed)."""
         out: dict[str, Any] = {"count": self.count, "discipline": self.discipline}
-        extra = {"seats": list(self.seats), "human_timeout_s": self.human_timeout_s,
-                 "on_timeout": self.on_timeout, "timeout_policy": self.timeout_policy}  # fmt: skip
         defaults = OperatorsSpec()
-        for key, value in extra.items():
-            if value != getattr(defaults, key) and value != []:
-                out[key] = value
+        for key in ("seats", "human_timeout_s", "on_timeout", "timeout_policy"):
+            value = getattr(self, key)
+            if value != getattr(defaults, key):
+                out[key] = list(value) if isinstance(value, tuple) else value
         return out
 
 
