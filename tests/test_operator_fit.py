@@ -110,6 +110,8 @@ def test_the_fit_recovers_the_lognormal_and_leaves_the_practice_out(fitted):
     assert report["practice_runs_left_out"] == [str(root / "study" / "P01" / "0_practice")]
     rt = report["response_time"]
     assert rt["n"] == 240
+    assert report["people"] == {"human:p1": {"n": 240, "median_s": pytest.approx(
+        float(np.median(source)), abs=1e-3)}}  # fmt: skip
     assert rt["median"] == pytest.approx(MEDIAN, rel=0.10)
     assert rt["sigma"] == pytest.approx(SIGMA, rel=0.10)
     assert rt["median_ci"][0] < MEDIAN < rt["median_ci"][1]

@@ -351,6 +351,10 @@ def fit_operator(paths: Sequence[Path], out: Path, confidence: float = CONFIDENC
     d = human_decisions(paths)
     times = np.array([r["decision_wall_s"] for r in d.rows], dtype=float)
     good = np.isfinite(times) & (times > 0)
+    people: dict[str, list[float]] = {}
+    for r, t, ok in zip(d.rows, times, good, strict=True):
+        if ok:
+            people.setdefault(str(r["operator"]), []).append(float(t))
     if good.sum() < 2:
         where = ", ".join(map(str, paths))
         found = f"{int(good.sum())} human decision(s) with a decision time"
@@ -369,6 +373,10 @@ def fit_operator(paths: Sequence[Path], out: Path, confidence: float = CONFIDENC
         "practice_runs_left_out": d.practice,
         "timeouts_left_out": d.timeouts,
         "response_time": {**asdict(rt), "source": "decision_wall_s"},
+        "people": {
+            name: {"n": len(ts), "median_s": round(float(np.median(ts)), 3)}
+            for name, ts in sorted(people.items())
+        },
         "choice": choice,
         "operator": table,
         "files": names,
