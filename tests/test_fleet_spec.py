@@ -41,6 +41,14 @@ def test_a_full_fleet_table_reads(net):
     link = fleet.read_link(data, Path("."), SRC)
     assert link.latency == Fixed(0.1) and link.outage_rate_per_h == 0.5
     assert fleet.read_operators({}, SRC) == fleet.OperatorsSpec(1, "fifo")
+    mixed = {"operators": {"count": 3, "seats": ["alice", "bob"], "human_timeout_s": 60.0,
+                           "on_timeout": "simulated"}}  # fmt: skip
+    spec = fleet.read_operators(mixed, SRC)
+    assert (spec.count, spec.seats, spec.human_timeout_s, spec.on_timeout) == (
+        3, ("alice", "bob"), 60.0, "simulated",
+    )  # fmt: skip
+    people = fleet.read_operators({"operators": {"seats": ["alice"]}}, SRC)
+    assert (people.count, people.timeout_policy) == (0, "recommended")  # no simulated ones
 
 
 @pytest.mark.parametrize(
@@ -52,6 +60,19 @@ def test_a_full_fleet_table_reads(net):
         ({"operators": {"count": True}}, "operators.count: expected an integer >= 1, got True"),
         ({"operators": {"count": 10**30}}, "operators.count: too large"),
         ({"operators": {"discipline": "lifo"}}, "operators.discipline: unknown discipline 'lifo'"),
+        ({"operators": {"seats": "alice"}}, "operators.seats: expected a list, got 'alice'"),
+        ({"operators": {"seats": ["a", "a"]}}, "operators.seats[1]: 'a' listed twice"),
+        ({"operators": {"seats": ["al ice"]}}, "operators.seats[0]: 'al ice': 1 to 40 letters"),
+        ({"operators": {"seats": [3]}}, "operators.seats[0]: expected a seat name, got 3"),
+        ({"operators": {"seats": ["a"], "count": -1}},
+         "operators.count: expected an integer >= 0, got -1"),
+        ({"operators": {"human_timeout_s": 0}}, "operators.human_timeout_s: must be > 0, got 0"),
+        ({"operators": {"human_timeout_s": "1m"}},
+         "operators.human_timeout_s: expected a number, got '1m'"),
+        ({"operators": {"on_timeout": "mrm"}},
+         "operators.on_timeout: unknown on_timeout 'mrm' (valid: reject, simulated)"),
+        ({"operators": {"timeout_policy": "human"}},
+         "operators.timeout_policy: unknown policy 'human'"),
         ({"obstacle_process": [{"duration": {"dist": "fixed", "value": 1}}]},
          "obstacle_process[0].rate_per_h: missing"),
         ({"obstacle_process": [{"rate_per_h": 5, "duration": {"dist": "normal"}}]},
@@ -156,3 +177,29 @@ def test_no_obstacle_appears_where_another_stands(tmp_path):
         for spans in by_lane.values():
             spans.sort()
             assert all(a1 >= b0 - 0.15 for (_, b0), (a1, _) in itertools.pairwise(spans)), spans
+
+
+def test_seats_and_the_human_policy_in_a_scenario(tmp_path):
+    """Mixed pools and ``policy = "human"`` read, survive ``resolved`` and build the centre."""
+    from dcpp_sumo.run.setup import control_centre
+    from dcpp_sumo.study.scenario import parse_scenario
+
+    data, path = _grid_town_with_fleet(tmp_path)
+    data["operators"] = {"count": 3, "seats": ["alice", "bob"], "human_timeout_s": 45.0,
+                         "on_timeout": "simulated"}  # fmt: skip
+    s = parse_scenario(data, path)
+    again = parse_scenario(s.resolved(), path)
+    assert again.resolved() == s.resolved() and again.fleet.operators == s.fleet.operators
+    centre = control_centre(s)
+    assert (centre.count, centre.seats, centre.timeout) == (3, ("alice", "bob"), 45.0)
+    single, _ = _grid_town_with_fleet(tmp_path)
+    for key in ("fleet", "operators", "obstacle_process", "link"):
+        single.pop(key)
+    single["operator"] = {"policy": "human"}
+    s = parse_scenario(single, path)
+    assert s.shared_centre and not s.fleet.shared_centre
+    centre = control_centre(s, seat="ann")
+    assert (centre.count, centre.seats) == (0, ("ann",))
+    assert parse_scenario(s.resolved(), path).resolved() == s.resolved()
+    with pytest.raises(InputError, match="seat: 'a b'"):
+        control_centre(s, seat="a b")
