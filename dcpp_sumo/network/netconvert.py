@@ -64,3 +64,14 @@ def run_tool(
 def run_netconvert(args: list[str], cwd: Path | None = None) -> str:
     """Run netconvert with ``args``; return its stderr (warnings). Raise ToolError on failure."""
     return run_tool([str(sumo_binary("netconvert")), *args], "netconvert", cwd)
+
+
+def tool_version(*names: str) -> str:
+    """What identifies the SUMO binaries and tools ``names`` for the disk caches (what they
+    make is part of a cache key): each one's path, size and modification time."""
+    parts = []
+    for name in names:
+        path = sumo_tool(name) if name.endswith(".py") else sumo_binary(name)
+        info = path.stat()
+        parts.append(f"{path} {info.st_size} {info.st_mtime_ns}")
+    return "; ".join(parts)

@@ -2,20 +2,23 @@
 
 SUMO drivers overtake through the oncoming lane only where the net has ``<neigh>``
 opposites; most imported nets have none. ``prepare_net`` re-runs netconvert with
-``--opposites.guess``; ``prepared_net`` caches the result by content hash.
+``--opposites.guess``; ``prepared_net`` caches the result (:mod:`dcpp_sumo.cache`).
 """
 
 from __future__ import annotations
 
 import gzip
-import hashlib
 import logging
+import shutil
+import sys
+import tempfile
 from pathlib import Path
 
-from dcpp_sumo.errors import NetworkFileError, located
+from dcpp_sumo import cache
+from dcpp_sumo.errors import InputError, NetworkFileError, located
 from dcpp_sumo.fileio import atomic_path
-from dcpp_sumo.network.netconvert import run_netconvert
-from dcpp_sumo.network.sumo_reader import read_net
+from dcpp_sumo.network.netconvert import run_netconvert, tool_version
+from dcpp_sumo.network.sumo_reader import MAX_XML_BYTES, read_net
 
 log = logging.getLogger(__name__)
 
@@ -69,20 +72,48 @@ def has_opposites(net: str | Path) -> bool:
     return False
 
 
-def net_digest(net: str | Path) -> str:
-    """Content hash of a net file and the preparation options (first 16 hex digits)."""
-    h = hashlib.sha256()
+MAX_CACHED_BYTES = MAX_XML_BYTES
+"""A prepared net larger than this [bytes] is not cached (nor read from the cache)."""
+CACHE_FORMAT = 1
+"""Version of how prepared nets are made and named (part of the key)."""
+
+
+def cache_key(net: str | Path) -> str:
+    """The key a prepared net is cached under: the net's content, :data:`PREPARE_OPTIONS`,
+    netconvert (path, size, time) and this module's code. NetworkFileError when unreadable."""
+    code = cache.code_digest((sys.modules[__name__],), tool_version("netconvert"))
+    params = f"{CACHE_FORMAT} {' '.join(PREPARE_OPTIONS)}"
     try:
-        h.update(Path(net).read_bytes())
-    except OSError as exc:
-        raise NetworkFileError(located(net, None, f"cannot read: {exc}")) from exc
-    h.update(" ".join(PREPARE_OPTIONS).encode())
-    return h.hexdigest()[:16]
+        return cache.content_key((net,), code, params, MAX_XML_BYTES)
+    except InputError as exc:
+        raise NetworkFileError(str(exc)) from exc
 
 
-def prepared_net(net: str | Path, cache_dir: str | Path) -> Path:
-    """The prepared version of ``net`` from ``cache_dir``, building it on first use."""
-    cached = Path(cache_dir) / f"{Path(net).name.split('.')[0]}-{net_digest(net)}.net.xml"
-    if not cached.exists():
-        prepare_net(net, cached)
-    return cached
+def prepared_net(net: str | Path, cache_dir: str | Path, scratch: Path | None = None) -> Path:
+    """The prepared version of ``net``: from the cache folder ``cache_dir``, else built there
+    (netconvert run in a build folder of the cache with relative names, so the file names no
+    other folder). When the cache cannot hold it (refused, read-only, too large: one warning)
+    it is built into ``scratch`` (a folder; None: a new temporary folder of the system)."""
+    net = Path(net)
+    key = cache_key(net)
+    store = cache.Cache(cache_dir, "prepared-net", MAX_CACHED_BYTES, log)
+    name = cache.entry_name(net.name.split(".")[0], key, ".net.xml")
+    hit = store.get_file(name, key)
+    if hit is not None:
+        return hit
+    read_net(net)  # validates and gives a clear error before netconvert does
+    if scratch is not None:
+        scratch.mkdir(parents=True, exist_ok=True)
+    with store.build_dir(scratch) as work:
+        source = work / ("source.net.xml.gz" if net.name.endswith(".gz") else "source.net.xml")
+        source.symlink_to(net.resolve())
+        run_netconvert(["-s", source.name, *PREPARE_OPTIONS, "-o", "prepared.net.xml"], cwd=work)
+        entry = store.put_file(name, key, work / "prepared.net.xml")
+        if entry is not None:
+            log.info("prepared %s -> %s", net, entry)
+            return entry
+        scratch = Path(tempfile.mkdtemp(prefix="dcpp_sumo-")) if scratch is None else scratch
+        out = scratch / f"prepared-{name}"
+        shutil.move(work / "prepared.net.xml", out)
+    log.info("prepared %s -> %s (not cached)", net, out)
+    return out

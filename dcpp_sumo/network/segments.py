@@ -52,8 +52,9 @@ import shapely
 from shapely.geometry import LineString, MultiPolygon, Polygon
 from shapely.geometry.base import BaseGeometry
 
+from dcpp_sumo import cache
 from dcpp_sumo.errors import InputError, NetworkFileError, located
-from dcpp_sumo.network import cache, geo, sumo_reader
+from dcpp_sumo.network import geo, sumo_reader
 from dcpp_sumo.network import geometry as geom
 from dcpp_sumo.network.geo import NetProjection, projection_of
 from dcpp_sumo.network.sumo_reader import (
@@ -728,6 +729,8 @@ def load_segment_map(
 CACHE_FORMAT = 1
 """Version of the cache files' layout (part of the key)."""
 CACHE_MAGIC = b"dcpp_sumo segment map\n"
+MAX_CACHED_BYTES = 256 * 1024 * 1024
+"""A cached map larger than this [bytes] is neither written nor read (docs/guarantees.md)."""
 _GEOMETRY_FIELDS = ("centerline", "left", "right", "polygon")
 _SEGMENT_FIELDS = tuple(f.name for f in fields(Segment))
 _code: bytes | None = None
@@ -741,7 +744,7 @@ def _code_digest() -> bytes:
     if _code is None:
         extra = " ".join(sorted(ALL_CLASSES))
         extra += f"{shapely.__version__} {shapely.geos_version_string}"
-        _code = cache.code_digest((sys.modules[__name__], sumo_reader, geom, geo), extra)
+        _code = cache.code_digest((sys.modules[__name__], sumo_reader, geom, geo, cache), extra)
     return _code
 
 
@@ -756,18 +759,17 @@ def cache_key(net_path: Path, additional: Iterable[Path], off_road_width: float)
 
 def _cached_segment_map(net_path: Path, additional: list[Path], off_road_width: float,
                         folder: Path) -> SegmentMap:  # fmt: skip
-    """The map from ``folder`` when a file there has its key; else built and stored there
-    (:func:`.cache.cached`)."""
+    """The map from ``folder`` when an entry there has its key; else built and stored there
+    (:meth:`dcpp_sumo.cache.Cache.cached`)."""
     try:
         key = cache_key(net_path, additional, off_road_width)
     except InputError:  # the reader names the file and the problem
         return load_segment_map(net_path, additional, off_road_width)
-    return cache.cached(
-        folder / f"{net_path.name.split('.')[0]}-{key[:20]}.segments",
+    return cache.Cache(folder, "segment-map", MAX_CACHED_BYTES, log).cached(
+        cache.entry_name(net_path.name.split(".")[0], key, ".segments"), key,
         lambda: load_segment_map(net_path, additional, off_road_width),
         lambda segment_map: encode_segment_map(segment_map, key),
         lambda data: decode_segment_map(data, key, str(net_path)),
-        "segment map", log,
     )  # fmt: skip
 
 

@@ -23,9 +23,9 @@ from pathlib import Path
 import numpy as np
 from sumolib.net.lane import SUMO_VEHICLE_CLASSES, get_allowed
 
+from dcpp_sumo import cache as cache_mod
 from dcpp_sumo import fileio
 from dcpp_sumo.errors import InputError, NetworkFileError, located
-from dcpp_sumo.network import cache as cache_mod
 
 log = logging.getLogger(__name__)
 
@@ -352,12 +352,11 @@ def read_net(path: str | Path, cache: str | Path | None = None) -> NetRecord:
                                         MAX_XML_BYTES)  # fmt: skip
         except InputError:
             return read_net(path)  # raises, naming the file and the problem
-        return cache_mod.cached(
-            Path(cache) / f"{path.name.split('.')[0]}-{key[:20]}.net",
+        return cache_mod.Cache(cache, "net-record", MAX_CACHED_BYTES, log).cached(
+            cache_mod.entry_name(path.name.split(".")[0], key, ".net"), key,
             lambda: read_net(path),
             lambda net: cache_mod.encode(NET_CACHE_MAGIC, key, _net_state(net)),
             lambda data: _net_of(cache_mod.decode(NET_CACHE_MAGIC, data, key), str(path)),
-            "net record", log,
         )  # fmt: skip
     root = _parse(path, "net")
     edges: dict[str, EdgeRecord] = {}
@@ -391,6 +390,8 @@ def read_net(path: str | Path, cache: str | Path | None = None) -> NetRecord:
 NET_CACHE_FORMAT = 1
 """Version of the cached records' layout (part of the key)."""
 NET_CACHE_MAGIC = b"dcpp_sumo net record\n"
+MAX_CACHED_BYTES = 256 * 1024 * 1024
+"""A cached record larger than this [bytes] is neither written nor read (docs/guarantees.md)."""
 _LANE_FIELDS = tuple(f.name for f in fields(LaneRecord))
 _LANE_ARRAYS = ("shape", "outline")
 _code: bytes | None = None
@@ -400,7 +401,9 @@ def _code_digest() -> bytes:
     """Hash of what a record is made by: this module's source and the vehicle classes."""
     global _code
     if _code is None:
-        _code = cache_mod.code_digest((sys.modules[__name__],), " ".join(sorted(ALL_CLASSES)))
+        _code = cache_mod.code_digest(
+            (sys.modules[__name__], cache_mod), " ".join(sorted(ALL_CLASSES))
+        )
     return _code
 
 

@@ -61,7 +61,7 @@ def run_strategy(scenario: Scenario, strategy: str, folder: Path, command: Seque
     started = time.perf_counter()
     folder.mkdir(parents=True, exist_ok=True)
     write_json(folder / runs.MANIFEST, manifest(scenario, strategy, command))
-    net = net_for(scenario)
+    net = net_for(scenario, folder)
     routes = demand_files(scenario, net, folder)
     segment_map = load_segment_map(net, scenario.network.additional, cache=segment_cache())
     if plan.mode == Mode.ASSIST:  # what the profile makes of the map, once, before the clock

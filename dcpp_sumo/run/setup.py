@@ -66,10 +66,13 @@ def segment_cache() -> Path:
 # --- the run --------------------------------------------------------------------------------
 
 
-def net_for(scenario: Scenario) -> Path:
-    """The net SUMO loads: the scenario's, prepared with opposite lanes when asked."""
+def net_for(scenario: Scenario, folder: Path) -> Path:
+    """The net SUMO loads: the scenario's, prepared with opposite lanes when asked (from the
+    cache; in the run ``folder``'s ``inputs/`` when the cache cannot hold it)."""
     net = scenario.network.net
-    return prepared_net(net, prepared_cache()) if scenario.network.prepare else net
+    if not scenario.network.prepare:
+        return net
+    return prepared_net(net, prepared_cache(), folder / runs.INPUTS)
 
 
 def demand_files(scenario: Scenario, net: Path, folder: Path) -> list[Path]:
