@@ -12,13 +12,16 @@ import logging
 import os
 import re
 import shutil
+import stat
 import threading
+import time
 import tracemalloc
 from pathlib import Path
 from types import MappingProxyType
 
 import pytest
 
+from dcpp_sumo import cache as cache_mod
 from dcpp_sumo.network import segments, sumo_reader
 from dcpp_sumo.network.prepare import has_opposites, prepared_net
 from dcpp_sumo.network.segments import load_segment_map
@@ -247,3 +250,67 @@ def test_cached_demand_names_no_run_folder(tmp_path, net):
         assert ".tmp" not in head and str(tmp_path) not in head, path
     assert built[0].read_bytes() == built[1].read_bytes()  # the second one from the cache
     assert _body(built[2]) == _body(built[3])
+
+
+# --- the cache folder and its entries, through dcpp_sumo.cache.Cache ---------------------
+
+KEY = "ab" * 32
+
+
+def store(folder: Path, max_bytes: int = 1000) -> cache_mod.Cache:
+    return cache_mod.Cache(folder, "test-kind", max_bytes, logging.getLogger("test_cache"))
+
+
+def test_a_new_cache_folder_is_private_and_entries_round_trip(tmp_path):
+    folder = tmp_path / "made" / "cache"
+    store(folder).put_bytes("value.bin", KEY, b"payload")
+    assert stat.S_IMODE(folder.stat().st_mode) == 0o700
+    assert stat.S_IMODE((folder / cache_mod.SECRET_NAME).stat().st_mode) == 0o600
+    assert store(folder).get_bytes("value.bin", KEY) == b"payload"
+    assert store(folder).get_bytes("value.bin", "cd" * 32) is None  # made from other inputs
+
+
+def test_a_folder_below_one_others_may_write_is_refused(tmp_path, caplog):
+    """Others could rename the cache folder away and put their own in its place."""
+    open_parent = tmp_path / "shared"
+    open_parent.mkdir()
+    open_parent.chmod(0o777)  # without the sticky bit
+    with caplog.at_level(logging.WARNING):
+        assert not store(open_parent / "cache").usable
+    assert len(warnings(caplog, "writable by other users")) == 1
+    open_parent.chmod(0o1777)  # as /tmp: others cannot rename what is yours
+    assert store(open_parent / "cache2").usable
+
+
+def test_an_entry_copied_from_another_folder_does_not_verify(tmp_path, caplog):
+    store(tmp_path / "a").put_bytes("value.bin", KEY, b"payload")
+    store(tmp_path / "b").put_bytes("value.bin", KEY, b"other")
+    shutil.copyfile(tmp_path / "a" / "value.bin", tmp_path / "b" / "value.bin")
+    with caplog.at_level(logging.WARNING):
+        assert store(tmp_path / "b").get_bytes("value.bin", KEY) is None
+    assert len(warnings(caplog, "does not verify")) == 1
+
+
+def test_a_value_above_the_limit_is_not_cached(tmp_path, caplog):
+    with caplog.at_level(logging.WARNING):
+        store(tmp_path, max_bytes=10).put_bytes("value.bin", KEY, b"x" * 11)
+    assert not (tmp_path / "value.bin").exists()
+    assert len(warnings(caplog, "larger than")) == 1
+
+
+def test_temporaries_of_killed_writers_are_removed_after_a_day(tmp_path):
+    folder = tmp_path / "cache"
+    store(folder).put_bytes("value.bin", KEY, b"payload")
+    old_file, new_file = folder / ".value.bin.x1.part", folder / ".value.bin.x2.part"
+    old_dir = folder / ".build-old"
+    old_dir.mkdir()
+    (old_dir / "demand.rou.xml").write_text("<routes/>")
+    for path in (old_file, new_file):
+        path.write_bytes(b"half an entry")
+    day_ago = time.time() - cache_mod.STALE_AFTER_S - 60
+    for path in (old_file, old_dir):
+        os.utime(path, (day_ago, day_ago))
+    with store(folder).build_dir(None):
+        pass
+    assert not old_file.exists() and not old_dir.exists()
+    assert new_file.exists()  # a writer may be at work on it
