@@ -137,8 +137,8 @@ class Cache:
     ``get`` a miss and every ``put`` a no-op (one warning)."""
 
     def __init__(self, folder: str | Path, kind: str, max_bytes: int, log: logging.Logger):
-        if not re.fullmatch(r"[A-Za-z0-9_.-]+", kind):
-            raise ValueError(f"{kind!r}: a kind is one word")
+        if not re.fullmatch(r"[A-Za-z0-9_.-]{1,32}", kind):
+            raise ValueError(f"{kind!r}: a kind is one word of at most 32 characters")
         self.folder, self.kind, self.max_bytes, self.log = Path(folder), kind, max_bytes, log
         self._secret: bytes | None = None
         self._checked = False
@@ -152,9 +152,9 @@ class Cache:
             self._checked = True
             try:
                 self._secret = self._open()
-            except OSError as exc:
-                reason = exc.strerror or str(exc)
-                self._warn_once("folder", f"{self.folder}: {self.kind} not cached: {reason}")
+            except OSError as exc:  # one warning for a folder above several caches too
+                where, reason = exc.filename or self.folder, exc.strerror or str(exc)
+                self._warn_once((str(where), reason), f"{where}: not cached: {reason}")
         return self._secret is not None
 
     def _open(self) -> bytes:
@@ -162,24 +162,26 @@ class Cache:
         try:
             self.folder.mkdir(parents=True, exist_ok=True, mode=0o700)
         except FileExistsError as exc:  # a file where the folder would be
-            raise OSError(errno.ENOTDIR, "not a folder") from exc
+            raise OSError(errno.ENOTDIR, "not a folder", str(self.folder)) from exc
         real = self.folder.resolve()
         info = os.stat(real)
         uid = os.geteuid()
         if not stat.S_ISDIR(info.st_mode):
-            raise OSError(errno.ENOTDIR, "not a folder")
+            raise OSError(errno.ENOTDIR, "not a folder", str(real))
         if info.st_uid != uid:
-            raise OSError(errno.EPERM, f"refused: owned by another user (uid {info.st_uid})")
+            raise OSError(errno.EPERM, "refused: owned by another user", str(real))
         if info.st_mode & 0o022:
-            raise OSError(errno.EPERM, "refused: writable by other users (chmod go-w)")
+            raise OSError(errno.EPERM, "refused: writable by other users (chmod go-w)", str(real))
         for parent in real.parents:
             up = os.stat(parent)
             if up.st_uid not in (uid, 0):
-                raise OSError(errno.EPERM, f"refused: {parent} is owned by another user")
+                raise OSError(errno.EPERM, "refused: a folder above the cache is owned by "
+                              "another user", str(parent))  # fmt: skip
             if up.st_mode & 0o022 and not up.st_mode & stat.S_ISVTX:
-                raise OSError(errno.EPERM, f"refused: {parent} is writable by other users")
+                raise OSError(errno.EPERM, "refused: a folder above the cache is writable by "
+                              "other users", str(parent))  # fmt: skip
         if not info.st_mode & stat.S_IWUSR or os.statvfs(real).f_flag & os.ST_RDONLY:
-            raise OSError(errno.EROFS, "read-only")
+            raise OSError(errno.EROFS, "read-only", str(real))
         return self._read_secret()
 
     def _read_secret(self) -> bytes:
@@ -197,15 +199,19 @@ class Cache:
             info = os.fstat(fd)
             ok = stat.S_ISREG(info.st_mode) and info.st_uid == os.geteuid()
             if not ok or info.st_mode & 0o077 or info.st_size != 32:
-                raise OSError(errno.EPERM, f"refused: {path} is not a private 32-byte file")
+                raise OSError(errno.EPERM, "refused: not a private 32-byte file", str(path))
             return os.read(fd, 32)
         finally:
             os.close(fd)
 
-    def _warn_once(self, what: str, message: str) -> None:
-        if (str(self.folder), what) not in _warned:
-            _warned.add((str(self.folder), what))
+    def _warn_once(self, what: tuple[str, str], message: str) -> None:
+        if what not in _warned:
+            _warned.add(what)
             self.log.warning("%s", message)
+
+    def _mac(self, key: str, size: int) -> hmac.HMAC:
+        """The HMAC of an entry of ``size`` bytes under ``key``, before its payload."""
+        return hmac.new(self._secret or b"", self._seal_head(key, size), "sha256")
 
     def _path(self, name: str) -> Path:
         if not re.fullmatch(r"[A-Za-z0-9_][A-Za-z0-9_.+-]*", name):
@@ -228,7 +234,7 @@ class Cache:
             return self._damaged(path, exc.strerror or str(exc))
         try:
             size, sealed = self._check_seal(fd, key)
-            mac = hmac.new(self._secret, self._seal_head(key, size), "sha256")  # type: ignore[arg-type]
+            mac = self._mac(key, size)
             os.lseek(fd, 0, os.SEEK_SET)
             left = size
             while left > 0 and (chunk := os.read(fd, min(_CHUNK, left))):
@@ -301,7 +307,7 @@ class Cache:
     def _seal_head(self, key: str, size: int) -> bytes:
         return f"{SEAL_VERSION} {self.kind} {key} {size}\n".encode()
 
-    def _seal(self, key: str, size: int, mac: Any) -> bytes:
+    def _seal(self, key: str, size: int, mac: hmac.HMAC) -> bytes:
         return f"\n<!-- dcpp_sumo-cache {SEAL_VERSION} {self.kind} {key} {size} ".encode() + (
             mac.hexdigest().encode() + b" -->\n"
         )
@@ -317,8 +323,14 @@ class Cache:
 
     def _write_failed(self, name: str, exc: OSError) -> None:
         self._warn_once(
-            "write", f"{self.folder / name}: {self.kind} not cached: {exc.strerror or exc}"
+            (str(self.folder), "write"),
+            f"{self.folder / name}: {self.kind} not cached: {exc.strerror or exc}",
         )
+
+    def _too_large(self, name: str) -> None:
+        limit = f"{self.max_bytes / 2**20:g} MiB"
+        message = f"{self.folder / name}: {self.kind} not cached: larger than {limit}"
+        self._warn_once((str(self.folder), "size"), message)
 
     def put_bytes(self, name: str, key: str, payload: bytes) -> None:
         """Store ``payload`` as the entry ``name`` under ``key`` (atomically; a failure or a
@@ -326,10 +338,9 @@ class Cache:
         if not self.usable:
             return
         if len(payload) > self.max_bytes:
-            self._warn_once("size", f"{self.folder / name}: {self.kind} not cached: larger than "
-                            f"{self.max_bytes / 2**20:g} MiB")  # fmt: skip
+            self._too_large(name)
             return
-        mac = hmac.new(self._secret, self._seal_head(key, len(payload)), "sha256")  # type: ignore[arg-type]
+        mac = self._mac(key, len(payload))
         mac.update(payload)
         try:
             with self._temporary(name) as tmp:
@@ -346,10 +357,9 @@ class Cache:
             return None
         size = source.stat().st_size
         if size > self.max_bytes:
-            self._warn_once("size", f"{self.folder / name}: {self.kind} not cached: larger than "
-                            f"{self.max_bytes / 2**20:g} MiB")  # fmt: skip
+            self._too_large(name)
             return None
-        mac = hmac.new(self._secret, self._seal_head(key, size), "sha256")  # type: ignore[arg-type]
+        mac = self._mac(key, size)
         try:
             with open(source, "r+b") as f:
                 while chunk := f.read(_CHUNK):
