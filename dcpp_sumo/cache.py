@@ -158,30 +158,27 @@ class Cache:
         return self._secret is not None
 
     def _open(self) -> bytes:
-        """Check the folder (making it when missing); its secret (made when missing)."""
+        """Check the folder and those above it (making it when missing, only below folders
+        that pass); its secret (made when missing)."""
+        uid = os.geteuid()
+        if not os.path.lexists(self.folder):  # nothing is made in a refused or read-only one
+            base = next(p for p in self.folder.parents if p.exists()).resolve()
+            _check_above(base, uid)
+            _check_writable(base)
         try:
             self.folder.mkdir(parents=True, exist_ok=True, mode=0o700)
         except FileExistsError as exc:  # a file where the folder would be
             raise OSError(errno.ENOTDIR, "not a folder", str(self.folder)) from exc
         real = self.folder.resolve()
+        _check_above(real.parent, uid)  # (a symbolic link may lead elsewhere)
         info = os.stat(real)
-        uid = os.geteuid()
         if not stat.S_ISDIR(info.st_mode):
             raise OSError(errno.ENOTDIR, "not a folder", str(real))
         if info.st_uid != uid:
             raise OSError(errno.EPERM, "refused: owned by another user", str(real))
         if info.st_mode & 0o022:
             raise OSError(errno.EPERM, "refused: writable by other users (chmod go-w)", str(real))
-        for parent in real.parents:
-            up = os.stat(parent)
-            if up.st_uid not in (uid, 0):
-                raise OSError(errno.EPERM, "refused: a folder above the cache is owned by "
-                              "another user", str(parent))  # fmt: skip
-            if up.st_mode & 0o022 and not up.st_mode & stat.S_ISVTX:
-                raise OSError(errno.EPERM, "refused: a folder above the cache is writable by "
-                              "other users", str(parent))  # fmt: skip
-        if not info.st_mode & stat.S_IWUSR or os.statvfs(real).f_flag & os.ST_RDONLY:
-            raise OSError(errno.EROFS, "read-only", str(real))
+        _check_writable(real)
         return self._read_secret()
 
     def _read_secret(self) -> bytes:
@@ -422,6 +419,27 @@ class Cache:
         value = make()
         self.put_bytes(name, key, to_bytes(value))
         return value
+
+
+def _check_above(folder: Path, uid: int) -> None:
+    """OSError when ``folder`` (a real path) or one above it is owned by neither ``uid`` nor
+    root, or writable by other users without the sticky bit: they could put another folder
+    in the cache's place."""
+    for up in (folder, *folder.parents):
+        info = os.stat(up)
+        if info.st_uid not in (uid, 0):
+            raise OSError(errno.EPERM, "refused: a folder of the cache's path is owned by "
+                          "another user", str(up))  # fmt: skip
+        if info.st_mode & 0o022 and not info.st_mode & stat.S_ISVTX:
+            raise OSError(errno.EPERM, "refused: a folder of the cache's path is writable by "
+                          "other users", str(up))  # fmt: skip
+
+
+def _check_writable(folder: Path) -> None:
+    """OSError (read-only) when ``folder`` has no write permission for its owner (what its
+    owner asked for, even when root could write) or is on a read-only file system."""
+    if not os.stat(folder).st_mode & stat.S_IWUSR or os.statvfs(folder).f_flag & os.ST_RDONLY:
+        raise OSError(errno.EROFS, "read-only", str(folder))
 
 
 class _Miss(Exception):

@@ -218,6 +218,9 @@ def test_a_read_only_cache_folder_means_no_caching_and_one_warning(tmp_path, net
         assert all(has_opposites(p) and not p.is_relative_to(cache) for p in prepared)
         assert not list(cache.iterdir())
         assert len(warnings(caplog, "read-only")) == 1
+        with caplog.at_level(logging.WARNING):  # one below it: not even made
+            assert make_demand(net, 7, tmp_path / "r3", cache / "demand").is_file()
+        assert not list(cache.iterdir())
     finally:
         cache.chmod(0o755)
 
@@ -277,7 +280,9 @@ def test_a_folder_below_one_others_may_write_is_refused(tmp_path, caplog):
     open_parent.chmod(0o777)  # without the sticky bit
     with caplog.at_level(logging.WARNING):
         assert not store(open_parent / "cache").usable
-    assert len(warnings(caplog, "writable by other users")) == 1
+        assert not store(open_parent / "cache" / "below").usable
+    assert len(warnings(caplog, "writable by other users")) == 1  # for both
+    assert not list(open_parent.iterdir())  # nothing made in it
     open_parent.chmod(0o1777)  # as /tmp: others cannot rename what is yours
     assert store(open_parent / "cache2").usable
 
