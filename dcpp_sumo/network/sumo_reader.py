@@ -336,9 +336,9 @@ def read_net(path: str | Path, cache: str | Path | None = None) -> NetRecord:
     """Read a SUMO network (``.net.xml`` or ``.net.xml.gz``) into a :class:`NetRecord`.
 
     ``cache``: a folder where the record is kept under the hash of the net's content and of
-    this module's code (:mod:`.cache`), and read from while they are unchanged (the 2,750
-    lanes of Doerpfeldstr: ~15 ms instead of ~100 ms; scenario validation reads the net of
-    every scenario it checks).
+    this module's code (:mod:`dcpp_sumo.cache`: sealed, verified, bounded), and read from
+    while they are unchanged (the 2,750 lanes of Doerpfeldstr: ~15 ms instead of ~100 ms;
+    scenario validation reads the net of every scenario it checks).
 
     Raises
     ------
