@@ -337,6 +337,7 @@ class Cache:
         if len(payload) > self.max_bytes:
             self._too_large(name)
             return
+        self._remove_stale()
         mac = self._mac(key, len(payload))
         mac.update(payload)
         try:

@@ -315,7 +315,6 @@ def test_temporaries_of_killed_writers_are_removed_after_a_day(tmp_path):
     day_ago = time.time() - cache_mod.STALE_AFTER_S - 60
     for path in (old_file, old_dir):
         os.utime(path, (day_ago, day_ago))
-    with store(folder).build_dir(None):
-        pass
+    store(folder).put_bytes("other.bin", KEY, b"payload")
     assert not old_file.exists() and not old_dir.exists()
     assert new_file.exists()  # a writer may be at work on it
