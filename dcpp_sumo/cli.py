@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import errno
 import functools
 import json
 import logging
@@ -18,7 +19,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from dcpp_sumo import __version__
-from dcpp_sumo.errors import DcppError, InputError, located
+from dcpp_sumo.errors import DcppError, InputError
 from dcpp_sumo.run import strategies as registry
 from dcpp_sumo.terminal import RunProgress, paired_table, rows_table
 
@@ -108,21 +109,11 @@ def cmd_info(args: argparse.Namespace) -> int:
     return 0
 
 
-def _check_out_folder(path: Path | None, option: str) -> None:
-    """An output folder option must not name an existing file (nor a folder in a file)."""
-    if path is None:
-        return
-    for p in (path, *path.parents):
-        if p.exists() and not p.is_dir():
-            raise InputError(located(p, option, "is a file, expected a folder"))
-        if p.exists():
-            return
-
-
 def cmd_convert(args: argparse.Namespace) -> int:
+    from dcpp_sumo.fileio import check_out_folder
     from dcpp_sumo.network.export import convert
 
-    _check_out_folder(args.output, "-o")
+    check_out_folder(args.output, "-o", whole=False)
     for path in convert(_load(args), args.output, args.lanelet2, args.force):
         print(path)
     return 0
@@ -397,6 +388,7 @@ def _scenario_for_run(args: argparse.Namespace):
 
 
 def cmd_run(args: argparse.Namespace) -> int:
+    from dcpp_sumo.fileio import check_out_folder
     from dcpp_sumo.run.paired import run_paired
     from dcpp_sumo.run.process import clear_cancelled, run_isolated
 
@@ -405,7 +397,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     scenario = _scenario_for_run(args)
     shown = RunProgress(scenario.simulation.end)
     out: Path = args.out
-    _check_out_folder(out, "--out")
+    check_out_folder(out, "--out")
     if out.exists() and not args.force:
         raise InputError(f"{out}: exists already (choose another --out or use --force)")
     command = ["dcpp-sumo", *sys.argv[1:]]
@@ -418,7 +410,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         print(f"run: {strategies[0]}: {summary['status']}" + (
             f" ({summary['error']})" if summary["status"] == "failed" else ""))  # fmt: skip
         if summary["status"] == "failed":
-            return _report_failed(out, _ok_run(out))
+            return _report_failed(out, _kept(out))
         print(f"run: wrote {out}/")
         return 0
 
@@ -433,7 +425,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         print(line)
     failed = sum(1 for e in paired["strategies"].values() if e["status"] == "failed")
     if failed:
-        return _report_failed(out, _ok_paired(out))
+        return _report_failed(out, _kept(out))
     print(f"run: wrote {out}/ ({', '.join(strategies)}, paired.json)")
     return 0
 
@@ -442,25 +434,11 @@ FAILED_RUN_EXIT = 3
 """``run`` exits with this when a run failed (its summary.json has status "failed")."""
 
 
-def _ok_run(folder: Path) -> bool:
-    """True when ``folder`` holds a run whose summary is not "failed"."""
+def _kept(out: Path) -> bool:
+    """True when ``out`` still holds a complete run (the failed one went beside it)."""
     from dcpp_sumo.run import folder as runs
 
-    try:
-        return runs.read_summary(folder).get("status") != "failed"
-    except (ValueError, AttributeError):
-        return False
-
-
-def _ok_paired(folder: Path) -> bool:
-    """True when ``folder`` holds paired runs none of which failed."""
-    from dcpp_sumo.run import folder as runs
-
-    try:
-        entries = runs.read_json(folder / runs.PAIRED)["strategies"].values()
-        return all(e["status"] != "failed" for e in entries)
-    except (ValueError, KeyError, TypeError, AttributeError):
-        return False
+    return runs.run_ok(out)
 
 
 def _report_failed(out: Path, kept: bool) -> int:
@@ -482,6 +460,7 @@ DRY_RUN_ROWS = 10
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
+    from dcpp_sumo.fileio import check_out_folder
     from dcpp_sumo.sweep import execute, spec
 
     sweep = spec.load_sweep(args.sweep, args.replicates)
@@ -498,7 +477,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         return 0
     if args.out is None:
         raise InputError(f"{args.sweep}: --out is required unless --dry-run")
-    _check_out_folder(args.out, "--out")
+    check_out_folder(args.out, "--out", whole=False)
     outcome = execute.run_sweep(
         sweep, args.out, backend=args.backend, workers=args.workers,
         ray_address=args.ray_address, force=args.force, retry_failed=args.retry_failed,
@@ -521,10 +500,14 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
 
 def cmd_report(args: argparse.Namespace) -> int:
+    from dcpp_sumo.fileio import check_out_folder, recover, recover_within
     from dcpp_sumo.report.document import build_report
+    from dcpp_sumo.sweep.execute import RUNS_DIR
 
     formats = [f.strip() for f in args.format.split(",") if f.strip()]
-    _check_out_folder(args.out, "--out")
+    check_out_folder(args.out, "--out")
+    recover(args.runs)  # a writer of the runs killed while it swapped them in
+    recover_within(args.runs / RUNS_DIR)
     out = build_report(args.runs, args.out, formats, args.baseline, args.force,
                        args.near_radius, args.ci_half_width)  # fmt: skip
     written = [name for name, f in (("report.html", "html"), ("report.md", "md")) if f in formats]
@@ -807,6 +790,11 @@ def _exit_now(code: int) -> None:
     os._exit(code)
 
 
+PLACE_ERRORS = (PermissionError, NotADirectoryError, IsADirectoryError)
+PLACE_ERRNOS = frozenset({errno.EROFS, errno.ENAMETOOLONG, errno.ENOSPC, errno.EDQUOT, errno.ELOOP})
+"""Errors of the place a command writes (or reads): one line and exit 2, not an internal error."""
+
+
 def _run(args: argparse.Namespace) -> int:
     level = logging.WARNING - 10 * min(args.verbose, 2)
     logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s")
@@ -817,7 +805,9 @@ def _run(args: argparse.Namespace) -> int:
     except InputError as exc:
         print(f"dcpp-sumo: error: {exc}", file=sys.stderr)
         return 2
-    except (PermissionError, NotADirectoryError, IsADirectoryError) as exc:
+    except OSError as exc:
+        if not isinstance(exc, PLACE_ERRORS) and exc.errno not in PLACE_ERRNOS:
+            return _internal(args, exc)
         where = exc.filename if exc.filename is not None else "a file"
         print(f"dcpp-sumo: error: {where}: {(exc.strerror or str(exc)).lower()}", file=sys.stderr)
         return 2
@@ -828,14 +818,18 @@ def _run(args: argparse.Namespace) -> int:
         print("dcpp-sumo: interrupted", file=sys.stderr)
         return 130
     except Exception as exc:
-        if args.debug:
-            raise
-        print(
-            f"dcpp-sumo: internal error: {type(exc).__name__}: {exc} (run with --debug for "
-            "the traceback)",
-            file=sys.stderr,
-        )
-        return 1
+        return _internal(args, exc)
+
+
+def _internal(args: argparse.Namespace, exc: Exception) -> int:
+    if args.debug:
+        raise exc
+    print(
+        f"dcpp-sumo: internal error: {type(exc).__name__}: {exc} (run with --debug for "
+        "the traceback)",
+        file=sys.stderr,
+    )
+    return 1
 
 
 if __name__ == "__main__":

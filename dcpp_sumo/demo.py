@@ -10,12 +10,15 @@ from pathlib import Path
 
 from dcpp_sumo import __version__
 from dcpp_sumo.errors import DcppError, InputError
+from dcpp_sumo.fileio import MARKER, Kind, write_marker
 from dcpp_sumo.network.export import convert, network_info
 from dcpp_sumo.terminal import paired_table
 
 DEMO_SCENARIO = "two_way_single"
 """The bundled scenario of ``demo`` (:func:`dcpp_sumo.resources.scenario`): a car parked in the
 only eastbound lane of a two-way street, where the drivers behind a waiting ego cannot pass."""
+DEMO = Kind("demo", legacy=(("demo.json",),))
+"""The demo's folder (each demo replaces the last one)."""
 
 DEMO_STANDSTILL_GAP = 2.5
 """[m] between the ego's front and the obstacle in the demo's candidates picture when the
@@ -70,11 +73,13 @@ def _report(out: Path) -> tuple[Path, str]:
     from dcpp_sumo.report.document import build_report
 
     folder = build_report(out / "runs", out / "report", ("html", "md"))
+    (folder / MARKER).unlink()  # the report's files become the demo's
     for item in sorted(folder.iterdir()):
         if (out / item.name).exists():
             raise DcppError(f"{out / item.name}: the report would replace a file of the demo")
         item.rename(out / item.name)
     folder.rmdir()
+    write_marker(out, DEMO)  # it lists them too
     lines = (out / "report.md").read_text(encoding="utf-8").splitlines()
     headline = next(line for line in lines if line.strip() and not line.startswith("#"))
     return out / "report.html", headline
@@ -96,7 +101,7 @@ def run_demo(out: Path) -> int:
     scenario = load_scenario(resources.scenario(DEMO_SCENARIO))
     network = scenario.network.net.parent.name
     segment_map = load_segment_map(scenario.network.net, scenario.network.additional)
-    with atomic_dir(out, replace=True) as tmp:
+    with atomic_dir(out, replace=True, kind=DEMO) as tmp:
         convert(segment_map, tmp, lanelet2=True, force=False)
         plot_odd_map(
             segment_map,

@@ -113,7 +113,7 @@ def test_a_failed_write_leaves_no_new_folders(tmp_path):
 
 
 def test_stale_temporary_folders_of_killed_writers_are_removed(tmp_path):
-    stale = tmp_path / ".run.abc123.tmp"
+    stale = tmp_path / ".run.abc12345.tmp"  # as tempfile.mkdtemp names them
     stale.mkdir()
     (stale / "partial").write_text("x")
     other = tmp_path / ".runs.def.tmp"  # another target's: not touched

@@ -21,7 +21,7 @@ import pandas as pd
 
 from dcpp_sumo import __version__
 from dcpp_sumo.errors import InputError
-from dcpp_sumo.fileio import atomic_dir
+from dcpp_sumo.fileio import Kind, atomic_dir
 from dcpp_sumo.report import exposure, figures, staffing, tables
 from dcpp_sumo.report.data import Collected, RunRef, collect, strategies_in
 
@@ -531,6 +531,10 @@ def _write_tables(tmp: Path, sections: Sequence[Section], data: Collected) -> No
     data.delays.to_parquet(tmp / "tables" / "extra_delays.parquet", index=False)
 
 
+REPORT = Kind("report", legacy=(("tables/extra_delays.parquet",),))
+"""A report folder (``--force`` replaces only one of these)."""
+
+
 def _check_options(formats: Sequence[str], options: Options) -> None:
     unknown = [f for f in formats if f not in FORMATS]
     if unknown or not formats:
@@ -558,7 +562,7 @@ def build_report(
         raise InputError(f"{out}: exists already (choose another --out or use --force)")
     data = collect(folder, baseline, near_radius)
     title = f"Traffic impact: {Path(folder).resolve().name}"
-    with atomic_dir(out, replace=force) as tmp:
+    with atomic_dir(out, replace=force, kind=REPORT, inputs=[folder]) as tmp:
         drawn = _write_cases(data, tmp, formats, title) if data.kind == "sweep" else {}
         headline, sections = _sections(data, tmp, options, drawn)
         _write_tables(tmp, sections, data)

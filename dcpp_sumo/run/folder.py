@@ -22,7 +22,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from dcpp_sumo.errors import InputError, located
-from dcpp_sumo.fileio import atomic_path, write_json
+from dcpp_sumo.fileio import Kind, atomic_path, write_json
 from dcpp_sumo.ids import DEFAULT_EGO_ID
 
 if TYPE_CHECKING:  # pandas is imported where a frame is made (a run's process starts faster)
@@ -66,9 +66,26 @@ AFFECTED_DELAY = 5.0
 """A vehicle whose time loss grew by more than this [s] is affected (reports)."""
 
 
+RUN = Kind("run", legacy=((SUMMARY, MANIFEST), (PAIRED,)))
+"""A run folder, one strategy's or paired runs' (``--force`` replaces one with the other)."""
+
+
 def is_complete(folder: Path) -> bool:
     """True when ``folder`` is a finished run (or a finished set of paired runs)."""
     return (Path(folder) / SUMMARY).is_file()
+
+
+def run_ok(folder: Path) -> bool:
+    """True when ``folder`` holds a complete run none of whose strategies failed: a paired
+    folder judged by ``paired.json``, a run of one strategy by ``summary.json``."""
+    folder = Path(folder)
+    try:
+        if (folder / PAIRED).is_file():
+            entries = read_json(folder / PAIRED)["strategies"].values()
+            return all(e["status"] != "failed" for e in entries)
+        return read_summary(folder).get("status") != "failed"
+    except (ValueError, KeyError, TypeError, AttributeError):
+        return False  # unreadable: no complete run
 
 
 def candidates_path(folder: Path, round_no: int) -> Path:

@@ -10,7 +10,7 @@ from pathlib import Path
 from typing import Any
 
 from dcpp_sumo.cosim.assistance import Phase
-from dcpp_sumo.fileio import atomic_dir, write_json
+from dcpp_sumo.fileio import atomic_dir, paths_in, write_json
 from dcpp_sumo.run import folder as runs
 from dcpp_sumo.run import process
 from dcpp_sumo.study.scenario import Scenario
@@ -58,17 +58,12 @@ def run_paired(scenario: Scenario, out: Path, command: Sequence[str] = (), worke
     strategies = scenario.simulation.strategies
     process.clear_cancelled()  # a new command: an earlier Ctrl-C is over
 
-    def failed(folder: Path) -> bool:
-        try:
-            paired = runs.read_json(folder / runs.PAIRED)
-            return any(e["status"] == "failed" for e in paired["strategies"].values())
-        except (OSError, ValueError, KeyError, TypeError, AttributeError):
-            return True  # an unreadable paired.json is no complete run
-
     def keep_old(tmp: Path) -> bool:
-        return failed(tmp) and not failed(out)
+        return not runs.run_ok(tmp) and runs.run_ok(out)
 
-    with atomic_dir(out, replace=replace, keep_old_if=keep_old) as tmp:
+    inputs = [scenario.source, *paths_in(scenario.resolved())]
+    with atomic_dir(out, replace=replace, keep_old_if=keep_old, kind=runs.RUN,
+                    inputs=inputs) as tmp:  # fmt: skip
 
         def one(strategy: str) -> None:
             mine = None if watch is None else functools.partial(watch, strategy)

@@ -21,7 +21,7 @@ from typing import Any
 
 from dcpp_sumo.cosim.assistance import Phase
 from dcpp_sumo.errors import DcppError
-from dcpp_sumo.fileio import atomic_dir
+from dcpp_sumo.fileio import atomic_dir, paths_in
 from dcpp_sumo.run import folder as runs
 from dcpp_sumo.run.loop import PHASES
 from dcpp_sumo.run.runner import run_strategy
@@ -33,6 +33,8 @@ FAILED_KEEP = frozenset({runs.MANIFEST, runs.RUN_LOG, runs.SUMO_LOG, *runs.REPLA
 """What stays in the folder of a failed run (besides its summary): the manifest, the logs and
 what ``sumo -c sumo.sumocfg`` needs to replay it; no half-written outputs."""
 LOG_TAIL = 20
+LOG_BYTES = 256 * 1024
+"""How much of the end of a log a failed run's error is looked for in."""
 
 
 WATCH_PERIOD = 0.5
@@ -122,8 +124,8 @@ def _child(document: dict, source: str, strategy: str, folder: str, command: lis
     faulthandler.enable(file=crash_log)
     try:
         run_strategy(parse_scenario(document, source), strategy, out, command, clock)
-    except BaseException:
-        log.error("run failed:\n%s", traceback.format_exc())
+    except BaseException as exc:
+        log.error("%s%s\n%s", FAILURE, reason_of(exc), traceback.format_exc())
         handler.flush()
         sys.exit(3)
     _exit_now(crash_log)
@@ -215,16 +217,46 @@ def crash_message(folder: Path, signum: int, simulated: float | None) -> str:
     return message
 
 
+FAILURE = "run failed: "
+"""What the line of run.log that gives a failed run's reason starts with (after the time)."""
+SUMO_ERROR = "Error: "
+
+
+def reason_of(exc: BaseException) -> str:
+    """Why a run failed, in one line: the exception's message (SUMO's span lines: the what,
+    the file, the place) with its lines joined, else the exception's name."""
+    text = " ".join(str(exc).split())
+    return text or type(exc).__name__
+
+
 def _error_of(folder: Path, exitcode: int, simulated: float | None = None) -> str:
-    """The last error line a failed child left in run.log, or how the process ended."""
-    log_file = folder / runs.RUN_LOG
+    """Why a run's process failed, in one line: the reason it wrote to run.log and, when SUMO
+    wrote an error message it does not hold, SUMO's first one; or how the process ended."""
     if exitcode < 0:
         return crash_message(folder, -exitcode, simulated)
-    if log_file.is_file():
-        lines = [ln for ln in log_file.read_text(errors="replace").splitlines() if ln.strip()]
-        if lines:
-            return lines[-1].strip()
-    return f"the run's process exited with code {exitcode}"
+    reason = None
+    lines = _lines(folder / runs.RUN_LOG)
+    for line in reversed(lines):
+        if FAILURE in line:
+            reason = line.split(FAILURE, 1)[1].strip()
+            break
+    sumo = next((ln.strip() for ln in _lines(folder / runs.SUMO_LOG)
+                 if ln.startswith(SUMO_ERROR)), None)  # fmt: skip
+    if sumo is not None and (reason is None or sumo[len(SUMO_ERROR) :] not in reason):
+        reason = f"{reason}; SUMO: {sumo}" if reason else f"SUMO: {sumo}"
+    if reason:
+        return reason
+    lines = [ln.strip() for ln in lines if ln.strip()]
+    return lines[-1] if lines else f"the run's process exited with code {exitcode}"
+
+
+def _lines(path: Path) -> list[str]:
+    """The last lines of a log file (none when it is missing)."""
+    if not path.is_file():
+        return []
+    with open(path, "rb") as f:
+        f.seek(max(0, f.seek(0, os.SEEK_END) - LOG_BYTES))
+        return f.read().decode("utf-8", errors="replace").splitlines()
 
 
 def simulate_document(document: Mapping, source: str, strategy: str, folder: Path,
@@ -283,14 +315,10 @@ def run_isolated(scenario: Scenario, strategy: str, out: Path, command: Sequence
     complete one: it is written to ``<out>.failed`` and ``out`` stays as it was. ``watch``:
     see :func:`simulate_document`."""
 
-    def failed(folder: Path) -> bool:
-        try:
-            return runs.read_summary(folder).get("status") == "failed"
-        except (OSError, ValueError, AttributeError):
-            return True  # an unreadable summary is no complete run
-
     def keep_old(tmp: Path) -> bool:
-        return failed(tmp) and not failed(out)
+        return not runs.run_ok(tmp) and runs.run_ok(out)
 
-    with atomic_dir(out, replace=replace, keep_old_if=keep_old) as tmp:
+    inputs = [scenario.source, *paths_in(scenario.resolved())]
+    with atomic_dir(out, replace=replace, keep_old_if=keep_old, kind=runs.RUN,
+                    inputs=inputs) as tmp:  # fmt: skip
         return simulate_in_process(scenario, strategy, tmp, command, watch)

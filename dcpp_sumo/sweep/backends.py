@@ -24,7 +24,8 @@ from pathlib import Path
 from typing import Any
 
 from dcpp_sumo.errors import InputError
-from dcpp_sumo.fileio import atomic_dir
+from dcpp_sumo.fileio import atomic_dir, paths_in
+from dcpp_sumo.run.folder import RUN
 from dcpp_sumo.run.process import RunCancelled, simulate_document
 
 log = logging.getLogger(__name__)
@@ -58,7 +59,8 @@ def run_local(jobs: Sequence[Job], runs_dir: Path, done: Done, workers: int,
         if stop.is_set():
             return
         try:
-            with atomic_dir(runs_dir / job.id, replace=replace) as tmp:
+            with atomic_dir(runs_dir / job.id, replace=replace, kind=RUN,
+                            inputs=paths_in(job.document)) as tmp:  # fmt: skip
                 summary = simulate_document(job.document, job.source, job.strategy, tmp,
                                             job.command)  # fmt: skip
         except RunCancelled:
@@ -136,7 +138,9 @@ def run_ray(jobs: Sequence[Job], runs_dir: Path, done: Done, workers: int,
                 job = pending.pop(ref)
                 summary, packed = ray.get(ref)
                 with (
-                    atomic_dir(runs_dir / job.id, replace=replace) as tmp,
+                    atomic_dir(
+                        runs_dir / job.id, replace=replace, kind=RUN, inputs=paths_in(job.document)
+                    ) as tmp,
                     tarfile.open(fileobj=io.BytesIO(packed), mode="r:gz") as tar,
                 ):
                     tar.extractall(tmp, filter="data")

@@ -11,7 +11,6 @@ from __future__ import annotations
 import contextlib
 import logging
 import os
-import shutil
 import signal
 import sys
 import threading
@@ -26,7 +25,7 @@ import pandas as pd
 
 from dcpp_sumo import __version__
 from dcpp_sumo.errors import InputError
-from dcpp_sumo.fileio import atomic_path, write_json
+from dcpp_sumo.fileio import Kind, atomic_path, kind_of, recover_within, write_json, write_marker
 from dcpp_sumo.run import folder as runs
 from dcpp_sumo.run.process import cancel_all, clear_cancelled
 from dcpp_sumo.sweep.backends import BACKENDS, Job, check_ray
@@ -46,6 +45,8 @@ SWEEP_FILE = "sweep.json"
 RUNS_DIR = "runs"
 TABLE = "runs.parquet"
 DIFF_KEYS = ("matched", "time_loss_diff_s", "mean_time_loss_diff_s", "affected")
+SWEEP = Kind("sweep", legacy=((SWEEP_FILE,),))
+"""A sweep folder (it grows run by run: its marker lists no files)."""
 
 
 @dataclass
@@ -67,6 +68,10 @@ def prepare_folder(out: Path, sweep: Sweep, specs: Sequence[RunSpec], force: boo
     (then it is taken over: complete runs with the same ids are kept, nothing is deleted)."""
     marker = out / SWEEP_FILE
     sid = sweep_id(specs)
+    if out.exists() and any(out.iterdir()) and (found := kind_of(out, SWEEP)) != SWEEP.name:
+        what = f"holds a {found} written by dcpp-sumo" if found else "exists and is not a sweep"
+        raise InputError(f"{out}: {what} (choose another --out; --force takes over only the "
+                         "folder of another sweep)")  # fmt: skip
     if marker.is_file():
         held = runs.read_json(marker).get("sweep_id")
         if held != sid and not force:
@@ -74,9 +79,8 @@ def prepare_folder(out: Path, sweep: Sweep, specs: Sequence[RunSpec], force: boo
                 f"{out}: holds a different sweep ({held}, this is {sid}): choose another --out "
                 "or use --force to take it over"
             )
-    elif out.exists() and any(out.iterdir()) and not force:
-        raise InputError(f"{out}: exists and is not a sweep folder (choose another --out)")
     (out / RUNS_DIR).mkdir(parents=True, exist_ok=True)
+    write_marker(out, SWEEP, whole=False)
     write_json(marker, {
         "schema": 1, "name": sweep.name, "description": sweep.description,
         "source": str(sweep.source), "sweep_id": sid, "runs": len(unique_runs(specs)),
@@ -105,12 +109,6 @@ def exclusive(out: Path) -> Iterator[None]:
         yield
     finally:
         os.close(fd)
-
-
-def _remove_stale(runs_dir: Path) -> None:
-    """Temporary folders of runs killed half-way (never renamed into place)."""
-    for tmp in runs_dir.glob(".*.tmp"):
-        shutil.rmtree(tmp, ignore_errors=True)
 
 
 def _todo(unique: Sequence[RunSpec], runs_dir: Path, retry_failed: bool) -> list[RunSpec]:
@@ -206,7 +204,7 @@ def _run_locked(sweep: Sweep, specs: Sequence[RunSpec], out: Path, backend: str,
     unique = unique_runs(specs)
     prepare_folder(out, sweep, specs, force)
     runs_dir = out / RUNS_DIR
-    _remove_stale(runs_dir)
+    recover_within(runs_dir)  # runs killed half-way, replacements interrupted
     todo = _todo(unique, runs_dir, retry_failed)
     jobs = [Job(s.id, scenario_of(sweep, s), str(sweep.base.source), s.strategy, tuple(command))
             for s in todo]  # fmt: skip
