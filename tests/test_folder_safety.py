@@ -5,6 +5,7 @@ command; bad output locations are refused in one line before SUMO starts."""
 
 from __future__ import annotations
 
+import errno
 import json
 import multiprocessing
 import os
@@ -17,7 +18,7 @@ from pathlib import Path
 import pytest
 
 from dcpp_sumo.errors import InputError
-from dcpp_sumo.fileio import FAULT_ENV, atomic_dir, recover
+from dcpp_sumo.fileio import FAULT_ENV, MARKER, atomic_dir, recover, recover_within
 from dcpp_sumo.run import folder as runs
 from dcpp_sumo.run import paired as paired_runs
 from dcpp_sumo.run import process
@@ -204,6 +205,42 @@ def test_force_replaces_a_report_with_a_report(capsys, tmp_path):
     assert code == 2 and "report" in one_line(err)
 
 
+def test_force_replaces_a_run_folder_written_before_markers(capsys, tmp_path, monkeypatch):
+    out = fake_run(tmp_path / "exp", "baseline")  # as dcpp-sumo wrote them: no marker
+    monkeypatch.setattr(process, "simulate_in_process", fake_simulation("ok"))
+    code, _, err = run(capsys, "run", SMALL, "--strategy", "baseline", "--out", out, "--force")
+    assert code == 0, err
+    assert json.loads((out / MARKER).read_text())["kind"] == "run"
+    assert not (out / runs.TRIPINFO).exists()  # the old run's files are gone
+
+
+def test_sweep_force_takes_over_only_a_sweep_folder(capsys, tmp_path, monkeypatch):
+    no_simulation(monkeypatch)
+    monkeypatch.setattr(process, "simulate_in_process", fake_simulation("ok"))
+    out = tmp_path / "exp"
+    assert run(capsys, "run", SMALL, "--strategy", "baseline", "--out", out)[0] == 0
+    no_simulation(monkeypatch)
+    argv = ["sweep", REPO / "sweeps" / "smoke.toml", "--out", out, "--force"]
+    assert_bad_input(capsys, tmp_path, argv, out, "holds a run", "another sweep")
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "data.csv").write_text("1,2\n")
+    argv = ["sweep", REPO / "sweeps" / "smoke.toml", "--out", mine, "--force"]
+    assert_bad_input(capsys, tmp_path, argv, mine, "not a sweep")
+
+
+def test_a_file_system_error_met_later_is_one_line(capsys, tmp_path, monkeypatch):
+    from dcpp_sumo.report import document
+
+    def full(path, *args, **kwargs):
+        raise OSError(errno.ENOSPC, "No space left on device", str(path))
+
+    monkeypatch.setattr(document, "_write_md", full)
+    folder = fake_paired(tmp_path)
+    argv = ["report", folder, "--out", tmp_path / "report", "--format", "md"]
+    assert_bad_input(capsys, tmp_path, argv, "report.md", "no space left on device")
+
+
 # --- item 4: a swap killed at any step is completed or undone by the next command -----------
 
 SWAP_SCRIPT = """
@@ -248,6 +285,22 @@ def test_a_swap_killed_at_any_step_is_finished_by_a_reader(tmp_path, step):
     recover(out)
     assert (out / "run").read_text() == ("new" if DONE[step] else "old")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["exp"]
+
+
+def test_a_sweep_finishes_the_interrupted_swaps_of_its_runs(tmp_path):
+    runs_dir = tmp_path / "runs"
+    for name, step in (("a", "between-renames"), ("b", "after-commit"), ("c", None)):
+        with atomic_dir(runs_dir / name) as tmp:
+            (tmp / "run").write_text("old")
+        if step:
+            _swap_killed_at(runs_dir / name, "new", step)
+    (runs_dir / ".d.abcd1234.tmp").mkdir()  # a run killed before its first rename
+    recover_within(runs_dir)
+    assert {p.name: (p / "run").read_text() for p in runs_dir.iterdir()} == {
+        "a": "new",
+        "b": "new",
+        "c": "old",
+    }
 
 
 @pytest.fixture(scope="module")
@@ -302,12 +355,14 @@ def test_a_dangling_link_as_out_is_refused_before_anything_runs(capsys, tmp_path
 
 
 def _argv(command: str, out: Path, tmp_path: Path) -> list:
+    if command == "convert":
+        return ["network", "convert", REPO / "tests" / "data" / "tiny.net.xml", "-o", out]
     source = {"run": SMALL, "sweep": REPO / "sweeps" / "smoke.toml",
               "report": tmp_path / "paired"}[command]  # fmt: skip
     return [command, source, "--out", out]
 
 
-@pytest.mark.parametrize("command", ["run", "sweep", "report"])
+@pytest.mark.parametrize("command", ["run", "sweep", "report", "convert"])
 @pytest.mark.parametrize(("length", "reason"), [(242, "name too long"), (255, "name too long"),
                                                 (256, "name too long")])  # fmt: skip
 def test_a_name_too_long_is_refused_in_one_line(capsys, tmp_path, monkeypatch, command, length,
@@ -315,7 +370,8 @@ def test_a_name_too_long_is_refused_in_one_line(capsys, tmp_path, monkeypatch, c
     fake_paired(tmp_path)
     no_simulation(monkeypatch)
     out = tmp_path / ("x" * length)
-    assert_bad_input(capsys, tmp_path, _argv(command, out, tmp_path), "--out", reason)
+    argv = _argv(command, out, tmp_path)
+    assert_bad_input(capsys, tmp_path, argv, argv[-2], reason)
 
 
 def test_a_name_of_241_bytes_is_fine(capsys, tmp_path, monkeypatch):
@@ -397,3 +453,9 @@ def test_the_error_of_a_failed_run_is_the_reason(tmp_path):
     assert str(routes) in error and "expected" in error, error
     assert not error.startswith("At line"), error
     assert "\n" not in error
+    bad_type = tmp_path / "bad.add.xml"  # SUMO's exception says only "Process Error"
+    bad_type.write_text('<additional><vType id="broken" accel="fast"/></additional>\n')
+    doc["demand"]["route_files"] = []
+    doc["network"]["additional"] = [*doc["network"]["additional"], str(bad_type)]
+    summary = process.simulate_document(doc, str(SMALL), "baseline", tmp_path / "run2")
+    assert "Invalid Car-Following-Model Attribute accel" in summary["error"], summary["error"]
