@@ -439,6 +439,8 @@ def recover(path: str | Path) -> None:
             _settle(path)
     except _Busy:
         return
+    except (InputError, OSError) as exc:  # a read-only place: read what is there
+        log.warning("%s: an interrupted write is left as it is: %s", path, exc)
 
 
 def recover_within(folder: str | Path) -> None:

@@ -287,6 +287,18 @@ def test_a_swap_killed_at_any_step_is_finished_by_a_reader(tmp_path, step):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["exp"]
 
 
+def test_what_a_swap_of_an_earlier_version_left_is_put_back(tmp_path):
+    """Killed between its two renames, an earlier version left the old run only as
+    ``.NAME.old`` and the new one in a temporary folder: the old complete run comes back."""
+    old = tmp_path / ".exp.old"
+    old.mkdir()
+    (old / "run").write_text("old")
+    (tmp_path / ".exp.abcd1234.tmp").mkdir()
+    recover(tmp_path / "exp")
+    assert (tmp_path / "exp" / "run").read_text() == "old"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["exp"]
+
+
 def test_a_sweep_finishes_the_interrupted_swaps_of_its_runs(tmp_path):
     runs_dir = tmp_path / "runs"
     for name, step in (("a", "between-renames"), ("b", "after-commit"), ("c", None)):
