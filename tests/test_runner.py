@@ -16,6 +16,7 @@ import pandas as pd
 import pytest
 
 from dcpp_sumo import cli
+from dcpp_sumo.fileio import MARKER
 from dcpp_sumo.network.netconvert import sumo_binary
 from dcpp_sumo.run import folder as runs
 from dcpp_sumo.run import paired as paired_runs
@@ -163,7 +164,7 @@ def test_a_failing_run_is_recorded_not_half_written(tmp_path):
     assert summary["status"] == "failed" and "SUMO did not start" in summary["error"]
     assert runs.read_summary(tmp_path / "failed") == summary
     left = {p.name for p in (tmp_path / "failed").iterdir()}
-    assert left <= {runs.SUMMARY, *process.FAILED_KEEP} and runs.MANIFEST in left
+    assert left <= {runs.SUMMARY, MARKER, *process.FAILED_KEEP} and runs.MANIFEST in left
     assert any("accel" in line for line in summary["log_tail"])
 
 
