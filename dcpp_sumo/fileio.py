@@ -214,7 +214,7 @@ def _check_names(path: Path, existing: Path, option: str) -> None:
         most = limit - OWN_SUFFIX_BYTES if part == path.name else limit
         size = len(os.fsencode(part))
         if size > most:
-            beside = f" (names beside it add up to {OWN_SUFFIX_BYTES})" if most < limit else ""
+            beside = f", as the names beside it add {OWN_SUFFIX_BYTES}" if most < limit else ""
             reason = f"name too long ({size} bytes; at most {most}{beside})"
             raise InputError(located(_shown(path), option, reason))
 
