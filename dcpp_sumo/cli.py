@@ -109,6 +109,12 @@ def cmd_info(args: argparse.Namespace) -> int:
     return 0
 
 
+def _inputs(args: argparse.Namespace) -> list[Path]:
+    """The files a network or planning command reads (``--force`` never replaces them)."""
+    given = [getattr(args, "net", None), getattr(args, "odd", None)]
+    return [p for p in (*given, *getattr(args, "additional", [])) if p is not None]
+
+
 def cmd_convert(args: argparse.Namespace) -> int:
     from dcpp_sumo.fileio import check_out_folder
     from dcpp_sumo.network.export import convert
@@ -131,7 +137,7 @@ def cmd_plot(args: argparse.Namespace) -> int:
     from dcpp_sumo.fileio import check_writable
     from dcpp_sumo.report.plotting import plot_odd_map
 
-    check_writable(args.out, args.force)
+    check_writable(args.out, args.force, _inputs(args))
     segment_map = _load(args)
     classes = odd_classes(segment_map, args.odd)
     title = f"{args.net.name}" + (
@@ -305,9 +311,9 @@ def cmd_plan(args: argparse.Namespace) -> int:
         raise InputError(f"--ego {args.ego!r}: expected LANE:POS (the front bumper)")
     for spec in args.obstacle:  # malformed specs fail before the net is read
         _obstacle_box(spec)
-    check_writable(args.out, args.force)
+    check_writable(args.out, args.force, _inputs(args))
     if args.png is not None:
-        check_writable(args.png, args.force)
+        check_writable(args.png, args.force, _inputs(args))
 
     t0 = time.perf_counter()
     segment_map = _load(args)
@@ -374,7 +380,7 @@ def cmd_prepare(args: argparse.Namespace) -> int:
     from dcpp_sumo.fileio import check_writable
     from dcpp_sumo.network.prepare import prepare_net
 
-    check_writable(args.output, args.force)
+    check_writable(args.output, args.force, _inputs(args))
     print(prepare_net(args.net, args.output))
     return 0
 

@@ -72,9 +72,11 @@ def read_input_text(path: str | Path, limit: int = MAX_INPUT_BYTES) -> str:
         raise InputError(f"{path}: not a UTF-8 text file (byte {exc.start})") from exc
 
 
-def check_writable(path: Path, force: bool) -> None:
-    """Refuse to replace an existing file unless ``force`` (the parent folder is made only
-    when the file is written)."""
+def check_writable(path: Path, force: bool, inputs: Iterable[Path] = ()) -> None:
+    """Refuse to replace an existing file unless ``force``, and never one of ``inputs`` (the
+    files the command reads); the parent folder is made only when the file is written."""
+    if path.exists() and any(path.resolve() == Path(i).resolve() for i in inputs):
+        raise InputError(f"{path}: is an input of this command: --force never replaces it")
     if path.exists() and not force:
         raise InputError(f"{path}: exists already (use --force to replace it)")
     if path.exists() and path.is_dir():

@@ -241,6 +241,25 @@ def test_a_file_system_error_met_later_is_one_line(capsys, tmp_path, monkeypatch
     assert_bad_input(capsys, tmp_path, argv, "report.md", "no space left on device")
 
 
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["network", "prepare", "{net}", "-o", "{net}", "--force"],
+        ["network", "plot", "{net}", "--out", "{net}", "--force"],
+        ["network", "plot", "{net}", "--odd", "{odd}", "--out", "{odd}", "--force"],
+        ["plan", "--net", "{net}", "--odd", "{odd}", "--ego", "E0_0:10", "--obstacle",
+         "E0_0:30", "--out", "{odd}", "--force"],
+    ],
+)  # fmt: skip
+def test_force_never_replaces_an_input_file(capsys, tmp_path, argv):
+    net, odd = tmp_path / "net.net.xml", tmp_path / "profile.toml"
+    shutil.copyfile(REPO / "tests" / "data" / "tiny.net.xml", net)
+    shutil.copyfile(REPO / "odd_profiles" / "paper.toml", odd)
+    argv = [a.format(net=net, odd=odd) for a in argv]
+    target = Path(argv[argv.index("--force") - 1])
+    assert_bad_input(capsys, tmp_path, argv, target, "is an input")
+
+
 # --- item 4: a swap killed at any step is completed or undone by the next command -----------
 
 SWAP_SCRIPT = """
