@@ -372,7 +372,9 @@ def cmd_plan(args: argparse.Namespace) -> int:
 
 def cmd_demo(args: argparse.Namespace) -> int:
     from dcpp_sumo.demo import run_demo
+    from dcpp_sumo.fileio import check_out_folder
 
+    check_out_folder(args.out, "--out")
     return run_demo(args.out)
 
 
