@@ -347,7 +347,7 @@ def complete_paired(tmp_path_factory) -> tuple[Path, list[str]]:
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("step", STEPS)
+@pytest.mark.parametrize("step", ["before-first-rename", "between-renames"])  # all: above
 def test_run_force_killed_during_the_swap_leaves_a_complete_run(tmp_path, complete_paired, step):
     """Real ``dcpp-sumo run --force`` of paired runs in real SUMO, killed at each step of its
     swap; the next command (a report of the runs) finds the old complete runs or the new ones."""
