@@ -125,7 +125,7 @@ def _child(document: dict, source: str, strategy: str, folder: str, command: lis
     try:
         run_strategy(parse_scenario(document, source), strategy, out, command, clock)
     except BaseException as exc:
-        log.error("%s%s\n%s", FAILURE, reason_of(exc), traceback.format_exc())
+        log.error("%s%s\n%s", FAILURE, _reason_of(exc), traceback.format_exc())
         handler.flush()
         sys.exit(3)
     _exit_now(crash_log)
@@ -222,7 +222,7 @@ FAILURE = "run failed: "
 SUMO_ERROR = "Error: "
 
 
-def reason_of(exc: BaseException) -> str:
+def _reason_of(exc: BaseException) -> str:
     """Why a run failed, in one line: the exception's message (SUMO's span lines: the what,
     the file, the place) with its lines joined, else the exception's name."""
     text = " ".join(str(exc).split())
