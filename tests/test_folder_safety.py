@@ -18,7 +18,14 @@ from pathlib import Path
 import pytest
 
 from dcpp_sumo.errors import InputError
-from dcpp_sumo.fileio import FAULT_ENV, MARKER, atomic_dir, recover, recover_within
+from dcpp_sumo.fileio import (
+    FAULT_ENV,
+    MARKER,
+    SWAP_STEPS,
+    atomic_dir,
+    recover,
+    recover_within,
+)
 from dcpp_sumo.run import folder as runs
 from dcpp_sumo.run import paired as paired_runs
 from dcpp_sumo.run import process
@@ -269,7 +276,7 @@ from dcpp_sumo.fileio import atomic_dir
 with atomic_dir(Path(sys.argv[1]), replace=True) as tmp:
     (tmp / "run").write_text(sys.argv[2])
 """
-STEPS = ["before-first-rename", "after-commit", "between-renames", "before-cleanup"]
+STEPS = list(SWAP_STEPS)  # before-first-rename, after-commit, between-renames, before-cleanup
 DONE = {"before-first-rename": False, "after-commit": True, "between-renames": True,
         "before-cleanup": True}  # fmt: skip
 """Whether the new folder had been committed when the process was killed at each step."""
