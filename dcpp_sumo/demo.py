@@ -10,6 +10,7 @@ from pathlib import Path
 
 from dcpp_sumo import __version__
 from dcpp_sumo.errors import DcppError, InputError
+from dcpp_sumo.events import EventKind
 from dcpp_sumo.network.export import convert, network_info
 from dcpp_sumo.terminal import paired_table
 
@@ -29,12 +30,12 @@ def _start(dcpp_run: Path):
     from dcpp_sumo.dcpp.planning import Pose
     from dcpp_sumo.run import folder as runs
 
-    events = runs.read_events(dcpp_run)
-    asked = events[events["kind"] == "candidates_ready"]["time"]
-    if asked.empty:
+    events = runs.read_event_timeline(dcpp_run)
+    asked = next((e.time for e in events if e.kind == EventKind.CANDIDATES_READY), None)
+    if asked is None:
         return None
     track = runs.read_trajectory(dcpp_run)
-    row = track.iloc[(track["time"] - asked.iloc[0]).abs().argmin()]
+    row = track.iloc[(track["time"] - asked).abs().argmin()]
     return routing.Location(row["lane"], float(row["pos"])), Pose(row["x"], row["y"], row["yaw"])
 
 

@@ -504,14 +504,7 @@ def test_a_manoeuvre_the_way_cleared_before_is_given_up():
     assert not any(kind == "resume" for kind, _ in vehicle.log)  # nothing to hand back
 
 
-def test_drive_answers_and_execution_ends_are_the_event_words():
-    """drive()'s answers are enum members equal to their words; an ``executing`` span ends at
-    the events of EXECUTION_ENDS (the summary's execution_s), a set, not a "a|b" string."""
-    from dcpp_sumo.cosim.assistance import EXECUTION_ENDS
-
+def test_drive_answers_are_the_event_words():
+    """drive()'s answers are enum members equal to their words (the spans of an execution:
+    tests/test_events.py)."""
     assert [str(d) for d in Drive] == ["running", "hold", "done", "void"]
-    assert {"resumed", "mrm", "cleared"} == EXECUTION_ENDS
-    vehicle = FakeVehicle()
-    kinds = run(AssistanceLoop(vehicle, FakeOperator([0])), vehicle)
-    after = kinds[kinds.index("executing") + 1 :]
-    assert next(k for k in after if k in EXECUTION_ENDS | {"executing"}) in EXECUTION_ENDS

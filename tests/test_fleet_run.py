@@ -10,8 +10,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from dcpp_sumo.cosim.assistance import Event
-from dcpp_sumo.cosim.fleet import blocked_time, fleet_summary, is_automated
+from dcpp_sumo.cosim.fleet import fleet_summary, is_automated
+from dcpp_sumo.events import Event, Reason, spans
 from dcpp_sumo.operators import control_centre
 from dcpp_sumo.run import folder as runs
 from dcpp_sumo.run import process
@@ -48,9 +48,9 @@ def test_blocked_time_and_fleet_summary():
     events = {
         "a": [Event(10.0, "blocked"), Event(40.0, "resumed"), Event(50.0, "blocked")],
         "b": [Event(5.0, "arrived")],
-        "c": [Event(1.0, "blocked"), Event(2.0, "mrm", "link outage"), Event(3.0, "cleared")],
+        "c": [Event(1.0, "blocked"), Event(2.0, "mrm", Reason.LINK_OUTAGE), Event(3.0, "cleared")],
     }
-    assert blocked_time(events["a"], 60.0) == pytest.approx(40.0)
+    assert spans(events["a"], 60.0).blocked == pytest.approx(40.0)
     out = fleet_summary(None, events, 60.0, automated=3)
     assert out["automated"] == 3 and out["resolved"] == 1 and out["mrm"] == 1
     assert out["link_outages"] == 1 and out["blocked_vehicles"] == 2

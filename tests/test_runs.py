@@ -5,8 +5,9 @@ from __future__ import annotations
 
 import pytest
 
-from dcpp_sumo.cosim.assistance import Event, Mode
+from dcpp_sumo.cosim.assistance import Mode
 from dcpp_sumo.errors import InputError
+from dcpp_sumo.events import parse
 from dcpp_sumo.run import folder as runs
 from dcpp_sumo.run.summary import ego_summary
 
@@ -93,7 +94,8 @@ def test_without_timings_drops_wall_clock_values():
 
 
 def events(*pairs):
-    return [Event(t, kind, *details) for t, kind, *details in pairs]
+    """Typed events from ``(time, kind[, details])`` as events.csv writes them."""
+    return [parse(t, kind, *details) for t, kind, *details in pairs]
 
 
 class Round:
@@ -109,12 +111,12 @@ def test_ego_summary_of_a_resolved_case():
     timeline = events(
         (10.0, "blocked"),
         (15.0, "assistance_requested"),
-        (15.1, "candidates_ready"),
+        (15.1, "candidates_ready", "round 1: 2 candidate(s)"),
         (23.1, "operator_decision", "reject"),
-        (23.1, "candidates_ready"),
+        (23.1, "candidates_ready", "round 2: 2 candidate(s)"),
         (30.1, "operator_decision", "candidate 1: recommended"),
-        (30.1, "executing"),
-        (45.0, "resumed"),
+        (30.1, "executing", "candidate 1"),
+        (45.0, "resumed", "rest of the route from E0"),
     )
     out = ego_summary(timeline, [Round(120.0), Round(80.0)], [], Mode.ASSIST, 100.0,
                       moved_after([31.0]))  # fmt: skip
@@ -126,6 +128,50 @@ def test_ego_summary_of_a_resolved_case():
     assert out["resolution_s"] == pytest.approx(35.0)
     assert out["planning_ms"] == pytest.approx(200.0)
     assert out["rounds"] == 2 and out["rejections"] == 1 and out["mrm"] == 0
+
+
+@pytest.mark.parametrize(
+    ("tail", "execution"),
+    [
+        # the way cleared before the manoeuvre began (Drive.VOID)
+        ([(21.0, "cleared", "the obstacle left before the manoeuvre began")], 1.0),
+        # the path driven, the hand-back failed: it stands, then plans its way on
+        ([(30.0, "handback_failed", "no continuation of the route"),
+          (30.0, "mrm", "hand-back failed: it stands where it is")], 10.0),
+        # a deadlock under way: it stands while it re-plans, a second path from 60 s
+        ([(26.0, "deadlock", "standing 5.0 s held by a gap check; in the way: bg1"),
+          (26.0, "assistance_requested",
+           "re-plan from the pose now after a deadlock; changed: k ×1 → ×2"),
+          (26.1, "candidates_ready", "round 2: 1 candidate(s)"),
+          (60.0, "operator_decision", "candidate 1: recommended"),
+          (60.0, "executing", "candidate 1"), (70.0, "resumed", "rest of the route from E0")],
+         6.0 + 10.0),
+    ],
+)  # fmt: skip
+def test_execution_ends_at_every_way_out_of_executing(tail, execution):
+    """executing at 20 s, then the tail; the run ends at 1200 s: ``execution_s`` counts only
+    the time spent driving a path (a ``cleared`` at 21 s gave 1180 s once)."""
+    timeline = events(
+        (10.0, "blocked"), (15.0, "assistance_requested"),
+        (15.1, "candidates_ready", "round 1: 1 candidate(s)"),
+        (20.0, "operator_decision", "candidate 1: recommended"), (20.0, "executing", "candidate 1"),
+        *tail,
+    )  # fmt: skip
+    out = ego_summary(timeline, [], [], Mode.ASSIST, 1200.0)
+    assert out["execution_s"] == pytest.approx(execution)
+    assert out["operator_s"] == pytest.approx(4.9 + (33.9 if len(tail) > 2 else 0.0))
+
+
+def test_a_request_withdrawn_ends_the_operator_span():
+    """The way cleared while the request waited (withdrawn): the operator's time ends there."""
+    timeline = events(
+        (10.0, "blocked"), (15.0, "assistance_requested"),
+        (15.1, "candidates_ready", "round 1: 2 candidate(s)"),
+        (18.0, "cleared", "the obstacle left while the request waited"),
+    )  # fmt: skip
+    out = ego_summary(timeline, [], [], Mode.ASSIST, 1200.0)
+    assert out["operator_s"] == pytest.approx(2.9) and out["execution_s"] == 0.0
+    assert out["status"] == "cleared"
 
 
 def test_short_episodes_before_the_blockage_do_not_count():
@@ -145,7 +191,7 @@ def test_short_episodes_before_the_blockage_do_not_count():
         ([], Mode.ASSIST, "no_assistance_needed"),
         ([(10.0, "blocked"), (60.0, "cleared")], Mode.OBSERVE, "cleared"),
         ([(10.0, "blocked")], Mode.OBSERVE, "unresolved"),
-        ([(10.0, "blocked"), (15.0, "assistance_requested"), (15.1, "mrm")], Mode.ASSIST, "mrm"),
+        ([(10.0, "blocked"), (15.1, "mrm", "2 rejections")], Mode.ASSIST, "mrm"),
         ([(10.0, "blocked"), (15.0, "rerouted")], Mode.REROUTE, "resolved"),
         ([(10.0, "blocked"), (15.0, "reroute_failed")], Mode.REROUTE, "unresolved"),
     ],

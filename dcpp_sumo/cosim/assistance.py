@@ -33,6 +33,12 @@ The loop runs in one of three :class:`Mode`\ s: ``assist`` (the paper's loop, st
 ``human``, ``baseline``) and ``reroute`` (after ``blocked_time`` the vehicle tries once to
 reroute within its nominal ODD: strategy ``nominal_reroute``).
 
+Every event is a typed :class:`~dcpp_sumo.events.Event` (its kind an
+:class:`~dcpp_sumo.events.EventKind`, why a :class:`~dcpp_sumo.events.Reason`, the candidate's
+rank, the drivers held, ...): the run's summary and the fleet's figures take their spans from
+:func:`dcpp_sumo.events.spans`, whose ``execution`` ends at
+:data:`~dcpp_sumo.events.EXECUTION_ENDS` (every way out of ``executing`` above).
+
 The vehicle side and the operator are ports (:class:`VehiclePort`, :class:`OperatorPort`):
 the co-simulation passes its libsumo-backed implementation, tests pass fakes.
 """
@@ -46,6 +52,7 @@ from typing import Any, Protocol
 
 from dcpp_sumo.dcpp.assistance_settings import AssistanceConfig, Mode
 from dcpp_sumo.errors import NoCandidates
+from dcpp_sumo.events import Event, EventKind, Reason
 
 log = logging.getLogger(__name__)
 
@@ -67,12 +74,6 @@ class Drive(StrEnum):
     HOLD = "hold"  # a gap check holds it (standing, or braking to stand)
     DONE = "done"  # the path is driven to its end
     VOID = "void"  # before it moved, SUMO drove it on: the way cleared, the manoeuvre is moot
-
-
-EXECUTION_ENDS: frozenset[str] = frozenset({Phase.RESUMED.value, Phase.MRM.value, "cleared"})
-"""The event kinds that end an ``executing`` span (the ego handed back, or a minimal-risk
-manoeuvre, or the way cleared before it began): the summary's ``execution_s`` counts from
-``executing`` to the next of them."""
 
 
 @dataclass(frozen=True)
@@ -176,15 +177,6 @@ class OperatorPort(Protocol):
     def reset_case(self) -> None: ...
 
 
-@dataclass(frozen=True)
-class Event:
-    """One line of the run's ``events.csv``."""
-
-    time: float
-    kind: str
-    details: str = ""
-
-
 HANDBACK_TRIES = 5
 """Steps a pending hand-back may take before it counts as failed."""
 
@@ -219,9 +211,11 @@ class AssistanceLoop:
     link: Any = None  # the vehicle–control-centre link (``up(t)``); None: never down
     _outage: bool = False  # a manoeuvre stopped because the link went down
 
-    def _log(self, now: float, kind: str, details: str = "") -> None:
-        self.events.append(Event(round(now, 3), kind, details))
-        log.info("t=%.1f %s %s", now, kind, details)
+    def _log(self, now: float, kind: EventKind, **fields: Any) -> None:
+        """Record an event of ``kind`` at ``now`` [s] with its structured ``fields``."""
+        event = Event(round(now, 3), kind, **fields)
+        self.events.append(event)
+        log.info("t=%.1f %s %s", now, kind, event.details)
 
     def _enter(self, phase: Phase, now: float) -> None:
         self.phase, self._since = phase, now
@@ -242,7 +236,7 @@ class AssistanceLoop:
         centre's side). True while the outage holds the loop."""
         up = self.link.up(now)
         if not up and self.phase == Phase.EXECUTING:
-            self._mrm(now, "link outage")
+            self._mrm(now, Reason.LINK_OUTAGE)
             self._outage = True
             return True
         if self._outage:
@@ -250,7 +244,7 @@ class AssistanceLoop:
                 self._keep(now)
                 return True
             self._outage = False
-            self._log(now, "link_restored")
+            self._log(now, EventKind.LINK_RESTORED)
         return False
 
     # --- requests --------------------------------------------------------------------------
@@ -260,26 +254,28 @@ class AssistanceLoop:
         """The request the next FindPathCandidates call sends."""
         return RETRY_LADDER[self._attempt % len(RETRY_LADDER)]
 
-    def _ask(self, now: float, why: str = "") -> None:
+    def _ask(self, now: float, why: Reason | None = None) -> None:
         """``assistance_requested``; a retry (``why``) takes the next request and says what
         changed."""
-        if why:
+        if why is None:
+            self._log(now, EventKind.ASSISTANCE_REQUESTED)
+        else:
             before = self.request
             self._attempt += 1
-            why = f"{why}; changed: {self.request.changes(before)}"
-        self._log(now, "assistance_requested", why)
+            changed = self.request.changes(before)
+            self._log(now, EventKind.ASSISTANCE_REQUESTED, reason=why, note=changed)
         self._enter(Phase.REQUESTED, now)
 
     # --- phases ----------------------------------------------------------------------------
 
     def _on_nominal(self, now: float) -> None:
         if self.vehicle.stopped_behind_obstacle():
-            self._log(now, "blocked")
+            self._log(now, EventKind.BLOCKED)
             self._enter(Phase.BLOCKED, now)
 
     def _on_blocked(self, now: float) -> None:
         if not self.vehicle.stopped_behind_obstacle():
-            self._log(now, "cleared")  # the way cleared by itself (or the ego found its own)
+            self._log(now, EventKind.CLEARED)  # by itself (or the ego found its own way)
             self._enter(Phase.NOMINAL, now)
         elif now - self._since < self.config.blocked_time or self.mode == Mode.OBSERVE:
             return
@@ -287,7 +283,7 @@ class AssistanceLoop:
             if not self._rerouted:
                 self._rerouted = True
                 found = self.vehicle.reroute()
-                self._log(now, "rerouted" if found else "reroute_failed")
+                self._log(now, EventKind.REROUTED if found else EventKind.REROUTE_FAILED)
         else:
             self._ask(now)
 
@@ -302,52 +298,50 @@ class AssistanceLoop:
             return
         self.rounds.append(self._candidates)
         n = len(self._candidates.candidates)
-        self._log(now, "candidates_ready", f"round {len(self.rounds)}: {n} candidate(s)")
+        self._log(now, EventKind.CANDIDATES_READY, round_no=len(self.rounds), count=n)
         self._pending = self.operator.request(self._candidates, now)
         self._enter(Phase.WAITING, now)
 
     def _no_candidates(self, now: float, exc: Exception) -> None:
         if self._recovering and self.vehicle.reverse_out():
             self._recovering, self._reversing = False, True
-            self._log(now, "reversing", f"back along the path to where it started ({exc})")
+            self._log(now, EventKind.REVERSING, note=str(exc))
             self._stuck_since = None
             self._enter(Phase.EXECUTING, now)
             return
-        self._mrm(now, f"zero candidates: {exc}")
+        self._mrm(now, Reason.ZERO_CANDIDATES, note=str(exc))
 
     def _on_waiting(self, now: float) -> None:
         here = self._keep(now)
         if here is None and not self.vehicle.stopped_behind_obstacle():
             self.operator.withdraw(self._pending, now)  # the way cleared while it waited
-            self._log(now, "cleared", "the obstacle left while the request waited")
+            self._log(now, EventKind.CLEARED, reason=Reason.LEFT_WHILE_WAITING)
             self._end_case(now)
             self._enter(Phase.NOMINAL, now)
             return
         decision = self.operator.poll(self._pending, now)
         if decision is None:
             return
-        self._log(
-            now,
-            "operator_decision",
-            "reject"
-            if decision.choice is None
-            else f"candidate {decision.choice + 1}: {decision.reason}",
-        )
+        if decision.choice is None:
+            self._log(now, EventKind.OPERATOR_DECISION)  # a rejection
+        else:
+            rank = decision.choice + 1
+            self._log(now, EventKind.OPERATOR_DECISION, rank=rank, note=decision.reason)
         if decision.choice is None:
             self._rejections += 1
             if self._rejections >= self.config.max_rejections:
-                self._mrm(now, f"{self._rejections} rejections")
+                self._mrm(now, Reason.REJECTIONS, count=self._rejections)
             else:
-                self._ask(now, "retry after a rejection")
+                self._ask(now, Reason.AFTER_REJECTION)
             return
         chosen = self._candidates.candidates[decision.choice]
         if not self.vehicle.is_valid(chosen):
-            self._log(now, "invalid", "assistance not valid against the current state: retry")
-            self._ask(now, "retry after an invalid choice")
+            self._log(now, EventKind.INVALID)
+            self._ask(now, Reason.AFTER_INVALID)
             return
         self.vehicle.start(chosen)
         self.executed.append(chosen)
-        self._log(now, "executing", f"candidate {decision.choice + 1}")
+        self._log(now, EventKind.EXECUTING, rank=decision.choice + 1)
         self._hold_since = self._stuck_since = None
         self._recovering = self._reversing = False
         self._enter(Phase.EXECUTING, now)
@@ -358,7 +352,7 @@ class AssistanceLoop:
             self._finish(now)
             return
         if status == Drive.VOID:
-            self._log(now, "cleared", "the obstacle left before the manoeuvre began")
+            self._log(now, EventKind.CLEARED, reason=Reason.LEFT_BEFORE_MANOEUVRE)
             self._end_case(now)
             self._enter(Phase.NOMINAL, now)
             return
@@ -368,7 +362,7 @@ class AssistanceLoop:
         if status == Drive.HOLD and waiting:
             self._hold_since = now if self._hold_since is None else self._hold_since
             if now - self._hold_since >= self.config.hold_timeout:
-                self._mrm(now, "gap check failed too long")
+                self._mrm(now, Reason.GAP_TIMEOUT)
             return
         self._hold_since = None
         stuck = here.standing and (here.exposed or status == Drive.HOLD) and bool(here.in_the_way)
@@ -380,26 +374,22 @@ class AssistanceLoop:
             self._deadlock(now, here)
 
     def _deadlock(self, now: float, here: Situation) -> None:
-        where = "off its nominal lanes" if here.exposed else "held by a gap check"
-        self._log(
-            now,
-            "deadlock",
-            f"standing {now - self._stuck_since:.1f} s {where}; in the way: "
-            + ", ".join(here.in_the_way),
-        )
+        self._log(now, EventKind.DEADLOCK,
+                  reason=Reason.OFF_LANES if here.exposed else Reason.GAP_CHECK,
+                  duration=round(now - self._stuck_since, 1), vehicles=here.in_the_way)  # fmt: skip
         self._stuck_since = None
         if self._reversing:  # stuck on the way back too: stand where it is (and go on back
-            self._mrm(now, "deadlock while reversing out")  # when the way is free)
+            self._mrm(now, Reason.DEADLOCK_REVERSING)  # when the way is free)
             return
         self._recovering = True
-        self._ask(now, "re-plan from the pose now after a deadlock")
+        self._ask(now, Reason.AFTER_DEADLOCK)
 
     def _finish(self, now: float) -> None:
         """The path (or the way back) is done: hand the ego back to SUMO."""
         if self._reversing:
             self._reversing = False
             self._hand_back(now, quiet=True)
-            self._mrm(now, "reversed out to where the path started")
+            self._mrm(now, Reason.REVERSED_OUT)
             return
         self.completed.append(self.executed[-1])
         self._release(now)
@@ -424,7 +414,7 @@ class AssistanceLoop:
             self._end_case(now)
         else:
             self._stranded = True
-            self._mrm(now, "hand-back failed: it stands where it is")
+            self._mrm(now, Reason.HANDBACK_FAILED)
 
     def _hand_back(self, now: float, quiet: bool = False, last_try: bool = True) -> bool | None:
         """Resume; True when handed back, False when it failed, None while pending."""
@@ -433,9 +423,10 @@ class AssistanceLoop:
             return None
         if result.ok and not result.pending:
             if not quiet:
-                self._log(now, "resumed", result.how)
+                self._log(now, EventKind.RESUMED, note=result.how)
             return True
-        self._log(now, "handback_failed", result.how or "no continuation of the route")
+        how = result.how or "no continuation of the route"
+        self._log(now, EventKind.HANDBACK_FAILED, note=how)
         return False
 
     def _on_mrm(self, now: float) -> None:
@@ -447,20 +438,20 @@ class AssistanceLoop:
         if gone and not self._stranded and (here is None or here.on_route):
             self._release(now)
             if self._hand_back(now, quiet=True):
-                self._log(now, "cleared", "the obstacle left during the minimal-risk manoeuvre")
+                self._log(now, EventKind.CLEARED, reason=Reason.LEFT_DURING_MRM)
                 self._end_case(now)
                 self._enter(Phase.NOMINAL, now)
             else:
                 self._stranded = True
         elif here is not None and here.path_free and self.vehicle.go_on():
-            self._log(now, "continuing", "the way along the path is free again")
+            self._log(now, EventKind.CONTINUING)
             self._stuck_since = self._hold_since = None
             self._enter(Phase.EXECUTING, now)
         elif now - self._since >= (0.0 if self._stranded and here else self.config.retry_after):
             self._rejections = 0  # (stranded under remote control: it plans its way on at once)
-            why = "a failed hand-back" if self._stranded else "the minimal-risk manoeuvre"
+            why = Reason.AFTER_HANDBACK_FAILED if self._stranded else Reason.AFTER_MRM
             self._stranded = False
-            self._ask(now, f"retry after {why}")
+            self._ask(now, why)
 
     def _keep(self, now: float) -> Situation | None:
         """While the ego stands under remote control: keep it there (and the drivers around
@@ -479,10 +470,10 @@ class AssistanceLoop:
         if here.moved and self.config.hold_traffic:
             held, released = self.vehicle.hold_traffic()
             if released:
-                self._log(now, "priority_released", ", ".join(released))
+                self._log(now, EventKind.PRIORITY_RELEASED, vehicles=released)
             if held:
                 self._priority = True
-                self._log(now, "priority", "drivers held: " + ", ".join(held))
+                self._log(now, EventKind.PRIORITY, vehicles=held)
         elif self._priority:
             self._release(now)
 
@@ -491,7 +482,7 @@ class AssistanceLoop:
             self._priority = False
             released = self.vehicle.release_traffic()
             if released:
-                self._log(now, "priority_released", ", ".join(released))
+                self._log(now, EventKind.PRIORITY_RELEASED, vehicles=released)
 
     def _end_case(self, now: float) -> None:
         """Assistance is over: drivers released, operator and requests reset."""
@@ -500,8 +491,8 @@ class AssistanceLoop:
         self._rejections = self._attempt = 0
         self._recovering = self._reversing = self._stranded = False
 
-    def _mrm(self, now: float, reason: str) -> None:
+    def _mrm(self, now: float, reason: Reason, **fields: Any) -> None:
         self.vehicle.minimal_risk()
         self._recovering = False
-        self._log(now, "mrm", reason)
+        self._log(now, EventKind.MRM, reason=reason, **fields)
         self._enter(Phase.MRM, now)

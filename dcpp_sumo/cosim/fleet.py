@@ -29,11 +29,12 @@ from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from dcpp_sumo.cosim.assistance import AssistanceConfig, AssistanceLoop, Event, Mode, Phase
+from dcpp_sumo.cosim.assistance import AssistanceConfig, AssistanceLoop, Mode, Phase
 from dcpp_sumo.cosim.ego import AV_CLASS, AutomatedEgo
 from dcpp_sumo.cosim.session import SumoSession
 from dcpp_sumo.dcpp import odd
 from dcpp_sumo.dcpp.odd import OddProfile
+from dcpp_sumo.events import Event, EventKind, spans
 from dcpp_sumo.network.segments import SegmentMap
 
 log = logging.getLogger(__name__)
@@ -198,7 +199,7 @@ class Fleet:
         if member is not None:
             member.arrived = True
             self._count(now, -1)
-            member.loop.events.append(Event(round(now, 3), "arrived"))
+            member.loop.events.append(Event(round(now, 3), EventKind.ARRIVED))
             self.active.pop(vid, None)
 
     def obstacle_placed(self, oid: str, lane: str) -> None:
@@ -276,7 +277,7 @@ class Fleet:
         """Vehicle id → its loop's events, in time order."""
         touched: dict[str, list[Event]] = {}
         for (vid, other), t in self.contacts.items():
-            touched.setdefault(vid, []).append(Event(t, "contact", other))
+            touched.setdefault(vid, []).append(Event(t, EventKind.CONTACT, vehicles=(other,)))
         return {vid: sorted([*m.loop.events, *touched.get(vid, [])], key=lambda e: e.time)
                 for vid, m in self.members.items()}  # fmt: skip
 
@@ -291,33 +292,23 @@ def fleet_event_rows(events: Mapping[str, Iterable[Event]]) -> list[tuple]:
     return sorted(rows, key=lambda r: (r[0], r[1]))
 
 
-def blocked_time(events: Sequence[Event], end: float) -> float:
-    """Time [s] between each ``blocked`` event and the ``resumed`` or ``cleared`` that ends it
-    (or ``end``), summed (the vehicle stood blocked or in assistance)."""
-    total, opened = 0.0, None
-    for e in events:
-        if e.kind == "blocked" and opened is None:
-            opened = e.time
-        elif e.kind in ("resumed", "cleared", "arrived") and opened is not None:
-            total, opened = total + e.time - opened, None
-    return total + (end - opened if opened is not None else 0.0)
-
-
 def fleet_summary(centre: Any, events: Mapping[str, Sequence[Event]], end: float,
                   automated: int) -> dict[str, Any]:  # fmt: skip
     """``summary.json`` → ``fleet``: the centre's figures (``ControlCentre.summary``), the
     assistance cases ``resolved`` (hand-backs), the minimal-risk manoeuvres ``mrm``, and the
-    automated vehicles' blocked time [s] (:func:`blocked_time`)."""
+    automated vehicles' blocked time [s] (the ``blocked`` span of
+    :func:`dcpp_sumo.events.spans`: from ``blocked`` to the ``resumed``, ``cleared`` or
+    ``arrived`` that ends it)."""
     out: dict[str, Any] = {"automated": automated}
     if centre is not None:
         out = centre.summary(end, automated)
     every = [e for evs in events.values() for e in evs]
-    blocked = {vid: blocked_time(evs, end) for vid, evs in events.items()}
+    blocked = {vid: spans(evs, end).blocked for vid, evs in events.items()}
     hit = [b for b in blocked.values() if b > 0.0]
     out.update(
-        resolved=sum(1 for e in every if e.kind == "resumed"),
-        mrm=sum(1 for e in every if e.kind == "mrm"),
-        link_outages=sum(1 for e in every if e.kind == "mrm" and e.details == "link outage"),
+        resolved=sum(1 for e in every if e.kind == EventKind.RESUMED),
+        mrm=sum(1 for e in every if e.kind == EventKind.MRM),
+        link_outages=sum(1 for e in every if e.outage),
         blocked_vehicles=len(hit),
         blocked_s=round(sum(hit), 3),
         mean_blocked_s=round(sum(hit) / len(hit), 3) if hit else None,

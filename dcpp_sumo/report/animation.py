@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
+from dcpp_sumo.events import EventKind
 from dcpp_sumo.report.data import RunRef
 from dcpp_sumo.run import folder as runs
 
@@ -35,17 +36,15 @@ DPI = 80
 
 
 def _window(dcpp: RunRef) -> tuple[float, float] | None:
-    """[s] From before the dcpp ego was blocked to after it was resumed (events.csv)."""
-    events = runs.read_events(dcpp.folder)
-    if events.empty:
+    """[s] From before the dcpp ego was blocked to after it was handed back (events.csv)."""
+    events = runs.read_event_timeline(dcpp.folder)
+    blocked = next((e.time for e in events if e.kind == EventKind.BLOCKED), None)
+    if blocked is None:
         return None
-    blocked = events.loc[events["kind"] == "blocked", "time"]
-    if blocked.empty:
-        return None
-    start = float(blocked.iloc[0]) - BEFORE
-    ends = events.loc[(events["kind"].isin(("resumed", "handed_back"))) & (events["time"] > start),
-                      "time"]  # fmt: skip
-    end = float(ends.iloc[0]) + AFTER if not ends.empty else start + LONGEST
+    start = blocked - BEFORE
+    resumed = next((e.time for e in events if e.kind == EventKind.RESUMED and e.time > start),
+                   None)  # fmt: skip
+    end = resumed + AFTER if resumed is not None else start + LONGEST
     return max(start, 0.0), min(end, start + LONGEST)
 
 

@@ -21,6 +21,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from dcpp_sumo import events as typed
 from dcpp_sumo.errors import InputError, located
 from dcpp_sumo.fileio import atomic_path, write_json
 from dcpp_sumo.ids import DEFAULT_EGO_ID
@@ -209,6 +210,41 @@ def read_events(folder: Path) -> pd.DataFrame:
     import pandas as pd
 
     return pd.read_csv(Path(folder) / EVENTS, keep_default_na=False)
+
+
+def read_event_timeline(folder: Path) -> list[typed.Event]:
+    """``events.csv`` as typed events (:func:`dcpp_sumo.events.parse`), in file order."""
+    return [e for _, e in _typed_rows(Path(folder) / EVENTS, EVENT_COLUMNS)]
+
+
+def read_fleet_event_timeline(folder: Path) -> dict[str, list[typed.Event]]:
+    """``fleet_events.csv`` as vehicle id → its typed events, in file order (by time)."""
+    out: dict[str, list[typed.Event]] = {}
+    for vehicle, event in _typed_rows(Path(folder) / FLEET_EVENTS, FLEET_EVENT_COLUMNS):
+        out.setdefault(vehicle, []).append(event)
+    return out
+
+
+def _typed_rows(path: Path, columns: Sequence[str]) -> list[tuple[str, typed.Event]]:
+    """(vehicle or "", event) of each row of an events table; InputError naming the row."""
+    out = []
+    try:
+        with open(path, encoding="utf-8", newline="") as f:
+            reader = csv.reader(f)
+            if tuple(next(reader, ())) != tuple(columns):
+                raise InputError(located(path, None, f"the header is not {','.join(columns)}"))
+            for n, row in enumerate(reader, start=1):
+                if len(row) != len(columns):
+                    raise InputError(located(path, f"row {n}", f"{len(row)} fields"))
+                values = dict(zip(columns, row, strict=True))
+                try:
+                    event = typed.parse(float(values["time"]), values["kind"], values["details"])
+                except (InputError, ValueError) as exc:
+                    raise InputError(located(path, f"row {n}", str(exc))) from None
+                out.append((values.get("vehicle", ""), event))
+    except OSError as exc:
+        raise InputError(located(path, None, f"cannot read: {exc}")) from exc
+    return out
 
 
 def read_requests(folder: Path) -> pd.DataFrame:

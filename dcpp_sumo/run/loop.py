@@ -9,11 +9,12 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
 from dcpp_sumo.cosim import clearance
-from dcpp_sumo.cosim.assistance import AssistanceLoop, Event, Phase
+from dcpp_sumo.cosim.assistance import AssistanceLoop, Phase
 from dcpp_sumo.cosim.ego import AutomatedEgo
 from dcpp_sumo.cosim.fleet import Fleet
 from dcpp_sumo.cosim.scene import SceneRecorder
 from dcpp_sumo.cosim.session import EGO_ID, SumoSession
+from dcpp_sumo.events import Event, EventKind
 from dcpp_sumo.network.segments import SegmentMap
 from dcpp_sumo.study.scenario import Scenario
 
@@ -98,14 +99,14 @@ def simulate(session: SumoSession, scenario: Scenario, loop: AssistanceLoop, ego
     sim = scenario.simulation
     obstacle_ids = {o.id for o in scenario.obstacles}
     obstacle_lane = {o.id: o.lane for o in scenario.obstacles}
-    placed = {o.id: f"{o.id} on {o.lane} at {o.pos:g} m" for o in scenario.obstacles}
+    placed = {o.id: f"on {o.lane} at {o.pos:g} m" for o in scenario.obstacles}
     standing: set[str] = set()  # obstacles in the network whose stop is not over
 
     def gone(vid: str) -> None:
         """Obstacle ``vid``'s stop is over: from now on it is traffic like any other (it
         drives off to the end of its edge and may queue there)."""
         standing.discard(vid)
-        loop.events.append(_event(now, "obstacle_removed", vid))
+        loop.events.append(_event(now, EventKind.OBSTACLE_REMOVED, vehicles=(vid,)))
         ego.obstacle_ids = [o for o in ego.obstacle_ids if o != vid]
         if fleet is not None:
             fleet.obstacle_removed(vid)
@@ -142,7 +143,9 @@ def simulate(session: SumoSession, scenario: Scenario, loop: AssistanceLoop, ego
                 standing.add(vid)
                 if timetable is not None:
                     timetable.placed(vid, now)
-                loop.events.append(_event(now, "obstacle_placed", placed[vid]))
+                loop.events.append(
+                    _event(now, EventKind.OBSTACLE_PLACED, vehicles=(vid,), note=placed[vid])
+                )
                 if fleet is not None:
                     fleet.obstacle_placed(vid, obstacle_lane[vid])
             elif fleet is not None:
@@ -150,7 +153,7 @@ def simulate(session: SumoSession, scenario: Scenario, loop: AssistanceLoop, ego
         for vid in session.arrived():
             if vid == ego_id:
                 rec.ego_arrived = now
-                loop.events.append(_event(now, "arrived"))
+                loop.events.append(_event(now, EventKind.ARRIVED))
             elif vid in standing:  # it left before its time was over
                 if timetable is not None:
                     timetable.forget(vid)
@@ -209,8 +212,8 @@ def check_clearance(session: SumoSession, now: float, rec: RunRecord,
     rec.safety_s += time.perf_counter() - started
 
 
-def _event(now: float, kind: str, details: str = "") -> Event:
-    return Event(round(now, 3), kind, details)
+def _event(now: float, kind: EventKind, **fields: Any) -> Event:
+    return Event(round(now, 3), kind, **fields)
 
 
 def _sample_edges(session: SumoSession, edges: Sequence[str], now: float, rec: RunRecord) -> None:

@@ -20,6 +20,7 @@ from dcpp_sumo.cosim import clearance
 from dcpp_sumo.cosim.assistance import Mode
 from dcpp_sumo.cosim.fleet import Fleet, fleet_event_rows, fleet_summary
 from dcpp_sumo.cosim.session import EGO_ID
+from dcpp_sumo.events import Event, EventKind, spans
 from dcpp_sumo.operators.control_centre import REQUEST_COLUMNS, ControlCentre
 from dcpp_sumo.run import folder as runs
 from dcpp_sumo.run.loop import TRAJECTORY_COLUMNS, RunRecord
@@ -31,79 +32,72 @@ log = logging.getLogger(__name__)
 # --- the summary ---------------------------------------------------------------------------
 
 
-def _first(events, kind: str, after: float = -math.inf) -> float | None:
-    return next((e.time for e in events if e.kind == kind and e.time >= after), None)
+def _first(events: Sequence[Event], kind: EventKind) -> float | None:
+    return next((e.time for e in events if e.kind == kind), None)
 
 
-def _spans(events, start: str, end: str, until: float) -> float:
-    """Total time [s] between each ``start`` event and the next ``end`` (or ``until``)."""
-    total, opened = 0.0, None
-    for e in events:
-        if e.kind == start and opened is None:
-            opened = e.time
-        elif e.kind in end.split("|") and opened is not None:
-            total, opened = total + e.time - opened, None
-    return total + (until - opened if opened is not None else 0.0)
+CASE_STARTED = frozenset({EventKind.ASSISTANCE_REQUESTED, EventKind.REROUTED,
+                          EventKind.REROUTE_FAILED})  # fmt: skip
+"""Kinds that make a ``blocked`` episode count, whatever its length (:func:`main_blockage`)."""
 
 
-def main_blockage(events, min_s: float) -> float | None:
+def main_blockage(events: Sequence[Event], min_s: float) -> float | None:
     """Time [s] of the first ``blocked`` episode that counts: it lasted ``min_s`` [s] (the
     assistance's ``blocked_time``), led to a request or a reroute, or lasted to the end.
     Shorter episodes (a moment in a queue, creeping behind the obstacle) do not count."""
     opened = None
     for e in events:
-        if e.kind == "blocked":
+        if e.kind == EventKind.BLOCKED:
             opened = e.time
-        elif opened is not None and e.kind == "cleared":
+        elif opened is not None and e.kind == EventKind.CLEARED:
             if e.time - opened >= min_s:
                 return opened
             opened = None
-        elif opened is not None and e.kind in ("assistance_requested", "rerouted",
-                                                "reroute_failed"):  # fmt: skip
+        elif opened is not None and e.kind in CASE_STARTED:
             return opened
     return opened
 
 
-def ego_summary(events, rounds, completed, mode: Mode, end: float, moved_at=None,
-                min_blocked: float = 0.0) -> dict[str, Any]:  # fmt: skip
-    """The ego's status and timings [s] from the event timeline, and the ODD modifications of
-    the candidates it drove to the end (pure). ``moved_at(t)``: when the ego first moved
-    after ``t`` [s] (None: never), from its trajectory; ``blocked_s`` is the standstill. The
-    timings start at the :func:`main_blockage` (episodes shorter than ``min_blocked`` [s] that
-    cleared by themselves are ignored)."""
+def _status(events: Sequence[Event], blocked: float | None, mode: Mode) -> str:
+    if blocked is None:
+        return "no_assistance_needed"
+    if any(e.kind in (EventKind.RESUMED, EventKind.REROUTED) for e in events):
+        return "resolved"
+    if any(e.kind == EventKind.CLEARED for e in events):
+        return "cleared"
+    if mode == Mode.ASSIST and any(e.kind == EventKind.MRM for e in events):
+        return "mrm"
+    return "unresolved"
+
+
+def ego_summary(events: Sequence[Event], rounds, completed, mode: Mode, end: float,
+                moved_at=None, min_blocked: float = 0.0) -> dict[str, Any]:  # fmt: skip
+    """The ego's status and timings [s] from the event timeline (typed events in time order),
+    and the ODD modifications of the candidates it drove to the end (pure). ``moved_at(t)``:
+    when the ego first moved after ``t`` [s] (None: never), from its trajectory; ``blocked_s``
+    is the standstill. The timings start at the :func:`main_blockage` (episodes shorter than
+    ``min_blocked`` [s] that cleared by themselves are ignored); ``operator_s`` and
+    ``execution_s`` are the spans of :func:`dcpp_sumo.events.spans`."""
     blocked = main_blockage(events, min_blocked)
     if blocked is not None:
         events = [e for e in events if e.time >= blocked]
-    resumed = _first(events, "resumed")
-    cleared = _first(events, "cleared")
-    rerouted = _first(events, "rerouted")
-    done = [t for t in (resumed, cleared, rerouted) if t is not None]
-    if blocked is None:
-        status = "no_assistance_needed"
-    elif resumed is not None or rerouted is not None:
-        status = "resolved"
-    elif cleared is not None:
-        status = "cleared"
-    elif mode == Mode.ASSIST and any(e.kind == "mrm" for e in events):
-        status = "mrm"
-    else:
-        status = "unresolved"
-    requested = _first(events, "assistance_requested")
+    ends = (_first(events, k) for k in (EventKind.RESUMED, EventKind.CLEARED, EventKind.REROUTED))
+    done = [t for t in ends if t is not None]
+    requested = _first(events, EventKind.ASSISTANCE_REQUESTED)
+    span = spans(events, end)
     return {
-        "status": status,
+        "status": _status(events, blocked, mode),
         "blocked_at": blocked,
         "blocked_s": 0.0 if blocked is None else round(_standstill(blocked, moved_at, end), 3),
         "detection_s": None if None in (requested, blocked) else round(requested - blocked, 3),
         "planning_ms": round(sum(r.timing_ms.get("total", 0.0) for r in rounds), 3),
-        "operator_s": round(_spans(events, "candidates_ready", "operator_decision", end), 3),
-        "execution_s": round(_spans(events, "executing", "resumed|mrm", end), 3),
+        "operator_s": round(span.operator, 3),
+        "execution_s": round(span.execution, 3),
         "resolution_s": round(min(done) - blocked, 3) if blocked is not None and done else None,
         "rounds": len(rounds),
-        "rejections": sum(
-            1 for e in events if e.kind == "operator_decision" and e.details == "reject"
-        ),
-        "invalid": sum(1 for e in events if e.kind == "invalid"),
-        "mrm": sum(1 for e in events if e.kind == "mrm"),
+        "rejections": sum(1 for e in events if e.rejected),
+        "invalid": sum(1 for e in events if e.kind == EventKind.INVALID),
+        "mrm": sum(1 for e in events if e.kind == EventKind.MRM),
         "odd_modifications": [
             {"parameter": m.parameter, "length_m": m.length_m, "count": m.count}
             for c in completed
