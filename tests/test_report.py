@@ -69,8 +69,12 @@ def test_numbers_match_a_recomputation_from_the_run_folders(report):
         if strategy != "baseline":
             mean = g["vs_baseline.time_loss_diff_s"].mean()
             assert summary.loc[strategy, "diff_vs_baseline_s"] == pytest.approx(mean, abs=0.01)
-            assert summary.loc[strategy, "ci_low_s"] <= mean + 0.01
-            assert summary.loc[strategy, "ci_high_s"] >= mean - 0.01
+            # the percentile bootstrap of two runs' values: their range (a resample of the
+            # mean is one of them with probability 1/4 each, beyond the 2.5 % tails)
+            diffs = g["vs_baseline.time_loss_diff_s"]
+            assert len(diffs) == 2 and diffs.min() < diffs.max()
+            assert summary.loc[strategy, "ci_low_s"] == pytest.approx(diffs.min(), abs=0.01)
+            assert summary.loc[strategy, "ci_high_s"] == pytest.approx(diffs.max(), abs=0.01)
     assert summary.loc["dcpp", "runs"] == (sweep_runs["strategy"] == "dcpp").sum()
 
 
@@ -350,7 +354,7 @@ def test_near_and_far_vehicles_and_the_noise_floor(two_cases):
 def test_noise_floor_of_known_draws():
     draws = exposure.noise_draws(np.full(10, -4.0), 3, "run")
     assert np.all(draws == -12.0) and exposure.noise_floor(draws) == 12.0
-    assert exposure.noise_floor(exposure.noise_draws(np.array([]), 3, "run")) != 0  # NaN
+    assert np.isnan(exposure.noise_floor(exposure.noise_draws(np.array([]), 3, "run")))
     assert np.all(exposure.noise_draws(np.array([1.0, 2.0]), 0, "run") == 0)
 
 

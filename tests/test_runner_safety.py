@@ -9,8 +9,8 @@ import re
 import signal
 import subprocess
 import threading
-import time
 import xml.etree.ElementTree as ET
+from unittest import mock
 
 import pytest
 
@@ -21,6 +21,7 @@ from dcpp_sumo.run import folder as runs
 from dcpp_sumo.run import loop, process, setup, summary
 from dcpp_sumo.study.scenario import load_scenario, parse_scenario
 from tests.conftest import NETWORKS, ROOT
+from tests.gate import HANG_GUARD, gate, held
 
 pytestmark = pytest.mark.slow
 NET = NETWORKS / "two_way_single" / "net.net.xml"
@@ -59,18 +60,17 @@ def test_a_crash_names_signal_and_time_and_leaves_a_replayable_folder(tmp_path):
     doc["simulation"]["end"] = doc["demand"]["random_trips"]["end"] = 500.0
     scenario = parse_scenario(doc, base.source)
     folder = tmp_path / "crashed"
+    fifo, env = gate(tmp_path, 60.0)
     done: dict = {}
     worker = threading.Thread(
         target=lambda: done.update(process.simulate_in_process(scenario, "wait", folder))
     )
-    worker.start()
-    deadline = time.monotonic() + 120.0
-    while "t=60.0 s" not in _text(folder / runs.RUN_LOG):  # the heartbeat
-        assert time.monotonic() < deadline and worker.is_alive(), _text(folder / runs.RUN_LOG)
-        time.sleep(0.05)
-    (proc,) = list(process._LIVE)
-    os.kill(proc.pid, signal.SIGSEGV)  # as SUMO's own segmentation faults do
-    worker.join(60.0)
+    with mock.patch.dict(os.environ, env):
+        worker.start()
+        with held(fifo) as waiting:  # the run stands at simulated 60 s
+            (pid,) = waiting
+            os.kill(pid, signal.SIGSEGV)  # as SUMO's own segmentation faults do
+    worker.join(HANG_GUARD)
     assert done["status"] == "failed"
     error = done["error"]
     assert "signal 11 (SIGSEGV)" in error and "sumo -c sumo.sumocfg" in error

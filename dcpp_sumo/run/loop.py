@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import logging
+import os
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -14,6 +15,7 @@ from dcpp_sumo.cosim.ego import AutomatedEgo
 from dcpp_sumo.cosim.fleet import Fleet
 from dcpp_sumo.cosim.scene import SceneRecorder
 from dcpp_sumo.cosim.session import EGO_ID, SumoSession
+from dcpp_sumo.errors import InputError
 from dcpp_sumo.events import Event, EventKind
 from dcpp_sumo.network.segments import SegmentMap
 from dcpp_sumo.study.scenario import Scenario
@@ -40,6 +42,10 @@ STATUS_PERIOD = 1.0
 """How often [s, simulated] the run's process updates the vehicles running and the phase."""
 PHASES = tuple(Phase)
 """The ego's phases, indexed as the progress reports them."""
+PAUSE_ENV = "DCPP_SUMO_PAUSE"
+"""``<t>:<path>`` (tests and debugging, docs/runs.md): when the simulation reaches ``t``
+[s, simulated], the run opens the named pipe ``path`` for reading and waits until its writer
+closes it (opening the pipe for writing returns once a run stands there)."""
 
 
 # --- simulating ----------------------------------------------------------------------------
@@ -117,6 +123,7 @@ def simulate(session: SumoSession, scenario: Scenario, loop: AssistanceLoop, ego
     ego_id = ego.vid
     next_sample, next_beat, next_status = 0.0, HEARTBEAT_PERIOD, 0.0
     watching = False  # the geometric safety check is on (the ego is assisted)
+    pause = _pause_at(os.environ.get(PAUSE_ENV, ""))
     now = session.time  # (it changes only with a step)
     while now < sim.end - 1e-9:
         session.step()
@@ -179,6 +186,9 @@ def simulate(session: SumoSession, scenario: Scenario, loop: AssistanceLoop, ego
         if timetable is not None:
             for vid in timetable.step(now):
                 gone(vid)
+        if pause is not None and now >= pause[0] - 1e-9:
+            _wait_at(pause[1], now)
+            pause = None
         remaining = session.remaining()
         if now >= next_beat - 1e-9:
             next_beat += HEARTBEAT_PERIOD
@@ -187,6 +197,24 @@ def simulate(session: SumoSession, scenario: Scenario, loop: AssistanceLoop, ego
             break
     rec.clearance.pause()
     rec.end_time = session.time
+
+
+def _pause_at(value: str) -> tuple[float, str] | None:
+    """The time [s] and pipe of :data:`PAUSE_ENV`'s value (None: no pause)."""
+    if not value:
+        return None
+    at, _, path = value.partition(":")
+    try:
+        return float(at), path
+    except ValueError:
+        raise InputError(f"{PAUSE_ENV}: {value!r} is not <simulated s>:<named pipe>") from None
+
+
+def _wait_at(path: str, now: float) -> None:
+    """Wait at the pause until the writer of the named pipe ``path`` closes it."""
+    log.info("t=%.1f s: paused until %s is closed by its writer", now, path)
+    with open(path, "rb") as gate:
+        gate.read()
 
 
 def _watch(session: SumoSession, ego_id: str, on: bool, rec: RunRecord) -> bool:
