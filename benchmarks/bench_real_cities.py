@@ -24,6 +24,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from dcpp_sumo.events import EventKind  # noqa: E402
 from dcpp_sumo.run import folder as runs  # noqa: E402
 
 CITIES = {
@@ -78,8 +79,8 @@ def stuck_reason(folder: Path) -> str | None:
     """Why the ego of a dcpp run ended mid-manoeuvre: its last phase ``executing``, or it
     stands in an O+ area at the end (None when neither, or when it arrived)."""
     trajectory = runs.read_trajectory(folder)
-    events = runs.read_events(folder)
-    if trajectory.empty or (events["kind"] == "arrived").any():
+    events = runs.read_event_timeline(folder)
+    if trajectory.empty or any(e.kind == EventKind.ARRIVED for e in events):
         return None
     last = trajectory.iloc[-1]
     if last["phase"] == "executing":
@@ -117,8 +118,8 @@ def read_city(city: str, folder: Path) -> CityRuns:
             continue
         summary = runs.read_summary(run)
         out.statuses[row["status"]] += 1
-        events = runs.read_events(run)
-        out.asked += bool((events["kind"] == "assistance_requested").any())
+        events = runs.read_event_timeline(run)
+        out.asked += any(e.kind == EventKind.ASSISTANCE_REQUESTED for e in events)
         out.resolved += row["status"] == "resolved"
         collisions = int(summary["traffic"].get("ego_collisions", 0))
         out.ego_collisions += collisions

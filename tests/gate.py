@@ -40,6 +40,15 @@ def held(fifo: Path) -> Iterator[list[int]]:
         os.close(box["fd"])
 
 
+def open_for_good(fifo: Path) -> None:
+    """From now on runs pass the gate without waiting: a plain empty file takes the pipe's
+    place (call inside :func:`held`: the runs that opened the pipe meanwhile go on when the
+    block ends)."""
+    plain = fifo.with_name(fifo.name + ".open")
+    plain.write_bytes(b"")
+    os.replace(plain, fifo)
+
+
 def readers(fifo: Path) -> list[int]:
     """The processes (but this one) with ``fifo`` open (from /proc)."""
     target = os.stat(fifo)

@@ -511,26 +511,26 @@ def test_paired_strategy_key_cannot_leave_the_folder(capsys, tmp_path):
 @pytest.mark.slow
 def test_two_runs_into_the_same_out(tmp_path):
     """The second run fails at once (exit 2, one line); the first one's result survives."""
-    import time
+    import os
 
-    path = scenario_file(tmp_path)  # 1200 s: long enough to outlast the second's start
+    from tests.gate import HANG_GUARD, gate, held
+
+    path = scenario_file(tmp_path)
     out = tmp_path / "out"
     argv = [sys.executable, "-m", "dcpp_sumo.cli", "run", str(path), "--strategy", "baseline",
             "--out", str(out)]  # fmt: skip
-    first = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    lock = tmp_path / ".out.lock"
-    deadline = time.monotonic() + 60
-    while not lock.exists() and first.poll() is None and time.monotonic() < deadline:
-        time.sleep(0.05)
-    assert lock.exists(), first.communicate()
-    second = subprocess.run(argv, capture_output=True, text=True, timeout=120)
+    fifo, env = gate(tmp_path, 10.0)
+    first = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                             env=dict(os.environ, **env))  # fmt: skip
+    with held(fifo):  # the first run stands at simulated 10 s, writing out
+        second = subprocess.run(argv, capture_output=True, text=True, timeout=HANG_GUARD)
     assert second.returncode == 2
     line = one_line(second.stderr)
     assert str(out) in line and "is being written by another run" in line
-    _, err = first.communicate(timeout=300)
+    _, err = first.communicate(timeout=HANG_GUARD)
     assert first.returncode == 0, err
     assert runs.read_summary(out)["status"] != "failed"
-    assert not lock.exists()
+    assert not (tmp_path / ".out.lock").exists()
 
 
 @pytest.mark.slow

@@ -169,6 +169,7 @@ def test_prepared_net_is_cached_by_content(tmp_path):
     assert prepared_net(net, tmp_path / "cache") != first
 
 
+@pytest.mark.slow  # the whole demo: segment map, paired runs, candidates, report
 def test_demo_writes_its_folder_and_refuses_a_foreign_one(capsys, tmp_path):
     out = tmp_path / "demo"
     code, stdout, _ = run(capsys, "demo", "--out", out)

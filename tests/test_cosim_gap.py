@@ -5,16 +5,18 @@ it at the junction just ahead of it (their route says), and those that turn away
 from __future__ import annotations
 
 import math
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
 
 from dcpp_sumo.cosim import gap
+from dcpp_sumo.cosim.assistance import Drive
 from dcpp_sumo.cosim.ego import AutomatedEgo
 from dcpp_sumo.cosim.gap import ONCOMING_MARGIN, OncomingStretch, arrival_time
 from dcpp_sumo.cosim.session import EGO_ID, VehicleState
 from dcpp_sumo.dcpp import odd
-from dcpp_sumo.dcpp.planning import Vehicle
+from dcpp_sumo.dcpp.planning import PlannedPath, Vehicle
 from dcpp_sumo.network.segments import load_segment_map
 from tests.conftest import NETWORKS, ROOT
 
@@ -42,6 +44,15 @@ class FakeSession:
     def route_ahead(self, vid):
         return next(route for v, route in self.others if v.id == vid)
 
+    def set_speed_mode(self, vid, mode):  # taking the ego over when it moves
+        return 31
+
+    def move_centre(self, vid, x, y, yaw, length):
+        self.moved_to = (x, y)
+
+    def set_speed(self, vid, speed):
+        return None
+
 
 def bypass_path() -> np.ndarray:
     """Centre poses from x = 250 on E0_1 into the oncoming lane -E0_1 and back before the
@@ -62,15 +73,22 @@ def segment_map():
 
 
 def holds(segment_map, others) -> tuple[str, ...]:
+    """Start the bypass and drive its first step: who holds the ego (it stands then)."""
     profile = odd.load_profile(ROOT / "odd_profiles" / "urban.toml")
-    ego = AutomatedEgo(FakeSession(others), segment_map, profile, Vehicle(), [],
+    session = FakeSession(others)
+    ego = AutomatedEgo(session, segment_map, profile, Vehicle(), [],
                        route=["Wstub", "E0", "Estub"])  # fmt: skip
-    ego._follow(bypass_path())
+    poses = bypass_path()
+    path = PlannedPath(poses, float(np.sum(np.hypot(*np.diff(poses[:, :2], axis=0).T))), 0, 0.0)
+    ego.start(SimpleNamespace(path=path))  # (start reads the candidate's path only)
     assert set(ego.oncoming) == {"-E0_1"}
     stretch = ego.oncoming["-E0_1"]
     assert stretch.exit == pytest.approx(292.8 - 291.6 + 1.0, abs=2.0)  # lane pos where it leaves
     assert ":E_0_0" in stretch.upstream and "-EN_1" in stretch.upstream  # the junction ahead
-    _, who = ego._conflict(ego.tracker)
+    status = ego.drive()
+    who = ego.situation().in_the_way
+    assert (status == Drive.HOLD) == bool(who)
+    assert hasattr(session, "moved_to") != bool(who)  # held: it stays where SUMO put it
     return who
 
 

@@ -234,7 +234,8 @@ def test_structured_fields_render_the_csv_text():
 @pytest.mark.parametrize(
     ("kind", "details"),
     [("teleported", ""), ("blocked", "why"), ("executing", ""), ("executing", "candidate x"),
-     ("mrm", "because"), ("cleared", "the obstacle left"), ("obstacle_removed", ""),
+     ("executing", "candidate 01"), ("mrm", "because"), ("cleared", "the obstacle left"),
+     ("obstacle_removed", ""),
      ("candidates_ready", "round 1: two candidate(s)")],
 )  # fmt: skip
 def test_unknown_kinds_and_details_are_errors(kind, details):

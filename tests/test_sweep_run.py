@@ -5,10 +5,11 @@ from __future__ import annotations
 
 import contextlib
 import os
+import re
+import select
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pandas as pd
@@ -17,6 +18,7 @@ import pytest
 from dcpp_sumo.run import folder as runs
 from dcpp_sumo.sweep import execute, spec
 from tests.conftest import ROOT
+from tests.gate import HANG_GUARD, gate, held, open_for_good
 
 pytestmark = pytest.mark.slow
 SMOKE = ROOT / "sweeps" / "smoke.toml"
@@ -70,13 +72,15 @@ def test_ray_backend_gives_the_same_summaries(smoke, tmp_path):
     assert summaries(tmp_path / "ray") == summaries(out)
 
 
-def start_sweep(out):
+def start_sweep(out, env):
+    """The sweep command in its own process, its runs waiting at the gate of ``env``."""
     return subprocess.Popen(
         [sys.executable, "-m", "dcpp_sumo.cli", "sweep", str(SMOKE), "--out", str(out)],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
         cwd=ROOT,
+        env=dict(os.environ, **env),
     )
 
 
@@ -87,13 +91,24 @@ def complete(out):
     return [d for d in folder.iterdir() if not d.name.startswith(".") and runs.is_complete(d)]
 
 
-def wait_for(predicate, limit=120.0):
-    deadline = time.monotonic() + limit
-    while time.monotonic() < deadline:
-        if predicate():
-            return True
-        time.sleep(0.2)
-    return False
+def first_done(proc) -> list[str]:
+    """Read the sweep's log until it reports its first finished run (its folder is in place
+    by then); the lines read."""
+    lines = []
+    for line in proc.stderr:
+        lines.append(line)
+        if re.match(r"sweep: \d+/\d+ done", line):
+            return lines
+    raise AssertionError("the sweep ended before a run finished: " + "".join(lines))
+
+
+def one_run_done_and_the_next_held(proc, fifo):
+    """Let the runs standing at the gate go on, wait until one has finished, and enter once the
+    next run stands at the gate (it waits there until the block ends)."""
+    with held(fifo):
+        pass  # the runs at the gate now go on
+    first_done(proc)
+    return held(fifo)
 
 
 def descendants(pid: int) -> set[int]:
@@ -109,25 +124,32 @@ def descendants(pid: int) -> set[int]:
     return found
 
 
-def alive(pid: int) -> bool:
-    try:
-        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
-    except OSError:
-        return False
-    return state != "Z"
+def wait_gone(pids) -> None:
+    """Return once every process of ``pids`` has exited (a pidfd becomes readable then)."""
+    for pid in pids:
+        try:
+            fd = os.pidfd_open(pid)
+        except ProcessLookupError:
+            continue
+        try:
+            ready, _, _ = select.select([fd], [], [], HANG_GUARD)
+            assert ready, f"process {pid} still runs"
+        finally:
+            os.close(fd)
 
 
 def test_sigkill_midway_then_resume_finishes_every_run_exactly_once(smoke, tmp_path):
     sweep, reference, _ = smoke
     total = len(spec.unique_runs(spec.expand(sweep)))
     out = tmp_path / "killed"
-    proc = start_sweep(out)
-    assert wait_for(lambda: len(complete(out)) >= 1, limit=300.0)
-    children = descendants(proc.pid)
-    proc.send_signal(signal.SIGKILL)
-    proc.wait(30)
+    fifo, env = gate(tmp_path, 50.0)
+    proc = start_sweep(out, env)
+    with one_run_done_and_the_next_held(proc, fifo):
+        children = descendants(proc.pid)
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(HANG_GUARD)
     # the kernel kills the orphaned runs (PR_SET_PDEATHSIG): wait for them, not for a while
-    assert wait_for(lambda: not any(alive(p) for p in children), limit=60.0)
+    wait_gone(children)
     done_before = {d.name: (d / runs.SUMMARY).stat().st_mtime_ns for d in complete(out)}
     assert 1 <= len(done_before) < total
     outcome = execute.run_sweep(sweep, out, workers=2)
@@ -141,10 +163,12 @@ def test_sigkill_midway_then_resume_finishes_every_run_exactly_once(smoke, tmp_p
 
 def test_sigint_stops_after_the_running_runs(tmp_path):
     out = tmp_path / "interrupted"
-    proc = start_sweep(out)
-    assert wait_for(lambda: len(complete(out)) >= 1)
-    os.kill(proc.pid, signal.SIGINT)
-    _, err = proc.communicate(timeout=120)
+    fifo, env = gate(tmp_path, 50.0)
+    proc = start_sweep(out, env)
+    with one_run_done_and_the_next_held(proc, fifo):
+        os.kill(proc.pid, signal.SIGINT)
+        open_for_good(fifo)  # the running runs finish (also one started before the signal)
+    _, err = proc.communicate(timeout=HANG_GUARD)
     assert proc.returncode == 130, err
     assert "stopping after the running runs" in err
     assert len(complete(out)) < len(spec.unique_runs(spec.expand(spec.load_sweep(SMOKE))))
