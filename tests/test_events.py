@@ -159,6 +159,8 @@ CASES = {
         FakeOperator([0]), AssistanceConfig(hold_timeout=3.0, deadlock_after=100.0), None),
     "rejections": lambda: (FakeVehicle(), FakeOperator([None, None, 0]),
                            AssistanceConfig(max_rejections=2, retry_after=10.0), None),
+    "cleared_during_mrm": lambda: (FakeVehicle(blocked_until=30.0, plans=["none"] * 10),
+                                   FakeOperator([]), AssistanceConfig(retry_after=100.0), None),
     "link_outage": lambda: (
         FakeVehicle(drive_steps=[RUNNING] * 40 + [Drive.DONE], path_free_after=0.0),
         FakeOperator([0]), AssistanceConfig(blocked_time=5.0), Link(outages=((9.0, 20.0),))),
@@ -192,7 +194,7 @@ def test_spans_are_the_time_spent_in_each_phase(case):
     got = spans(loop.events, t)
     for name, phases in ORACLE.items():
         assert getattr(got, name) == pytest.approx(sum(in_phase[p] for p in phases)), name
-    assert (got.execution > 0.0) == (case != "withdrawn")
+    assert (got.execution > 0.0) == (case not in ("withdrawn", "cleared_during_mrm"))
     for e in loop.events:  # what the loop writes reads back the same
         assert parse(e.time, e.kind, e.details) == e
         assert from_message(json.loads(json.dumps(e.to_message()))) == e
@@ -267,3 +269,13 @@ def test_run_folder_events_read_back_typed(tmp_path):
     (tmp_path / runs.EVENTS).write_text("time,kind,details\n1.0,blocked,\n2.0,mrm,because\n")
     with pytest.raises(InputError, match=r"events.csv: row 2: mrm: unexpected details"):
         runs.read_event_timeline(tmp_path)
+
+
+def test_fleet_events_read_back_typed_by_vehicle(tmp_path):
+    from dcpp_sumo.cosim.fleet import fleet_event_rows
+
+    events = {"ego": timeline(), "bg7": [parse(3.0, "blocked"), parse(9.5, "contact", "bg2")]}
+    runs.write_rows(tmp_path / runs.FLEET_EVENTS, runs.FLEET_EVENT_COLUMNS,
+                    fleet_event_rows(events))  # fmt: skip
+    assert runs.read_fleet_event_timeline(tmp_path) == events
+    assert runs.read_fleet_event_timeline(tmp_path)["bg7"][1].vehicles == ("bg2",)
