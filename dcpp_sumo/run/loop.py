@@ -3,17 +3,20 @@
 from __future__ import annotations
 
 import logging
+import os
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
 from dcpp_sumo.cosim import clearance
-from dcpp_sumo.cosim.assistance import AssistanceLoop, Event, Phase
+from dcpp_sumo.cosim.assistance import AssistanceLoop, Phase
 from dcpp_sumo.cosim.ego import AutomatedEgo
 from dcpp_sumo.cosim.fleet import Fleet
 from dcpp_sumo.cosim.scene import SceneRecorder
 from dcpp_sumo.cosim.session import EGO_ID, SumoSession
+from dcpp_sumo.errors import InputError
+from dcpp_sumo.events import Event, EventKind
 from dcpp_sumo.network.segments import SegmentMap
 from dcpp_sumo.study.scenario import Scenario
 
@@ -39,6 +42,10 @@ STATUS_PERIOD = 1.0
 """How often [s, simulated] the run's process updates the vehicles running and the phase."""
 PHASES = tuple(Phase)
 """The ego's phases, indexed as the progress reports them."""
+PAUSE_ENV = "DCPP_SUMO_PAUSE"
+"""``<t>:<path>`` (tests and debugging, docs/runs.md): when the simulation reaches ``t``
+[s, simulated], the run opens the named pipe ``path`` for reading and waits until its writer
+closes it (opening the pipe for writing returns once a run stands there)."""
 
 
 # --- simulating ----------------------------------------------------------------------------
@@ -100,14 +107,14 @@ def simulate(session: SumoSession, scenario: Scenario, loop: AssistanceLoop, ego
     sim = scenario.simulation
     obstacle_ids = {o.id for o in scenario.obstacles}
     obstacle_lane = {o.id: o.lane for o in scenario.obstacles}
-    placed = {o.id: f"{o.id} on {o.lane} at {o.pos:g} m" for o in scenario.obstacles}
+    placed = {o.id: f"on {o.lane} at {o.pos:g} m" for o in scenario.obstacles}
     standing: set[str] = set()  # obstacles in the network whose stop is not over
 
     def gone(vid: str) -> None:
         """Obstacle ``vid``'s stop is over: from now on it is traffic like any other (it
         drives off to the end of its edge and may queue there)."""
         standing.discard(vid)
-        loop.events.append(_event(now, "obstacle_removed", vid))
+        loop.events.append(_event(now, EventKind.OBSTACLE_REMOVED, vehicles=(vid,)))
         ego.obstacle_ids = [o for o in ego.obstacle_ids if o != vid]
         if fleet is not None:
             fleet.obstacle_removed(vid)
@@ -118,6 +125,7 @@ def simulate(session: SumoSession, scenario: Scenario, loop: AssistanceLoop, ego
     ego_id = ego.vid
     next_sample, next_beat, next_status = 0.0, HEARTBEAT_PERIOD, 0.0
     watching = False  # the geometric safety check is on (the ego is assisted)
+    pause = _pause_at(os.environ.get(PAUSE_ENV, ""))
     now = session.time  # (it changes only with a step)
     while now < sim.end - 1e-9:
         session.step()
@@ -144,7 +152,9 @@ def simulate(session: SumoSession, scenario: Scenario, loop: AssistanceLoop, ego
                 standing.add(vid)
                 if timetable is not None:
                     timetable.placed(vid, now)
-                loop.events.append(_event(now, "obstacle_placed", placed[vid]))
+                loop.events.append(
+                    _event(now, EventKind.OBSTACLE_PLACED, vehicles=(vid,), note=placed[vid])
+                )
                 if fleet is not None:
                     fleet.obstacle_placed(vid, obstacle_lane[vid])
             elif fleet is not None:
@@ -152,7 +162,7 @@ def simulate(session: SumoSession, scenario: Scenario, loop: AssistanceLoop, ego
         for vid in session.arrived():
             if vid == ego_id:
                 rec.ego_arrived = now
-                loop.events.append(_event(now, "arrived"))
+                loop.events.append(_event(now, EventKind.ARRIVED))
             elif vid in standing:  # it left before its time was over
                 if timetable is not None:
                     timetable.forget(vid)
@@ -178,6 +188,9 @@ def simulate(session: SumoSession, scenario: Scenario, loop: AssistanceLoop, ego
         if timetable is not None:
             for vid in timetable.step(now):
                 gone(vid)
+        if pause is not None and now >= pause[0] - 1e-9:
+            _wait_at(pause[1], now)
+            pause = None
         remaining = session.remaining()
         if now >= next_beat - 1e-9:
             next_beat += HEARTBEAT_PERIOD
@@ -188,6 +201,24 @@ def simulate(session: SumoSession, scenario: Scenario, loop: AssistanceLoop, ego
             break
     rec.clearance.pause()
     rec.end_time = session.time
+
+
+def _pause_at(value: str) -> tuple[float, str] | None:
+    """The time [s] and pipe of :data:`PAUSE_ENV`'s value (None: no pause)."""
+    if not value:
+        return None
+    at, _, path = value.partition(":")
+    try:
+        return float(at), path
+    except ValueError:
+        raise InputError(f"{PAUSE_ENV}: {value!r} is not <simulated s>:<named pipe>") from None
+
+
+def _wait_at(path: str, now: float) -> None:
+    """Wait at the pause until the writer of the named pipe ``path`` closes it."""
+    log.info("t=%.1f s: paused until %s is closed by its writer", now, path)
+    with open(path, "rb") as gate:
+        gate.read()
 
 
 def _watch(session: SumoSession, ego_id: str, on: bool, rec: RunRecord) -> bool:
@@ -213,8 +244,8 @@ def check_clearance(session: SumoSession, now: float, rec: RunRecord,
     rec.safety_s += time.perf_counter() - started
 
 
-def _event(now: float, kind: str, details: str = "") -> Event:
-    return Event(round(now, 3), kind, details)
+def _event(now: float, kind: EventKind, **fields: Any) -> Event:
+    return Event(round(now, 3), kind, **fields)
 
 
 def _sample_edges(session: SumoSession, edges: Sequence[str], now: float, rec: RunRecord) -> None:
