@@ -125,6 +125,20 @@ def test_rejections_count_from_the_rank():
     assert events[-1].rank is None and parse(*CASE[3]).rank == 1
 
 
+def test_a_persons_rejection_and_replan_name_the_person_and_read_back():
+    """A seat's answers: a rejection with who said it is still a rejection; a re-plan asked for
+    is not one; both round-trip through the events.csv text."""
+    rejected = Event(4.0, EventKind.OPERATOR_DECISION, note="human:ann: rejected")
+    replan = Event(5.0, EventKind.OPERATOR_DECISION, Reason.REPLAN, note="human:ann: asked")
+    assert rejected.details == "reject: human:ann: rejected" and rejected.rejected
+    assert replan.details == "replan: human:ann: asked" and not replan.rejected
+    assert parse(4.0, "operator_decision", rejected.details) == rejected
+    assert parse(5.0, "operator_decision", replan.details) == replan
+    assert parse(6.0, "operator_decision", "replan") == Event(6.0, "operator_decision", "replan")
+    again = parse(5.1, "assistance_requested", "re-plan asked by the operator; changed: none")
+    assert again.reason == Reason.AFTER_REPLAN
+
+
 # --- spans against the phases the loop went through ---------------------------------------
 
 
