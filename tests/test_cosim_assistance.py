@@ -458,14 +458,15 @@ def test_the_ego_yields_to_a_person_on_its_path(person_x, holds):
     import numpy as np
 
     from dcpp_sumo.cosim.controller import PathTracker, speed_profile
-    from dcpp_sumo.cosim.ego import AutomatedEgo
+    from dcpp_sumo.cosim.manoeuvre import Dynamics, Manoeuvre
+    from dcpp_sumo.cosim.perception import Perception
     from dcpp_sumo.dcpp.planning import Vehicle
 
     poses = np.array([[x, 0.0, 0.0, 1] for x in np.arange(0.0, 30.0, 0.5)])
     person = Point(person_x, 0.5).buffer(0.25)
-    ego = AutomatedEgo(StandingSession([person]), None, None, Vehicle(), [])
-    ego.tracker = PathTracker(poses, speed_profile(poses, np.full(len(poses), 5.0), 2.0, 3.0))
-    stop_at, who = ego._conflict(ego.tracker)
+    seen = Perception(StandingSession([person]), None, None, "ego", [])
+    tracker = PathTracker(poses, speed_profile(poses, np.full(len(poses), 5.0), 2.0, 3.0))
+    stop_at, who = Manoeuvre(seen, Vehicle(), Dynamics(), tracker=tracker).conflict()
     assert (stop_at is not None) is holds and (who == ("person",)) is holds
     if holds:
         assert stop_at < person_x - 2.3 - 1.0  # the front stops short of the person's margin

@@ -10,8 +10,9 @@ import numpy as np
 import pytest
 
 from dcpp_sumo.cosim import gap
-from dcpp_sumo.cosim.ego import AutomatedEgo
 from dcpp_sumo.cosim.gap import ONCOMING_MARGIN, OncomingStretch, arrival_time
+from dcpp_sumo.cosim.manoeuvre import Dynamics, Manoeuvre
+from dcpp_sumo.cosim.perception import Perception
 from dcpp_sumo.cosim.session import EGO_ID, VehicleState
 from dcpp_sumo.dcpp import odd
 from dcpp_sumo.dcpp.planning import Vehicle
@@ -63,14 +64,15 @@ def segment_map():
 
 def holds(segment_map, others) -> tuple[str, ...]:
     profile = odd.load_profile(ROOT / "odd_profiles" / "urban.toml")
-    ego = AutomatedEgo(FakeSession(others), segment_map, profile, Vehicle(), [],
-                       route=["Wstub", "E0", "Estub"])  # fmt: skip
-    ego._follow(bypass_path())
-    assert set(ego.oncoming) == {"-E0_1"}
-    stretch = ego.oncoming["-E0_1"]
+    seen = Perception(FakeSession(others), segment_map, profile, EGO_ID, [],
+                      route=["Wstub", "E0", "Estub"])  # fmt: skip
+    m = Manoeuvre(seen, Vehicle(), Dynamics())
+    m.follow(bypass_path())
+    assert set(m.oncoming) == {"-E0_1"}
+    stretch = m.oncoming["-E0_1"]
     assert stretch.exit == pytest.approx(292.8 - 291.6 + 1.0, abs=2.0)  # lane pos where it leaves
     assert ":E_0_0" in stretch.upstream and "-EN_1" in stretch.upstream  # the junction ahead
-    _, who = ego._conflict(ego.tracker)
+    _, who = m.conflict()
     return who
 
 

@@ -10,6 +10,7 @@ import math
 import pytest
 
 from dcpp_sumo.cosim.ego import AutomatedEgo
+from dcpp_sumo.cosim.manoeuvre import Manoeuvre
 from dcpp_sumo.cosim.session import EGO_ID, SumoSession, sumo_command
 from dcpp_sumo.dcpp import odd
 from dcpp_sumo.dcpp.planning import Vehicle
@@ -43,7 +44,7 @@ def handed_back_from(tmp_path, segment_map, x, y, yaw, speed=5.0, steps=200, kee
             s.move_centre(EGO_ID, x + d * math.cos(yaw), y + d * math.sin(yaw), yaw, 4.6)
             s.set_speed(EGO_ID, speed)
             s.step()
-        ego.moved, ego._pose = True, (x, y, yaw)
+        ego.manoeuvre = Manoeuvre(ego.seen, Vehicle(), ego.dynamics, moved=True, pose=(x, y, yaw))
         answers = [ego.resume()]
         while answers[-1].pending and len(answers) < 5:
             s.step()
@@ -118,7 +119,7 @@ def test_past_a_car_on_its_own_lane_sumo_drives_it_on(tmp_path, segment_map):
             s.set_speed(EGO_ID, 5.0)
             s.step()
             x += 0.5
-        ego.moved = True
+        ego.manoeuvre = Manoeuvre(ego.seen, Vehicle(), ego.dynamics, moved=True)
         assert ego.resume().ok
         positions, leaders = [], []
         for _ in range(20):

@@ -5,8 +5,8 @@ the stretch it uses (along the lane, or turning into it at a junction) arrives a
 where the ego leaves the lane :data:`ONCOMING_MARGIN` after it has left; a vehicle already in
 the stretch always blocks. Once the ego is in the lane, the oncoming drivers that would meet it
 are held upstream: each is slowed to stop :data:`HOLD_STAND_OFF` short of that point, braking
-at :data:`HOLD_DECEL` (:func:`hold_speed`). :class:`~dcpp_sumo.cosim.ego.AutomatedEgo` reads the
-state from SUMO and asks these functions.
+at :data:`HOLD_DECEL` (:func:`hold_cap`). :mod:`~dcpp_sumo.cosim.manoeuvre` and
+:mod:`~dcpp_sumo.cosim.holds` read the state from SUMO and ask these functions.
 """
 
 from __future__ import annotations
