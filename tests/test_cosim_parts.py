@@ -102,6 +102,7 @@ def _session(tmp_path):
         yield s
 
 
+@pytest.mark.slow
 def test_drivers_near_the_ego_change_no_lane_and_get_their_mode_back(tmp_path, segment_map,
                                                                      profile):  # fmt: skip
     import libsumo
@@ -131,6 +132,7 @@ def test_drivers_near_the_ego_change_no_lane_and_get_their_mode_back(tmp_path, s
         assert all(libsumo.vehicle.getLaneChangeMode(v) == default for v in ("near", "far"))
 
 
+@pytest.mark.slow
 def test_the_ego_in_the_oncoming_lane_holds_oncoming_drivers_and_those_behind(
     tmp_path, segment_map, profile
 ):

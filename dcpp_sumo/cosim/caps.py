@@ -10,10 +10,11 @@ import numpy as np
 import shapely
 from shapely.geometry import Polygon
 
-from dcpp_sumo.cosim.gap import ONCOMING_ANGLE, OncomingStretch
-from dcpp_sumo.cosim.perception import footprints, heading_at, turn
+from dcpp_sumo.cosim.gap import OncomingStretch
+from dcpp_sumo.cosim.perception import footprints
 from dcpp_sumo.dcpp import odd
 from dcpp_sumo.dcpp.odd import OddProfile
+from dcpp_sumo.dcpp.oncoming import is_oncoming, may_be_oncoming, position_along
 from dcpp_sumo.network.geometry import cumulative_length
 from dcpp_sumo.network.segments import SegmentMap
 
@@ -28,23 +29,21 @@ on its lane past the obstacle; from there the lane's speed (capped by the ego's)
 def oncoming_stretches(poses: np.ndarray, segment_map: SegmentMap, vehicle: Vehicle,
                        upstream: Callable[[str], dict[str, float]]
                        ) -> dict[str, OncomingStretch]:  # fmt: skip
-    """The oncoming lanes the path's footprint uses: driving lanes (junction lanes included)
-    whose direction is against the ego's heading there for most of the poses whose footprint
-    is on them. ``upstream(lane)``: the lanes leading into it (:class:`OncomingStretch`)."""
+    """The oncoming lanes the path's footprint uses: lanes that are oncoming
+    (:func:`dcpp_sumo.dcpp.oncoming.is_oncoming`) for most of the poses whose footprint is on
+    them (the body enters before the centre: gap acceptance needs the stretch from there).
+    ``upstream(lane)``: the lanes leading into it (:class:`OncomingStretch`)."""
     along = cumulative_length(poses)
     prints = footprints(poses, vehicle)
     out = {}
     for seg in segment_map.query(shapely.union_all(prints).envelope):
-        if seg.kind != "lane" or "driving" not in seg.attributes:
+        if not may_be_oncoming(seg):
             continue
         inside = np.flatnonzero(shapely.intersects(prints, seg.polygon.buffer(-0.05)))
         if not len(inside):
             continue
-        line = seg.centerline
-        scale = seg.length / line.length if line.length > 0 else 1.0
-        pos = line.project(shapely.points(poses[inside, :2])) * scale
-        against = [turn(heading_at(seg, p), y) > ONCOMING_ANGLE
-                   for p, y in zip(pos, poses[inside, 2], strict=True)]  # fmt: skip
+        pos = position_along(seg, shapely.points(poses[inside, :2]))
+        against = [is_oncoming(seg, p, y) for p, y in zip(pos, poses[inside, 2], strict=True)]
         if sum(against) * 2 <= len(against):
             continue
         out[seg.id] = OncomingStretch(

@@ -25,8 +25,6 @@ room for the stretch's own lane and the lane a vehicle upstream is on."""
 ONCOMING_MARGIN = 4.0
 """An oncoming vehicle must reach the ego's exit point this much later [s] than the ego
 leaves the oncoming lane (gap acceptance)."""
-ONCOMING_ANGLE = math.radians(120.0)
-"""A lane whose direction differs from the ego's heading by more than this is oncoming."""
 OTHERS_ACCEL = 2.6
 """Acceleration [m/s²] assumed for the others in gap acceptance (SUMO's passenger car): a
 standing car may start."""

@@ -24,15 +24,15 @@ from dcpp_sumo.cosim.caps import oncoming_stretches, speed_caps
 from dcpp_sumo.cosim.controller import PathTracker, speed_profile
 from dcpp_sumo.cosim.gap import (
     COMING_SPEED,
-    ONCOMING_ANGLE,
     ONCOMING_RANGE,
     ONCOMING_SLACK,
     OTHERS_DECEL,
     REACTION_TIME,
     OncomingStretch,
 )
-from dcpp_sumo.cosim.perception import USER_MARGIN, Perception, footprints, turn
+from dcpp_sumo.cosim.perception import USER_MARGIN, Perception, footprints
 from dcpp_sumo.cosim.session import VehicleState
+from dcpp_sumo.dcpp.oncoming import ONCOMING_ANGLE, turn
 
 if TYPE_CHECKING:
     from dcpp_sumo.dcpp import routing

@@ -21,6 +21,7 @@ from dcpp_sumo.cosim.gap import OncomingStretch
 from dcpp_sumo.cosim.session import SumoSession, VehicleState
 from dcpp_sumo.dcpp import odd
 from dcpp_sumo.dcpp.odd import OddProfile
+from dcpp_sumo.dcpp.oncoming import heading_at, turn
 from dcpp_sumo.network.geometry import locate
 from dcpp_sumo.network.segments import Segment, SegmentMap
 
@@ -56,19 +57,6 @@ def footprints(poses: np.ndarray, vehicle: Vehicle) -> np.ndarray:
     from dcpp_sumo.dcpp.planning import footprints as planned_footprints
 
     return planned_footprints(poses, vehicle)
-
-
-def heading_at(seg: Segment, pos: float) -> float:
-    """Direction [rad] of the segment's centre line at ``pos`` [m along it]."""
-    line = seg.centerline
-    d = min(max(pos * (line.length / seg.length if seg.length > 0 else 1.0), 0.0), line.length)
-    a, b = line.interpolate(max(d - 0.5, 0.0)), line.interpolate(min(d + 0.5, line.length))
-    return math.atan2(b.y - a.y, b.x - a.x)
-
-
-def turn(a: float, b: float) -> float:
-    """|b − a| wrapped to [0, π] [rad]."""
-    return abs(math.remainder(b - a, 2.0 * math.pi))
 
 
 def along(seg: Segment, pos: float, yaw: float) -> bool:

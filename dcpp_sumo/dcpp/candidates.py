@@ -28,7 +28,7 @@ import shapely
 from shapely.geometry import LineString, Point, Polygon, box
 from shapely.geometry.base import BaseGeometry
 
-from dcpp_sumo.dcpp import bypass, planning, routing
+from dcpp_sumo.dcpp import bypass, oncoming, planning, routing
 from dcpp_sumo.dcpp.drivable import (
     DrivableArea,
     Obstacle,
@@ -489,12 +489,9 @@ def _modifications(
     )
     if crossings:
         out.append(routing.OddModification("solid_line", 0.0, crossings))
-    oncoming = _oncoming(area, poses, near)
-    if oncoming.any():
-        entries = int(np.count_nonzero(oncoming[1:] & ~oncoming[:-1]) + oncoming[0])
-        out.append(
-            routing.OddModification("opposite_lane", round(float(ds[oncoming].sum()), 2), entries)
-        )
+    metres, entries = oncoming.oncoming_metres(m, poses, near)
+    if entries:
+        out.append(routing.OddModification("opposite_lane", round(metres, 2), entries))
     return tuple(sorted((_timed(area.profile, mod) for mod in out), key=lambda mod: mod.parameter))
 
 
@@ -515,28 +512,6 @@ def _timed(profile: OddProfile, mod: routing.OddModification) -> routing.OddModi
     if param is None or param.max_speed is None or mod.length_m <= 0:
         return mod
     return replace(mod, duration_s=round(mod.length_m / param.max_speed, 2))
-
-
-def _oncoming(area: DrivableArea, poses: np.ndarray, near) -> np.ndarray:
-    """Poses whose centre is on a driving lane that runs against the vehicle's heading."""
-    lanes = [
-        s
-        for s in near
-        if s.kind == "lane" and "driving" in s.attributes and "junction" not in s.attributes
-    ]
-    result = np.zeros(len(poses), dtype=bool)
-    if not lanes:
-        return result
-    points = shapely.points(poses[:, :2])
-    heading = np.column_stack([np.cos(poses[:, 2]), np.sin(poses[:, 2])])
-    for lane in lanes:
-        inside = shapely.contains(lane.polygon, points)
-        if not inside.any():
-            continue
-        (x0, y0), (x1, y1) = lane.centerline.coords[0], lane.centerline.coords[-1]
-        direction = np.array([x1 - x0, y1 - y0]) / max(math.hypot(x1 - x0, y1 - y0), 1e-9)
-        result |= inside & (heading @ direction < -0.5)
-    return result
 
 
 def _preference_cost(area: DrivableArea, route: Route, poses: np.ndarray) -> float:

@@ -10,9 +10,8 @@ from __future__ import annotations
 
 import itertools
 import logging
-import math
 import textwrap
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -218,24 +217,17 @@ def _candidate_bounds(result: CandidateSet, margin: float) -> tuple[float, float
     return x0 - margin, y0 - margin, x1 + margin, y1 + margin
 
 
-def _oncoming_lanes(segment_map: SegmentMap, view: Polygon, heading: float) -> list[str]:
-    """Driving lanes in ``view`` that run against ``heading`` [rad] (more than 120° off):
-    in the ODD map they are nominal, but driving them against their direction is the O+
-    parameter ``opposite_lane``."""
-    out = []
-    for seg in segment_map:
-        if seg.kind != "lane" or "driving" not in seg.attributes or "junction" in seg.attributes:
-            continue
-        if not seg.polygon.intersects(view):
-            continue
-        (xa, ya), (xb, yb) = seg.centerline.coords[0][:2], seg.centerline.coords[-1][:2]
-        norm = math.hypot(xb - xa, yb - ya)
-        if (
-            norm > 1e-6
-            and ((xb - xa) * math.cos(heading) + (yb - ya) * math.sin(heading)) < -0.5 * norm
-        ):
-            out.append(seg.id)
-    return out
+def oncoming_lanes(segment_map: SegmentMap, paths: Iterable[np.ndarray]) -> list[str]:
+    """The lanes some of the ``paths`` (pose arrays) drive against, sorted: their centre on an
+    oncoming lane (:func:`dcpp_sumo.dcpp.oncoming.oncoming_poses`). :func:`plot_candidates`
+    hatches them: in the ODD map they are nominal, but driving them against their direction
+    is the O+ parameter ``opposite_lane``."""
+    from dcpp_sumo.dcpp.oncoming import oncoming_poses
+
+    found: set[str] = set()
+    for poses in paths:
+        found.update(oncoming_poses(segment_map, poses))
+    return sorted(found)
 
 
 def plot_candidates(
@@ -278,7 +270,7 @@ def plot_candidates(
     view = box(x0, y0, x1, y1)
     fig, ax, side = _candidate_figure(plt, (y1 - y0) / max(x1 - x0, 1e-6))
     best = result.recommended.path.poses
-    oncoming = _oncoming_lanes(segment_map, view, float(best[0, 2]))
+    oncoming = oncoming_lanes(segment_map, [c.path.poses for c in result.candidates])
     shown = {**classes, **dict.fromkeys(oncoming, EXTENDED)}  # driving them is O+
     draw_segments(ax, segment_map, shown, view, alpha=0.45, edge_alpha=0.6, edge_width=0.4)
     for sid in oncoming:

@@ -14,6 +14,7 @@ from dcpp_sumo.cosim.ego import AutomatedEgo
 from dcpp_sumo.cosim.fleet import Fleet
 from dcpp_sumo.cosim.scene import SceneRecorder
 from dcpp_sumo.cosim.session import EGO_ID, SumoSession
+from dcpp_sumo.dcpp import oncoming
 from dcpp_sumo.network.segments import SegmentMap
 from dcpp_sumo.study.scenario import Scenario
 
@@ -61,26 +62,22 @@ class RunRecord:
     scene: SceneRecorder | None = None  # the vehicles around the obstacles (fcd.parquet)
 
 
-def _parameter_labels(segment_map: SegmentMap, scenario: Scenario, route: Sequence[str]):
-    """lane → the O+ parameter(s) the ego uses there ("" on nominal lanes)."""
-    cache: dict[str, str] = {}
+def _parameter_labels(segment_map: SegmentMap, scenario: Scenario):
+    """(lane, pos [m], yaw [rad]) → the O+ parameter(s) the ego uses there ("" on nominal
+    lanes): the lane's area parameters, and ``opposite_lane`` where it is an oncoming one
+    (:func:`dcpp_sumo.dcpp.oncoming.is_oncoming`)."""
+    cache: dict[str, frozenset[str]] = {}
     params = set(scenario.odd.parameters)
-    route_edges = set(route)
+    against = oncoming.lane_test(segment_map)
 
-    def label(lane: str) -> str:
+    def label(lane: str, pos: float, yaw: float) -> str:
         if lane not in cache:
             seg = segment_map.segments.get(lane)
-            found = set(seg.attributes & params) if seg is not None else set()
-            opposite = segment_map.opposite.get(lane)
-            if (
-                seg is not None
-                and seg.edge not in route_edges
-                and opposite is not None
-                and segment_map[opposite].edge in route_edges
-            ):
-                found.add("opposite_lane")
-            cache[lane] = "+".join(sorted(found))
-        return cache[lane]
+            cache[lane] = frozenset(seg.attributes & params) if seg is not None else frozenset()
+        found = cache[lane]
+        if against(lane, pos, yaw):
+            found = found | {"opposite_lane"}
+        return "+".join(sorted(found))
 
     return label
 
@@ -112,7 +109,7 @@ def simulate(session: SumoSession, scenario: Scenario, loop: AssistanceLoop, ego
 
     obstacle_edges = sorted({o.edge for o in scenario.obstacles})
     obstacle_lanes = sorted({o.lane for o in scenario.obstacles})
-    label = _parameter_labels(segment_map, scenario, ego.route)
+    label = _parameter_labels(segment_map, scenario)
     ego_id = ego.vid
     next_sample, next_beat, next_status = 0.0, HEARTBEAT_PERIOD, 0.0
     watching = False  # the geometric safety check is on (the ego is assisted)
@@ -229,5 +226,5 @@ def _record_ego(session, ego_id: str, segment_map, phase: Phase, label, now: flo
     rec.trajectory.append((
         round(now, 3), round(cx, 3), round(cy, 3), round(st.yaw, 4), round(st.speed, 3),
         st.lane, round(st.pos, 3), segment, phase.value, phase == Phase.EXECUTING,
-        label(st.lane) if segment else "",
+        label(st.lane, st.pos, st.yaw) if segment else "",
     ))  # fmt: skip
