@@ -63,7 +63,7 @@ def test_a_path_into_the_oncoming_lane_and_back(segment_map):
     y = np.interp(x, [150.0, 162.0, 180.0, 191.6, 240.0], [-1.6, 1.6, 1.6, -1.6, -1.6])
     poses = np.column_stack([x, y, np.arctan2(np.gradient(y), np.gradient(x)), np.ones(len(x))])
     assert set(oncoming_poses(segment_map, poses)) == {"-E0_1"}
-    metres, entries = oncoming_metres(segment_map, poses)
+    metres, entries, _ = oncoming_metres(segment_map, poses)
     assert entries == 1 and metres == pytest.approx(by_hand(poses), abs=1e-6)
     assert 24.0 < metres < 36.0
 

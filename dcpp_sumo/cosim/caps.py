@@ -58,13 +58,14 @@ def oncoming_stretches(poses: np.ndarray, segment_map: SegmentMap, vehicle: Vehi
 
 def speed_caps(poses: np.ndarray, segment_map: SegmentMap, profile: OddProfile, *,
                classes: Mapping[str, str], stretches: Mapping[str, OncomingStretch],
-               obstacles: Sequence[Polygon], vehicle: Vehicle,
-               max_speed: float) -> np.ndarray:  # fmt: skip
+               obstacles: Sequence[Polygon], vehicle: Vehicle, max_speed: float,
+               zones: Sequence[tuple[Polygon, float]] = ()) -> np.ndarray:  # fmt: skip
     """Speed cap [m/s] per pose: the lowest cap of the O+ parameters whose areas it is in
     (``opposite_lane`` on the oncoming ``stretches``), MANOEUVRE_MAX_SPEED up to a vehicle
     length past the last of them and past where its footprint comes within a vehicle length
-    of the ``obstacles``, the lane's speed (at most ``max_speed``, the ego's) after.
-    ``classes``: the profile's classification of the map (segment → ODD class)."""
+    of the ``obstacles``, the lane's speed (at most ``max_speed``, the ego's) after; wherever
+    the centre is in one of the ``zones`` (polygon in net XY, its ``max_speed``), at most
+    that. ``classes``: the profile's classification of the map (segment → ODD class)."""
     caps = np.full(len(poses), MANOEUVRE_MAX_SPEED)
     points = shapely.points(poses[:, :2])
     along = cumulative_length(poses)
@@ -91,6 +92,9 @@ def speed_caps(poses: np.ndarray, segment_map: SegmentMap, profile: OddProfile, 
         free = along > along[np.flatnonzero(special).max()] + vehicle.length
         lanes = np.where(np.isnan(lane_speed), MANOEUVRE_MAX_SPEED, lane_speed)
         caps[free] = np.minimum(lanes[free], max_speed)
+    for polygon, cap in zones:
+        inside = shapely.contains(polygon, points)
+        caps[inside] = np.minimum(caps[inside], cap)
     return caps
 
 

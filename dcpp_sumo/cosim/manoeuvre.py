@@ -107,7 +107,7 @@ class Manoeuvre:
         caps = speed_caps(
             poses, seen.segment_map, seen.profile, classes=seen.classes, stretches=self.oncoming,
             obstacles=[o.footprint() for o in seen.obstacles()], vehicle=self.vehicle,
-            max_speed=self.dynamics.max_speed,
+            max_speed=self.dynamics.max_speed, zones=seen.zone_caps,
         )  # fmt: skip
         end = float(caps[-1]) if end_speed is None else end_speed
         start_speed = self.tracker.speed if self.tracker is not None and self.moved else 0.0

@@ -20,6 +20,7 @@ from dcpp_sumo.cosim import gap
 from dcpp_sumo.cosim.gap import OncomingStretch
 from dcpp_sumo.cosim.session import SumoSession, VehicleState
 from dcpp_sumo.dcpp import odd
+from dcpp_sumo.dcpp.drivable import zone_polygons
 from dcpp_sumo.dcpp.odd import OddProfile
 from dcpp_sumo.dcpp.oncoming import heading_at, turn
 from dcpp_sumo.network.geometry import locate
@@ -77,6 +78,7 @@ class Perception:
     known_classes: dict[str, str] | None = field(default=None, repr=False)
     """The profile's classification of the map when the caller has it (else computed)."""
     _under: tuple[tuple, dict[str, float]] | None = field(default=None, repr=False)
+    _zone_caps: list[tuple[Polygon, float]] | None = field(default=None, repr=False)
 
     def state(self) -> VehicleState:
         return self.session.state(self.vid)
@@ -87,6 +89,14 @@ class Perception:
         if self.known_classes is None:
             self.known_classes = odd.classify(self.segment_map, self.profile)
         return self.known_classes
+
+    @property
+    def zone_caps(self) -> list[tuple[Polygon, float]]:
+        """(polygon in net XY, max_speed [m/s]) of the profile's zones with a speed cap."""
+        if self._zone_caps is None:
+            zones = zone_polygons(self.profile, self.segment_map)
+            self._zone_caps = [(poly, z.max_speed) for z, poly in zones if z.max_speed]
+        return self._zone_caps
 
     def obstacles(self) -> list[VehicleState]:
         """The obstacles still in the network."""

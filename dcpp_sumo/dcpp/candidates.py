@@ -20,7 +20,7 @@ from __future__ import annotations
 import logging
 import math
 import time
-from collections.abc import Iterable
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -28,7 +28,7 @@ import shapely
 from shapely.geometry import LineString, Point, Polygon, box
 from shapely.geometry.base import BaseGeometry
 
-from dcpp_sumo.dcpp import bypass, oncoming, planning, routing
+from dcpp_sumo.dcpp import bypass, modifications, planning, routing
 from dcpp_sumo.dcpp.drivable import (
     DrivableArea,
     Obstacle,
@@ -42,7 +42,7 @@ from dcpp_sumo.dcpp.occupancy import (
     build_occupancy,
     longitudinal_buffer,
 )
-from dcpp_sumo.dcpp.odd import AREA_PARAMETERS, OddProfile
+from dcpp_sumo.dcpp.odd import OddProfile
 from dcpp_sumo.dcpp.planning import PlannedPath, PlannerSettings, Pose, Vehicle, footprints
 from dcpp_sumo.dcpp.routing import OPPOSITE, Location, Route
 from dcpp_sumo.errors import NoCandidates
@@ -54,8 +54,6 @@ log = logging.getLogger(__name__)
 SCHEMA = 1
 SCENE_MARGIN = 15.0
 """The local grid covers start, target and obstacles plus this margin [m]."""
-TOUCH_AREA = 0.01
-"""A footprint overlapping an area by more than this [m²] uses it."""
 
 
 @dataclass(frozen=True)
@@ -91,6 +89,8 @@ class CandidateSet:
     candidates: tuple[Candidate, ...]
     timing_ms: dict[str, float] = field(default_factory=dict)
     seed: int = 0
+    categories: Mapping[str, str] = field(default_factory=dict)
+    """The ODD category each modification the candidates list modifies (the profile's)."""
 
     @property
     def recommended(self) -> Candidate:
@@ -177,8 +177,13 @@ def find_path_candidates(
         for route in fresh:
             tried.add(route.segments)
             path = request.plan(route)
-            if path is not None:
-                found.append(_candidate(area, route, path, vehicle, road_users, scoring))
+            candidate = (
+                None
+                if path is None
+                else _candidate(area, route, path, vehicle, road_users, scoring)
+            )
+            if candidate is not None:
+                found.append(candidate)
         if found or not fresh:
             break
     t3 = time.perf_counter()
@@ -190,9 +195,11 @@ def find_path_candidates(
     found = _distinct_paths(sorted(found, key=lambda c: c.cost))
     ranked = tuple(replace(c, rank=i + 1, recommended=i == 0) for i, c in enumerate(found))
     timing = {"map_update": t1 - t0, "phase1": phase1, "phase2": t3 - t1 - phase1, "total": t3 - t0}
-    return CandidateSet(
-        vehicle, overlay.obstacles, ranked, {k: round(v * 1000, 3) for k, v in timing.items()}, seed
-    )
+    categories = {m.parameter: profile.category(m.parameter) or ""
+                  for c in ranked for m in c.odd_modifications}  # fmt: skip
+    return CandidateSet(vehicle, overlay.obstacles, ranked,
+                        {k: round(v * 1000, 3) for k, v in timing.items()}, seed,
+                        categories)  # fmt: skip
 
 
 SAME_PATH = 0.05
@@ -427,13 +434,14 @@ def _candidate(
     prints = footprints(poses, vehicle)
     ds = steps(poses)
     ds = np.append(ds, 0.0)
-    mods = _modifications(area, route, poses, prints, ds)
+    mods, on = modifications.odd_modifications(area, route, poses, prints, ds)
     obstacles = [o.polygon for o in area.overlay.obstacles] + list(road_users)
-    clearance = (
-        float(shapely.distance(prints, shapely.union_all(obstacles)).min())
-        if obstacles
-        else math.inf
-    )
+    distance = shapely.distance(prints, shapely.union_all(obstacles)) if obstacles else None
+    clearance = float(distance.min()) if distance is not None else math.inf
+    short = modifications.too_close(area.profile, on, distance)
+    if short:
+        log.debug("route %s: %s", "→".join(route.segments), short)
+        return None
     pref = _preference_cost(area, route, poses)
     length = float(ds.sum())
     terms = {
@@ -452,66 +460,6 @@ def _candidate(
         + scoring.w_direction * path.direction_changes
     )
     return Candidate(route, path, mods, terms, round(cost, 4), round(clearance, 3))
-
-
-def _modifications(
-    area: DrivableArea, route: Route, poses: np.ndarray, prints: np.ndarray, ds: np.ndarray
-) -> tuple[routing.OddModification, ...]:
-    """O+ parameters the footprint really uses: metres on each area, crossings of lines."""
-    m = area.segment_map
-    window = box(*shapely.total_bounds(prints))
-    near = [s for s in m.query(window) if area.usable(s.id)]
-    own = [m[s] for s in route.segments]
-    own_union = shapely.union_all([s.polygon for s in own])
-    out = []
-    names = [p for p in AREA_PARAMETERS if area.profile.allows(p)]
-    names += sorted({p for s in near for p in area.params[s.id] if p.startswith("zone:")})
-    for name in names:
-        # where the route's own segments overlap another area, the space counts as theirs
-        mine = [s.polygon for s in own if name in area.params.get(s.id, ())]
-        others = [s.polygon for s in near if name in area.params[s.id]]
-        if not others:
-            continue
-        region = shapely.union_all(
-            [*mine, shapely.difference(shapely.union_all(others), own_union)]
-        )
-        if region.is_empty:
-            continue
-        touched = _touched(prints, region)
-        if touched.any():
-            out.append(routing.OddModification(name, round(float(ds[touched].sum()), 2), 0))
-    centre = LineString(poses[:, :2])
-    solid = [s.left for s in near if s.id in m.left and not m.left[s.id].can_change]
-    crossings = sum(
-        len(getattr(centre.intersection(line), "geoms", [None]))
-        for line in solid
-        if centre.intersects(line)
-    )
-    if crossings:
-        out.append(routing.OddModification("solid_line", 0.0, crossings))
-    metres, entries = oncoming.oncoming_metres(m, poses, near)
-    if entries:
-        out.append(routing.OddModification("opposite_lane", round(metres, 2), entries))
-    return tuple(sorted((_timed(area.profile, mod) for mod in out), key=lambda mod: mod.parameter))
-
-
-def _touched(prints: np.ndarray, region) -> np.ndarray:
-    """Per footprint: it overlaps ``region`` by more than :data:`TOUCH_AREA` [m²]. Only the
-    footprints on the region's edge need the overlap's area."""
-    shapely.prepare(region)
-    touched = shapely.intersects(prints, region)
-    edge = np.flatnonzero(touched & ~shapely.contains_properly(region, prints))
-    if len(edge):
-        touched[edge] = shapely.area(shapely.intersection(prints[edge], region)) > TOUCH_AREA
-    return touched
-
-
-def _timed(profile: OddProfile, mod: routing.OddModification) -> routing.OddModification:
-    """Add the time [s] spent on the parameter at its speed cap."""
-    param = profile.parameters.get(mod.parameter)
-    if param is None or param.max_speed is None or mod.length_m <= 0:
-        return mod
-    return replace(mod, duration_s=round(mod.length_m / param.max_speed, 2))
 
 
 def _preference_cost(area: DrivableArea, route: Route, poses: np.ndarray) -> float:
@@ -555,14 +503,14 @@ def to_json(result: CandidateSet, timings: bool = True) -> dict:
             {"polygon": [[round(x, 3), round(y, 3)] for x, y in o.polygon.exterior.coords]}
             for o in result.obstacles
         ],
-        "candidates": [_candidate_json(c) for c in result.candidates],
+        "candidates": [_candidate_json(c, result.categories) for c in result.candidates],
     }
     if timings:
         data["timing_ms"] = result.timing_ms
     return data
 
 
-def _candidate_json(c: Candidate) -> dict:
+def _candidate_json(c: Candidate, categories: Mapping[str, str]) -> dict:
     return {
         "rank": c.rank,
         "recommended": c.recommended,
@@ -575,6 +523,7 @@ def _candidate_json(c: Candidate) -> dict:
         "odd_modifications": [
             {
                 "parameter": m.parameter,
+                "category": categories.get(m.parameter, ""),
                 "length_m": m.length_m,
                 "count": m.count,
                 "duration_s": m.duration_s,

@@ -127,6 +127,21 @@ class OddProfile:
         """p_k of ``parameter`` (KeyError when O+ does not contain it)."""
         return self.parameters[parameter].preference
 
+    def speed_cap(self, modification: str) -> float | None:
+        """``max_speed`` [m/s] of an O+ parameter or of a zone (``zone:<name>``); None: none."""
+        if modification.startswith("zone:"):
+            zone = next((z for z in self.zones if z.name == modification[5:]), None)
+            return zone.max_speed if zone is not None else None
+        param = self.parameters.get(modification)
+        return param.max_speed if param is not None else None
+
+    def category(self, modification: str) -> str | None:
+        """The ODD category an O+ parameter modifies (a zone: ``zones``); None: unknown."""
+        if modification.startswith("zone:"):
+            return "zones"
+        param = self.parameters.get(modification)
+        return param.category if param is not None else None
+
 
 NOMINAL = OddProfile(name="nominal")
 """The nominal ODD alone: no O+ parameters."""

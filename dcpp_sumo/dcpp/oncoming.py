@@ -112,13 +112,14 @@ def oncoming_poses(segment_map: SegmentMap, poses: np.ndarray,
 
 
 def oncoming_metres(segment_map: SegmentMap, poses: np.ndarray,
-                    segments: Iterable[Segment] | None = None) -> tuple[float, int]:  # fmt: skip
-    """(metres [m], entries) of the path ``poses`` with its centre in an oncoming lane (the
-    metres of the steps that start there; entries: the times it goes in)."""
+                    segments: Iterable[Segment] | None = None
+                    ) -> tuple[float, int, np.ndarray]:  # fmt: skip
+    """(metres [m], entries, per-pose mask) of the path ``poses`` with its centre in an
+    oncoming lane (the metres of the steps that start there; entries: the times it goes in)."""
     masks = oncoming_poses(segment_map, poses, segments)
     if not masks:
-        return 0.0, 0
+        return 0.0, 0, np.zeros(len(poses), dtype=bool)
     on = np.logical_or.reduce(list(masks.values()))
     ds = np.append(steps(poses), 0.0)
     entries = int(np.count_nonzero(on[1:] & ~on[:-1]) + on[0])
-    return float(ds[on].sum()), entries
+    return float(ds[on].sum()), entries, on
