@@ -8,10 +8,12 @@ import json
 
 import numpy as np
 import pytest
+import shapely
 from shapely.geometry import box
 
 from dcpp_sumo.dcpp import candidates, odd
 from dcpp_sumo.dcpp.drivable import Obstacle
+from dcpp_sumo.dcpp.planning import Vehicle, footprints
 from dcpp_sumo.dcpp.routing import Location
 from dcpp_sumo.network.segments import load_segment_map
 from dcpp_sumo.run import folder as runs
@@ -28,10 +30,11 @@ def segment_map():
     return load_segment_map(NETWORKS / "two_way_single" / "net.net.xml")
 
 
-def plan(segment_map, profile: odd.OddProfile) -> candidates.CandidateSet:
+def plan(segment_map, profile: odd.OddProfile, users=()) -> candidates.CandidateSet:
     return candidates.find_path_candidates(
-        segment_map, [PARKED], profile, Location("E0_1", 195.0), Location("E0_1", 240.0)
-    )
+        segment_map, [PARKED], profile, Location("E0_1", 195.0), Location("E0_1", 240.0),
+        road_users=users,
+    )  # fmt: skip
 
 
 def sidewalk_clearance(tmp_path, value: float) -> odd.OddProfile:
@@ -45,16 +48,22 @@ def used(c) -> set[str]:
     return {m.parameter for m in c.odd_modifications}
 
 
-def test_a_path_closer_than_the_lateral_clearance_is_not_offered(tmp_path, segment_map):
-    """Beside the parked car the sidewalk path keeps about 0.35 m: offered when the sidewalk
-    asks for 0.3 m, not when it asks for 0.5 m (urban.toml) or 1 m."""
-    loose = plan(segment_map, sidewalk_clearance(tmp_path, 0.3))
-    on_sidewalk = [c for c in loose.candidates if "sidewalk" in used(c)]
-    assert on_sidewalk and 0.3 <= on_sidewalk[0].min_clearance < 0.5
-    for profile in (odd.load_profile(URBAN), sidewalk_clearance(tmp_path, 1.0)):
-        found = plan(segment_map, profile)
-        assert found.candidates and not [c for c in found.candidates if "sidewalk" in used(c)]
-        assert {"opposite_lane"} in [used(c) for c in found.candidates]
+def test_a_path_closer_than_the_lateral_clearance_to_a_road_user_is_not_offered(
+    tmp_path, segment_map
+):
+    """A person stands just off the sidewalk beside the parked car: the sidewalk path passes
+    it at about 0.6 m. Offered when the sidewalk asks for 0.5 m (urban.toml), not for 1 m;
+    with nobody there, offered for 1 m too (the parked car it bypasses is no road user)."""
+    person = box(213.0, -5.9, 214.0, -5.5)
+    strict = sidewalk_clearance(tmp_path, 1.0)
+    urban = plan(segment_map, odd.load_profile(URBAN), [person])
+    on_sidewalk = [c for c in urban.candidates if "sidewalk" in used(c)]
+    assert on_sidewalk
+    prints = footprints(on_sidewalk[0].path.poses, Vehicle())
+    assert 0.5 <= shapely.distance(prints, person).min() < 1.0
+    found = plan(segment_map, strict, [person])
+    assert [used(c) for c in found.candidates] == [{"opposite_lane"}]
+    assert "sidewalk" in set().union(*(used(c) for c in plan(segment_map, strict).candidates))
 
 
 def test_every_modification_names_its_category(segment_map):
@@ -64,7 +73,10 @@ def test_every_modification_names_its_category(segment_map):
     assert mods
     for m in mods:
         assert m["category"] == profile.parameters[m["parameter"]].category
-    assert {m["category"] for m in mods} == {"operational_constraints"}  # opposite_lane
+    assert {m["category"] for m in mods} == {  # the oncoming lane, the sidewalk
+        "operational_constraints",
+        "physical_infrastructure",
+    }
 
 
 ZONE_CAP = 2.0  # [m/s]: below opposite_lane's 5.6 and the manoeuvre's 8.3

@@ -436,9 +436,13 @@ def _candidate(
     ds = np.append(ds, 0.0)
     mods, on = modifications.odd_modifications(area, route, poses, prints, ds)
     obstacles = [o.polygon for o in area.overlay.obstacles] + list(road_users)
-    distance = shapely.distance(prints, shapely.union_all(obstacles)) if obstacles else None
-    clearance = float(distance.min()) if distance is not None else math.inf
-    short = modifications.too_close(area.profile, on, distance)
+    clearance = (
+        float(shapely.distance(prints, shapely.union_all(obstacles)).min())
+        if obstacles
+        else math.inf
+    )
+    users = shapely.distance(prints, shapely.union_all(road_users)) if road_users else None
+    short = modifications.too_close(area.profile, on, users)
     if short:
         log.debug("route %s: %s", "→".join(route.segments), short)
         return None

@@ -68,16 +68,18 @@ def odd_modifications(
 
 def too_close(profile: OddProfile, on: Mapping[str, np.ndarray],
               distance: np.ndarray | None) -> str:  # fmt: skip
-    """Why a path does not keep an O+ parameter's ``lateral_clearance`` [m] from the obstacles
-    and road users on the poses where it uses it (``on``: parameter → poses; ``distance``: per
-    pose, [m]; None: nobody around); "" when it keeps them all."""
+    """Why a path does not keep an O+ parameter's ``lateral_clearance`` [m] from the road users
+    (pedestrians on a sidewalk, cyclists on a bike lane, standing vehicles: not the obstacles
+    it bypasses) on the poses where it uses it (``on``: parameter → poses; ``distance``: per
+    pose, to the nearest road user [m]; None: nobody around); "" when it keeps them all."""
     if distance is None:
         return ""
     for name, poses in on.items():
         param = profile.parameters.get(name)
         need = param.lateral_clearance if param is not None else None
-        if need and poses.any() and float(distance[poses].min()) < need:
-            return f"{name}: {float(distance[poses].min()):.2f} m from others, needs {need:g} m"
+        near = float(distance[poses].min()) if poses.any() else None
+        if need and near is not None and near < need:
+            return f"{name}: {near:.2f} m from a road user, needs {need:g} m"
     return ""
 
 
