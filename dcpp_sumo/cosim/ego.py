@@ -29,6 +29,7 @@ from dcpp_sumo.network.segments import SegmentMap
 if TYPE_CHECKING:
     import numpy as np
 
+    from dcpp_sumo.cosim.controller import PathTracker
     from dcpp_sumo.dcpp.candidates import Candidate, CandidateSet
     from dcpp_sumo.dcpp.planning import Vehicle
 
@@ -144,9 +145,10 @@ class AutomatedEgo:
     # --- the manoeuvre -----------------------------------------------------------------------
 
     def start(self, candidate: Candidate) -> None:
-        """Begin executing ``candidate`` (a new manoeuvre when it stands where SUMO left it,
-        whose way back leads there): a speed profile from its speed now, capped by the O+
-        parameters it uses, ending at the speed its lane allows."""
+        """Begin executing ``candidate``: a speed profile from its speed now, capped by the O+
+        parameters it uses, ending at the speed its lane allows. The first path starts the
+        manoeuvre; until the vehicle has moved, a new one (a re-plan where it stands) sets the
+        way back anew, after that the manoeuvre goes on along it."""
         m = self.manoeuvre
         if m is None or not m.moved:
             origin = self.seen.route_lane(self.state())
@@ -157,7 +159,7 @@ class AutomatedEgo:
         self._driven(m.follow(candidate.path.poses))
         m.chosen = candidate
 
-    def _driven(self, tracker) -> None:
+    def _driven(self, tracker: PathTracker) -> None:
         self.profiles.append((tracker.poses, tracker.speeds))
 
     def drive(self) -> Drive:
