@@ -49,6 +49,9 @@ MAX_EMPIRICAL_BYTES = 8 * 1024 * 1024
 """Largest empirical response-time file read [bytes] (about a million values)."""
 REQUEST_NUMBER = "request_number"
 """Key the operator adds to a policy's params: 1 for the first request of a case, 2, ..."""
+MAX_SIGMA = 5.0
+"""The largest lognormal ``sigma``: its 99.9th percentile is already 5 million times the
+median (a larger one overflows a float)."""
 NOT_YET = {"human": "a console can join later behind the same interface"}
 """Policy names that are reserved but not implemented, with the reason."""
 
@@ -320,13 +323,14 @@ def _check_keys(table: Mapping[str, Any], valid: tuple[str, ...], where: str = "
     validate.check_keys(table, valid, None, f"{PREFIX}.{where}" if where else PREFIX)
 
 
-def _number(table: Mapping[str, Any], key: str, where: str, *, positive: bool = False) -> float:
-    """``table[key]`` as a number >= 0 (> 0 with ``positive``); ``where`` is the table's full
-    key path (``operator.response_time``)."""
+def _number(table: Mapping[str, Any], key: str, where: str, *, positive: bool = False,
+            at_most: float | None = None) -> float:  # fmt: skip
+    """``table[key]`` as a number >= 0 (> 0 with ``positive``, <= ``at_most`` when given);
+    ``where`` is the table's full key path (``operator.response_time``)."""
     full = f"{where}.{key}" if where else key
     if key not in table:
         raise validate.fail(None, full, "missing")
-    return validate.number(table[key], None, full, positive=positive)
+    return validate.number(table[key], None, full, positive=positive, at_most=at_most)
 
 
 def _fixed(table: Mapping[str, Any], base_dir: Path, where: str) -> Fixed:
@@ -334,7 +338,8 @@ def _fixed(table: Mapping[str, Any], base_dir: Path, where: str) -> Fixed:
 
 
 def _lognormal(table: Mapping[str, Any], base_dir: Path, where: str) -> LogNormal:
-    return LogNormal(_number(table, "median", where, positive=True), _number(table, "sigma", where))
+    median = _number(table, "median", where, positive=True)
+    return LogNormal(median, _number(table, "sigma", where, at_most=MAX_SIGMA))
 
 
 def _empirical(table: Mapping[str, Any], base_dir: Path, where: str) -> Empirical:

@@ -25,6 +25,9 @@ the same scenario and seed give the same obstacles in every strategy). Pure: no 
 
 from __future__ import annotations
 
+import bisect
+import heapq
+import re
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -47,6 +50,11 @@ DIST_HINT = "a table with dist = fixed, lognormal or empirical"
 MAX_OPERATORS = 1000
 MAX_RATE_PER_H = 10_000.0
 """More new obstacles per hour than this is a typo, not a study."""
+MAX_ARRIVALS = 250_000
+"""The most obstacles a process may be expected to bring into one run (``rate_per_h`` ×
+``simulation.end`` / 3600): a day at :data:`MAX_RATE_PER_H`."""
+RESERVED_ID = re.compile(r"proc\d+_\d+")
+"""The ids of the obstacles of processes (``proc<i>_<n>``): no other vehicle may have one."""
 PROCESS_SEED_OFFSET = 7919
 """Obstacle processes draw from ``seed + this × (index + 1)`` (independent of demand's seed)."""
 
@@ -197,6 +205,8 @@ def _where(value: Any, net: NetRecord, source: str, key: str) -> str | tuple[str
     if isinstance(value, str):
         return validate.choice(value, WHERE, source, key, "placement rule")
     lanes = validate.names(value, source, key, what="lane id")
+    if not lanes:
+        raise validate.fail(source, key, "empty (list lane ids, or name a placement rule)")
     missing = [lane for lane in lanes if lane not in net.lanes]
     if missing:
         raise validate.fail(source, key, f"lanes not in {net.path}: {missing}")
@@ -251,6 +261,39 @@ def read_link(data: Mapping[str, Any], base: Path, source: str) -> LinkSpec:
 # --- obstacles over the day ------------------------------------------------------------------
 
 
+def check_process(process: ObstacleProcess, index: int, net: NetRecord, vclass: str,
+                  end: float, source: str) -> None:  # fmt: skip
+    """Refuse a process that would bring more than :data:`MAX_ARRIVALS` obstacles into a run
+    of ``end`` [s], or that has no lane to put one on (InputError naming its key)."""
+    from dcpp_sumo.study.placement import APPROACH, qualifying_lanes
+
+    key = f"obstacle_process[{index}]"
+    expected = process.rate_per_h * end / 3600.0
+    if expected > MAX_ARRIVALS:
+        reason = (f"{process.rate_per_h:g} per hour over simulation.end = {end:g} s is "
+                  f"{expected:.3g} obstacles, more than {MAX_ARRIVALS} (a day at "
+                  f"{MAX_RATE_PER_H:g} per hour)")  # fmt: skip
+        raise validate.fail(source, f"{key}.rate_per_h", reason)
+    if qualifying_lanes(net, vclass, process.where, process.length):
+        return
+    where = process.where if isinstance(process.where, str) else "the listed lanes"
+    if qualifying_lanes(net, vclass, process.where, 0.0):
+        reason = (
+            f"{process.length:g} m: no lane of {net.path} ({where}) is "
+            f"{process.length + APPROACH:g} m long (the obstacle and {APPROACH:g} m)"
+        )
+        raise validate.fail(source, f"{key}.length", reason)  # fmt: skip
+    reason = (f"no lane of {net.path} qualifies ({where}: a lane vehicle class {vclass} may "
+              "use, on a normal edge, with no nominal way past, with an upstream and a "
+              "downstream edge)")  # fmt: skip
+    raise validate.fail(source, f"{key}.where", reason)
+
+
+def reserved_id(name: str) -> bool:
+    """Whether ``name`` has the form of a process obstacle's id (``proc<i>_<n>``)."""
+    return RESERVED_ID.fullmatch(name) is not None
+
+
 @dataclass(frozen=True)
 class ProcessObstacle:
     """One obstacle a process puts on ``lane`` (front at ``pos`` [m]) from ``begin`` for
@@ -280,7 +323,10 @@ def obstacle_events(
     each on a lane drawn uniformly from the qualifying ones where no other obstacle stands
     during its time (``occupied``: lane → (begin, end) [s] of the obstacles there already, the
     listed ones and other processes'; the new ones are added to it); skipped when every lane
-    is taken. Ids ``proc<index>_<n>``."""
+    is taken. Ids ``proc<index>_<n>``.
+
+    Linear in the arrivals: O(n log lanes), plus the obstacles of ``occupied`` that begin
+    while a new one would stand (:class:`_FreeLanes`)."""
     from dcpp_sumo.study.placement import qualifying_lanes
 
     lanes = sorted(qualifying_lanes(net, vclass, process.where, process.length),
@@ -289,6 +335,7 @@ def obstacle_events(
         return []
     rng = np.random.default_rng(seed + PROCESS_SEED_OFFSET * (index + 1))
     occupied = {} if occupied is None else occupied
+    free = _FreeLanes([p.lane for p in lanes], occupied)
     out: list[ProcessObstacle] = []
     t = 0.0
     while True:
@@ -297,14 +344,96 @@ def obstacle_events(
             return out
         duration = max(float(process.duration.sample(rng)), 1.0)
         stop = t + duration
-        free = [p for p in lanes
-                if all(b <= t or a >= stop for a, b in occupied.get(p.lane, ()))]  # fmt: skip
-        if not free:
+        count = free.count(t, stop)
+        if not count:
             continue
-        place = free[int(rng.integers(len(free)))]
+        place = lanes[free.pick(int(rng.integers(count)), t, stop)]
         occupied.setdefault(place.lane, []).append((t, stop))
         name = f"proc{index}_{len(out)}"
         if name in taken:
             raise ValueError(f"obstacle id {name} is taken")
         out.append(ProcessObstacle(name, place.lane, place.pos, round(t, 1), round(duration, 1),
                                    process.length, process.width, process.kind))  # fmt: skip
+
+
+class _FreeLanes:
+    """Which of ``lanes`` (sorted) are free for an obstacle standing over [t, stop) [s], for
+    arrival times ``t`` that never decrease: a lane is taken while an obstacle stands there
+    (one of ``occupied`` at the start, or one placed since with :meth:`pick`) or when one of
+    ``occupied`` begins before ``stop``. A Fenwick tree counts the lanes free at ``t`` (so the
+    k-th free lane is found in O(log lanes)); the obstacles of ``occupied`` beginning in
+    (t, stop) are taken out of it for the one query."""
+
+    def __init__(self, lanes: Sequence[str], occupied: Mapping[str, Sequence[tuple]]) -> None:
+        index = {lane: i for i, lane in enumerate(lanes)}
+        self._later = sorted((a, b, index[lane]) for lane in lanes
+                             for a, b in occupied.get(lane, ()))  # fmt: skip
+        self._starts = [a for a, _, _ in self._later]
+        self._next = 0  # the first of _later not yet begun
+        self._standing: list[tuple[float, int]] = []  # heap of (until, lane)
+        self._busy = [0] * len(lanes)
+        self._tree = [0] * (len(lanes) + 1)
+        for i in range(len(lanes)):
+            self._add(i, 1)
+
+    def _add(self, i: int, delta: int) -> None:
+        i += 1
+        while i < len(self._tree):
+            self._tree[i] += delta
+            i += i & -i
+
+    def _take(self, i: int) -> None:
+        self._busy[i] += 1
+        if self._busy[i] == 1:
+            self._add(i, -1)
+
+    def _release(self, i: int) -> None:
+        self._busy[i] -= 1
+        if self._busy[i] == 0:
+            self._add(i, 1)
+
+    def _advance(self, t: float) -> None:
+        while self._standing and self._standing[0][0] <= t:
+            self._release(heapq.heappop(self._standing)[1])
+        while self._next < len(self._later) and self._starts[self._next] <= t:
+            _, b, i = self._later[self._next]
+            self._next += 1
+            if b > t:
+                self._take(i)
+                heapq.heappush(self._standing, (b, i))
+
+    def _beginning(self, stop: float) -> set[int]:
+        """The free lanes where an obstacle of ``occupied`` begins before ``stop``."""
+        last = bisect.bisect_left(self._starts, stop, lo=self._next)
+        return {i for _, _, i in self._later[self._next : last] if not self._busy[i]}
+
+    def count(self, t: float, stop: float) -> int:
+        """How many lanes are free over [t, stop)."""
+        self._advance(t)
+        return self._free_total() - len(self._beginning(stop))
+
+    def _free_total(self) -> int:
+        total, i = 0, len(self._tree) - 1
+        while i > 0:
+            total += self._tree[i]
+            i -= i & -i
+        return total
+
+    def pick(self, k: int, t: float, stop: float) -> int:
+        """The ``k``-th (from 0) lane free over [t, stop), in the order of the lanes; it is
+        taken until ``stop``."""
+        self._advance(t)
+        later = self._beginning(stop)
+        for i in later:
+            self._add(i, -1)
+        pos, step = 0, 1 << (len(self._tree) - 1).bit_length()
+        while step:
+            nxt = pos + step
+            if nxt < len(self._tree) and self._tree[nxt] <= k:
+                pos, k = nxt, k - self._tree[nxt]
+            step >>= 1
+        for i in later:
+            self._add(i, 1)
+        self._take(pos)
+        heapq.heappush(self._standing, (stop, pos))
+        return pos

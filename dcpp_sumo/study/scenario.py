@@ -68,6 +68,10 @@ DEPART_LANES = ("best", "first", "free", "random", "allowed")
 DEFAULT_LOGNORMAL = ro.LogNormal(median=8.0, sigma=0.5)
 """``operator.response_time`` when the scenario gives none [s]."""
 DEFAULT_POLICY = "recommended"
+MIN_STEP = 0.001
+"""The shortest ``simulation.step_length`` [s]: SUMO counts time in milliseconds."""
+MAX_TRIPS = 1_000_000
+"""The most random trips a scenario may ask for (``(end - begin) / period``)."""
 
 _TOP_KEYS = {
     "name",
@@ -250,7 +254,7 @@ class Scenario:
             listed = tuple(o for o in obstacles if o.process is None)
             obstacles = listed + _process_obstacles(
                 self.fleet, _cached_net(self.network.net), self.odd.vehicle_class,
-                sim, [EGO_SUMO_ID, self.ego.id, *(o.id for o in listed)], listed,
+                sim, self.ego, listed, str(self.source),
             )  # fmt: skip
         if strategies is not None:
             names = [strategies] if isinstance(strategies, str) else list(strategies)
@@ -506,6 +510,11 @@ def _random_trips(value: Any, end: float, source: str) -> RandomTrips:
         raise validate.fail(
             source, f"{key}.end", f"must be > begin ({trips.begin:g} s), got {trips.end:g}"
         )
+    if trips.period < MIN_STEP or (trips.end - trips.begin) / trips.period > MAX_TRIPS:
+        reason = (f"{trips.period:g} s from {trips.begin:g} to {trips.end:g} s is "
+                  f"{(trips.end - trips.begin) / trips.period:.3g} trips (at most {MAX_TRIPS}, "
+                  f"a period of at least {MIN_STEP:g} s)")  # fmt: skip
+        raise validate.fail(source, f"{key}.period", reason)
     return trips
 
 
@@ -706,11 +715,22 @@ def _obstacles(
 
 
 def _process_obstacles(setup: fleet.FleetSetup, net: NetRecord, vclass: str,
-                       simulation: SimulationSpec, taken: Sequence[str],
-                       listed: Sequence[ObstacleSpec]) -> tuple[ObstacleSpec, ...]:  # fmt: skip
+                       simulation: SimulationSpec, ego: EgoSpec,
+                       listed: Sequence[ObstacleSpec],
+                       source: str) -> tuple[ObstacleSpec, ...]:  # fmt: skip
     """The obstacles the ``[[obstacle_process]]`` tables put into a run (seeded with the
     simulation's seed), never on a lane while another obstacle stands there (the ``listed``
-    ones, or another process's)."""
+    ones, or another process's). Their ids ``proc<i>_<n>`` are nobody else's."""
+    if not setup.processes:
+        return ()
+    named = [("ego.id", ego.id), *((f"obstacle[{i}].id", o.id) for i, o in enumerate(listed))]
+    for key, name in named:
+        if fleet.reserved_id(name):
+            reason = f"{name!r} is reserved for the obstacles of [[obstacle_process]] (proc<i>_<n>)"
+            raise validate.fail(source, key, reason)
+    for i, process in enumerate(setup.processes):
+        fleet.check_process(process, i, net, vclass, simulation.end, source)
+    taken = [EGO_SUMO_ID, ego.id, *(o.id for o in listed)]
     occupied: dict[str, list[tuple[float, float]]] = {}
     for o in listed:
         until = simulation.end if o.duration == UNTIL_END else o.begin + o.duration
@@ -773,11 +793,18 @@ def _operator(data: Mapping[str, Any], base: Path, source: str) -> OperatorSpec:
 def _simulation(data: Mapping[str, Any], source: str) -> SimulationSpec:
     table = validate.section(data, "simulation", _SIMULATION_KEYS, source)
     end = validate.required(table, "end", source, "simulation", "required: the end time [s]")
+    end = validate.number(end, source, "simulation.end", positive=True)
+    step = validate.number(table.get("step_length", 0.1), source, "simulation.step_length",
+                           positive=True)  # fmt: skip
+    if step < MIN_STEP:
+        reason = f"must be >= {MIN_STEP:g} s (SUMO counts milliseconds), got {step:g}"
+        raise validate.fail(source, "simulation.step_length", reason)
+    if step > end:
+        reason = f"must be <= simulation.end ({end:g} s), got {step:g}"
+        raise validate.fail(source, "simulation.step_length", reason)
     return SimulationSpec(
-        end=validate.number(end, source, "simulation.end", positive=True),
-        step_length=validate.number(
-            table.get("step_length", 0.1), source, "simulation.step_length", positive=True
-        ),
+        end=end,
+        step_length=step,
         seed=_seed(table.get("seed", 42), source, "simulation.seed"),
         strategies=_strategies(
             table.get("strategies", list(registry.defaults())), source, "simulation.strategies"
@@ -808,7 +835,6 @@ def parse_scenario(data: Mapping[str, Any], source: str | Path) -> Scenario:
     ego = _ego(data, net, profile.vehicle_class, end, src)
     listed = _obstacles(data, net, ego, end, src)
     setup = fleet.read_setup(data, base, net, src)
-    taken = [EGO_SUMO_ID, ego.id, *(o.id for o in listed)]
     return Scenario(
         source=path,
         name=validate.string(data.get("name", path.stem), src, "name"),
@@ -817,7 +843,7 @@ def parse_scenario(data: Mapping[str, Any], source: str | Path) -> Scenario:
         demand=_demand(data, base, end, src),
         ego=ego,
         obstacles=listed
-        + _process_obstacles(setup, net, profile.vehicle_class, simulation, taken, listed),
+        + _process_obstacles(setup, net, profile.vehicle_class, simulation, ego, listed, src),
         assistance=_assistance(data, src),
         odd=profile,
         operator=_operator(data, base, src),
