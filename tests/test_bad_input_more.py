@@ -6,13 +6,19 @@ from the runs."""
 from __future__ import annotations
 
 import itertools
+import json
+import os
+import shutil
+import subprocess
+import sys
 from collections import defaultdict
 from pathlib import Path
 
+import pandas as pd
 import pytest
 
 from dcpp_sumo.study import scenario as sc
-from tests.test_bad_input import REPO, assert_bad_input, scenario_file
+from tests.test_bad_input import REPO, assert_bad_input, one_line, scenario_file
 
 FLEET = REPO / "scenarios" / "grid_town_fleet.toml"
 
@@ -136,3 +142,146 @@ def test_process_matching_no_lane(capsys, tmp_path, where, length, key, reason):
 def test_simulation_times(capsys, tmp_path, edit, key, reason):
     edits = [edit, ("depart = 60.0", "depart = 0.0")]  # the ego departs before the end
     bad_run(capsys, tmp_path, scenario_file(tmp_path, *edits), key, reason)
+
+
+# --- items 13 and 14: report on damaged run folders; markdown without markup from the runs --
+
+STAFFING = """
+name = "staffing_tiny"
+scenario = "{fleet}"
+strategies = ["baseline", "dcpp"]
+[set]
+"simulation.end" = 300.0
+"demand.random_trips.end" = 300.0
+"ego.depart" = 100.0
+"obstacle.begin" = 90.0
+[grid]
+"operators.count" = [1, 2]
+"""
+
+
+@pytest.fixture(scope="module")
+def staffing_sweep(tmp_path_factory):
+    """A real sweep of three runs with a control centre (baseline, dcpp × two staffings)."""
+    from dcpp_sumo.sweep import execute, spec
+
+    base = tmp_path_factory.mktemp("staffing")
+    (base / "staffing.toml").write_text(STAFFING.format(fleet=FLEET))
+    folder = base / "sweep"
+    execute.run_sweep(spec.load_sweep(base / "staffing.toml"), folder, workers=1)
+    return folder
+
+
+def damaged(staffing_sweep: Path, tmp_path: Path) -> tuple[Path, str]:
+    """A copy of the sweep and the id of one of its dcpp runs."""
+    folder = tmp_path / "sweep"
+    shutil.copytree(staffing_sweep, folder)
+    table = pd.read_parquet(folder / "runs.parquet")
+    return folder, str(table.loc[table["strategy"] == "dcpp", "run_id"].iloc[0])
+
+
+def edit_summary(folder: Path, run_id: str, key: str, value: str) -> None:
+    """Set ``key`` (``traffic.time_loss_s``) of a run's summary to the JSON text ``value``."""
+    path = folder / "runs" / run_id / "summary.json"
+    section, name = key.split(".")
+    summary = json.loads(path.read_text())
+    summary[section][name] = "@@"
+    path.write_text(json.dumps(summary).replace('"@@"', value))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("key", "value"), [
+    ("traffic.time_loss_s", '"abc"'),
+    ("ego.blocked_s", '"abc"'),
+    ("fleet.operator_utilisation", '"abc"'),
+    ("fleet.p95_wait_s", "NaN"),
+    ("traffic.time_loss_s", "Infinity"),
+    ("traffic.time_loss_s", "1e400"),
+    ("ego.odd_modifications", "[" * 100_000 + "]" * 100_000),
+])  # fmt: skip
+def test_report_skips_a_damaged_summary(capsys, tmp_path, staffing_sweep, key, value):
+    folder, run_id = damaged(staffing_sweep, tmp_path)
+    edit_summary(folder, run_id, key, value)
+    check_skipped(capsys, folder, tmp_path / "report", run_id)
+
+
+@pytest.mark.slow
+def test_report_does_not_read_a_huge_summary(capsys, tmp_path, staffing_sweep):
+    folder, run_id = damaged(staffing_sweep, tmp_path)
+    os.truncate(folder / "runs" / run_id / "summary.json", 2 * 1024**3)  # sparse: no disk used
+    check_skipped(capsys, folder, tmp_path / "report", run_id, "larger than 64 MiB")
+
+
+def report(folder: Path, out: Path) -> tuple[int, str]:
+    """``dcpp-sumo report FOLDER --out OUT`` in a process of its own: exit code, stderr."""
+    argv = [sys.executable, "-m", "dcpp_sumo.cli", "report", str(folder), "--out", str(out)]
+    done = subprocess.run(argv, capture_output=True, text=True, timeout=600)
+    return done.returncode, done.stderr
+
+
+def check_skipped(capsys, folder: Path, out: Path, run_id: str, *parts: str) -> None:
+    """``report``: exit 0, one warning naming the run, the run counted as failed, no figure
+    made of NaN or infinity."""
+    code, err = report(folder, out)
+    assert code == 0, err
+    line = one_line(err)
+    assert run_id in line and "skipped" in line, line
+    for part in parts:
+        assert part in line
+    runs = pd.read_csv(out / "tables" / "runs.csv").set_index("run_id")
+    assert runs.loc[run_id, "status"] == "failed"
+    assert runs.loc[run_id, "error"].startswith("unreadable")
+    text = (out / "report.md").read_text()
+    assert "skipped" not in text or run_id in text
+    assert not {"nan", "inf"} & set(text.replace("|", " ").split())
+
+
+@pytest.mark.slow
+def test_report_skips_runs_with_text_as_staffing(capsys, tmp_path, staffing_sweep):
+    folder, _ = damaged(staffing_sweep, tmp_path)
+    table = pd.read_parquet(folder / "runs.parquet")
+    table["operators.count"] = table["operators.count"].astype(str).replace("2", "two")
+    table.to_parquet(folder / "runs.parquet")
+    code, err = report(folder, tmp_path / "report")
+    lines = err.strip().splitlines()
+    assert code == 2 and "Traceback" not in err
+    assert len(lines) == 1 + table["run_id"].nunique()  # a warning per run, then the error
+    assert all("operators.count: expected an integer" in line for line in lines[:-1])
+    assert "no readable run" in lines[-1] and not (tmp_path / "report").exists()
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("axis", ["a/b", "a\x00b", "x" * 300])
+def test_report_refuses_axis_names_that_are_no_keys(capsys, tmp_path, staffing_sweep, axis):
+    folder, _ = damaged(staffing_sweep, tmp_path)
+    table = pd.read_parquet(folder / "runs.parquet")
+    table.rename(columns={"operators.count": axis}).to_parquet(folder / "runs.parquet")
+    info = json.loads((folder / "sweep.json").read_text())
+    info["axes"] = {axis: info["axes"]["operators.count"]}
+    (folder / "sweep.json").write_text(json.dumps(info))
+    argv = ["report", folder, "--out", tmp_path / "report"]
+    assert_bad_input(capsys, tmp_path, argv, folder / "sweep.json", "axes", "not a scenario key")
+
+
+@pytest.mark.slow
+def test_markdown_carries_no_markup_from_sweep_values(capsys, tmp_path, staffing_sweep):
+    folder, _ = damaged(staffing_sweep, tmp_path)
+    script = "<script>alert(1)</script>"
+    table = pd.read_parquet(folder / "runs.parquet")
+    table.insert(3, "odd.profile", f"/profiles/{script}|*x*.toml")  # a strange file name
+    table.to_parquet(folder / "runs.parquet")
+    info = json.loads((folder / "sweep.json").read_text())
+    info["axes"]["odd.profile"] = [f"/profiles/{script}|*x*.toml"]
+    (folder / "sweep.json").write_text(json.dumps(info))
+    out = tmp_path / "report"
+    assert report(folder, out)[0] == 0
+    pages = [out / "report.md", *sorted((out / "cases").glob("*.md"))]
+    assert len(pages) == 3
+    for page in pages:
+        text = page.read_text()
+        assert "<" not in text.replace("\\<", ""), page  # every < escaped
+        assert "\\<script\\>alert(1)\\</script\\>" in text, page  # shown as text
+    headline = (out / "report.md").read_text().split("\n\n")[1]
+    assert "odd.profile = /profiles/\\<script\\>" in headline
+    html = (out / "report.html").read_text()
+    assert "<script" not in html and "&lt;script&gt;" in html

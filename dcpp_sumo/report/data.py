@@ -11,9 +11,13 @@ from __future__ import annotations
 
 import json
 import logging
+import math
+import os
+import re
+import stat
 import xml.etree.ElementTree as ET
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -21,6 +25,7 @@ import numpy as np
 import pandas as pd
 import pyarrow as pa
 
+from dcpp_sumo import fileio, validate
 from dcpp_sumo.errors import InputError, located
 from dcpp_sumo.ids import DEFAULT_EGO_ID
 from dcpp_sumo.report import exposure
@@ -31,7 +36,7 @@ log = logging.getLogger(__name__)
 EGO_ID = DEFAULT_EGO_ID
 """The default ego id; a run's own is ``runs.ego_id(folder)`` (its manifest)."""
 READ_ERRORS = (ValueError, TypeError, KeyError, AttributeError, IndexError, OSError,
-               ET.ParseError, pa.ArrowException)  # fmt: skip
+               RecursionError, ET.ParseError, pa.ArrowException)  # fmt: skip
 """What reading a corrupt run folder raises (InputError is a ValueError): the run is skipped."""
 TTC_THRESHOLD = 3.0
 """SSM conflicts with a minimum time to collision below this [s] count."""
@@ -39,6 +44,75 @@ NEAR_WINDOW = 30.0
 """Conflicts count when their minimum TTC falls within the blockage ± this [s]."""
 SWEEP_FILE, SWEEP_TABLE, SWEEP_RUNS = "sweep.json", "runs.parquet", "runs"
 WAIT_COLUMNS = ["run_id", "wait_s", "complete"]
+MAX_JSON_BYTES = 64 * 1024 * 1024
+"""The largest JSON file of a run folder the report reads (a summary, a manifest, a candidates
+round, ``paired.json``, ``sweep.json``)."""
+MAX_TABLE_BYTES = 4 * 1024**3
+"""The largest table file of a run the report reads (tripinfo, trajectory, requests, SSM)."""
+AXIS_NAME = re.compile(r"[A-Za-z0-9_]+(\.[A-Za-z0-9_]+)+")
+"""What a swept key in ``sweep.json`` looks like: a dotted scenario key (``operators.count``)."""
+MAX_AXIS_NAME = 128
+TEXT_KEYS = frozenset({"fleet.discipline"})
+"""The summary's figures that are text; the others are finite numbers, true/false or null."""
+UNIT_SUFFIXES = ("_s", "_m", "_ms", "_at", "_h")
+
+
+def read_json(path: Path) -> Any:
+    """A JSON file of a run folder: a regular file of at most :data:`MAX_JSON_BYTES`, valid
+    JSON not nested too deeply; InputError naming the file otherwise."""
+    data = fileio.read_input_bytes(path, MAX_JSON_BYTES)
+    try:
+        return json.loads(data)
+    except RecursionError as exc:
+        raise InputError(located(path, None, "nested too deeply")) from exc
+    except ValueError as exc:  # JSONDecodeError, UnicodeDecodeError
+        raise InputError(located(path, None, f"not valid JSON ({exc})")) from exc
+
+
+def _bounded(path: Path, limit: int = MAX_TABLE_BYTES) -> Path:
+    """``path`` when it is a regular file of at most ``limit`` bytes (else InputError)."""
+    info = os.stat(path)
+    if not stat.S_ISREG(info.st_mode):
+        raise InputError(located(path, None, "not a regular file"))
+    if info.st_size > limit:
+        raise InputError(located(path, None, f"larger than {limit / 1024**2:g} MiB"))
+    return path
+
+
+def _shown(value: Any) -> str:
+    text = repr(value)
+    return text if len(text) <= 40 else text[:37] + "..."
+
+
+def _figure(key: str, value: Any) -> Any:
+    """A figure of a summary (``ego.blocked_s``): a finite number of at most 1e15, true/false
+    or null; text only where :data:`TEXT_KEYS` (or, for the ego, a key without a unit)."""
+    if value is None or isinstance(value, bool):
+        return value
+    if isinstance(value, int | float):
+        if math.isfinite(value) and abs(value) <= validate.MAX_NUMBER:
+            return value
+        raise ValueError(f"summary.json: {key}: not a finite number: {_shown(value)}")
+    textual = key in TEXT_KEYS or (key.startswith("ego.") and not key.endswith(UNIT_SUFFIXES))
+    if isinstance(value, str) and textual and len(value) <= 1000:
+        return value
+    raise ValueError(f"summary.json: {key}: expected a number, got {_shown(value)}")
+
+
+class BadSweptValue(ValueError):
+    """A run's swept value in ``runs.parquet`` cannot be one (the run is skipped)."""
+
+
+def _check_params(ref: RunRef) -> None:
+    """The swept values of a run: no NaN or infinity; ``operators.count`` an integer >= 1."""
+    for key, value in ref.params.items():
+        if isinstance(value, float) and not math.isfinite(value):
+            raise BadSweptValue(f"runs.parquet: {key}: not a finite number: {value!r}")
+        if key == "operators.count" and (
+            isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 1
+        ):
+            reason = f"expected an integer >= 1, got {_shown(value)}"
+            raise BadSweptValue(f"runs.parquet: {key}: {reason}")
 
 
 @dataclass(frozen=True)
@@ -114,9 +188,18 @@ def _discover(folder: Path) -> tuple[str, list[RunRef], list[str]]:
         if not (folder / SWEEP_TABLE).is_file():
             reason = "missing: the sweep is not finished (run it again)"
             raise InputError(located(folder / SWEEP_TABLE, None, reason))
-        table = pd.read_parquet(folder / SWEEP_TABLE)
-        info = runs.read_json(folder / SWEEP_FILE)
-        params = [k for k in ("placement.lane", *info.get("axes", {})) if k in table.columns]
+        table = pd.read_parquet(_bounded(folder / SWEEP_TABLE))
+        info = read_json(folder / SWEEP_FILE)
+        axes = list(info.get("axes", {}))
+        for name in axes:
+            if (
+                not isinstance(name, str)
+                or len(name) > MAX_AXIS_NAME
+                or not AXIS_NAME.fullmatch(name)
+            ):
+                reason = f"{_shown(name)} is not a scenario key (such as operators.count)"
+                raise InputError(located(folder / SWEEP_FILE, "axes", reason))
+        params = [k for k in ("placement.lane", *axes) if k in table.columns]
         refs = [
             RunRef(
                 r["run_id"],
@@ -130,14 +213,14 @@ def _discover(folder: Path) -> tuple[str, list[RunRef], list[str]]:
         ]
         return "sweep", refs, params
     if (folder / runs.PAIRED).is_file():
-        paired = runs.read_json(folder / runs.PAIRED)
+        paired = read_json(folder / runs.PAIRED)
         where = folder / runs.PAIRED
         if not isinstance(paired, dict) or not isinstance(paired.get("strategies"), dict):
             raise InputError(located(where, "strategies", "missing or not a table"))
         refs = [RunRef(s, s, 0, {}, _inside(folder, s, where)) for s in paired["strategies"]]
         return "paired", refs, []
     if runs.is_complete(folder):
-        summary = runs.read_summary(folder)
+        summary = read_json(folder / runs.SUMMARY)
         if not isinstance(summary, dict) or not isinstance(summary.get("strategy"), str):
             reason = "not a run summary (no strategy)"
             raise InputError(located(folder / runs.SUMMARY, None, reason))
@@ -153,9 +236,12 @@ def _discover(folder: Path) -> tuple[str, list[RunRef], list[str]]:
 
 def _simulated(summary: dict, manifest: dict) -> float:
     """The run's simulated time [s]."""
-    return float(
+    value = float(
         summary.get("timing", {}).get("simulated_s") or manifest["scenario"]["simulation"]["end"]
     )
+    if not math.isfinite(value) or not 0 <= value <= validate.MAX_NUMBER:
+        raise ValueError(f"summary.json: timing.simulated_s: not a time: {value!r}")
+    return value
 
 
 def _blockage(summary: dict, manifest: dict) -> tuple[float, float]:
@@ -171,14 +257,18 @@ def _blockage(summary: dict, manifest: dict) -> tuple[float, float]:
 
 def _edge_samples(folder: Path) -> pd.DataFrame:
     path = folder / runs.EDGE_SAMPLES
-    return pd.read_parquet(path) if path.is_file() else pd.DataFrame(columns=["time", "vehicle"])
+    return (
+        pd.read_parquet(_bounded(path))
+        if path.is_file()
+        else pd.DataFrame(columns=["time", "vehicle"])
+    )
 
 
 def _ssm(folder: Path, window: tuple[float, float]) -> tuple[int, int]:
     path = folder / runs.SSM
     if not path.is_file():
         return 0, 0
-    c = runs.read_ssm_conflicts(path)
+    c = runs.read_ssm_conflicts(_bounded(path))
     near = c[
         (c["min_ttc"] < TTC_THRESHOLD)
         & c["min_ttc_time"].between(window[0] - NEAR_WINDOW, window[1] + NEAR_WINDOW)
@@ -190,7 +280,9 @@ def _ssm(folder: Path, window: tuple[float, float]) -> tuple[int, int]:
 
 
 def _run_row(ref: RunRef) -> dict[str, Any]:
-    summary = runs.read_summary(ref.folder)
+    summary = read_json(ref.folder / runs.SUMMARY)
+    if not isinstance(summary, dict):
+        raise ValueError("summary.json: not a table")
     row: dict[str, Any] = {
         "run_id": ref.run_id,
         "strategy": ref.strategy,
@@ -198,24 +290,23 @@ def _run_row(ref: RunRef) -> dict[str, Any]:
         **ref.params,
         "status": summary.get("status"),
         "error": summary.get("error"),
-        "seed": summary.get("seed"),
+        "seed": _figure("seed", summary.get("seed")),
     }
     if summary.get("status") == "failed":
         return row
-    manifest = runs.read_json(ref.folder / runs.MANIFEST)
+    manifest = read_json(ref.folder / runs.MANIFEST)
     window = _blockage(summary, manifest)
     for key, value in summary["ego"].items():
         if key == "odd_modifications":
-            row["odd_parameters"] = "+".join(sorted({m["parameter"] for m in value}))
+            row["odd_parameters"] = "+".join(sorted({str(m["parameter"]) for m in value}))
             for m in value:
-                row[f"odd_m.{m['parameter']}"] = row.get(f"odd_m.{m['parameter']}", 0.0) + (
-                    m["length_m"] or 0.0
-                )
+                length = _figure("ego.odd_modifications.length_m", m["length_m"]) or 0.0
+                row[f"odd_m.{m['parameter']}"] = row.get(f"odd_m.{m['parameter']}", 0.0) + length
         else:
-            row[f"ego.{key}"] = value
-    row.update({f"traffic.{k}": v for k, v in summary["traffic"].items()})
-    row.update({f"fleet.{k}": v for k, v in summary.get("fleet", {}).items()
-                if isinstance(v, int | float | str | None)})  # fmt: skip
+            row[f"ego.{key}"] = _figure(f"ego.{key}", value)
+    row.update({f"traffic.{k}": _figure(f"traffic.{k}", v) for k, v in summary["traffic"].items()})
+    row.update({f"fleet.{k}": _figure(f"fleet.{k}", v) for k, v in summary.get("fleet", {}).items()
+                if not isinstance(v, list | dict)})  # fmt: skip
     samples = _edge_samples(ref.folder)
     inside = samples[samples["time"].between(*window)]
     hours = max(window[1] - window[0], 1.0) / 3600.0
@@ -241,6 +332,7 @@ def _waits(ref: RunRef, row: dict[str, Any]) -> pd.DataFrame | None:
     """The run's request waits (None without a control centre)."""
     if row["status"] == "failed" or not (ref.folder / runs.REQUESTS).is_file():
         return None
+    _bounded(ref.folder / runs.REQUESTS)
     out = request_waits(runs.read_requests(ref.folder), row["simulated_s"])
     out.insert(0, "run_id", ref.run_id)
     return out
@@ -252,13 +344,14 @@ def _readable(ref: RunRef, row: dict[str, Any]) -> pd.DataFrame | None:
     run's tripinfo (None for a failed run)."""
     if row["status"] == "failed":
         return None
-    trips = runs.read_tripinfo(ref.folder / runs.TRIPINFO)
+    trips = runs.read_tripinfo(_bounded(ref.folder / runs.TRIPINFO))
     runs.excluded_ids(ref.folder)
     if (ref.folder / runs.TRAJECTORY).is_file():
+        _bounded(ref.folder / runs.TRAJECTORY)
         runs.read_trajectory(ref.folder)
     for path in (ref.folder / runs.CANDIDATES).glob("round-*.json"):
         int(path.stem.split("-")[1])
-        if not isinstance(json.loads(path.read_text(encoding="utf-8")), dict):
+        if not isinstance(read_json(path), dict):
             raise ValueError(f"{path.name}: not a candidates document")
     return trips
 
@@ -266,6 +359,7 @@ def _readable(ref: RunRef, row: dict[str, Any]) -> pd.DataFrame | None:
 def _read_run(ref: RunRef) -> tuple[dict[str, Any], pd.DataFrame | None, pd.DataFrame | None]:
     """:func:`_run_row`, the run's tripinfo and its request waits; READ_ERRORS when the folder
     is corrupt."""
+    _check_params(ref)
     row = _run_row(ref)
     if not isinstance(row["status"], str):
         raise ValueError(f"summary.json: status: expected a string, got {row['status']!r}")
@@ -338,13 +432,16 @@ def collect(folder: Path, baseline: str = "baseline",
     trips: dict[str, pd.DataFrame | None] = {}
     waits: list[pd.DataFrame] = []
     skipped: dict[str, str] = {}
+    unswept: set[str] = set()
     for rid, ref in unique.items():
         try:
             rows[rid], trips[rid], run_waits = _read_run(ref)
             if run_waits is not None:
                 waits.append(run_waits)
         except READ_ERRORS as exc:
-            plain = isinstance(exc, InputError)
+            if isinstance(exc, BadSweptValue):
+                unswept.add(rid)
+            plain = isinstance(exc, InputError | BadSweptValue)
             skipped[rid] = str(exc) if plain else f"{type(exc).__name__}: {exc}"
             log.warning("%s: skipped, cannot be read: %s", ref.folder, skipped[rid])
     if not rows:
@@ -353,6 +450,9 @@ def collect(folder: Path, baseline: str = "baseline",
     for rid in skipped:
         rows[rid] = {"run_id": rid, "strategy": unique[rid].strategy, "status": "failed",
                      "error": f"unreadable: {skipped[rid]}"}  # fmt: skip
+    # the swept values of a run skipped for them are unknown: they join no case's figures
+    refs = [replace(r, params=dict.fromkeys(r.params)) if r.run_id in unswept else r
+            for r in refs]  # fmt: skip
 
     base_of = {r.combination: r.run_id for r in refs if r.strategy == baseline}
     case_of = _case_numbers(refs, params)

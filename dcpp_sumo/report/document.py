@@ -122,15 +122,26 @@ MD_SPECIAL = re.compile(r"([\\`*_\[\]<>|])")
 """Characters that change the meaning of inline markdown (ids may hold any of them)."""
 
 
-def _md_escape(text: str) -> str:
-    """``text`` with markdown's inline specials backslash-escaped."""
-    return MD_SPECIAL.sub(r"\\\1", text)
+MD_PROSE = re.compile(r"([\\`*\[\]<>|]|(?<![A-Za-z0-9])_|_(?![A-Za-z0-9]))")
+"""The same in prose and headers, but for an underscore inside a word (``p95_wait_s``), which
+CommonMark leaves alone."""
+
+
+def _md_escape(text: object, special: re.Pattern = MD_SPECIAL) -> str:
+    """``text`` on one line with markdown's inline specials backslash-escaped (a value from
+    the runs, ``<script>`` or ``|``, stays text in every markdown viewer)."""
+    return special.sub(r"\\\1", " ".join(str(text).splitlines()))
+
+
+def _md_text(text: object) -> str:
+    """:func:`_md_escape` for prose, titles and headers (:data:`MD_PROSE`)."""
+    return _md_escape(text, MD_PROSE)
 
 
 def _md_table(frame: pd.DataFrame, links: Sequence[tuple[str, str]] = ()) -> str:
     hrefs = dict(links)
     lines = [
-        "| " + " | ".join(str(c) for c in frame.columns) + " |",
+        "| " + " | ".join(_md_text(c) for c in frame.columns) + " |",
         "|" + "---|" * len(frame.columns),
     ]
     for row in frame.to_dict("records"):
@@ -502,14 +513,15 @@ def _write_md(path: Path, title: str, headline: str | Sequence[str],
               sections: Sequence[Section], nav: str = "",
               base: Path | None = None) -> None:  # fmt: skip
     """The markdown: the headline one sentence a line (one paragraph), then the sections."""
-    parts = ([nav, ""] if nav else []) + [f"# {title}", "", *_sentences(headline), ""]
+    sentences = [_md_text(t) for t in _sentences(headline)]
+    parts = ([nav, ""] if nav else []) + [f"# {_md_text(title)}", "", *sentences, ""]
     for s in sections:
-        parts += [f"## {s.title}", ""]
+        parts += [f"## {_md_text(s.title)}", ""]
         if s.text:
-            parts += [s.text, ""]
+            parts += [_md_text(s.text), ""]
         if s.figure is not None:
             link = s.figure.relative_to(base) if base is not None else s.figure.name
-            parts += [f"![{s.title}]({Path(link).as_posix()})", ""]
+            parts += [f"![{_md_text(s.title)}]({Path(link).as_posix()})", ""]
         if s.animation is not None:
             link = s.animation.relative_to(base) if base is not None else s.animation.name
             parts += [f"[The animation]({Path(link).as_posix()})", ""]
