@@ -627,6 +627,7 @@ def special(kind: str, s: str, w: Path, env: dict) -> tuple[int, str]:
         procs = [
             subprocess.Popen(
                 cli("run", s, "--strategy", "baseline", "--out", str(w / n)),
+                stdout=subprocess.DEVNULL,
                 stderr=subprocess.PIPE,
                 text=True,
                 env=env,
@@ -638,6 +639,7 @@ def special(kind: str, s: str, w: Path, env: dict) -> tuple[int, str]:
     (w / "long.toml").write_text(scenario_text(end=1200.0))
     p = subprocess.Popen(
         cli("run", str(w / "long.toml"), "--strategy", "baseline", "--out", str(w / "exp")),
+        stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
         env=env,
         start_new_session=True,
@@ -719,6 +721,8 @@ def main() -> None:
         c = totals.setdefault(r["category"], Counter())
         if "skipped" in r:
             c["skipped"] += 1
+            if args.verbose:
+                print(json.dumps(r))
             continue
         c["tried"] += 1
         c["ok"] += r["problem"] is None and not r["lost_data"] and r["exit"] != 1
