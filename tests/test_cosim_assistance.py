@@ -16,7 +16,7 @@ from dcpp_sumo.cosim.assistance import (
     Handback,
     Mode,
     Phase,
-    Request,
+    RetryScale,
     Situation,
 )
 from dcpp_sumo.errors import NoCandidates
@@ -82,7 +82,7 @@ class FakeVehicle:
     moved: bool = False
     driving: bool = False
     drives: int = 0
-    requests: list = field(default_factory=list)
+    scales: list = field(default_factory=list)
     log: list = field(default_factory=list)
 
     def stopped_behind_obstacle(self):
@@ -94,8 +94,8 @@ class FakeVehicle:
     def reroute(self):
         return False
 
-    def find_candidates(self, request):
-        self.requests.append(request)
+    def find_candidates(self, scale):
+        self.scales.append(scale)
         if self.plans.pop(0) == "none":
             raise NoCandidates("Zero candidates found")
         return FakeSet()
@@ -194,7 +194,7 @@ def test_resolved_case():
     assert vehicle.log[0] == ("start", "a") and vehicle.log[-1][0] == "resume"
     assert operator.resets == 1 and len(loop.rounds) == 1
     assert details(loop, "resumed") == ["rest of the route"]
-    assert vehicle.requests == [Request()]
+    assert vehicle.scales == [RetryScale()]
 
 
 def test_blockage_that_clears_needs_no_assistance():
@@ -249,7 +249,7 @@ def test_invalid_assistance_retries_with_a_changed_request():
     kinds = run(loop, vehicle)
     assert kinds.count("candidates_ready") == 2 and "invalid" in kinds
     assert kinds[-1] == "resumed" and operator.requests == 2
-    assert vehicle.requests[0] != vehicle.requests[1]
+    assert vehicle.scales[0] != vehicle.scales[1]
     assert "changed: k ×1 → ×2" in details(loop, "assistance_requested")[1]
 
 
@@ -279,7 +279,7 @@ def test_a_retry_never_repeats_the_failing_request():
     loop = AssistanceLoop(vehicle, FakeOperator([0]), AssistanceConfig(retry_after=2.0))
     kinds = run(loop, vehicle, until=400.0)
     assert kinds[-1] == "resumed"
-    sent = vehicle.requests
+    sent = vehicle.scales
     assert len(sent) == 13 and all(a != b for a, b in itertools.pairwise(sent))
     assert sent[: len(RETRY_LADDER)] == list(RETRY_LADDER)
     assert sent[len(RETRY_LADDER)] == RETRY_LADDER[0]
@@ -289,8 +289,8 @@ def test_a_retry_never_repeats_the_failing_request():
 
 
 def test_request_changes_read_well():
-    assert Request(k=2).changes(Request()) == "k ×1 → ×2"
-    assert Request().changes(Request()) == "nothing"
+    assert RetryScale(k=2).changes(RetryScale()) == "k ×1 → ×2"
+    assert RetryScale().changes(RetryScale()) == "nothing"
 
 
 def test_gap_check_holding_too_long_is_an_mrm():

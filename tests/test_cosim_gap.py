@@ -13,9 +13,10 @@ from dcpp_sumo.cosim import gap
 from dcpp_sumo.cosim.gap import ONCOMING_MARGIN, OncomingStretch, arrival_time
 from dcpp_sumo.cosim.manoeuvre import Dynamics, Manoeuvre
 from dcpp_sumo.cosim.perception import Perception
-from dcpp_sumo.cosim.session import EGO_ID, VehicleState
+from dcpp_sumo.cosim.session import VehicleState
 from dcpp_sumo.dcpp import odd
 from dcpp_sumo.dcpp.planning import Vehicle
+from dcpp_sumo.ids import DEFAULT_EGO_ID
 from dcpp_sumo.network.segments import load_segment_map
 from tests.conftest import NETWORKS, ROOT
 
@@ -29,10 +30,10 @@ class FakeSession:
         self.others = others
 
     def state(self, vid):
-        return VehicleState(EGO_ID, "E0_1", 242.5, 0.0, 252.3, -1.6, 90.0, 4.6, 1.9)
+        return VehicleState(DEFAULT_EGO_ID, "E0_1", 242.5, 0.0, 252.3, -1.6, 90.0, 4.6, 1.9)
 
     def present(self, vid):
-        return vid == EGO_ID
+        return vid == DEFAULT_EGO_ID
 
     def neighbours(self, around, radius, exclude=()):
         return [v for v, _ in self.others if math.dist(around, (v.x, v.y)) <= radius]
@@ -74,7 +75,7 @@ def segment_map():
 def holds(segment_map, others) -> tuple[str, ...]:
     """Start the bypass and drive its first step: who holds the ego (it stands then)."""
     profile = odd.load_profile(ROOT / "odd_profiles" / "urban.toml")
-    seen = Perception(FakeSession(others), segment_map, profile, EGO_ID, [],
+    seen = Perception(FakeSession(others), segment_map, profile, DEFAULT_EGO_ID, [],
                       route=["Wstub", "E0", "Estub"])  # fmt: skip
     m = Manoeuvre(seen, Vehicle(), Dynamics())
     m.follow(bypass_path())

@@ -11,9 +11,10 @@ import pytest
 
 from dcpp_sumo.cosim.ego import AutomatedEgo
 from dcpp_sumo.cosim.manoeuvre import Manoeuvre
-from dcpp_sumo.cosim.session import EGO_ID, SumoSession, sumo_command
+from dcpp_sumo.cosim.session import SumoSession, sumo_command
 from dcpp_sumo.dcpp import odd
 from dcpp_sumo.dcpp.planning import Vehicle
+from dcpp_sumo.ids import DEFAULT_EGO_ID
 from dcpp_sumo.network.segments import load_segment_map
 from tests.conftest import NETWORKS, ROOT
 
@@ -36,13 +37,13 @@ def handed_back_from(tmp_path, segment_map, x, y, yaw, speed=5.0, steps=200, kee
     command = sumo_command(NET, [], [], seed=1, step_length=0.1, end=60.0, outputs=tmp_path)
     with SumoSession(command) as s:
         s.add_type("av", length=4.6, width=1.9, max_speed=13.9)
-        s.add_vehicle(EGO_ID, ROUTE, depart=0.0, vtype="av")
+        s.add_vehicle(DEFAULT_EGO_ID, ROUTE, depart=0.0, vtype="av")
         s.step()
         ego = AutomatedEgo(s, segment_map, profile, Vehicle(), [], route=ROUTE)
         for i in range(3):  # under remote control, as at the end of a manoeuvre
             d = speed * 0.1 * (i - 2)
-            s.move_centre(EGO_ID, x + d * math.cos(yaw), y + d * math.sin(yaw), yaw, 4.6)
-            s.set_speed(EGO_ID, speed)
+            s.move_centre(DEFAULT_EGO_ID, x + d * math.cos(yaw), y + d * math.sin(yaw), yaw, 4.6)
+            s.set_speed(DEFAULT_EGO_ID, speed)
             s.step()
         ego.manoeuvre = Manoeuvre(ego.seen, Vehicle(), ego.dynamics, moved=True, pose=(x, y, yaw))
         answers = [ego.resume()]
@@ -54,10 +55,10 @@ def handed_back_from(tmp_path, segment_map, x, y, yaw, speed=5.0, steps=200, kee
             if keep:
                 ego.stand()
             s.step()
-            if EGO_ID in s.arrived():
+            if DEFAULT_EGO_ID in s.arrived():
                 arrived = True
                 break
-            st = s.state(EGO_ID)
+            st = s.state(DEFAULT_EGO_ID)
             lanes.append(st.lane)
             headings.append(st.yaw)
     return answers, lanes, headings, arrived
@@ -109,14 +110,14 @@ def test_past_a_car_on_its_own_lane_sumo_drives_it_on(tmp_path, segment_map):
         s.add_vehicle("parked", ["E0", "Estub"], depart=0.0, vtype="car", depart_pos="90",
                       depart_lane="1")  # fmt: skip
         s.park("parked", "E0_1", 100.0, 10_000.0)
-        s.add_vehicle(EGO_ID, ROUTE, depart=0.0, vtype="av")
+        s.add_vehicle(DEFAULT_EGO_ID, ROUTE, depart=0.0, vtype="av")
         for _ in range(50):
             s.step()
         ego = AutomatedEgo(s, segment_map, profile, Vehicle(), ["parked"], route=ROUTE)
         x = 80.0
         while x < 125.0:  # along E0_1 through the parked car's place (SUMO keeps it on E0_1)
-            s.move_centre(EGO_ID, x, -1.6, 0.0, 4.6)
-            s.set_speed(EGO_ID, 5.0)
+            s.move_centre(DEFAULT_EGO_ID, x, -1.6, 0.0, 4.6)
+            s.set_speed(DEFAULT_EGO_ID, 5.0)
             s.step()
             x += 0.5
         ego.manoeuvre = Manoeuvre(ego.seen, Vehicle(), ego.dynamics, moved=True)
@@ -124,7 +125,7 @@ def test_past_a_car_on_its_own_lane_sumo_drives_it_on(tmp_path, segment_map):
         positions, leaders = [], []
         for _ in range(20):
             s.step()
-            positions.append(s.state(EGO_ID).pos)
-            leaders.append(s.leader(EGO_ID, 50.0))
+            positions.append(s.state(DEFAULT_EGO_ID).pos)
+            leaders.append(s.leader(DEFAULT_EGO_ID, 50.0))
     assert all(b > a for a, b in itertools.pairwise(positions))  # forwards
     assert set(leaders) == {None}

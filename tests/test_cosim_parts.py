@@ -14,9 +14,10 @@ from dcpp_sumo.cosim.gap import HOLD_STAND_OFF
 from dcpp_sumo.cosim.holds import FOLLOW_GAP, KEEP_LANE_RADIUS, TrafficHold
 from dcpp_sumo.cosim.manoeuvre import Dynamics, Manoeuvre
 from dcpp_sumo.cosim.perception import Perception
-from dcpp_sumo.cosim.session import EGO_ID, SumoSession, sumo_command
+from dcpp_sumo.cosim.session import SumoSession, sumo_command
 from dcpp_sumo.dcpp import odd
 from dcpp_sumo.dcpp.planning import Vehicle
+from dcpp_sumo.ids import DEFAULT_EGO_ID
 from dcpp_sumo.network.segments import load_segment_map
 from tests.conftest import NETWORKS, ROOT
 
@@ -108,14 +109,14 @@ def test_drivers_near_the_ego_change_no_lane_and_get_their_mode_back(tmp_path, s
     import libsumo
 
     with _session(tmp_path) as s:
-        s.add_vehicle(EGO_ID, ROUTE[1:], depart=0.0, vtype="car", depart_pos="100")
+        s.add_vehicle(DEFAULT_EGO_ID, ROUTE[1:], depart=0.0, vtype="car", depart_pos="100")
         s.add_vehicle("near", ["-E0", "-Wstub"], depart=0.0, vtype="car", depart_pos="180")
         s.add_vehicle("far", ["-E0", "-Wstub"], depart=0.0, vtype="car", depart_pos="100")
         s.step()
         default = libsumo.vehicle.getLaneChangeMode("near")
-        seen = Perception(s, segment_map, profile, EGO_ID, [], ROUTE)
+        seen = Perception(s, segment_map, profile, DEFAULT_EGO_ID, [], ROUTE)
         hold = TrafficHold(seen, Vehicle())
-        ego = s.state(EGO_ID)
+        ego = s.state(DEFAULT_EGO_ID)
         others = seen.others(ego, 100.0)
         dist = {v.id: np.hypot(v.x - ego.x, v.y - ego.y) for v in others}
         assert dist["near"] <= KEEP_LANE_RADIUS < dist["far"]
@@ -124,7 +125,7 @@ def test_drivers_near_the_ego_change_no_lane_and_get_their_mode_back(tmp_path, s
         assert libsumo.vehicle.getLaneChangeMode("far") == default
         for _ in range(100):  # "near" drives off west, the ego east
             s.step()
-        ego = s.state(EGO_ID)
+        ego = s.state(DEFAULT_EGO_ID)
         hold.keep_in_lane(ego, seen.others(ego, 100.0))
         assert libsumo.vehicle.getLaneChangeMode("near") == default
         hold.keep_in_lane(ego, [s.state("far")] if s.present("far") else [])
@@ -141,13 +142,13 @@ def test_the_ego_in_the_oncoming_lane_holds_oncoming_drivers_and_those_behind(
     behind the place the ego started from; released, the oncoming car drives on."""
     poses = shifted(1.6, at=250.0, x0=250.0, x1=292.0)
     with _session(tmp_path) as s:
-        s.add_vehicle(EGO_ID, ROUTE[1:], depart=0.0, vtype="car", depart_pos="243")
+        s.add_vehicle(DEFAULT_EGO_ID, ROUTE[1:], depart=0.0, vtype="car", depart_pos="243")
         s.step()
-        s.set_speed(EGO_ID, 0.0)
-        seen = Perception(s, segment_map, profile, EGO_ID, [], ROUTE)
+        s.set_speed(DEFAULT_EGO_ID, 0.0)
+        seen = Perception(s, segment_map, profile, DEFAULT_EGO_ID, [], ROUTE)
         hold = TrafficHold(seen, Vehicle())
         m = Manoeuvre(seen, Vehicle(), Dynamics())
-        m.origin = seen.route_lane(s.state(EGO_ID))
+        m.origin = seen.route_lane(s.state(DEFAULT_EGO_ID))
         m.behind = hold.way_back(m.origin.segment)
         t = m.follow(poses)
         t.s = float(t.along[np.argmin(np.abs(poses[:, 0] - 270.0))])  # in the oncoming lane

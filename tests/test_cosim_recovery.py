@@ -20,9 +20,10 @@ import shapely
 
 from dcpp_sumo.cosim.assistance import AssistanceConfig, AssistanceLoop
 from dcpp_sumo.cosim.ego import AutomatedEgo
-from dcpp_sumo.cosim.session import EGO_ID, SumoSession, sumo_command
+from dcpp_sumo.cosim.session import SumoSession, sumo_command
 from dcpp_sumo.dcpp import odd
 from dcpp_sumo.dcpp.planning import Vehicle
+from dcpp_sumo.ids import DEFAULT_EGO_ID
 from dcpp_sumo.network.segments import load_segment_map
 from dcpp_sumo.operators.remote_operator import operator_from_config
 from tests.conftest import NETWORKS, ROOT
@@ -78,7 +79,7 @@ def simulate(tmp_path, intruder: str, gap: float, end: float = 240.0, **config) 
         s.add_vehicle("truck", ["E0", "Estub"], depart=0.0, vtype="truck", depart_pos="140",
                       depart_lane="1")  # fmt: skip
         s.park("truck", "E0_1", 150.0, 10_000.0)
-        s.add_vehicle(EGO_ID, ROUTE, depart=5.0, vtype="av")
+        s.add_vehicle(DEFAULT_EGO_ID, ROUTE, depart=5.0, vtype="av")
         s.add_vehicle("follower", ROUTE, depart=12.0, vtype="car")
         ego = AutomatedEgo(s, m, profile, Vehicle(), ["truck"], route=ROUTE[1:], seed=1,
                            accel=ACCEL, decel=DECEL, max_speed=MAX_SPEED)  # fmt: skip
@@ -94,16 +95,16 @@ def simulate(tmp_path, intruder: str, gap: float, end: float = 240.0, **config) 
         while s.time < end - 1e-9 and not out.arrived:
             s.step()
             now = s.time
-            out.arrived = EGO_ID in s.arrived()
-            out.brakes |= set(s.emergency_brakes()) - {EGO_ID, "truck"}
+            out.arrived = DEFAULT_EGO_ID in s.arrived()
+            out.brakes |= set(s.emergency_brakes()) - {DEFAULT_EGO_ID, "truck"}
             if s.collisions():
                 out.sumo_collisions.append(now)
-            if EGO_ID in s.departed():
+            if DEFAULT_EGO_ID in s.departed():
                 ego.restrict_to_nominal()
-            if not s.present(EGO_ID):
+            if not s.present(DEFAULT_EGO_ID):
                 continue
             phase = loop.step(now)
-            st = s.state(EGO_ID)
+            st = s.state(DEFAULT_EGO_ID)
             out.trajectory.append((now, *st.centre, st.yaw, st.speed, st.lane, phase))
             if not added and st.lane == "-E0_1":
                 added, out.entered = True, now
@@ -116,7 +117,7 @@ def simulate(tmp_path, intruder: str, gap: float, end: float = 240.0, **config) 
 
 def _watch(s: SumoSession, ego, out: Outcome) -> None:
     body = ego.footprint()
-    for v in s.neighbours((ego.x, ego.y), 30.0, {EGO_ID}):
+    for v in s.neighbours((ego.x, ego.y), 30.0, {DEFAULT_EGO_ID}):
         out.min_clearance = min(out.min_clearance, body.distance(v.footprint()))
     for vid in ("intruder", "follower"):
         if s.present(vid):

@@ -8,10 +8,11 @@ import numpy as np
 import pytest
 
 from dcpp_sumo.cosim.controller import PathTracker, speed_profile
-from dcpp_sumo.cosim.session import EGO_ID, SumoSession, sumo_command
+from dcpp_sumo.cosim.session import SumoSession, sumo_command
 from dcpp_sumo.dcpp import candidates, odd
 from dcpp_sumo.dcpp.drivable import lane_obstacle
 from dcpp_sumo.dcpp.routing import Location
+from dcpp_sumo.ids import DEFAULT_EGO_ID
 from dcpp_sumo.network.segments import load_segment_map
 from tests.conftest import NETWORKS, ROOT
 
@@ -28,7 +29,7 @@ def session(tmp_path):
             "parked", ["E0", "Estub"], depart=0.0, vtype="av", depart_pos="90", depart_lane="1"
         )
         s.park("parked", "E0_1", 100.0, 1000.0)
-        s.add_vehicle(EGO_ID, ["Wstub", "E0", "Estub"], depart=1.0, vtype="av")
+        s.add_vehicle(DEFAULT_EGO_ID, ["Wstub", "E0", "Estub"], depart=1.0, vtype="av")
         yield s
 
 
@@ -41,10 +42,10 @@ def run_until(session, predicate, limit=120.0):
 
 
 def test_ego_stops_behind_the_parked_car(session):
-    assert run_until(session, lambda: session.present(EGO_ID))
-    session.set_lane_change_param(EGO_ID, "lcOpposite", 0)  # no overtaking on its own
+    assert run_until(session, lambda: session.present(DEFAULT_EGO_ID))
+    session.set_lane_change_param(DEFAULT_EGO_ID, "lcOpposite", 0)  # no overtaking on its own
     run_until(session, lambda: session.time > 60)
-    ego = session.state(EGO_ID)
+    ego = session.state(DEFAULT_EGO_ID)
     assert ego.lane == "E0_1" and ego.speed < 0.1
     assert 95.0 - 3.5 < ego.pos < 95.0  # the parked car's rear is at 95 m
     cx, cy = ego.centre
@@ -52,12 +53,12 @@ def test_ego_stops_behind_the_parked_car(session):
 
 
 def test_drive_the_ego_through_the_oncoming_lane_and_hand_back(session, tmp_path):
-    run_until(session, lambda: session.present(EGO_ID))
-    session.set_lane_change_param(EGO_ID, "lcOpposite", 0)
+    run_until(session, lambda: session.present(DEFAULT_EGO_ID))
+    session.set_lane_change_param(DEFAULT_EGO_ID, "lcOpposite", 0)
     run_until(session, lambda: session.time > 60)
     m = load_segment_map(NET)
     profile = odd.load_profile(ROOT / "odd_profiles" / "urban.toml")
-    ego = session.state(EGO_ID)
+    ego = session.state(DEFAULT_EGO_ID)
     result = candidates.find_path_candidates(
         m,
         [lane_obstacle(m, "E0_1", 100.0, 5.0)],
@@ -71,12 +72,12 @@ def test_drive_the_ego_through_the_oncoming_lane_and_hand_back(session, tmp_path
     lanes = set()
     while not tracker.done and session.time < 200:
         x, y, yaw, _ = tracker.advance(0.1)
-        session.move_centre(EGO_ID, x, y, yaw, 4.6)
+        session.move_centre(DEFAULT_EGO_ID, x, y, yaw, 4.6)
         session.step()
-        lanes.add(session.state(EGO_ID).lane)
+        lanes.add(session.state(DEFAULT_EGO_ID).lane)
         assert session.collisions() == 0
     assert tracker.done
     assert "-E0_1" in lanes  # mapped onto the oncoming lane (keepRoute 6)
-    session.set_route(EGO_ID, ["E0", "Estub"])
-    session.set_speed(EGO_ID, -1)
-    assert run_until(session, lambda: EGO_ID in session.arrived(), limit=260.0)
+    session.set_route(DEFAULT_EGO_ID, ["E0", "Estub"])
+    session.set_speed(DEFAULT_EGO_ID, -1)
+    assert run_until(session, lambda: DEFAULT_EGO_ID in session.arrived(), limit=260.0)

@@ -16,7 +16,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from dcpp_sumo.cosim.session import EGO_ID, SumoSession, sumo_command
+from dcpp_sumo.cosim.session import SumoSession, sumo_command
+from dcpp_sumo.ids import DEFAULT_EGO_ID
 from dcpp_sumo.run import folder as runs
 from dcpp_sumo.run import loop, process, summary
 from dcpp_sumo.study.scenario import load_scenario, parse_scenario
@@ -180,7 +181,7 @@ def test_subscriptions_give_what_the_getters_give(tmp_path):
     seen = {"departed": 0, "arrived": 0, "present": 0}
     with SumoSession(cmd) as s:
         s.add_type("car", length=4.6, width=1.9)
-        s.add_vehicle(EGO_ID, ["Wstub", "E0", "Estub"], depart=1.0, vtype="car")
+        s.add_vehicle(DEFAULT_EGO_ID, ["Wstub", "E0", "Estub"], depart=1.0, vtype="car")
         for i in range(5):
             s.add_vehicle(f"c{i}", ["Wstub", "E0", "Estub"], depart=2.0 + 3 * i, vtype="car")
         while s.time < 80.0:
@@ -190,16 +191,16 @@ def test_subscriptions_give_what_the_getters_give(tmp_path):
             assert s.emergency_brakes() == list(
                 libsumo.simulation.getEmergencyStoppingVehiclesIDList()
             )
-            if EGO_ID in s.departed():
-                s.follow(EGO_ID)
+            if DEFAULT_EGO_ID in s.departed():
+                s.follow(DEFAULT_EGO_ID)
                 seen["departed"] += 1
-            seen["arrived"] += EGO_ID in s.arrived()
-            here = EGO_ID in libsumo.vehicle.getIDList()
-            assert s.present(EGO_ID) == here
-            assert (s.observed(EGO_ID) is not None) == here
+            seen["arrived"] += DEFAULT_EGO_ID in s.arrived()
+            here = DEFAULT_EGO_ID in libsumo.vehicle.getIDList()
+            assert s.present(DEFAULT_EGO_ID) == here
+            assert (s.observed(DEFAULT_EGO_ID) is not None) == here
             if here:
                 seen["present"] += 1
-                assert s.observed(EGO_ID) == s.state(EGO_ID)
+                assert s.observed(DEFAULT_EGO_ID) == s.state(DEFAULT_EGO_ID)
     assert seen["departed"] == seen["arrived"] == 1 and seen["present"] > 100
 
 

@@ -15,7 +15,8 @@ from unittest import mock
 import pytest
 
 from dcpp_sumo.cosim.clearance import merge_contacts
-from dcpp_sumo.cosim.session import EGO_ID, SumoSession, sumo_command
+from dcpp_sumo.cosim.session import SumoSession, sumo_command
+from dcpp_sumo.ids import DEFAULT_EGO_ID
 from dcpp_sumo.network.netconvert import sumo_binary
 from dcpp_sumo.run import folder as runs
 from dcpp_sumo.run import loop, process, setup, summary
@@ -34,15 +35,15 @@ def test_an_overlap_forced_by_move_to_xy_is_one_contact(tmp_path):
         session.add_vehicle("parked", ["E0", "Estub"], 0.0, "car", depart_pos="90",
                             depart_lane="1")  # fmt: skip
         session.park("parked", "E0_1", 100.0, 1000.0)
-        session.add_vehicle(EGO_ID, ["Wstub", "E0", "Estub"], 1.0, "car")
-        while not session.present(EGO_ID):
+        session.add_vehicle(DEFAULT_EGO_ID, ["Wstub", "E0", "Estub"], 1.0, "car")
+        while not session.present(DEFAULT_EGO_ID):
             session.step()
-        session.watch_around(EGO_ID, loop.SAFETY_RADIUS)
+        session.watch_around(DEFAULT_EGO_ID, loop.SAFETY_RADIUS)
         parked = session.state("parked")
         (px, py), yaw = parked.centre, parked.yaw
         for i in range(40):  # clear, then 1 s on top of the parked car, then clear past it
             shift = -30.0 if i < 10 else (1.0 if i < 20 else 15.0)
-            session.move_centre(EGO_ID, px + shift, py, yaw, 4.6)
+            session.move_centre(DEFAULT_EGO_ID, px + shift, py, yaw, 4.6)
             session.step()
             loop.check_clearance(session, session.time, rec)
         rec.clearance.pause()

@@ -3,7 +3,7 @@ r"""The paper's Algorithm 1 as a state machine, advanced once per simulation ste
 It runs "until assistance is no longer needed", from any state::
 
     nominal ──(stopped behind a blocking obstacle for blocked_time)──► blocked
-    blocked ──► requested: FindPathCandidates(request) ──(zero candidates)──► mrm
+    blocked ──► requested: FindPathCandidates(scale) ──(zero candidates)──► mrm
     requested ──► waiting: candidates sent, the operator thinks (simulation time passes)
     waiting ──(reject; past max_rejections: mrm)──► requested (a changed request)
     waiting ──(choice)──► isValid against the state now ──(not valid)──► requested (changed)
@@ -19,8 +19,8 @@ It runs "until assistance is no longer needed", from any state::
     executing ──(the link to the control centre goes down)──► mrm, standing until it is back
     mrm / blocked ──(the obstacle left)──► nominal ("cleared")
 
-Every retry changes the request (:data:`RETRY_LADDER`: more routes, a farther target, a
-larger planner budget, a start after a short reverse), so the identical failing request is
+Every retry changes the :class:`RetryScale` (:data:`RETRY_LADDER`: more routes, a farther target, a
+larger planner budget, a start after a short reverse), so the identical failing search is
 never sent twice in a row; the ``assistance_requested`` event says what changed. While the ego
 is driven (under remote control), drivers who would get in its way are held: oncoming drivers
 who would meet it in their lane stop upstream until it has left, and the drivers behind keep
@@ -77,8 +77,8 @@ class Drive(StrEnum):
 
 
 @dataclass(frozen=True)
-class Request:
-    """What one FindPathCandidates call asks for, relative to the ODD profile.
+class RetryScale:
+    """How far one FindPathCandidates call scales the ODD profile's search (the retry ladder).
 
     ``k`` × the profile's k routes, the target ``target`` × its ``target_distance`` past the
     obstacle, ``budget`` × the sampling planner's iterations (and time cap), and ``reverse``
@@ -90,7 +90,7 @@ class Request:
     budget: int = 1
     reverse: float = 0.0
 
-    def changes(self, before: Request) -> str:
+    def changes(self, before: RetryScale) -> str:
         """What differs from ``before``, e.g. ``"k ×1 → ×2, target ×1 → ×1.5"``."""
         out = []
         for f in fields(self):
@@ -103,15 +103,15 @@ class Request:
         return ", ".join(out) or "nothing"
 
 
-RETRY_LADDER: tuple[Request, ...] = (
-    Request(),
-    Request(k=2),
-    Request(k=2, target=1.5),
-    Request(k=4, target=1.5, budget=4),
-    Request(k=4, target=2.0, budget=4, reverse=3.0),
+RETRY_LADDER: tuple[RetryScale, ...] = (
+    RetryScale(),
+    RetryScale(k=2),
+    RetryScale(k=2, target=1.5),
+    RetryScale(k=4, target=1.5, budget=4),
+    RetryScale(k=4, target=2.0, budget=4, reverse=3.0),
 )
-"""The requests of one case in order: each retry takes the next (after the last, the first
-again), so two requests in a row always differ."""
+"""The scales of one case in order: each retry takes the next (after the last, the first
+again), so two searches in a row always differ."""
 
 
 @dataclass(frozen=True)
@@ -153,7 +153,7 @@ class VehiclePort(Protocol):
 
     def stopped_behind_obstacle(self) -> bool: ...
     def obstacles_gone(self) -> bool: ...  # every obstacle has left the network
-    def find_candidates(self, request: Request) -> Any: ...  # a CandidateSet; NoCandidates
+    def find_candidates(self, scale: RetryScale) -> Any: ...  # a CandidateSet; NoCandidates
     def is_valid(self, candidate: Any) -> bool: ...
     def start(self, candidate: Any) -> None: ...
     def drive(self) -> Drive: ...  # one step of the manoeuvre
@@ -194,7 +194,7 @@ class AssistanceLoop:
     rounds: list[Any] = field(default_factory=list)  # the candidate sets sent, in order
     executed: list[Any] = field(default_factory=list)  # the candidates started, in order
     completed: list[Any] = field(default_factory=list)  # the candidates driven to the end
-    requests: list[Request] = field(default_factory=list)  # every request sent, in order
+    retry_scales: list[RetryScale] = field(default_factory=list)  # every call's scale, in order
     _since: float = 0.0
     _pending: Any = None
     _candidates: Any = None
@@ -247,11 +247,11 @@ class AssistanceLoop:
             self._log(now, EventKind.LINK_RESTORED)
         return False
 
-    # --- requests --------------------------------------------------------------------------
+    # --- retry scales ----------------------------------------------------------------------
 
     @property
-    def request(self) -> Request:
-        """The request the next FindPathCandidates call sends."""
+    def retry_scale(self) -> RetryScale:
+        """The scale the next FindPathCandidates call sends."""
         return RETRY_LADDER[self._attempt % len(RETRY_LADDER)]
 
     def _ask(self, now: float, why: Reason | None = None) -> None:
@@ -260,9 +260,9 @@ class AssistanceLoop:
         if why is None:
             self._log(now, EventKind.ASSISTANCE_REQUESTED)
         else:
-            before = self.request
+            before = self.retry_scale
             self._attempt += 1
-            changed = self.request.changes(before)
+            changed = self.retry_scale.changes(before)
             self._log(now, EventKind.ASSISTANCE_REQUESTED, reason=why, note=changed)
         self._enter(Phase.REQUESTED, now)
 
@@ -289,10 +289,10 @@ class AssistanceLoop:
 
     def _on_requested(self, now: float) -> None:
         self._keep(now)
-        request = self.request
-        self.requests.append(request)
+        scale = self.retry_scale
+        self.retry_scales.append(scale)
         try:
-            self._candidates = self.vehicle.find_candidates(request)
+            self._candidates = self.vehicle.find_candidates(scale)
         except NoCandidates as exc:
             self._no_candidates(now, exc)
             return

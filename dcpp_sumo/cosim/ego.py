@@ -16,14 +16,15 @@ from collections.abc import Sequence
 from typing import TYPE_CHECKING
 
 from dcpp_sumo.cosim import replan
-from dcpp_sumo.cosim.assistance import Drive, Handback, Request, Situation
+from dcpp_sumo.cosim.assistance import Drive, Handback, RetryScale, Situation
 from dcpp_sumo.cosim.handback import HandBack
 from dcpp_sumo.cosim.holds import TrafficHold
 from dcpp_sumo.cosim.manoeuvre import STANDING_STILL, Dynamics, Manoeuvre
 from dcpp_sumo.cosim.perception import Perception, along
-from dcpp_sumo.cosim.session import EGO_ID, SumoSession, VehicleState
+from dcpp_sumo.cosim.session import SumoSession, VehicleState
 from dcpp_sumo.dcpp import odd
 from dcpp_sumo.dcpp.odd import OddProfile
+from dcpp_sumo.ids import DEFAULT_EGO_ID
 from dcpp_sumo.network.segments import SegmentMap
 
 if TYPE_CHECKING:
@@ -62,7 +63,7 @@ class AutomatedEgo:
     def __init__(self, session: SumoSession, segment_map: SegmentMap, profile: OddProfile,
                  vehicle: Vehicle | None, obstacle_ids: Sequence[str], route: Sequence[str] = (),
                  step_length: float = 0.1, accel: float = 2.6, decel: float = 4.5,
-                 max_speed: float = 13.9, seed: int = 1, vid: str = EGO_ID,
+                 max_speed: float = 13.9, seed: int = 1, vid: str = DEFAULT_EGO_ID,
                  known_classes: dict[str, str] | None = None) -> None:  # fmt: skip
         self.session, self.segment_map, self.profile = session, segment_map, profile
         self.vehicle, self.seed, self.vid = vehicle, seed, vid
@@ -134,10 +135,10 @@ class AutomatedEgo:
 
     # --- planning ----------------------------------------------------------------------------
 
-    def find_candidates(self, request: Request | None = None) -> CandidateSet:
+    def find_candidates(self, scale: RetryScale | None = None) -> CandidateSet:
         """:func:`dcpp_sumo.cosim.replan.find_candidates` from where it is now."""
         return replan.find_candidates(self.seen, self.vehicle, self.seed,
-                                      request or Request(), self.moved)  # fmt: skip
+                                      scale or RetryScale(), self.moved)  # fmt: skip
 
     def is_valid(self, candidate: Candidate) -> bool:
         return replan.is_valid(self.seen, self.vehicle, candidate)

@@ -13,7 +13,7 @@ import numpy as np
 import shapely
 from shapely.geometry import Polygon
 
-from dcpp_sumo.cosim.assistance import Request
+from dcpp_sumo.cosim.assistance import RetryScale
 from dcpp_sumo.cosim.perception import PERCEPTION_RADIUS, USER_MARGIN, Perception, footprints
 from dcpp_sumo.cosim.session import VehicleState
 from dcpp_sumo.dcpp.drivable import Obstacle, update_map
@@ -26,12 +26,12 @@ if TYPE_CHECKING:  # imported where used: planning (scipy), routing (networkx), 
     from dcpp_sumo.dcpp.planning import PlannerSettings, Pose, Vehicle
 
 
-def find_candidates(seen: Perception, vehicle: Vehicle, seed: int, request: Request,
+def find_candidates(seen: Perception, vehicle: Vehicle, seed: int, scale: RetryScale,
                     moved: bool) -> CandidateSet:  # fmt: skip
     """FindPathCandidates from the live state (obstacles and road users from libsumo) and
-    the ego's real pose, to ``request.target`` × the profile's target distance past the
-    first obstacle ahead on its route, with ``request.k`` × the profile's routes and
-    ``request.budget`` × the planner's iterations; after reversing ``request.reverse`` m
+    the ego's real pose, to ``scale.target`` × the profile's target distance past the
+    first obstacle ahead on its route, with ``scale.k`` × the profile's routes and
+    ``scale.budget`` × the planner's iterations; after reversing ``scale.reverse`` m
     first where there is room behind and it has not ``moved`` (the candidates' paths then
     begin with it)."""
     from dcpp_sumo.dcpp import candidates, routing
@@ -43,11 +43,11 @@ def find_candidates(seen: Perception, vehicle: Vehicle, seed: int, request: Requ
     start, pose = _plan_start(seen, ego, obstacles)
     users = seen.road_users(ego)
     back = None
-    if request.reverse and not moved:
-        back = _reverse_start(seen, vehicle, ego, start, request.reverse, users)
+    if scale.reverse and not moved:
+        back = _reverse_start(seen, vehicle, ego, start, scale.reverse, users)
     if back is not None:
         prefix, start, pose = back
-    distance = profile.target_distance * request.target
+    distance = profile.target_distance * scale.target
     lanes = routing.straight_ahead(
         m, start.segment, start.pos + PERCEPTION_RADIUS + distance, seen.route
     )
@@ -56,8 +56,8 @@ def find_candidates(seen: Perception, vehicle: Vehicle, seed: int, request: Requ
         target = routing.target_past(m, lanes, lane, front, distance)
         found = candidates.find_path_candidates(
             m, obstacles, profile, start, target, vehicle=vehicle,
-            road_users=users, settings=_settings(request.budget),
-            k=profile.k * request.k, seed=seed, start_pose=pose,
+            road_users=users, settings=_settings(scale.budget),
+            k=profile.k * scale.k, seed=seed, start_pose=pose,
         )  # fmt: skip
     except InputError as exc:  # the start or target is not in the drivable area
         raise NoCandidates(f"Zero candidates found: {exc}") from exc

@@ -18,14 +18,11 @@ from typing import Any
 from shapely.geometry import Polygon
 
 from dcpp_sumo.errors import DcppError
-from dcpp_sumo.ids import DEFAULT_EGO_ID
 
 log = logging.getLogger(__name__)
 
 KEEP_ROUTE_FREE = 6
 """moveToXY keepRoute bits 2 + 4: exact position, mapped onto any lane (sidewalk, bus, parking)."""
-EGO_ID = DEFAULT_EGO_ID
-"""The ego's default SUMO id (``DEFAULT_EGO_ID``; a run uses the scenario's ``ego.id``)."""
 
 
 class SimulationError(DcppError, RuntimeError):

@@ -165,8 +165,8 @@ def find_path_candidates(
     k = profile.k if k is None else k
     start = start_pose or pose_at(segment_map, ego, vehicle)  # the real pose, when known
     goal = pose_at(segment_map, target, vehicle)
-    request = _Request(area, start, goal, vehicle, settings, road_users, resolution,
-                   scoring.clearance_ref)  # fmt: skip
+    context = _PlanningContext(area, start, goal, vehicle, settings, road_users, resolution,
+                               scoring.clearance_ref)  # fmt: skip
     found: list[Candidate] = []
     tried: set[tuple[str, ...]] = set()
     phase1 = 0.0
@@ -177,7 +177,7 @@ def find_path_candidates(
         fresh = [r for r in routes if r.segments not in tried]
         for route in fresh:
             tried.add(route.segments)
-            path = request.plan(route)
+            path = context.plan(route)
             candidate = (
                 None
                 if path is None
@@ -230,8 +230,9 @@ def _scene(start: Pose, goal: Pose, obstacles: Iterable[Obstacle]) -> Polygon:
     return box(min(xs), min(ys), max(xs), max(ys)).buffer(SCENE_MARGIN, join_style="mitre")
 
 
-class _Request:
-    """What every route of one request shares: the poses, the blockers, the lazily built grid.
+class _PlanningContext:
+    """What every route of one FindPathCandidates call shares: the poses, the blockers, the
+    lazily built grid.
 
     Each route is planned as a lane-aligned bypass (:mod:`dcpp_sumo.dcpp.bypass`) first; where none
     fits, through waypoints with analytic Reeds-Shepp curves and RRT* on the occupancy grid.

@@ -9,14 +9,14 @@ import numpy as np
 import pyproj
 
 from dcpp_sumo.errors import InputError
-from dcpp_sumo.network.sumo_reader import Location
+from dcpp_sumo.network.sumo_reader import GeoReference
 
 
 @dataclass(frozen=True)
 class NetProjection:
     """SUMO's convention: net XY = projected XY + ``netOffset``."""
 
-    location: Location
+    location: GeoReference
 
     @cached_property
     def _forward(self) -> pyproj.Transformer:
@@ -45,7 +45,7 @@ class NetProjection:
         return np.column_stack([np.asarray(x) + ox, np.asarray(y) + oy])
 
 
-def projection_of(location: Location, source: str = "") -> NetProjection | None:
+def projection_of(location: GeoReference, source: str = "") -> NetProjection | None:
     """The projection of a net, or None when the net has none (``projParameter="!"``)."""
     if location.proj is None:
         return None

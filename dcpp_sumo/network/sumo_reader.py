@@ -79,12 +79,15 @@ class ConnectionRecord:
 
 
 @dataclass(frozen=True)
-class Location:
+class GeoReference:
     """The net's ``<location>``: offset added to projected coordinates, and the projection."""
 
     net_offset: tuple[float, float] = (0.0, 0.0)
     conv_boundary: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
     proj: str | None = None  # PROJ string; None when the net is not projected
+
+
+Location = GeoReference  # the old name, kept only until network/segments.py follows
 
 
 @dataclass(frozen=True, eq=False)
@@ -101,7 +104,7 @@ class NetRecord:
     """Everything read from one ``.net.xml``."""
 
     path: str
-    location: Location
+    location: GeoReference
     edges: dict[str, EdgeRecord]
     lanes: dict[str, LaneRecord]
     connections: tuple[ConnectionRecord, ...]
@@ -311,14 +314,14 @@ def _lane(elem: ET.Element, edge: ET.Element, edge_types: list[str], path: Path)
     )
 
 
-def _location(root: ET.Element, path: Path) -> Location:
+def _location(root: ET.Element, path: Path) -> GeoReference:
     loc = root.find("location")
     if loc is None:
-        return Location()
+        return GeoReference()
     off = _numbers(loc, "netOffset", "0,0", 2, path)
     conv = _numbers(loc, "convBoundary", "0,0,0,0", 4, path)
     proj = loc.get("projParameter", "!")
-    return Location(net_offset=off, conv_boundary=conv, proj=None if proj == "!" else proj)  # type: ignore[arg-type]
+    return GeoReference(net_offset=off, conv_boundary=conv, proj=None if proj == "!" else proj)  # type: ignore[arg-type]
 
 
 def _lane_types(edge_type: str | None) -> list[str]:
@@ -479,7 +482,7 @@ def _net_of(state: dict, path: str) -> NetRecord:
     offset, boundary, proj = state["location"]
     return NetRecord(
         path=path,
-        location=Location(tuple(offset), tuple(boundary), proj),
+        location=GeoReference(tuple(offset), tuple(boundary), proj),
         edges={e[0]: EdgeRecord(*e) for e in state["edges"]},
         lanes=lanes,
         connections=tuple(ConnectionRecord(*c) for c in state["connections"]),

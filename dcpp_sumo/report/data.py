@@ -22,13 +22,11 @@ import pandas as pd
 import pyarrow as pa
 
 from dcpp_sumo.errors import InputError, located
-from dcpp_sumo.ids import DEFAULT_EGO_ID
 from dcpp_sumo.report import exposure
 from dcpp_sumo.run import folder as runs
 
 log = logging.getLogger(__name__)
 
-EGO_ID = DEFAULT_EGO_ID
 """The default ego id; a run's own is ``runs.ego_id(folder)`` (its manifest)."""
 READ_ERRORS = (ValueError, TypeError, KeyError, AttributeError, IndexError, OSError,
                ET.ParseError, pa.ArrowException)  # fmt: skip

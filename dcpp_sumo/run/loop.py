@@ -14,10 +14,11 @@ from dcpp_sumo.cosim.assistance import AssistanceLoop, Phase
 from dcpp_sumo.cosim.ego import AutomatedEgo
 from dcpp_sumo.cosim.fleet import Fleet
 from dcpp_sumo.cosim.scene import SceneRecorder
-from dcpp_sumo.cosim.session import EGO_ID, SumoSession
+from dcpp_sumo.cosim.session import SumoSession
 from dcpp_sumo.dcpp import oncoming
 from dcpp_sumo.errors import InputError
 from dcpp_sumo.events import Event, EventKind
+from dcpp_sumo.ids import DEFAULT_EGO_ID
 from dcpp_sumo.network.segments import SegmentMap
 from dcpp_sumo.study.scenario import Scenario
 
@@ -229,7 +230,7 @@ def _watch(session: SumoSession, ego_id: str, on: bool, rec: RunRecord) -> bool:
 
 
 def check_clearance(session: SumoSession, now: float, rec: RunRecord,
-                     ego_id: str = EGO_ID) -> None:  # fmt: skip
+                     ego_id: str = DEFAULT_EGO_ID) -> None:  # fmt: skip
     """The ego's distance to every road user around it (vehicles, obstacles, persons), from
     their footprints (shapely), as of this step."""
     started = time.perf_counter()

@@ -19,8 +19,8 @@ from dcpp_sumo import __version__, resources
 from dcpp_sumo.cosim import clearance
 from dcpp_sumo.cosim.assistance import Mode
 from dcpp_sumo.cosim.fleet import Fleet, fleet_event_rows, fleet_summary
-from dcpp_sumo.cosim.session import EGO_ID
 from dcpp_sumo.events import Event, EventKind, spans
+from dcpp_sumo.ids import DEFAULT_EGO_ID
 from dcpp_sumo.operators.control_centre import REQUEST_COLUMNS, ControlCentre
 from dcpp_sumo.run import folder as runs
 from dcpp_sumo.run.loop import TRAJECTORY_COLUMNS, RunRecord
@@ -122,7 +122,7 @@ def _moved_at(trajectory: Sequence[tuple]):
 
 
 def sumo_ego_collisions(collisions: Iterable[Mapping[str, Any]],
-                        ego_id: str = EGO_ID) -> list[tuple[float, str]]:  # fmt: skip
+                        ego_id: str = DEFAULT_EGO_ID) -> list[tuple[float, str]]:  # fmt: skip
     """``(time [s], the other party)`` of each record of SUMO's collision output
     (``runs.collision_records``) that involves the ego (SUMO id ``ego_id``)."""
     return [

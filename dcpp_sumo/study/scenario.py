@@ -256,7 +256,7 @@ class Scenario:
             listed = tuple(o for o in obstacles if o.process is None)
             obstacles = listed + _process_obstacles(
                 self.fleet, _cached_net(self.network.net), self.odd.vehicle_class,
-                sim, [EGO_SUMO_ID, self.ego.id, *(o.id for o in listed)], listed,
+                sim, [DEFAULT_EGO_ID, self.ego.id, *(o.id for o in listed)], listed,
             )  # fmt: skip
         if strategies is not None:
             names = [strategies] if isinstance(strategies, str) else list(strategies)
@@ -333,9 +333,6 @@ def _resolved_operator(op: OperatorSpec) -> dict[str, Any]:
 
 # --- the scenario's own value rules (on top of dcpp_sumo.validate) ---------------------------
 
-EGO_SUMO_ID = DEFAULT_EGO_ID
-"""The default ego id (``DEFAULT_EGO_ID``), kept free of obstacles as the ego's ``id`` is
-(the run inserts the ego into SUMO under ``ego.id``)."""
 MAX_SEED = 2**31 - 1
 """SUMO's ``--seed`` is a signed 32-bit integer."""
 UNSAFE_ID = re.compile(r"[<>&\"'\s\x00-\x1f\x7f]")
@@ -701,7 +698,7 @@ def _obstacles(
             source, "obstacle", f"expected an array of tables ([[obstacle]]), got {items!r}"
         )
     obstacles = tuple(_obstacle(i, t, net, end, source) for i, t in enumerate(items))
-    taken = list(dict.fromkeys([EGO_SUMO_ID, ego.id]))  # the ego is ego.id in SUMO
+    taken = list(dict.fromkeys([DEFAULT_EGO_ID, ego.id]))  # the ego is ego.id in SUMO
     for i, o in enumerate(obstacles):
         if o.id in taken:
             raise validate.fail(
@@ -824,7 +821,7 @@ def parse_scenario(data: Mapping[str, Any], source: str | Path) -> Scenario:
     ego = _ego(data, net, profile.vehicle_class, end, src)
     listed = _obstacles(data, net, ego, end, src)
     setup = fleet.read_setup(data, base, net, src)
-    taken = [EGO_SUMO_ID, ego.id, *(o.id for o in listed)]
+    taken = [DEFAULT_EGO_ID, ego.id, *(o.id for o in listed)]
     return Scenario(
         source=path,
         name=validate.string(data.get("name", path.stem), src, "name"),
