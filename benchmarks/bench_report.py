@@ -64,8 +64,10 @@ def _tripinfo(path: Path, rng: np.random.Generator, n: int, extra: float) -> Non
 
 def _routes(path: Path, n: int) -> None:
     """Every vehicle's route: three edges of grid_town (the same in every run)."""
+    from dcpp_sumo.ids import lane_edge
+
     rng = np.random.default_rng(0)
-    edges = sorted({lane.rsplit("_", 1)[0] for lane in LANES})
+    edges = sorted({lane_edge(lane) for lane in LANES})
     lines = ["<routes>"]
     for i in range(n):
         route = " ".join(rng.choice(edges, 3, replace=False))

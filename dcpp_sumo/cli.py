@@ -19,9 +19,10 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from dcpp_sumo import __version__
+from dcpp_sumo.dcpp import vehicle_defaults as vd
 from dcpp_sumo.errors import DcppError, InputError
 from dcpp_sumo.run import strategies as registry
-from dcpp_sumo.terminal import RunProgress, paired_table, rows_table
+from dcpp_sumo.terminal import RunProgress, modifications_text, paired_table, rows_table
 
 log = logging.getLogger("dcpp_sumo")
 
@@ -250,10 +251,7 @@ def cmd_routes(args: argparse.Namespace) -> int:
         print(json.dumps(result, indent=2))
     else:
         for r in result["routes"]:
-            mods = ", ".join(
-                f"{m['parameter']} {m['length_m']:g} m" + (f" ×{m['count']}" if m["count"] else "")
-                for m in r["odd_modifications"]
-            )
+            mods = modifications_text(r["odd_modifications"], "")
             print(
                 f"{r['rank']}. cost {r['cost']:.1f}  {r['distance_m']:.0f} m  "
                 f"{' → '.join(r['segments'])}  [{mods or 'nominal'}]"
@@ -287,7 +285,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
 
     from dcpp_sumo.dcpp import candidates, odd, planning
     from dcpp_sumo.fileio import check_writable, write_json
-    from dcpp_sumo.report.plotting import modification_label, plot_candidates
+    from dcpp_sumo.report.plotting import plot_candidates
 
     vehicle = planning.Vehicle(
         _positive("--vehicle-length", args.vehicle_length),
@@ -351,7 +349,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
 
     print(f"{'rank':>5}  {'cost':>7}  {'length':>8}  ODD modifications")
     for c in result.candidates:
-        mods = ", ".join(modification_label(m) for m in c.odd_modifications) or "nominal"
+        mods = modifications_text(c.odd_modifications, "nominal")
         mark = "*" if c.recommended else " "
         print(f"{mark}{c.rank:>4}  {c.cost:>7.1f}  {c.cost_terms['length']:>6.1f} m  {mods}")
     t = result.timing_ms
@@ -752,19 +750,23 @@ def build_parser() -> argparse.ArgumentParser:
     plan.add_argument(
         "--vehicle-length",
         type=float,
-        default=4.6,
+        default=vd.LENGTH,
         metavar="M",
-        help="ego length [m] (default 4.6)",
+        help=f"ego length [m] (default {vd.LENGTH:g})",
     )
     plan.add_argument(
-        "--vehicle-width", type=float, default=1.9, metavar="M", help="ego width [m] (default 1.9)"
+        "--vehicle-width",
+        type=float,
+        default=vd.WIDTH,
+        metavar="M",
+        help=f"ego width [m] (default {vd.WIDTH:g})",
     )
     plan.add_argument(
         "--min-turning-radius",
         type=float,
-        default=5.0,
+        default=vd.MIN_TURNING_RADIUS,
         metavar="M",
-        help="ego minimum turning radius [m] (default 5)",
+        help=f"ego minimum turning radius [m] (default {vd.MIN_TURNING_RADIUS:g})",
     )
     plan.add_argument(
         "--resolution",

@@ -13,7 +13,7 @@ from dcpp_sumo.errors import DcppError, InputError
 from dcpp_sumo.events import EventKind
 from dcpp_sumo.fileio import MARKER, Kind, write_marker
 from dcpp_sumo.network.export import convert, network_info
-from dcpp_sumo.terminal import paired_table
+from dcpp_sumo.terminal import modifications_text, paired_table
 
 DEMO_SCENARIO = "two_way_single"
 """The bundled scenario of ``demo`` (:func:`dcpp_sumo.resources.scenario`): a car parked in the
@@ -93,7 +93,7 @@ def run_demo(out: Path) -> int:
     from dcpp_sumo.dcpp import candidates, odd
     from dcpp_sumo.fileio import atomic_dir, write_json
     from dcpp_sumo.network.segments import load_segment_map
-    from dcpp_sumo.report.plotting import modification_label, plot_candidates, plot_odd_map
+    from dcpp_sumo.report.plotting import plot_candidates, plot_odd_map
     from dcpp_sumo.run.paired import run_paired
     from dcpp_sumo.study.scenario import load_scenario
 
@@ -139,7 +139,7 @@ def run_demo(out: Path) -> int:
         f"{info['by_attribute']['parking']} parking), {info['opposite_lanes']} opposite lanes"
     )
     for c in result.candidates:
-        mods = ", ".join(modification_label(m) for m in c.odd_modifications) or "nominal ODD"
+        mods = modifications_text(c.odd_modifications, "nominal ODD")
         star = " (recommended)" if c.recommended else ""
         length = c.cost_terms["length"]
         print(f"demo: candidate {c.rank}{star}: cost {c.cost:.1f}, {length:.1f} m, {mods}")

@@ -1,20 +1,38 @@
-"""Text for the terminal: the tables ``run``, ``demo`` and ``sweep --dry-run`` print, and the
-progress of running runs (:class:`RunProgress`)."""
+"""Text for the terminal: the tables ``run``, ``demo`` and ``sweep --dry-run`` print, the
+progress of running runs (:class:`RunProgress`), and the one text of an ODD modification
+(the terminal, the CLI and the pictures show it alike)."""
 
 from __future__ import annotations
 
 import sys
 import threading
+from collections.abc import Iterable, Mapping
+from typing import Any
 
 
-def modifications_text(mods: list[dict]) -> str:
-    """``sidewalk 24 m, solid_line ×2`` (metres on areas, crossings of lines)."""
-    parts = [
-        f"{m['parameter']} {m['length_m']:.0f} m" if m["length_m"] > 0
-        else f"{m['parameter']} ×{m['count']}"
-        for m in mods
-    ]  # fmt: skip
-    return ", ".join(parts) or "-"
+def modification_label(mod: Any) -> str:
+    """An ODD modification for people: ``parking 47 m``, ``solid line ×2``.
+
+    ``mod`` has ``parameter``, ``length_m`` and ``count`` (a
+    :class:`~dcpp_sumo.dcpp.routing.OddModification` or its JSON dict). The count is shown when
+    there are no metres to show or when it is above one.
+    """
+    get = mod.get if isinstance(mod, Mapping) else lambda key: getattr(mod, key)
+    name = str(get("parameter"))
+    name = f"zone {name[5:]}" if name.startswith("zone:") else name.replace("_", " ")
+    length, count = float(get("length_m")), int(get("count"))
+    parts = [name]
+    if length > 0:
+        parts.append(f"{length:.0f} m")
+    if count and (count > 1 or length <= 0):
+        parts.append(f"×{count}")
+    return " ".join(parts)
+
+
+def modifications_text(mods: Iterable[Any], empty: str = "-") -> str:
+    """The ODD modifications of a path for people, ``sidewalk 24 m, solid line ×2`` (each a
+    :func:`modification_label`); ``empty`` when there are none."""
+    return ", ".join(modification_label(m) for m in mods) or empty
 
 
 def seconds(value: float | None) -> str:

@@ -70,3 +70,16 @@ def test_locate_is_shapelys_line_locate_point(points, queries):
         assert Point(q).distance(p) == pytest.approx(nearest, abs=1e-6)
         if abs(s_got - s_exp) > 1e-6:  # a tie: the other candidate is just as near
             assert Point(q).distance(line.interpolate(s_exp)) == pytest.approx(nearest, abs=1e-6)
+
+
+def test_sumo_and_shape_lengths_convert_both_ways_on_a_real_lane() -> None:
+    """A lane whose SUMO length differs from its drawn shape (the net's ``length`` attribute):
+    a position converts to the drawn point at the same fraction of the lane, and back."""
+    shape = LineString([(0.0, 0.0), (30.0, 0.0), (30.0, 10.0)])  # 40 m drawn
+    length = 50.0  # SUMO metres
+    here = shape.interpolate(25.0 * geom.shape_per_metre(length, shape.length))
+    assert (here.x, here.y) == pytest.approx((20.0, 0.0))  # half-way: 20 of the 40 m drawn
+    assert shape.project(Point(30.0, 5.0)) * geom.metres_per_shape(length, shape.length) == (
+        pytest.approx(43.75)
+    )
+    assert geom.shape_per_metre(0.0, 3.0) == geom.metres_per_shape(3.0, 0.0) == 1.0

@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from dcpp_sumo.dcpp import vehicle_defaults as vd
 from dcpp_sumo.network.geometry import cumulative_length
 
 REVERSE_SPEED = 1.5
@@ -79,8 +80,8 @@ class PathTracker:
 
     poses: np.ndarray
     speeds: np.ndarray
-    accel: float = 2.6
-    decel: float = 4.5
+    accel: float = vd.ACCEL
+    decel: float = vd.DECEL
     emergency_decel: float = EMERGENCY_DECEL
     s: float = 0.0
     speed: float = 0.0

@@ -23,8 +23,9 @@ from dcpp_sumo.cosim.manoeuvre import STANDING_STILL, Dynamics, Manoeuvre
 from dcpp_sumo.cosim.perception import Perception, along
 from dcpp_sumo.cosim.session import SumoSession, VehicleState
 from dcpp_sumo.dcpp import odd
+from dcpp_sumo.dcpp import vehicle_defaults as vd
 from dcpp_sumo.dcpp.odd import OddProfile
-from dcpp_sumo.ids import DEFAULT_EGO_ID
+from dcpp_sumo.ids import DEFAULT_EGO_ID, lane_edge
 from dcpp_sumo.network.segments import SegmentMap
 
 if TYPE_CHECKING:
@@ -62,8 +63,8 @@ class AutomatedEgo:
 
     def __init__(self, session: SumoSession, segment_map: SegmentMap, profile: OddProfile,
                  vehicle: Vehicle | None, obstacle_ids: Sequence[str], route: Sequence[str] = (),
-                 step_length: float = 0.1, accel: float = 2.6, decel: float = 4.5,
-                 max_speed: float = 13.9, seed: int = 1, vid: str = DEFAULT_EGO_ID,
+                 step_length: float = 0.1, accel: float = vd.ACCEL, decel: float = vd.DECEL,
+                 max_speed: float = vd.MAX_SPEED, seed: int = 1, vid: str = DEFAULT_EGO_ID,
                  known_classes: dict[str, str] | None = None) -> None:  # fmt: skip
         self.session, self.segment_map, self.profile = session, segment_map, profile
         self.vehicle, self.seed, self.vid = vehicle, seed, vid
@@ -124,7 +125,7 @@ class AutomatedEgo:
         no nominal way out (turning is not nominal): False.
         """
         ego = self.state()
-        blocked = {o.lane.rsplit("_", 1)[0] for o in self.seen.obstacles()}
+        blocked = {lane_edge(o.lane) for o in self.seen.obstacles()}
         route = self.session.reroute_avoiding(self.vid, blocked)
         current = self.segment_map[ego.lane].edge if ego.lane in self.segment_map.segments else ""
         ahead = route[route.index(current) + 1 :] if current in route else route

@@ -16,6 +16,8 @@ import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 
+from dcpp_sumo.dcpp import vehicle_defaults as vd
+
 ONCOMING_RANGE = 250.0
 """Oncoming traffic is looked for this far [m] upstream of the stretch the ego uses."""
 ONCOMING_SLACK = 50.0
@@ -25,10 +27,10 @@ room for the stretch's own lane and the lane a vehicle upstream is on."""
 ONCOMING_MARGIN = 4.0
 """An oncoming vehicle must reach the ego's exit point this much later [s] than the ego
 leaves the oncoming lane (gap acceptance)."""
-OTHERS_ACCEL = 2.6
+OTHERS_ACCEL = vd.ACCEL
 """Acceleration [m/s²] assumed for the others in gap acceptance (SUMO's passenger car): a
 standing car may start."""
-OTHERS_DECEL = 4.5
+OTHERS_DECEL = vd.DECEL
 """Deceleration [m/s²] assumed for a vehicle coming towards the ego (SUMO's passenger car):
 the ego keeps out of the way it needs to stop."""
 REACTION_TIME = 0.5

@@ -14,6 +14,7 @@ from shapely.geometry import Point
 from dcpp_sumo.cosim.assistance import Handback
 from dcpp_sumo.cosim.perception import Perception, along
 from dcpp_sumo.cosim.session import SimulationError, VehicleState
+from dcpp_sumo.ids import lane_edge, lane_index
 
 if TYPE_CHECKING:
     from dcpp_sumo.cosim.manoeuvre import Manoeuvre
@@ -48,7 +49,7 @@ class HandBack:
             return Handback(False, "the ego is not in the network")
         ego = seen.state()
         seg = seen.segment_map.segments.get(ego.lane)
-        edge = ego.lane.rsplit("_", 1)[0] if ego.lane else ""
+        edge = lane_edge(ego.lane) if ego.lane else ""
         tried: list[str] = []
         against = seg is not None and not along(seg, ego.pos, ego.yaw)
         if not against:
@@ -126,7 +127,7 @@ class HandBack:
         speed = m.tracker.speed if m is not None and m.tracker is not None else 0.0
         step = speed * self.step_length
         x, y = x + step * math.cos(ego.yaw), y + step * math.sin(ego.yaw)
-        index = int(loc.segment.rsplit("_", 1)[1])
+        index = lane_index(loc.segment)
         how = f"mapped onto {loc.segment}"
         session, vid = self.seen.session, self.seen.vid
         if not _try(tried, how, session.place_on, vid, seg.edge, index, x, y, ego.yaw,

@@ -32,6 +32,7 @@ from dcpp_sumo.cosim.gap import (
 )
 from dcpp_sumo.cosim.perception import USER_MARGIN, Perception, footprints
 from dcpp_sumo.cosim.session import VehicleState
+from dcpp_sumo.dcpp import vehicle_defaults as vd
 from dcpp_sumo.dcpp.oncoming import ONCOMING_ANGLE, turn
 
 if TYPE_CHECKING:
@@ -61,9 +62,9 @@ class Dynamics:
     """The vehicle type's ``accel``, ``decel`` [m/s²] and ``max_speed`` [m/s], and the
     simulation's ``step_length`` [s]."""
 
-    accel: float = 2.6
-    decel: float = 4.5
-    max_speed: float = 13.9
+    accel: float = vd.ACCEL
+    decel: float = vd.DECEL
+    max_speed: float = vd.MAX_SPEED
     step_length: float = 0.1
 
 

@@ -23,7 +23,7 @@ from dcpp_sumo.dcpp import odd
 from dcpp_sumo.dcpp.drivable import zone_polygons
 from dcpp_sumo.dcpp.odd import OddProfile
 from dcpp_sumo.dcpp.oncoming import heading_at, turn
-from dcpp_sumo.network.geometry import locate
+from dcpp_sumo.network.geometry import locate, metres_per_shape
 from dcpp_sumo.network.segments import Segment, SegmentMap
 
 if TYPE_CHECKING:  # imported where used: planning (scipy), routing (networkx)
@@ -164,7 +164,7 @@ class Perception:
             if seg.kind != "lane" or not self.on_route(seg.id):
                 continue
             line = seg.centerline
-            scale = seg.length / line.length if line.length > 0 else 1.0
+            scale = metres_per_shape(seg.length, line.length)
             pos = line.project(front) * scale
             distance = line.distance(front)
             if along(seg, pos, ego.yaw) and (best is None or distance < best[0]):
@@ -211,7 +211,7 @@ class Perception:
         out = {}
         for seg in self.segment_map.query(body):
             line = seg.centerline
-            scale = seg.length / line.length if line.length > 0 else 1.0
+            scale = metres_per_shape(seg.length, line.length)
             out[seg.id] = float(locate(np.asarray(line.coords), corners).min()) * scale
         self._under = (key, out)
         return out

@@ -18,6 +18,7 @@ from typing import Any
 from shapely.geometry import Polygon
 
 from dcpp_sumo.errors import DcppError
+from dcpp_sumo.ids import lane_edge, lane_index
 
 log = logging.getLogger(__name__)
 
@@ -202,8 +203,8 @@ class SumoSession:
     def park(self, vid: str, lane: str, pos: float, duration: float) -> None:
         """Stop ``vid`` on ``lane`` with its front at ``pos`` [m] for ``duration`` [s]."""
         ts = _ts()
-        edge, index = lane.rsplit("_", 1)
-        ts.vehicle.setStop(vid, edge, pos=pos, laneIndex=int(index), duration=duration)
+        edge, index = lane_edge(lane), lane_index(lane)
+        ts.vehicle.setStop(vid, edge, pos=pos, laneIndex=index, duration=duration)
 
     def resume(self, vid: str) -> None:
         """End ``vid``'s current stop: it drives on."""
@@ -456,7 +457,7 @@ class SumoSession:
         speed is kept. False when there is no such lane (a junction lane, a one-edge route)."""
         v = _ts().vehicle
         lane, pos = v.getLaneID(vid), v.getLanePosition(vid)
-        edge = lane.rsplit("_", 1)[0]
+        edge = lane_edge(lane)
         if not lane or edge.startswith(":"):
             return False
         others = [e for e in v.getRoute(vid) if e != edge and not e.startswith(":")]

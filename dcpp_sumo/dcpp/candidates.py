@@ -47,7 +47,7 @@ from dcpp_sumo.dcpp.odd import OddProfile
 from dcpp_sumo.dcpp.planning import PlannedPath, PlannerSettings, Pose, Vehicle, footprints
 from dcpp_sumo.dcpp.routing import Route
 from dcpp_sumo.errors import NoCandidates
-from dcpp_sumo.network.geometry import steps
+from dcpp_sumo.network.geometry import shape_per_metre, steps
 from dcpp_sumo.network.segments import SegmentMap
 
 log = logging.getLogger(__name__)
@@ -107,7 +107,7 @@ def pose_at(segment_map: SegmentMap, loc: Location, vehicle: Vehicle) -> Pose:
 def _pose_on(segment_map: SegmentMap, segment: str, s: float, reverse: bool) -> Pose:
     seg = segment_map[segment]
     line = seg.centerline
-    scale = line.length / seg.length if seg.length > 0 else 1.0
+    scale = shape_per_metre(seg.length, line.length)
     d = min(max(s * scale, 0.0), line.length)
     a = line.interpolate(max(d - 0.5, 0.0))
     b = line.interpolate(min(d + 0.5, line.length))

@@ -21,6 +21,7 @@ from shapely.geometry.base import BaseGeometry
 
 from dcpp_sumo.dcpp.odd import AREA_PARAMETERS, NOMINAL_CLASS, OddProfile, Zone, classify
 from dcpp_sumo.errors import InputError
+from dcpp_sumo.network.geometry import metres_per_shape, shape_per_metre
 from dcpp_sumo.network.segments import SegmentMap
 
 OBSTACLE_BUFFER = 2.0
@@ -73,7 +74,7 @@ def lane_obstacle(
         raise InputError(
             f"obstacle on {lane}: pos {pos:g} m outside the lane (0..{seg.length:g} m)"
         )
-    scale = seg.centerline.length / seg.length if seg.length > 0 else 1.0
+    scale = shape_per_metre(seg.length, seg.centerline.length)
     centre_s = max(pos - length / 2.0, 0.0) * scale
     p0 = seg.centerline.interpolate(max(centre_s - 0.5, 0.0))
     p1 = seg.centerline.interpolate(min(centre_s + 0.5, seg.centerline.length))
@@ -117,7 +118,7 @@ def update_map(
 
 def _interval(centerline, length: float, polygon: BaseGeometry) -> tuple[float, float]:
     """Extent [m, SUMO length scale] of ``polygon`` projected onto ``centerline``."""
-    scale = length / centerline.length if centerline.length > 0 else 1.0
+    scale = metres_per_shape(length, centerline.length)
     s = [centerline.project(Point(p)) * scale for p in polygon.exterior.coords]
     return min(s), max(s)
 

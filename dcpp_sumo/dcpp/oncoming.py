@@ -16,7 +16,7 @@ from collections.abc import Callable, Iterable
 import numpy as np
 import shapely
 
-from dcpp_sumo.network.geometry import steps
+from dcpp_sumo.network.geometry import metres_per_shape, shape_per_metre, steps
 from dcpp_sumo.network.segments import Segment, SegmentMap
 
 ONCOMING_ANGLE = math.radians(120.0)
@@ -26,7 +26,7 @@ ONCOMING_ANGLE = math.radians(120.0)
 def heading_at(seg: Segment, pos: float) -> float:
     """Direction [rad] of the segment's centre line at ``pos`` [m along it]."""
     line = seg.centerline
-    d = min(max(pos * (line.length / seg.length if seg.length > 0 else 1.0), 0.0), line.length)
+    d = min(max(pos * shape_per_metre(seg.length, line.length), 0.0), line.length)
     a, b = line.interpolate(max(d - 0.5, 0.0)), line.interpolate(min(d + 0.5, line.length))
     return math.atan2(b.y - a.y, b.x - a.x)
 
@@ -83,7 +83,7 @@ def position_along(seg: Segment, points: np.ndarray) -> np.ndarray:
     """Positions [m along ``seg``, its length's scale] of shapely ``points`` projected onto
     its centre line."""
     line = seg.centerline
-    scale = seg.length / line.length if line.length > 0 else 1.0
+    scale = metres_per_shape(seg.length, line.length)
     return line.project(points) * scale
 
 

@@ -24,6 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 import shapely
 
+from dcpp_sumo.dcpp import vehicle_defaults as vd
 from dcpp_sumo.dcpp.occupancy import GridFrame
 from dcpp_sumo.errors import InputError, ToolError, Unfeasible
 from dcpp_sumo.network.geometry import cumulative_length, steps
@@ -58,9 +59,9 @@ class PlanningFailed(Unfeasible):
 class Vehicle:
     """Footprint [m] and minimum turning radius [m] of the ego."""
 
-    length: float = 4.6
-    width: float = 1.9
-    min_turning_radius: float = 5.0
+    length: float = vd.LENGTH
+    width: float = vd.WIDTH
+    min_turning_radius: float = vd.MIN_TURNING_RADIUS
 
 
 @dataclass(frozen=True)

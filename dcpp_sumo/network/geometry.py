@@ -80,3 +80,15 @@ def substring(points: np.ndarray, start: float, end: float) -> np.ndarray:
         [np.interp([start, end], s, points[:, 0]), np.interp([start, end], s, points[:, 1])]
     )
     return np.vstack([ends[0], inner, ends[1]])
+
+
+def shape_per_metre(length: float, shape_length: float) -> float:
+    """Drawn-shape metres per SUMO metre of a lane: SUMO's ``length`` [m] (what positions are
+    measured in) may differ from the length of its drawn ``shape`` [m]; 1 for a zero length."""
+    return shape_length / length if length > 0 else 1.0
+
+
+def metres_per_shape(length: float, shape_length: float) -> float:
+    """SUMO metres per drawn-shape metre of a lane (the inverse of :func:`shape_per_metre`);
+    1 for a zero-length shape."""
+    return length / shape_length if shape_length > 0 else 1.0

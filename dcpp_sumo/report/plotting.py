@@ -20,6 +20,7 @@ from shapely.geometry import MultiPolygon, Polygon, box
 
 from dcpp_sumo.fileio import atomic_path
 from dcpp_sumo.network.segments import SegmentMap
+from dcpp_sumo.terminal import modifications_text
 
 if TYPE_CHECKING:
     from dcpp_sumo.dcpp.candidates import CandidateSet
@@ -188,25 +189,6 @@ def plot_odd_map(
     _scale_bar(ax, x1 - x0)
     fig.tight_layout(rect=(0, 0.05, 1, 1))
     return save_png(fig, out, dpi)
-
-
-def modification_label(mod: Any) -> str:
-    """An ODD modification for people: ``parking 47 m``, ``solid line ×2``.
-
-    ``mod`` has ``parameter``, ``length_m`` and ``count`` (a
-    :class:`~dcpp_sumo.dcpp.routing.OddModification` or its JSON dict). The count is shown when
-    there are no metres to show or when it is above one.
-    """
-    get = mod.get if isinstance(mod, Mapping) else lambda key: getattr(mod, key)
-    name = str(get("parameter"))
-    name = f"zone {name[5:]}" if name.startswith("zone:") else name.replace("_", " ")
-    length, count = float(get("length_m")), int(get("count"))
-    parts = [name]
-    if length > 0:
-        parts.append(f"{length:.0f} m")
-    if count and (count > 1 or length <= 0):
-        parts.append(f"×{count}")
-    return " ".join(parts)
 
 
 def _candidate_bounds(result: CandidateSet, margin: float) -> tuple[float, float, float, float]:
@@ -456,7 +438,7 @@ def _side_panel(ax, result: CandidateSet, colours: Mapping[int, str]) -> None:
         head = f"#{c.rank}  cost {c.cost:.1f}  ·  {c.cost_terms['length']:.1f} m"
         if c.recommended:
             head += "  ★ recommended"
-        mods = ", ".join(modification_label(m) for m in c.odd_modifications)
+        mods = modifications_text(c.odd_modifications, "")
         notes = [f"clearance {c.min_clearance:.2f} m"]
         if c.path.direction_changes:
             notes.append(f"{c.path.direction_changes} direction change(s)")

@@ -41,9 +41,10 @@ from typing import TYPE_CHECKING, Any
 
 from dcpp_sumo import resources, validate
 from dcpp_sumo.dcpp import odd
+from dcpp_sumo.dcpp import vehicle_defaults as vd
 from dcpp_sumo.dcpp.assistance_settings import AssistanceConfig
 from dcpp_sumo.errors import InputError, located
-from dcpp_sumo.ids import DEFAULT_EGO_ID
+from dcpp_sumo.ids import DEFAULT_EGO_ID, lane_edge, lane_index
 from dcpp_sumo.network.sumo_reader import NetRecord, read_additional, read_net
 from dcpp_sumo.operators import remote_operator as ro
 from dcpp_sumo.run import strategies as registry
@@ -131,12 +132,12 @@ class DemandSpec:
 class VehicleType:
     """The ego's size [m], minimum turning radius [m], top speed [m/s], accel/decel [m/s²]."""
 
-    length: float = 4.6
-    width: float = 1.9
-    min_turning_radius: float = 5.0
-    max_speed: float = 13.9
-    accel: float = 2.6
-    decel: float = 4.5
+    length: float = vd.LENGTH
+    width: float = vd.WIDTH
+    min_turning_radius: float = vd.MIN_TURNING_RADIUS
+    max_speed: float = vd.MAX_SPEED
+    accel: float = vd.ACCEL
+    decel: float = vd.DECEL
 
     def planning_vehicle(self) -> Vehicle:
         """The footprint and turning radius as :class:`dcpp_sumo.dcpp.planning.Vehicle`."""
@@ -179,12 +180,12 @@ class ObstacleSpec:
     @property
     def edge(self) -> str:
         """The edge id of ``lane``."""
-        return self.lane.rsplit("_", 1)[0]
+        return lane_edge(self.lane)
 
     @property
     def lane_index(self) -> int:
         """The index of ``lane`` on its edge."""
-        return int(self.lane.rsplit("_", 1)[1])
+        return lane_index(self.lane)
 
     @property
     def end(self) -> float | None:
@@ -616,7 +617,7 @@ def _obstacle_lane(value: Any, net: NetRecord, source: str, key: str) -> str:
     lane_id = validate.string(value, source, key)
     lane = net.lanes.get(lane_id)
     if lane is None:
-        edge = net.edges.get(lane_id.rsplit("_", 1)[0])
+        edge = net.edges.get(lane_edge(lane_id))
         if edge is not None:
             reason = f"lane {lane_id!r} is not in {net.path} (edge {edge.id} has lanes "
             raise validate.fail(source, key, reason + f"{', '.join(edge.lanes)})")
