@@ -110,8 +110,8 @@ RETRY_LADDER: tuple[RetryScale, ...] = (
     RetryScale(k=4, target=1.5, budget=4),
     RetryScale(k=4, target=2.0, budget=4, reverse=3.0),
 )
-"""The scales of one case in order: each retry takes the next (after the last, the first
-again), so two searches in a row always differ."""
+"""The scales of one assistance case in order: each retry takes the next (after the last,
+the first again), so two searches in a row always differ."""
 
 
 @dataclass(frozen=True)
@@ -405,7 +405,7 @@ class AssistanceLoop:
         self._try_hand_back(now)
 
     def _on_resumed(self, now: float) -> None:
-        """A pending hand-back goes on; else assistance is over (a new case may start)."""
+        """A pending hand-back goes on; else the assistance case is over (a new one may start)."""
         if self._handback_tries:
             self._try_hand_back(now)
         else:
