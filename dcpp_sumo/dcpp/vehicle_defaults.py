@@ -14,3 +14,5 @@ ACCEL = 2.6
 """SUMO's passenger-car acceleration [m/s²]."""
 DECEL = 4.5
 """SUMO's passenger-car (comfortable) deceleration [m/s²]."""
+OBSTACLE_LENGTH = 5.0
+"""The default length [m] of an obstacle (a parked car: SUMO's passenger-car length)."""

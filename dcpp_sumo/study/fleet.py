@@ -37,6 +37,7 @@ from typing import Any
 import numpy as np
 
 from dcpp_sumo import validate
+from dcpp_sumo.dcpp import vehicle_defaults as vd
 from dcpp_sumo.errors import InputError, located
 from dcpp_sumo.network.sumo_reader import NetRecord
 from dcpp_sumo.operators import remote_operator as ro
@@ -104,7 +105,7 @@ class ObstacleProcess:
     rate_per_h: float
     where: str | tuple[str, ...]
     duration: ro.ResponseTime
-    length: float = 5.0
+    length: float = vd.OBSTACLE_LENGTH
     width: float | None = None
     kind: str = "parked_vehicle"
 
@@ -272,7 +273,7 @@ def read_processes(data: Mapping[str, Any], base: Path, net: NetRecord,
                                        at_most=MAX_RATE_PER_H),
             where=_where(item.get("where", "single_lane_roads"), net, source, f"{key}.where"),
             duration=_distribution(duration, base, source, f"{key}.duration"),
-            length=validate.number(item.get("length", 5.0), source, f"{key}.length",
+            length=validate.number(item.get("length", vd.OBSTACLE_LENGTH), source, f"{key}.length",
                                    positive=True),
             width=None if width is None else validate.number(width, source, f"{key}.width",
                                                              positive=True),

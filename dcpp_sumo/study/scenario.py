@@ -169,7 +169,7 @@ class ObstacleSpec:
     id: str
     lane: str
     pos: float
-    length: float = 5.0
+    length: float = vd.OBSTACLE_LENGTH
     width: float | None = None
     begin: float = 0.0
     duration: float = UNTIL_END
@@ -657,7 +657,9 @@ def _obstacle(i: int, value: Any, net: NetRecord, end: float, source: str) -> Ob
         source,
         f"{key}.pos",
     )
-    length = validate.number(table.get("length", 5.0), source, f"{key}.length", positive=True)
+    length = validate.number(
+        table.get("length", vd.OBSTACLE_LENGTH), source, f"{key}.length", positive=True
+    )
     lane_length = net.lanes[lane].length
     if pos > lane_length:
         raise validate.fail(
