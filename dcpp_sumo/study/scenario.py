@@ -41,9 +41,10 @@ from typing import TYPE_CHECKING, Any
 
 from dcpp_sumo import resources, validate
 from dcpp_sumo.dcpp import odd
+from dcpp_sumo.dcpp import vehicle_defaults as vd
 from dcpp_sumo.dcpp.assistance_settings import AssistanceConfig
 from dcpp_sumo.errors import InputError, located
-from dcpp_sumo.ids import DEFAULT_EGO_ID
+from dcpp_sumo.ids import DEFAULT_EGO_ID, lane_edge, lane_index
 from dcpp_sumo.network.sumo_reader import NetRecord, read_additional, read_net
 from dcpp_sumo.operators import remote_operator as ro
 from dcpp_sumo.run import strategies as registry
@@ -135,12 +136,12 @@ class DemandSpec:
 class VehicleType:
     """The ego's size [m], minimum turning radius [m], top speed [m/s], accel/decel [m/s²]."""
 
-    length: float = 4.6
-    width: float = 1.9
-    min_turning_radius: float = 5.0
-    max_speed: float = 13.9
-    accel: float = 2.6
-    decel: float = 4.5
+    length: float = vd.LENGTH
+    width: float = vd.WIDTH
+    min_turning_radius: float = vd.MIN_TURNING_RADIUS
+    max_speed: float = vd.MAX_SPEED
+    accel: float = vd.ACCEL
+    decel: float = vd.DECEL
 
     def planning_vehicle(self) -> Vehicle:
         """The footprint and turning radius as :class:`dcpp_sumo.dcpp.planning.Vehicle`."""
@@ -172,7 +173,7 @@ class ObstacleSpec:
     id: str
     lane: str
     pos: float
-    length: float = 5.0
+    length: float = vd.OBSTACLE_LENGTH
     width: float | None = None
     begin: float = 0.0
     duration: float = UNTIL_END
@@ -183,12 +184,12 @@ class ObstacleSpec:
     @property
     def edge(self) -> str:
         """The edge id of ``lane``."""
-        return self.lane.rsplit("_", 1)[0]
+        return lane_edge(self.lane)
 
     @property
     def lane_index(self) -> int:
         """The index of ``lane`` on its edge."""
-        return int(self.lane.rsplit("_", 1)[1])
+        return lane_index(self.lane)
 
     @property
     def end(self) -> float | None:
@@ -337,9 +338,6 @@ def _resolved_operator(op: OperatorSpec) -> dict[str, Any]:
 
 # --- the scenario's own value rules (on top of dcpp_sumo.validate) ---------------------------
 
-EGO_SUMO_ID = DEFAULT_EGO_ID
-"""The default ego id (``DEFAULT_EGO_ID``), kept free of obstacles as the ego's ``id`` is
-(the run inserts the ego into SUMO under ``ego.id``)."""
 MAX_SEED = 2**31 - 1
 """SUMO's ``--seed`` is a signed 32-bit integer."""
 UNSAFE_ID = re.compile(r"[<>&\"'\s\x00-\x1f\x7f]")
@@ -628,7 +626,7 @@ def _obstacle_lane(value: Any, net: NetRecord, source: str, key: str) -> str:
     lane_id = validate.string(value, source, key)
     lane = net.lanes.get(lane_id)
     if lane is None:
-        edge = net.edges.get(lane_id.rsplit("_", 1)[0])
+        edge = net.edges.get(lane_edge(lane_id))
         if edge is not None:
             reason = f"lane {lane_id!r} is not in {net.path} (edge {edge.id} has lanes "
             raise validate.fail(source, key, reason + f"{', '.join(edge.lanes)})")
@@ -668,7 +666,9 @@ def _obstacle(i: int, value: Any, net: NetRecord, end: float, source: str) -> Ob
         source,
         f"{key}.pos",
     )
-    length = validate.number(table.get("length", 5.0), source, f"{key}.length", positive=True)
+    length = validate.number(
+        table.get("length", vd.OBSTACLE_LENGTH), source, f"{key}.length", positive=True
+    )
     lane_length = net.lanes[lane].length
     if pos > lane_length:
         raise validate.fail(
@@ -710,7 +710,7 @@ def _obstacles(
             source, "obstacle", f"expected an array of tables ([[obstacle]]), got {items!r}"
         )
     obstacles = tuple(_obstacle(i, t, net, end, source) for i, t in enumerate(items))
-    taken = list(dict.fromkeys([EGO_SUMO_ID, ego.id]))  # the ego is ego.id in SUMO
+    taken = list(dict.fromkeys([DEFAULT_EGO_ID, ego.id]))  # the ego is ego.id in SUMO
     for i, o in enumerate(obstacles):
         if o.id in taken:
             raise validate.fail(
@@ -736,7 +736,7 @@ def _process_obstacles(setup: fleet.FleetSetup, net: NetRecord, vclass: str,
             raise validate.fail(source, key, reason)
     for i, process in enumerate(setup.processes):
         fleet.check_process(process, i, net, vclass, simulation.end, source)
-    taken = [EGO_SUMO_ID, ego.id, *(o.id for o in listed)]
+    taken = [DEFAULT_EGO_ID, ego.id, *(o.id for o in listed)]
     occupied: dict[str, list[tuple[float, float]]] = {}
     for o in listed:
         until = simulation.end if o.duration == UNTIL_END else o.begin + o.duration
