@@ -6,6 +6,7 @@ near/far split and its noise floor, runs needed, replicates, case pages and the 
 from __future__ import annotations
 
 import json
+import math
 import re
 import shutil
 from pathlib import Path
@@ -14,10 +15,11 @@ import numpy as np
 import pandas as pd
 import pytest
 from PIL import Image
+from scipy.stats import t as t_dist
 
 from dcpp_sumo import cli
 from dcpp_sumo.report import data as report_data
-from dcpp_sumo.report import document, exposure, figures, tables
+from dcpp_sumo.report import document, exposure, figures, statistics, tables
 from tests.conftest import NETWORKS, ROOT
 
 CHROMIUM, CHROMEDRIVER = shutil.which("chromium"), shutil.which("chromedriver")
@@ -88,7 +90,8 @@ def test_markdown_links_and_headline(report):
     assert links and all((out / link).is_file() for link in links)
     summary = pd.read_csv(out / "tables" / "by_strategy.csv")
     safety = pd.read_csv(out / "tables" / "safety.csv")
-    assert headline_of(text) == tables.headline_sentences(summary, safety)
+    cases = pd.read_csv(out / "tables" / "cases.csv")
+    assert headline_of(text) == tables.headline_sentences(summary, safety, cells=cases)
     assert "costs the traffic" in headline_of(text)[0]
     assert "within 100 m of the obstacle" in headline_of(text)[1]
     for name in ("by_strategy", "safety", "cases", "ego", "odd_modifications", "runs"):
@@ -355,9 +358,15 @@ def test_noise_floor_of_known_draws():
 
 
 def test_runs_needed_from_the_variance():
-    # s = 141.42 s: n = (1.96 * 141.42 / 100)^2 = 7.7 -> 8 runs; for 50 s: 30.7 -> 31
-    assert tables.runs_needed([100.0, 300.0], 100.0) == 8
-    assert tables.runs_needed([100.0, 300.0], 50.0) == 31
+    # s = 141.42 s and the t quantile (z gave 8 and 31): 11 runs give 2.228 * 141.42 / √11 =
+    # 95.0 s (10: 101.2 s); for 50 s, 34 give 49.3 s (33: 50.1 s)
+    assert tables.runs_needed([100.0, 300.0], 100.0) == 11
+    assert tables.runs_needed([100.0, 300.0], 50.0) == 34
+    assert (
+        t_dist.ppf(0.975, 33) * 141.4214 / 34**0.5
+        <= 50.0
+        < t_dist.ppf(0.975, 32) * 141.4214 / 33**0.5
+    )
     assert tables.runs_needed([100.0], 100.0) != tables.runs_needed([100.0], 100.0)  # NaN
 
 
@@ -452,13 +461,19 @@ def test_replicates_are_one_case_with_the_runs_needed(replicated, tmp_path):
     row = cases.iloc[0]
     assert (row["replicates"], row["diff_vs_baseline_s"]) == (3, 60.0)
     assert row["sd_s"] == pytest.approx(40.0)
-    assert row["runs_needed"] == 16  # (1.96 * 40 / 20)^2 = 15.4
+    # all three differences above 0: 2 of the 8 sign patterns reach |60 + 20 + 100| (one cell)
+    assert (row["p_value"], row["q_value"], row["differs"]) == (0.25, 0.25, False)
+    # t: 18 runs (2.110 * 40 / √18 = 19.9 s; 17: 20.6 s), and at least the runs at which the
+    # interval covered 95 % at skewness 0 (the benchmark's table)
+    needed = max(18, statistics.runs_to_reach(0.0) or math.inf)
+    assert row["runs_needed"] == needed
     out = tmp_path / "report"
     document.build_report(replicated, out, ci_half_width=20.0)
     assert sorted(p.name for p in (out / "cases").glob("*.html")) == ["case-000.html"]
     page = (out / "cases" / "case-000.md").read_text()
     assert "(the first replicate)" in page and page.count("| wait |") == 3
-    assert "wait 16" in (out / "report.md").read_text()
+    expected = "more than 50" if needed == math.inf else f"{needed:.0f}"
+    assert f"wait {expected}" in (out / "report.md").read_text()
 
 
 def test_report_options_are_checked(two_cases, tmp_path, capsys):

@@ -22,7 +22,7 @@ import pandas as pd
 from dcpp_sumo import __version__
 from dcpp_sumo.errors import InputError
 from dcpp_sumo.fileio import atomic_dir
-from dcpp_sumo.report import exposure, figures, staffing, tables
+from dcpp_sumo.report import exposure, figures, staffing, statistics, tables
 from dcpp_sumo.report.data import Collected, RunRef, collect, strategies_in
 
 log = logging.getLogger(__name__)
@@ -165,14 +165,19 @@ def _impact_text(options: Options) -> str:
     return (
         "Time loss of every vehicle but the ego and the obstacles (SUMO's tripinfo), matched "
         "per vehicle id with the baseline run of the same case; mean over the runs with a "
-        "bootstrap 95 % confidence interval. Near: the vehicles whose route passes within "
+        f"{statistics.METHODS[statistics.METHOD]} 95 % confidence interval (ci_method; "
+        "ci_coverage: the coverage benchmarks/bench_interval_coverage.py measured for it at "
+        "that many runs and that sample skewness, docs/statistics.md; ci_reach_runs: the runs "
+        "at which it covered 95 % there). Near: the vehicles whose route passes within "
         f"{options.near_radius:g} m of the obstacle (or that were seen on its edge); far: the "
         "rest, whose difference is the noise of the simulation. Noise floor: the 95th "
         "percentile of what as many far vehicles drawn at random lose together (the mean over "
-        "the runs, draw by draw); within_noise: the near difference is no larger. "
-        "runs_needed: paired runs for a 95 % CI half-width of "
-        f"{options.ci_half_width:g} s, n = (1.96 s / {options.ci_half_width:g})², s the "
-        "standard deviation of the runs' differences. Affected: extra delay above 5 s. "
+        "the runs, draw by draw); within_noise: the near difference is no larger (one "
+        "verdict per strategy, unadjusted). runs_needed: paired runs for a 95 % CI half-width "
+        f"of {options.ci_half_width:g} s, the smallest n with t(0.975, n − 1) · s / √n ≤ "
+        f"{options.ci_half_width:g}, s the standard deviation of the runs' differences, and "
+        "at least the runs at which the interval covered 95 % at the sample's skewness "
+        "(inf: none of the benchmark's up to 50). Affected: extra delay above 5 s. "
         "Throughput: vehicles on the obstacles' edges per hour of blockage."
     )
 
@@ -195,10 +200,12 @@ def _staffing_text() -> str:
         "the network). Waits for an operator are pooled over the replicates' requests (a "
         "request never assigned counts with its wait until it was withdrawn or the run ended); "
         f"within_{staffing.WAIT_TARGET:g}s: the share of the requests an operator took within "
-        f"{staffing.WAIT_TARGET:g} s. Their 95 % intervals resample whole runs; the time loss "
-        "against the baseline of the same case, the automated vehicles' blocked time per hour "
-        "in service and the operators' utilisation are means over the runs with bootstrap "
-        "95 % intervals."
+        f"{staffing.WAIT_TARGET:g} s. Their intervals are percentile intervals of nominal "
+        "95 % over bootstrap resamples of whole runs (their coverage not measured); the time "
+        "loss against the baseline of the same case, the automated vehicles' blocked time per "
+        "hour in service and the operators' utilisation are means over the runs with "
+        f"{statistics.METHODS[statistics.METHOD]} 95 % intervals (mean_ci_method; their "
+        "coverage: docs/statistics.md)."
     )
 
 
@@ -238,7 +245,8 @@ def _sections(data: Collected, folder: Path, options: Options,
                 "Cases",
                 "One row per case and strategy (means over a case's replicates); the case "
                 "number links to the case's page (its runs, time-space diagram and executed "
-                "path). Red: more collisions than the baseline of the case.",
+                "path). Red: more collisions than the baseline of the case. "
+                + tables.verdicts_text(case_table),
                 case_table,
                 "cases",
                 links=(("case", f"{CASES_DIR}/case-{{value:03d}}.html"),),
@@ -279,7 +287,8 @@ def _sections(data: Collected, folder: Path, options: Options,
             )
         )
     sections.append(Section("Runs", _runs_text(data), data.table, "runs"))
-    text = tables.headline_sentences(summary, safety, options.near_radius, options.ci_half_width)
+    text = tables.headline_sentences(summary, safety, options.near_radius, options.ci_half_width,
+                                     case_table if pages else None)  # fmt: skip
     staffing_text, staffing_sections = _staffing_section(data, folder)
     return staffing_text + text, staffing_sections + sections
 
@@ -426,8 +435,13 @@ def _case_page(data: Collected, case: int, refs: Sequence[RunRef], drawn: dict) 
     columns = [c for c in CASE_COLUMNS if c in rows.columns]
     if "replicate" in columns and rows["replicate"].nunique() < 2:
         columns.remove("replicate")
-    runs_text = "Each run against the baseline run of its replicate (the same seed)."
+    runs_text = (
+        "Each run against the baseline run of its replicate (the same seed). The noise floor "
+        "and within_noise_unadjusted are each run's own, not adjusted for the many runs and "
+        "cases compared (the report's cases table holds the adjusted verdicts)."
+    )
     table = rows[columns].reset_index(drop=True)
+    table = table.rename(columns={"within_noise": "within_noise_unadjusted"})
     sections = [Section("Runs", runs_text, table, case_name(case), write_table=False)]
     more = " (the first replicate)" if rows["combination"].nunique() > 1 else ""
     if drawn["time_space"] is not None:

@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from dcpp_sumo.report import exposure, plotting
+from dcpp_sumo.report import exposure, plotting, statistics
 from dcpp_sumo.report.data import Collected, RunRef, strategies_in
 from dcpp_sumo.report.tables import STRATEGY_ORDER
 from dcpp_sumo.run import folder as runs
@@ -172,9 +172,12 @@ def sensitivity_plot(key: str, frame: pd.DataFrame, out: Path) -> Path | None:
         ax.set_title(strategy)
         ax.set_xlabel(key)
     axes[0][0].set_ylabel("time loss vs baseline [s]")
+    fig.suptitle(f"bars: {MEAN_CI}", fontsize=8)
     return _save(fig, out)
 
 
+MEAN_CI = f"{statistics.METHODS[statistics.METHOD]} 95 % CI (coverage: docs/statistics.md)"
+"""How the figures name the interval of a mean."""
 STAFFING_PANELS = (
     ("p95_wait_s", "p95_wait_low_s", "p95_wait_high_s", "95th percentile wait [s]"),
     ("time_loss_vs_baseline_s", "time_loss_low_s", "time_loss_high_s",
@@ -218,6 +221,8 @@ def staffing_curves(frame: pd.DataFrame, keys: Sequence[str], target_s: float,
     axes[1][1].set_ylim(0.0, 1.0)
     axes[0][0].legend(fontsize=7, loc="upper right", title="fleet (labels: operators)",
                       title_fontsize=7)  # fmt: skip
+    fig.suptitle("bars: p95 wait, percentile cluster bootstrap of nominal 95 % (coverage not "
+                 f"measured); the means, {MEAN_CI}", fontsize=8)  # fmt: skip
     return _save(fig, out)
 
 

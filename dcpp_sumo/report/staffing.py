@@ -12,7 +12,9 @@ Per fleet and staffing, over the replicates:
   independent);
 - the traffic's time loss against the baseline of the same case, the automated vehicles'
   blocked time per hour in service and the operators' utilisation are means over the runs
-  with bootstrap intervals.
+  with the report's interval of a mean (:data:`statistics.METHOD`, whose coverage the
+  benchmark measured); the cluster-bootstrap intervals of the p95 wait and the share are
+  percentile intervals of nominal level 95 %, their coverage not measured.
 
 The x axis is operators per 100 automated vehicles *in service* (the mean number in the
 network, ``fleet.mean_automated``). The headline names, per fleet, the smallest staffing that
@@ -28,8 +30,9 @@ import numpy as np
 import pandas as pd
 
 from dcpp_sumo.operators.control_centre import WAIT_TARGET
+from dcpp_sumo.report import statistics
 from dcpp_sumo.report.data import Collected
-from dcpp_sumo.report.tables import BOOTSTRAP, REPLICATION_KEYS, bootstrap_ci
+from dcpp_sumo.report.tables import BOOTSTRAP, REPLICATION_KEYS, mean_ci
 
 STAFFING_KEY = "operators.count"
 """The swept key the curves run along."""
@@ -121,9 +124,9 @@ def curves(data: Collected, resamples: int = BOOTSTRAP // 4, seed: int = 0
         p95, mean_wait, share, requests = _pooled(runs_waits)
         p95_draws, share_draws = _cluster_ci(runs_waits, rng, resamples)
         in_service = float(g["fleet.mean_automated"].mean())
-        loss = bootstrap_ci(g.get("vs_baseline.time_loss_diff_s", pd.Series(dtype=float)))
-        blocked = bootstrap_ci(_per_hour(g))
-        util = bootstrap_ci(g["fleet.operator_utilisation"])
+        loss = mean_ci(g.get("vs_baseline.time_loss_diff_s", pd.Series(dtype=float)))
+        blocked = mean_ci(_per_hour(g))
+        util = mean_ci(g["fleet.operator_utilisation"])
         row = dict(zip(keys, key[:-1], strict=True))
         operators = int(key[-1])
         p95_low, p95_high = _interval(p95_draws, p95)
@@ -198,6 +201,10 @@ def label(keys: Sequence[str], values: Sequence) -> str:
     return f"{strategy}: {name}" if name else str(strategy)
 
 
+CLUSTER = "percentile cluster-bootstrap interval of nominal 95 %, coverage not measured:"
+"""How the staffing sentences name the intervals of a pooled share (not a mean)."""
+
+
 def _pct(value: float) -> str:
     return f"{100.0 * value:.0f} %"
 
@@ -221,7 +228,7 @@ def sentences(frame: pd.DataFrame, draws: Mapping[tuple, np.ndarray],
             out.append(
                 f"{name} ({in_service:.0f} automated vehicles in service): no staffing swept "
                 f"answers {target}; {int(top['operators'])} operators answer "
-                f"{_pct(top['within_target'])} (95 % CI {_pct(top['within_target_low'])} to "
+                f"{_pct(top['within_target'])} ({CLUSTER} {_pct(top['within_target_low'])} to "
                 f"{_pct(top['within_target_high'])})."
             )
             continue
@@ -229,10 +236,11 @@ def sentences(frame: pd.DataFrame, draws: Mapping[tuple, np.ndarray],
         out.append(
             f"{name} ({in_service:.0f} automated vehicles in service): {best} operator"
             f"{'s' if best != 1 else ''} ({row['operators_per_100']:.1f} per 100 in service) "
-            f"answer {target} ({_pct(row['within_target'])}, 95 % CI "
+            f"answer {target} ({_pct(row['within_target'])}, {CLUSTER} "
             f"{_pct(row['within_target_low'])} to {_pct(row['within_target_high'])}, "
-            f"{int(row['runs'])} runs); the smallest such staffing over resampled runs: "
-            f"{_per_text(lo)} to {_per_text(hi)} per 100."
+            f"{int(row['runs'])} runs); the smallest such staffing over resampled runs (2.5th "
+            f"to 97.5th percentile, coverage not measured): {_per_text(lo)} to {_per_text(hi)} "
+            "per 100."
         )
     return out
 
@@ -261,6 +269,7 @@ def table(frame: pd.DataFrame, keys: Sequence[str]) -> pd.DataFrame:
             ),
             "time_loss_vs_baseline_s": frame["time_loss_vs_baseline_s"].round(0),
             "time_loss_ci_s": span("time_loss_low_s", "time_loss_high_s", 0),
+            "mean_ci_method": statistics.METHOD,
             "blocked_s_per_av_h": frame["blocked_s_per_av_h"].round(1),
             "utilisation": frame["utilisation"].round(3),
             "mrm_per_run": frame["mrm_per_run"].round(1),

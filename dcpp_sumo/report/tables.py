@@ -3,42 +3,29 @@ timings and ODD modifications, sensitivity to the swept parameters, the headline
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 
 import numpy as np
 import pandas as pd
 
-from dcpp_sumo.report import exposure
+from dcpp_sumo.report import exposure, statistics
 from dcpp_sumo.report.data import Collected, strategies_in
 from dcpp_sumo.run import strategies as registry
 
 STRATEGY_ORDER = registry.STRATEGIES
 """The order of the strategies in tables and figures: the registry's (a live view of it)."""
-BOOTSTRAP = 2000
+BOOTSTRAP = statistics.RESAMPLES
 """Bootstrap resamples for every 95 % confidence interval."""
 REPLICATION_KEYS = frozenset({"simulation.seed", "placement.lane"})
 """Swept keys that replicate a case rather than change it (no sensitivity plot)."""
 CI_HALF_WIDTH = 100.0
 """[s] The default 95 % CI half-width the runs needed are computed for."""
-Z95 = 1.959964
-"""The standard normal quantile of a two-sided 95 % interval."""
 
 
-def bootstrap_ci(
-    values: Sequence[float], seed: int = 0, resamples: int = BOOTSTRAP
-) -> tuple[float, float, float]:
-    """Mean and its 95 % percentile-bootstrap interval (NaN without values; the mean itself
-    for a single value)."""
-    x = np.asarray([v for v in values if v == v], dtype=float)
-    if len(x) == 0:
-        return (float("nan"),) * 3
-    if len(x) == 1:
-        return (float(x[0]),) * 3
-    rng = np.random.default_rng(seed)
-    means = x[rng.integers(0, len(x), size=(resamples, len(x)))].mean(axis=1)
-    lo, hi = np.percentile(means, [2.5, 97.5])
-    return float(x.mean()), float(lo), float(hi)
+def mean_ci(values: Sequence[float], seed: int = 0) -> tuple[float, float, float]:
+    """Mean and its 95 % interval by the report's method (:data:`statistics.METHOD`; NaN
+    without values, the mean itself for one value)."""
+    return statistics.mean_ci(values, seed)
 
 
 def _col(frame: pd.DataFrame, name: str) -> pd.Series:
@@ -46,26 +33,41 @@ def _col(frame: pd.DataFrame, name: str) -> pd.Series:
 
 
 def runs_needed(values: Sequence[float], half_width: float) -> float:
-    """The paired runs for a 95 % CI of the mean of half-width ``half_width`` [s]:
-    n = (z·s / X)² rounded up, s the sample standard deviation of ``values`` (NaN for fewer
-    than two values)."""
-    x = np.asarray([v for v in values if v == v], dtype=float)
-    if len(x) < 2 or not half_width > 0:
-        return float("nan")
-    return float(max(1, math.ceil((Z95 * x.std(ddof=1) / half_width) ** 2)))
+    """The paired runs for a 95 % interval of half-width ``half_width`` [s]:
+    :func:`statistics.runs_needed` (the t quantile, and the runs the benchmark found the
+    report's interval to need at the sample's skewness)."""
+    return statistics.runs_needed(values, half_width)
+
+
+def pooled_draws(data: Collected, rows: Sequence[int]) -> np.ndarray:
+    """The noise draws of the mean near difference over ``rows`` of the table: the mean of
+    their draws, draw by draw (empty without draws)."""
+    draws = [data.noise[i] for i in rows if i in data.noise]
+    return np.mean(np.vstack(draws), axis=0) if draws else np.zeros(0)
 
 
 def pooled_noise_floor(data: Collected, rows: Sequence[int]) -> float:
     """The noise floor of the mean near difference over ``rows`` of the table: the
     percentile of the absolute mean of their draws (draw by draw)."""
-    draws = [data.noise[i] for i in rows if i in data.noise]
-    if not draws:
-        return float("nan")
-    return exposure.noise_floor(np.mean(np.vstack(draws), axis=0))
+    draws = pooled_draws(data, rows)
+    return exposure.noise_floor(draws) if len(draws) else float("nan")
 
 
 def _within(near: float, floor: float) -> object:
     return bool(abs(near) <= floor) if near == near and floor == floor else None
+
+
+def _coverage_columns(d: dict, prefix: str) -> dict:
+    """The interval's method, sample skewness, the coverage the benchmark measured for it and
+    the runs that reach 95 % there (NaN: none tabulated does)."""
+    reach = d["reach"]
+    return {
+        f"{prefix}ci_method": d["method"] if d["n"] > 1 else "",
+        f"{prefix}ci_runs": d["n"],
+        f"{prefix}skewness": d["skewness"],
+        f"{prefix}ci_coverage": d["coverage"],
+        f"{prefix}ci_reach_runs": float(reach) if reach is not None else float("nan"),
+    }
 
 
 def by_strategy(data: Collected, half_width: float = CI_HALF_WIDTH) -> pd.DataFrame:
@@ -79,8 +81,7 @@ def by_strategy(data: Collected, half_width: float = CI_HALF_WIDTH) -> pd.DataFr
         g = t[t["strategy"] == strategy]
         ok = g[g["status"] != "failed"]
         diffs, near = _col(ok, "vs_baseline.time_loss_diff_s"), _col(ok, "near.diff_s")
-        mean, lo, hi = bootstrap_ci(diffs)
-        near_mean, near_lo, near_hi = bootstrap_ci(near)
+        total, close = statistics.describe(diffs), statistics.describe(near)
         floor = pooled_noise_floor(data, list(ok.index))
         rows.append(
             {
@@ -88,15 +89,17 @@ def by_strategy(data: Collected, half_width: float = CI_HALF_WIDTH) -> pd.DataFr
                 "runs": len(g),
                 "failed": int((g["status"] == "failed").sum()),
                 "time_loss_s": _col(ok, "traffic.time_loss_s").mean(),
-                "diff_vs_baseline_s": mean,
-                "ci_low_s": lo,
-                "ci_high_s": hi,
-                "near_diff_s": near_mean,
-                "near_ci_low_s": near_lo,
-                "near_ci_high_s": near_hi,
+                "diff_vs_baseline_s": total["mean"],
+                "ci_low_s": total["low"],
+                "ci_high_s": total["high"],
+                **_coverage_columns(total, ""),
+                "near_diff_s": close["mean"],
+                "near_ci_low_s": close["low"],
+                "near_ci_high_s": close["high"],
+                **_coverage_columns(close, "near_"),
                 "far_diff_s": _col(ok, "far.diff_s").mean(),
                 "noise_floor_s": floor,
-                "within_noise": _within(near_mean, floor),
+                "within_noise": _within(close["mean"], floor),
                 "runs_needed": runs_needed(diffs, half_width),
                 "near_runs_needed": runs_needed(near, half_width),
                 "affected": _col(ok, "vs_baseline.affected").mean(),
@@ -159,6 +162,7 @@ def cases(data: Collected, baseline: str = "baseline",
         ok = g[g["status"] != "failed"]
         base = t[(t["case"] == case) & (t["strategy"] == baseline)]
         near, floor = _col(ok, "near.diff_s").mean(), pooled_noise_floor(data, list(ok.index))
+        diffs = _col(ok, "vs_baseline.time_loss_diff_s").dropna().to_numpy(dtype=float)
         row = {"case": int(case), **{k: g[k].iloc[0] for k in data.params if k in g},
                "strategy": strategy, "status": _statuses(g["status"])}  # fmt: skip
         if replicated:
@@ -168,7 +172,8 @@ def cases(data: Collected, baseline: str = "baseline",
                 "diff_vs_baseline_s": _col(ok, "vs_baseline.time_loss_diff_s").mean(),
                 "near_diff_s": near,
                 "noise_floor_s": floor,
-                "within_noise": _within(near, floor),
+                "noise_p": statistics.noise_p(near, pooled_draws(data, list(ok.index))),
+                "p_value": float(statistics.sign_flip_p(diffs)[0]) if len(diffs) else np.nan,
                 "far_diff_s": _col(ok, "far.diff_s").mean(),
                 "collisions": _col(ok, "traffic.collisions").sum(),
                 "baseline_collisions": _col(base, "traffic.collisions").sum(),
@@ -187,7 +192,59 @@ def cases(data: Collected, baseline: str = "baseline",
             row["sd_s"] = diffs.std(ddof=1) if diffs.notna().sum() > 1 else float("nan")
             row["runs_needed"] = runs_needed(diffs, half_width)
         rows.append(row)
-    return pd.DataFrame(rows).sort_values(["case"], kind="stable").round(2).reset_index(drop=True)
+    if not rows:
+        return pd.DataFrame()
+    frame = _verdicts(pd.DataFrame(rows))
+    exact = frame[P_COLUMNS].round(4)
+    frame = frame.round(2)
+    frame[P_COLUMNS] = exact
+    return frame.sort_values(["case"], kind="stable").reset_index(drop=True)
+
+
+FDR = 0.05
+"""The false discovery rate the cases' verdicts are held to (Benjamini–Hochberg)."""
+P_COLUMNS = ["p_value", "q_value", "noise_p", "noise_q"]
+
+
+def _verdicts(frame: pd.DataFrame) -> pd.DataFrame:
+    """The cells' verdicts at :data:`FDR` across every cell of the table: ``q_value`` and
+    ``differs`` (the sign-flip test of the replicates' differences), ``noise_q`` and
+    ``above_noise`` (the near difference against its noise draws)."""
+    q = statistics.benjamini_hochberg(frame["p_value"])
+    nq = statistics.benjamini_hochberg(frame["noise_p"])
+    at = frame.columns.get_loc("p_value") + 1
+    frame.insert(at, "q_value", q)
+    frame.insert(at + 1, "differs", [bool(v <= FDR) if v == v else None for v in q])
+    at = frame.columns.get_loc("noise_p") + 1
+    frame.insert(at, "noise_q", nq)
+    frame.insert(at + 1, "above_noise", [bool(v <= FDR) if v == v else None for v in nq])
+    return frame
+
+
+def cells_compared(frame: pd.DataFrame) -> dict:
+    """How many cells of :func:`cases` were compared with the baseline and found: ``cells``
+    (with a p-value), ``differs``, ``noise_cells``, ``above_noise``."""
+    if frame.empty or "p_value" not in frame:
+        return {"cells": 0, "differs": 0, "noise_cells": 0, "above_noise": 0}
+    return {
+        "cells": int(frame["p_value"].notna().sum()),
+        "differs": int((frame["differs"] == True).sum()),  # noqa: E712 (None stays out)
+        "noise_cells": int(frame["noise_p"].notna().sum()),
+        "above_noise": int((frame["above_noise"] == True).sum()),  # noqa: E712
+    }
+
+
+def verdicts_text(cases: pd.DataFrame) -> str:
+    """What the cases table's verdict columns are, for the report."""
+    n = cells_compared(cases)
+    return (
+        f"Verdicts across all {n['cells']} cells compared, at a false discovery rate of "
+        f"{100 * FDR:.0f} % (Benjamini–Hochberg): p_value, a sign-flip permutation test "
+        "of the replicates' paired differences (exact up to 12 replicates; one replicate gives "
+        "1), q_value its adjusted value, differs: q_value ≤ 0.05; noise_p, the near "
+        "difference against its noise draws, noise_q, above_noise the same. The noise floor "
+        "and the case pages' per-run within_noise are unadjusted."
+    )
 
 
 def ego_table(data: Collected) -> pd.DataFrame:
@@ -266,15 +323,16 @@ def sensitivity(data: Collected) -> dict[str, pd.DataFrame]:
             continue
         rows = []
         for (value, strategy), g in t.groupby([key, "strategy"]):
-            mean, lo, hi = bootstrap_ci(_col(g, "vs_baseline.time_loss_diff_s"))
+            d = statistics.describe(_col(g, "vs_baseline.time_loss_diff_s"))
             rows.append(
                 {
                     key: value,
                     "strategy": strategy,
                     "runs": len(g),
-                    "diff_vs_baseline_s": mean,
-                    "ci_low_s": lo,
-                    "ci_high_s": hi,
+                    "diff_vs_baseline_s": d["mean"],
+                    "ci_low_s": d["low"],
+                    "ci_high_s": d["high"],
+                    **_coverage_columns(d, ""),
                 }
             )
         out[key] = pd.DataFrame(rows)
@@ -293,13 +351,23 @@ def _number(value: float) -> bool:
     return isinstance(value, int | float) and value == value
 
 
-def _interval(low: float, high: float, runs: int | None = None) -> str:
-    """``95 % CI a to b s`` (with the runs), or only the runs when there is one."""
-    count = "" if runs is None else f"{runs} run{'s' if runs != 1 else ''}"
-    if runs == 1 or low == high:
-        return count or "1 run"
-    text = f"95 % CI {low:.0f} to {high:.0f} s"
-    return f"{text}, {count}" if count else text
+def _described(r: dict, prefix: str, runs: int) -> dict:
+    """An interval of the summary table back in :func:`statistics.describe`'s form."""
+    reach = r.get(f"{prefix}ci_reach_runs")
+    method = r.get(f"{prefix}ci_method")
+    return {"low": r[f"{prefix}ci_low_s"], "high": r[f"{prefix}ci_high_s"], "n": runs,
+            "method": method if isinstance(method, str) and method else statistics.METHOD,
+            "skewness": r.get(f"{prefix}skewness", float("nan")),
+            "coverage": r.get(f"{prefix}ci_coverage", float("nan")),
+            "reach": int(reach) if _number(reach) else None}  # fmt: skip
+
+
+def _interval(r: dict, prefix: str = "", with_runs: bool = True) -> str:
+    """A row's interval in words: its method, bounds and measured coverage (and its runs)."""
+    runs = r.get(f"{prefix}ci_runs")
+    runs = int(runs) if _number(runs) else int(r.get("runs", 0) - r.get("failed", 0))
+    words = statistics.interval_words(_described(r, prefix, runs))
+    return words if with_runs else words.rsplit(", ", 1)[0]
 
 
 def _noise_sentence(by: dict, radius: float) -> str | None:
@@ -311,9 +379,9 @@ def _noise_sentence(by: dict, radius: float) -> str | None:
             continue
         within = abs(r["near_diff_s"]) <= r["noise_floor_s"]
         verdict = "within the noise" if within else "above the noise"
-        ci = _interval(r["near_ci_low_s"], r["near_ci_high_s"])
+        ci = _interval(r, "near_", with_runs=False)
         parts.append(
-            f"{strategy} {r['near_diff_s']:.0f} s ({ci}; {verdict}, floor "
+            f"{strategy} {r['near_diff_s']:.0f} s ({ci}; {verdict}, unadjusted, floor "
             f"{r['noise_floor_s']:.0f} s)"
         )
         if _number(r.get("far_diff_s")):
@@ -328,19 +396,26 @@ def _noise_sentence(by: dict, radius: float) -> str | None:
     return text
 
 
+def _count(runs: float) -> str:
+    top = statistics.coverage_table.N[-1]
+    return f"more than {top}" if runs == float("inf") else f"{runs:.0f}"
+
+
 def _runs_needed_sentence(by: dict, half_width: float) -> str | None:
+    method = statistics.METHODS[statistics.METHOD]
     parts = []
     for strategy in STRATEGY_WORDS:
         r = by.get(strategy)
         if r is None or not _number(r.get("runs_needed")):
             continue
         near = r.get("near_runs_needed")
-        extra = f" ({near:.0f} for the near vehicles' delay)" if _number(near) else ""
-        parts.append(f"{strategy} {r['runs_needed']:.0f}{extra}")
+        extra = f" ({_count(near)} for the near vehicles' delay)" if _number(near) else ""
+        parts.append(f"{strategy} {_count(r['runs_needed'])}{extra}")
     if not parts:
         return None
-    return (f"Runs needed for a 95 % CI half-width of {half_width:g} s, from the variance "
-            f"seen: {', '.join(parts)}.")  # fmt: skip
+    return (f"Runs needed for a 95 % CI half-width of {half_width:g} s (the t quantile, the "
+            f"variance seen, and at least the runs at which the {method} interval covered 95 % "
+            f"at the skewness seen): {', '.join(parts)}.")  # fmt: skip
 
 
 def _collision_sentence(safety: pd.DataFrame | None) -> str | None:
@@ -368,23 +443,42 @@ def _collision_sentence(safety: pd.DataFrame | None) -> str | None:
     return " ".join(text) or None
 
 
+def _cells_sentence(cells: pd.DataFrame | None) -> str | None:
+    """How many cells (case × strategy) were compared with the baseline and what was found
+    at the false discovery rate :data:`FDR`."""
+    if cells is None:
+        return None
+    n = cells_compared(cells)
+    if not n["cells"]:
+        return None
+    fdr = f"{100 * FDR:.0f} %"
+    return (
+        f"Across the {n['cells']} cells (case × strategy) compared with their baseline, at a "
+        f"false discovery rate of {fdr} (Benjamini–Hochberg): {n['differs']} differ from it "
+        "(sign-flip permutation test of the replicates' paired differences; a cell of one run "
+        f"cannot), {n['above_noise']} of {n['noise_cells']} are above the noise (the near "
+        "vehicles' difference against its noise draws)."
+    )
+
+
 def headline_sentences(
     summary: pd.DataFrame,
     safety: pd.DataFrame | None = None,
     radius: float = exposure.NEAR_RADIUS,
     half_width: float = CI_HALF_WIDTH,
+    cells: pd.DataFrame | None = None,
 ) -> list[str]:
     """The report's first paragraph, sentence by sentence, from the numbers: the time-loss
-    difference per strategy with its CI; the near vehicles' against the noise floor and the
-    rest's; the runs needed; the collisions caused."""
+    difference per strategy with its CI (method and measured coverage); the near vehicles'
+    against the noise floor and the rest's; the runs needed; the verdicts across ``cells``
+    (:func:`cases`); the collisions caused."""
     by = {r["strategy"]: r for r in summary.to_dict("records")}
 
     def part(strategy: str, text: str) -> str | None:
         r = by.get(strategy)
         if r is None or r["diff_vs_baseline_s"] != r["diff_vs_baseline_s"]:
             return None
-        ci = _interval(r["ci_low_s"], r["ci_high_s"], int(r["runs"]))
-        return f"{text} {r['diff_vs_baseline_s']:.0f} s ({ci})"
+        return f"{text} {r['diff_vs_baseline_s']:.0f} s ({_interval(r)})"
 
     parts = [p for p in (part(s, words) for s, words in STRATEGY_WORDS.items()) if p]
     if not parts:
@@ -393,7 +487,7 @@ def headline_sentences(
     first = "; ".join(parts) + " of time loss per run, against the baseline without its obstacles."
     first = first[0].upper() + first[1:]  # (a sweep without wait begins with dcpp's words)
     rest = (_noise_sentence(by, radius), _runs_needed_sentence(by, half_width),
-            _collision_sentence(safety))  # fmt: skip
+            _cells_sentence(cells), _collision_sentence(safety))  # fmt: skip
     return [first, *filter(None, rest)]
 
 
@@ -402,6 +496,7 @@ def headline(
     safety: pd.DataFrame | None = None,
     radius: float = exposure.NEAR_RADIUS,
     half_width: float = CI_HALF_WIDTH,
+    cells: pd.DataFrame | None = None,
 ) -> str:
     """:func:`headline_sentences` as one paragraph."""
-    return " ".join(headline_sentences(summary, safety, radius, half_width))
+    return " ".join(headline_sentences(summary, safety, radius, half_width, cells))
