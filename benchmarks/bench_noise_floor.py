@@ -12,11 +12,14 @@ vehicle's edge are left out. ``--seeds`` seeds × 2 runs give seeds × (location
 comparisons; the same pairs in groups of ``--group`` seeds test the floor of a mean over
 replicates.
 
-Prints JSON lines: ``noise_floor_null`` (per run) and ``noise_floor_null_pooled`` (means over
-``--group`` replicates) with ``comparisons``, ``alarms``, ``rate`` and its 95 %
-Clopper–Pearson interval, the nominal 5 %, ``runs`` and ``cpu_s``: the CPU time of the run
-processes this call simulated (0 when every run was there already). Runs are kept in ``--out`` (a
-second call reuses them).
+Prints JSON lines (benchmarks/README.md): the false-alarm rate of the floor without the near
+vehicles' correlation, the correlation ρ that brings it to 5 %, the rate with the committed ρ
+(``exposure.NEAR_CORRELATION``) per run and over groups of ``--group`` replicates, and the
+same with each half of the seeds judged by the ρ fitted on the other half; each with its 95 %
+Clopper–Pearson interval, ``runs`` and ``cpu_s`` (the CPU of the run processes this call
+simulated: 0 when every run was there already). Runs are kept in ``--out`` (a second call
+reuses them); ``--save-diffs`` writes each pair's total difference for
+``bench_interval_coverage.py``.
 """
 
 from __future__ import annotations
@@ -87,8 +90,9 @@ def locations() -> list[list[dict]]:
     return out
 
 
-def comparisons(plain: dict[int, Path], extra: dict[int, Path], edge: str):
-    """Per seed and location: (seed, location, near sum, noise draws)."""
+def comparisons(plain: dict[int, Path], extra: dict[int, Path], edge: str) -> list[tuple]:
+    """Per seed and location: (seed, location, near sum, near count, the raw noise draws:
+    unscaled sums of as many far vehicles)."""
     net = str(ROOT / "networks" / "grid_town" / "net.net.xml")
     places = []
     for obstacles in locations():
@@ -108,18 +112,97 @@ def comparisons(plain: dict[int, Path], extra: dict[int, Path], edge: str):
             near = exposure.Near(frozenset(v for v, e in routes.vehicles.items() if e & edges))
             mask = near.mask(deltas.index)
             far = deltas[~mask].to_numpy(dtype=float)
-            draws = exposure.noise_draws(far, int(mask.sum()), f"{seed}/{i}")
-            rows.append((seed, i, float(deltas[mask].sum()), draws))
+            k = int(mask.sum())
+            draws = exposure.noise_draws(far, k, f"{seed}/{i}", correlation=0.0)
+            rows.append((seed, i, float(deltas[mask].sum()), k, draws))
     return rows
 
 
-def rate_line(name: str, alarms: np.ndarray, **extra) -> dict:
-    k, m = int(alarms.sum()), len(alarms)
+def save_diffs(plain: dict[int, Path], extra: dict[int, Path], path: Path) -> None:
+    """Each pair's total time-loss difference [s] (extra − plain) as a CSV of
+    ``bench_interval_coverage.py``'s data (case 0, strategy ``null``, the seed as replicate):
+    the shape of differences made by chance alone."""
+    import pandas as pd
+
+    rows = []
+    for seed in sorted(plain):
+        exclude = runs.excluded_ids(plain[seed]) | runs.excluded_ids(extra[seed]) | {"noise_extra"}
+        deltas, _, _ = runs.time_loss_deltas(runs.read_tripinfo(extra[seed] / runs.TRIPINFO),
+                                             runs.read_tripinfo(plain[seed] / runs.TRIPINFO),
+                                             exclude)  # fmt: skip
+        total = round(float(deltas.sum()), 2)
+        rows.append({"case": 0, "strategy": "null", "replicate": seed, "seed": seed,
+                     "diff_s": total, "near_diff_s": float("nan")})  # fmt: skip
+    pd.DataFrame(rows).to_csv(path, index=False)
+
+
+def alarms(rows: list[tuple], rho: float) -> np.ndarray:
+    """Per comparison: |near sum| above the floor of draws scaled for correlation ``rho``."""
+    return np.array([abs(s) > exposure.noise_floor(d * np.sqrt(1 + (k - 1) * rho))
+                     for _, _, s, k, d in rows])  # fmt: skip
+
+
+def pooled_alarms(rows: list[tuple], rho: float, group: int) -> np.ndarray:
+    """Per location and group of ``group`` seeds: the mean near sum above the floor of the
+    mean of the scaled draws (the report's floor over replicates)."""
+    out = []
+    for i in sorted({r[1] for r in rows}):
+        mine = sorted((r for r in rows if r[1] == i), key=lambda r: r[0])
+        for start in range(0, len(mine) - group + 1, group):
+            g = mine[start : start + group]
+            draws = np.mean([d * np.sqrt(1 + (k - 1) * rho) for _, _, _, k, d in g], axis=0)
+            out.append(abs(np.mean([r[2] for r in g])) > exposure.noise_floor(draws))
+    return np.array(out)
+
+
+def fit(rows: list[tuple]) -> float:
+    """The smallest ρ (a step of 0.001) whose false-alarm rate on ``rows`` is at most 5 %."""
+    for rho in np.arange(0.0, 1.0005, 0.001):
+        if alarms(rows, rho).mean() <= 0.05:
+            return round(float(rho), 3)
+    return 1.0
+
+
+def rate_line(name: str, flags: np.ndarray, **extra) -> dict:
+    k, m = int(flags.sum()), len(flags)
     lo = sps.beta.ppf(0.025, k, m - k + 1) if k > 0 else 0.0
     hi = sps.beta.ppf(0.975, k + 1, m - k) if k < m else 1.0
     return {"bench": name, "comparisons": m, "alarms": k, "rate": round(k / m, 4),
             "rate_ci95": [round(float(lo), 4), round(float(hi), 4)], "nominal": 0.05,
             **extra}  # fmt: skip
+
+
+def report(rows: list[tuple], group: int, common: dict) -> None:
+    """The JSON lines: the floor without the correlation, the fitted ρ, and the false-alarm
+    rate of the committed ρ (per run and pooled), and cross-validated: each half of the seeds
+    judged with the ρ fitted on the other half."""
+    print(json.dumps(rate_line("noise_floor_null_uncorrected", alarms(rows, 0.0), rho=0.0,
+                               **common)))  # fmt: skip
+    rho = exposure.NEAR_CORRELATION
+    print(json.dumps({"bench": "noise_floor_fit", "rho": fit(rows), "committed_rho": rho,
+                      "near_vehicles_median": float(np.median([r[3] for r in rows])),
+                      **common}))  # fmt: skip
+    ps = np.array([statistics.noise_p(s, d * np.sqrt(1 + (k - 1) * rho))
+                   for _, _, s, k, d in rows])  # fmt: skip
+    small_p = round(float((ps <= 0.05).mean()), 4)
+    line = rate_line("noise_floor_null", alarms(rows, rho), rho=rho, p_below_005=small_p, **common)
+    print(json.dumps(line))
+    print(json.dumps(rate_line("noise_floor_null_pooled", pooled_alarms(rows, rho, group),
+                               rho=rho, group=group, **common)))  # fmt: skip
+    seeds = sorted({r[0] for r in rows})
+    halves = [set(seeds[0::2]), set(seeds[1::2])]
+    held, held_pooled, fitted = [], [], []
+    for judged, other in (halves, halves[::-1]):
+        rho_other = fit([r for r in rows if r[0] in other])
+        fitted.append(rho_other)
+        mine = [r for r in rows if r[0] in judged]
+        held.append(alarms(mine, rho_other))
+        held_pooled.append(pooled_alarms(mine, rho_other, group))
+    print(json.dumps(rate_line("noise_floor_null_crossvalidated", np.concatenate(held),
+                               rho_halves=fitted, **common)))  # fmt: skip
+    print(json.dumps(rate_line("noise_floor_null_pooled_crossvalidated",
+                               np.concatenate(held_pooled), rho_halves=fitted, group=group,
+                               **common)))  # fmt: skip
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -129,33 +212,20 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--workers", type=int, default=1)
     parser.add_argument("--extra-edge", default="A0A1")
     parser.add_argument("--out", type=Path, default=None, help="the runs' folder (kept)")
+    parser.add_argument("--save-diffs", type=Path, default=None,
+                        help="write each pair's time-loss difference to this CSV")  # fmt: skip
     args = parser.parse_args(argv)
     out = args.out or Path(tempfile.mkdtemp(prefix="noise_floor_"))
     plain_file, extra_file = write_sweeps(out, args.seeds, args.extra_edge)
     plain = simulate(plain_file, out / "plain", args.workers)
     extra = simulate(extra_file, out / "extra", args.workers)
-    folders = [*plain.values(), *extra.values()]
     used = resource.getrusage(resource.RUSAGE_CHILDREN)
-    cpu = used.ru_utime + used.ru_stime
     rows = comparisons(plain, extra, args.extra_edge)
-    floors = np.array([exposure.noise_floor(d) for _, _, _, d in rows])
-    near = np.array([s for _, _, s, _ in rows])
-    ps = np.array([statistics.noise_p(s, d) for _, _, s, d in rows])
-    common = {"runs": len(folders), "cpu_s": round(cpu, 1), "locations": len({r[1] for r in rows})}
-    small_p = round(float((ps <= 0.05).mean()), 4)
-    line = rate_line("noise_floor_null", np.abs(near) > floors, p_below_005=small_p, **common)
-    print(json.dumps(line))
-    pooled = []
-    seeds = sorted(plain)
-    for i in sorted({r[1] for r in rows}):
-        by_seed = {r[0]: r for r in rows if r[1] == i}
-        for start in range(0, len(seeds) - args.group + 1, args.group):
-            group = [by_seed[s] for s in seeds[start : start + args.group]]
-            mean = np.mean([g[2] for g in group])
-            floor = exposure.noise_floor(np.mean(np.vstack([g[3] for g in group]), axis=0))
-            pooled.append(abs(mean) > floor)
-    print(json.dumps(rate_line("noise_floor_null_pooled", np.array(pooled),
-                               group=args.group, **common)))  # fmt: skip
+    if args.save_diffs:
+        save_diffs(plain, extra, args.save_diffs)
+    common = {"runs": len(plain) + len(extra), "cpu_s": round(used.ru_utime + used.ru_stime, 1),
+              "locations": len({r[1] for r in rows})}  # fmt: skip
+    report(rows, args.group, common)
     return 0
 
 

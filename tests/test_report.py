@@ -333,6 +333,10 @@ def test_collisions_against_the_baseline_of_the_same_case(two_cases, tmp_path):
     assert "the ego collided: dcpp 1" in text
 
 
+SCALE3 = math.sqrt(1 + 2 * exposure.NEAR_CORRELATION)
+"""What three near vehicles' correlation makes of a sum of three independent far ones."""
+
+
 def test_near_and_far_vehicles_and_the_noise_floor(two_cases):
     data = report_data.collect(two_cases)
     wait = data.table.set_index("run_id").loc["0wait"]
@@ -340,8 +344,10 @@ def test_near_and_far_vehicles_and_the_noise_floor(two_cases):
     assert (wait["near.vehicles"], wait["near.diff_s"]) == (3, 60.0)
     assert (wait["far.vehicles"], wait["far.diff_s"]) == (2, 0.0)
     assert wait["vs_baseline.time_loss_diff_s"] == 60.0
-    # three far vehicles drawn from {+5, -5}: |sum| is 5 or 15; 15 with probability 1/4
-    assert wait["noise_floor_s"] == 15.0 and bool(wait["within_noise"]) is False
+    # three far vehicles drawn from {+5, -5}: |sum| is 5 or 15; 15 with probability 1/4, scaled
+    # for three near vehicles' correlation ρ
+    assert wait["noise_floor_s"] == pytest.approx(15.0 * SCALE3, abs=1e-3)
+    assert bool(wait["within_noise"]) is False
     runs = two_cases / "runs"  # on D0D1 the far ones are the near ones
     near = exposure.near_vehicles(runs / "1wait", runs / "1baseline")
     assert near.vehicles - {"ego"} == {"far1", "far2"}  # (the ego is left out of every figure)
@@ -352,7 +358,7 @@ def test_near_and_far_vehicles_and_the_noise_floor(two_cases):
 
 def test_noise_floor_of_known_draws():
     draws = exposure.noise_draws(np.full(10, -4.0), 3, "run")
-    assert np.all(draws == -12.0) and exposure.noise_floor(draws) == 12.0
+    assert np.allclose(draws, -12.0 * SCALE3) and exposure.noise_floor(draws) == 12.0 * SCALE3
     assert exposure.noise_floor(exposure.noise_draws(np.array([]), 3, "run")) != 0  # NaN
     assert np.all(exposure.noise_draws(np.array([1.0, 2.0]), 0, "run") == 0)
 
@@ -399,7 +405,8 @@ def test_case_pages_linked_and_the_city_map(two_cases, tmp_path):
         assert f"](case-00{case}/time_space.png)" in md and f"](case-00{case}/scene.png)" in md
     cases = pd.read_csv(out / "tables" / "cases.csv")
     wait = cases[(cases["case"] == 0) & (cases["strategy"] == "wait")].iloc[0]
-    assert (wait["near_diff_s"], wait["far_diff_s"], wait["noise_floor_s"]) == (60, 0, 15)
+    assert (wait["near_diff_s"], wait["far_diff_s"]) == (60, 0)
+    assert wait["noise_floor_s"] == pytest.approx(15 * SCALE3, abs=0.01)
     assert (cases.loc[cases["strategy"] == "dcpp", "collisions_vs_baseline"] == [1, 0]).all()
     assert (out / "city_map.png").is_file()
 

@@ -9,8 +9,12 @@ time-loss differences are what a chaotic traffic simulation changes between two 
 
 The **noise floor** of a run is what as many vehicles as there are near ones, drawn at random
 from the far ones, gain or lose together: the 95th percentile of the absolute sum of their
-differences over :data:`NOISE_DRAWS` draws (with replacement, seeded by the run id). A near
-vehicles' difference within it is not told apart from chance.
+differences over :data:`NOISE_DRAWS` draws (with replacement, seeded by the run id), each sum
+scaled by √(1 + (k − 1)·ρ) for k near vehicles. Near vehicles share streets, so their
+differences are correlated; independent far ones are not: ρ (:data:`NEAR_CORRELATION`) is the
+correlation ``benchmarks/bench_noise_floor.py`` measured, the one that makes "above the noise"
+appear in 5 % of comparisons of runs that differ by chance alone (without it: 15 %). A near
+vehicles' difference within the floor is not told apart from chance.
 """
 
 from __future__ import annotations
@@ -18,6 +22,7 @@ from __future__ import annotations
 import functools
 import hashlib
 import io
+import math
 import xml.etree.ElementTree as ET
 import zlib
 from collections.abc import Iterable, Mapping, Sequence
@@ -36,6 +41,10 @@ NOISE_DRAWS = 1000
 """Random draws of far vehicles for a noise floor."""
 NOISE_QUANTILE = 95.0
 """The noise floor is this percentile of the drawn sums' absolute values."""
+NEAR_CORRELATION = 0.013
+"""ρ: the correlation of near vehicles' differences the draws are scaled for: fitted by
+``benchmarks/bench_noise_floor.py`` to 240 null comparisons on grid_town (docs/statistics.md:
+it brings the false alarms from 15 % to 5 %; 228 near vehicles: a scale of about 2)."""
 MAX_ROUTE_BYTES = 1024 * 1024 * 1024
 """Route files larger than this are not read (their vehicles count as far unless seen)."""
 
@@ -217,9 +226,12 @@ def near_vehicles(folder: Path, base_folder: Path, radius: float = NEAR_RADIUS) 
     return Near(frozenset(vehicles), frozenset(f for f, e in routes.flows.items() if e & edges))
 
 
-def noise_draws(far: np.ndarray, count: int, seed: str) -> np.ndarray:
+def noise_draws(far: np.ndarray, count: int, seed: str,
+                correlation: float = NEAR_CORRELATION) -> np.ndarray:  # fmt: skip
     """Sums of ``count`` far vehicles' differences drawn at random (with replacement),
-    :data:`NOISE_DRAWS` times; NaN without far vehicles, zeros without near ones."""
+    :data:`NOISE_DRAWS` times, each scaled by √(1 + (count − 1)·``correlation``) (what
+    ``count`` vehicles with that correlation gain or lose together); NaN without far
+    vehicles, zeros without near ones."""
     if count == 0:
         return np.zeros(NOISE_DRAWS)
     if len(far) == 0:
@@ -228,7 +240,7 @@ def noise_draws(far: np.ndarray, count: int, seed: str) -> np.ndarray:
     sums = np.zeros(NOISE_DRAWS)
     for chunk in np.array_split(np.arange(NOISE_DRAWS), max(1, count * NOISE_DRAWS // 2_000_000)):
         sums[chunk] = far[rng.integers(0, len(far), size=(len(chunk), count))].sum(axis=1)
-    return sums
+    return sums * math.sqrt(1.0 + (count - 1) * correlation)
 
 
 def noise_floor(draws: np.ndarray) -> float:
