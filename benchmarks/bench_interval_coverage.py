@@ -11,8 +11,9 @@ per shape, n and method: ``coverage`` (share of intervals holding the mean), ``m
 ``skewness`` and ``zero_share``. Then one ``interval_choice`` line: per method the mean
 |coverage − 0.95| and the lowest coverage over the real shapes at n ≥ 10, and the method
 closest to 95 % there (the report's). ``--write-table`` writes that choice and the coverage
-by n and sample skewness (pooled over all shapes, each weighted alike) into
-``dcpp_sumo/report/coverage_table.py``, which the report reads.
+by n and sample skewness (over the real shapes, each weighted alike; the textbook shapes
+where those have too few samples) into ``dcpp_sumo/report/coverage_table.py``, which the
+report reads.
 
 ``--regenerate SWEEP_DIR NAME`` first reads a finished sweep folder with the report's reader
 and writes its paired differences to ``benchmarks/data/NAME.csv`` (how the bundled ones were
@@ -157,7 +158,8 @@ def run(reps: int, resamples: int, seed: int) -> tuple[list[dict], dict]:
                 covered = r.pop("covered")
                 for b in range(len(SKEW_EDGES) + 1):
                     if (bins == b).sum() >= 20:
-                        binned.setdefault((method, n, b), []).append(covered[bins == b].mean())
+                        share = covered[bins == b].mean()
+                        binned.setdefault((method, n, b, kind), []).append(share)
                 lines.append({"bench": "interval_coverage", "shape": name, "kind": kind,
                               "skewness": round(float(skew), 2), "zero_share": round(zeros, 2),
                               "n": n, "method": method, **r, "reps": reps,
@@ -181,15 +183,18 @@ def choose(lines: list[dict]) -> dict:
 
 
 def write_table(choice: dict, binned: dict, reps: int) -> None:
-    """``coverage_table.py``: the chosen method and the coverage by n and skewness bin (a bin
-    without samples at some n takes the value of the bin below it)."""
+    """``coverage_table.py``: the chosen method and the coverage by n and skewness bin over
+    the real shapes (the tool's: a bin where they gave fewer than 20 samples at that n takes
+    the textbook shapes', and without those the value of the bin below it)."""
     rows = {}
     for method in statistics.METHODS:
         table = []
         for b in range(len(SKEW_EDGES) + 1):
             row = []
             for i, n in enumerate(SIZES):
-                shares = binned.get((method, n, b))
+                shares = binned.get((method, n, b, "real")) or binned.get(
+                    (method, n, b, "textbook")
+                )
                 value = round(float(np.mean(shares)), 3) if shares else table[b - 1][i]
                 row.append(value)
             table.append(tuple(row))
@@ -201,7 +206,9 @@ def write_table(choice: dict, binned: dict, reps: int) -> None:
         "do not edit): the interval method the report uses and every method's coverage of a\n"
         f"nominal 95 % interval of the mean ({reps} samples per shape and n), by the runs n\n"
         "(columns: :data:`N`) and the sample's |skewness| (rows: below 0.5, 0.5 to 1, 1 to 2,\n"
-        '2 and more; :data:`SKEW_EDGES`), pooled over the textbook and the real shapes."""\n\n'
+        "2 and more; :data:`SKEW_EDGES`): over the samples of that skewness drawn from the real\n"
+        "sweeps' shapes (benchmarks/data), each shape weighted alike; where they gave fewer\n"
+        'than 20, the textbook shapes\'."""\n\n'
         f"METHOD = {choice['method']!r}\n"
         '"""Closest to 95 % on the real sweeps\' paired differences at n ≥ 10."""\n'
         f"N = {SIZES}\nSKEW_EDGES = {SKEW_EDGES}\nCOVERAGE = {{\n{body},\n}}\n",

@@ -120,7 +120,7 @@ def comparisons(plain: dict[int, Path], extra: dict[int, Path], edge: str) -> li
 
 def save_diffs(plain: dict[int, Path], extra: dict[int, Path], path: Path) -> None:
     """Each pair's total time-loss difference [s] (extra − plain) as a CSV of
-    ``bench_interval_coverage.py``'s data (case 0, strategy ``null``, the seed as replicate):
+    ``bench_interval_coverage.py``'s data (case 0, strategy ``chance``, the seed as replicate):
     the shape of differences made by chance alone."""
     import pandas as pd
 
@@ -131,7 +131,7 @@ def save_diffs(plain: dict[int, Path], extra: dict[int, Path], path: Path) -> No
                                              runs.read_tripinfo(plain[seed] / runs.TRIPINFO),
                                              exclude)  # fmt: skip
         total = round(float(deltas.sum()), 2)
-        rows.append({"case": 0, "strategy": "null", "replicate": seed, "seed": seed,
+        rows.append({"case": 0, "strategy": "chance", "replicate": seed, "seed": seed,
                      "diff_s": total, "near_diff_s": float("nan")})  # fmt: skip
     pd.DataFrame(rows).to_csv(path, index=False)
 
