@@ -11,9 +11,8 @@ per shape, n and method: ``coverage`` (share of intervals holding the mean), ``m
 ``skewness`` and ``zero_share``. Then one ``interval_choice`` line: per method the mean
 |coverage − 0.95| and the lowest coverage over the real shapes at n ≥ 10, and the method
 closest to 95 % there (the report's). ``--write-table`` writes that choice and the coverage
-by n and sample skewness (over the real shapes, each weighted alike; the textbook shapes
-where those have too few samples) into ``dcpp_sumo/report/coverage_table.py``, which the
-report reads.
+by n and the shape's skewness (the mean over the shapes in a skewness bin, each weighted
+alike) into ``dcpp_sumo/report/coverage_table.py``, which the report reads.
 
 ``--regenerate SWEEP_DIR NAME`` first reads a finished sweep folder with the report's reader
 and writes its paired differences to ``benchmarks/data/NAME.csv`` (how the bundled ones were
@@ -93,6 +92,8 @@ def textbook(name: str, rng: np.random.Generator, size: tuple[int, int]) -> np.n
         return rng.lognormal(0.0, 1.0, size)
     if name == "lognormal_1.5":
         return rng.lognormal(0.0, 1.5, size)
+    if name == "gamma_2":
+        return rng.gamma(2.0, 1.0, size)
     values = rng.lognormal(0.0, 1.0, size)  # zero_inflated: 60 % zeros
     return np.where(rng.random(size) < 0.6, 0.0, values)
 
@@ -103,6 +104,7 @@ TEXTBOOK = {  # name → (mean, sd, skewness, zero share)
 }
 _W = np.exp(2.25)  # lognormal σ = 1.5: exp(σ²)
 TEXTBOOK["lognormal_1.5"] = (np.exp(1.125), np.sqrt((_W - 1) * _W), (_W + 2) * np.sqrt(_W - 1), 0.0)
+TEXTBOOK["gamma_2"] = (2.0, np.sqrt(2.0), 2 / np.sqrt(2.0), 0.0)
 _M1, _M2, _M3 = 0.4 * np.exp(0.5), 0.4 * np.exp(2.0), 0.4 * np.exp(4.5)  # raw moments
 _VAR = _M2 - _M1**2
 TEXTBOOK["zero_inflated"] = (_M1, np.sqrt(_VAR), (_M3 - 3 * _M1 * _M2 + 2 * _M1**3) / _VAR**1.5,
@@ -126,16 +128,9 @@ def measure(samples: np.ndarray, mean: float, scale: float, resamples: int,
     return out
 
 
-def _sample_skew(samples: np.ndarray) -> np.ndarray:
-    d = samples - samples.mean(axis=1, keepdims=True)
-    m2 = (d**2).mean(axis=1)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        return np.where(m2 > 0, (d**3).mean(axis=1) / m2**1.5, 0.0)
-
-
 def run(reps: int, resamples: int, seed: int) -> tuple[list[dict], dict]:
-    """Every JSON line (but the choice) and, per method, n and skewness bin, the lists of
-    coverage shares by shape (for the table)."""
+    """Every JSON line (but the choice) and, per method, n and bin of the shape's skewness,
+    the coverages of the shapes there (for the table)."""
     rng = np.random.default_rng(seed)
     shapes: dict[str, tuple] = {}
     for name, (mean, sd, skew, zeros) in TEXTBOOK.items():
@@ -153,13 +148,10 @@ def run(reps: int, resamples: int, seed: int) -> tuple[list[dict], dict]:
             else:
                 samples = values[rng.integers(0, len(values), size=(reps, n))]
             result = measure(samples, mean, sd if kind == "textbook" else 1.0, resamples, rng)
-            bins = np.searchsorted(SKEW_EDGES, np.abs(_sample_skew(samples)), side="right")
+            b = int(np.searchsorted(SKEW_EDGES, abs(skew), side="right"))
             for method, r in result.items():
-                covered = r.pop("covered")
-                for b in range(len(SKEW_EDGES) + 1):
-                    if (bins == b).sum() >= 20:
-                        share = covered[bins == b].mean()
-                        binned.setdefault((method, n, b, kind), []).append(share)
+                r.pop("covered")
+                binned.setdefault((method, n, b), []).append(r["coverage"])
                 lines.append({"bench": "interval_coverage", "shape": name, "kind": kind,
                               "skewness": round(float(skew), 2), "zero_share": round(zeros, 2),
                               "n": n, "method": method, **r, "reps": reps,
@@ -183,18 +175,16 @@ def choose(lines: list[dict]) -> dict:
 
 
 def write_table(choice: dict, binned: dict, reps: int) -> None:
-    """``coverage_table.py``: the chosen method and the coverage by n and skewness bin over
-    the real shapes (the tool's: a bin where they gave fewer than 20 samples at that n takes
-    the textbook shapes', and without those the value of the bin below it)."""
+    """``coverage_table.py``: the chosen method and the coverage by n and skewness bin: the
+    mean coverage of the shapes (real and textbook, each weighted alike) whose skewness lies
+    in the bin (a bin without shapes takes the value of the bin below it)."""
     rows = {}
     for method in statistics.METHODS:
         table = []
         for b in range(len(SKEW_EDGES) + 1):
             row = []
             for i, n in enumerate(SIZES):
-                shares = binned.get((method, n, b, "real")) or binned.get(
-                    (method, n, b, "textbook")
-                )
+                shares = binned.get((method, n, b))
                 value = round(float(np.mean(shares)), 3) if shares else table[b - 1][i]
                 row.append(value)
             table.append(tuple(row))
@@ -205,10 +195,9 @@ def write_table(choice: dict, binned: dict, reps: int) -> None:
         '"""What ``benchmarks/bench_interval_coverage.py --write-table`` measured (written by it;\n'
         "do not edit): the interval method the report uses and every method's coverage of a\n"
         f"nominal 95 % interval of the mean ({reps} samples per shape and n), by the runs n\n"
-        "(columns: :data:`N`) and the sample's |skewness| (rows: below 0.5, 0.5 to 1, 1 to 2,\n"
-        "2 and more; :data:`SKEW_EDGES`): over the samples of that skewness drawn from the real\n"
-        "sweeps' shapes (benchmarks/data), each shape weighted alike; where they gave fewer\n"
-        'than 20, the textbook shapes\'."""\n\n'
+        "(columns: :data:`N`) and the |skewness| of the shape sampled (rows: below 0.5, 0.5 to\n"
+        "1, 1 to 2, 2 and more; :data:`SKEW_EDGES`): the mean over the real and textbook shapes\n"
+        'of that skewness (the report looks a sample\'s skewness up)."""\n\n'
         f"METHOD = {choice['method']!r}\n"
         '"""Closest to 95 % on the real sweeps\' paired differences at n ≥ 10."""\n'
         f"N = {SIZES}\nSKEW_EDGES = {SKEW_EDGES}\nCOVERAGE = {{\n{body},\n}}\n",
