@@ -189,7 +189,7 @@ def write_table(choice: dict, binned: dict, reps: int) -> None:
                 row.append(value)
             table.append(tuple(row))
         rows[method] = tuple(table)
-    body = ",\n".join(f"    {m!r}: (\n" + "".join(f"        {r},\n" for r in t) + "    )"
+    body = ",\n".join(f"    {json.dumps(m)}: (\n" + "".join(f"        {r},\n" for r in t) + "    )"
                       for m, t in rows.items())  # fmt: skip
     TABLE.write_text(
         '"""What ``benchmarks/bench_interval_coverage.py --write-table`` measured (written by it;\n'
@@ -198,7 +198,7 @@ def write_table(choice: dict, binned: dict, reps: int) -> None:
         "(columns: :data:`N`) and the |skewness| of the shape sampled (rows: below 0.5, 0.5 to\n"
         "1, 1 to 2, 2 and more; :data:`SKEW_EDGES`): the mean over the real and textbook shapes\n"
         'of that skewness (the report looks a sample\'s skewness up)."""\n\n'
-        f"METHOD = {choice['method']!r}\n"
+        f"METHOD = {json.dumps(choice['method'])}\n"
         '"""Closest to 95 % on the real sweeps\' paired differences at n ≥ 10."""\n'
         f"N = {SIZES}\nSKEW_EDGES = {SKEW_EDGES}\nCOVERAGE = {{\n{body},\n}}\n",
         encoding="utf-8",
