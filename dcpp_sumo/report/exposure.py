@@ -45,6 +45,9 @@ NEAR_CORRELATION = 0.013
 """ρ: the correlation of near vehicles' differences the draws are scaled for: fitted by
 ``benchmarks/bench_noise_floor.py`` to 240 null comparisons on grid_town (docs/statistics.md:
 it brings the false alarms from 15 % to 5 %; 228 near vehicles: a scale of about 2)."""
+FALSE_ALARMS = (11, 240)
+"""What ``benchmarks/bench_noise_floor.py`` measured with :data:`NEAR_CORRELATION`: null
+comparisons above the noise, of all (per run)."""
 MAX_ROUTE_BYTES = 1024 * 1024 * 1024
 """Route files larger than this are not read (their vehicles count as far unless seen)."""
 

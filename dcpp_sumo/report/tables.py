@@ -389,7 +389,11 @@ def _noise_sentence(by: dict, radius: float) -> str | None:
     if not parts:
         return None
     text = f"Of that, the vehicles whose routes pass within {radius:g} m of the obstacle: "
-    text += "; ".join(parts) + "."
+    text += "; ".join(parts) + ". The floor is the 95th percentile of what as many far "
+    alarms, comparisons = exposure.FALSE_ALARMS
+    text += "vehicles drawn at random lose together, scaled for their correlation: chance alone "
+    text += f"exceeded it in {100 * alarms / comparisons:.1f} % of {comparisons} null "
+    text += "comparisons (docs/statistics.md)."
     if rest:
         text += " The rest of the traffic (routes farther away: the noise, and queues that "
         text += "reach farther): " + ", ".join(rest) + "."
