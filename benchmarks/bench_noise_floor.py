@@ -1,0 +1,233 @@
+"""The false-alarm rate of the report's "above the noise" verdict, measured on null comparisons.
+
+A null comparison is two real SUMO runs of ``scenarios/grid_town.toml`` (smoke's short day:
+500 s) with the same seed and demand that differ only by one extra vehicle driving one edge
+(``--extra-edge``) from t = 0: no effect in expectation, but SUMO's random draws differ from
+then on, everywhere. Both runs are the ``baseline`` strategy (no obstacle); onto each pair the
+near/far split of each obstacle location of ``sweeps/grid_town_city.toml`` is laid (its
+12 placements: the vehicles whose routes pass within 100 m of the location are near, as in the
+report), and the report's verdict is taken: above the noise when |Σ near differences| exceeds
+the run's noise floor (``exposure.noise_floor``). Locations whose near edges hold the extra
+vehicle's edge are left out. ``--seeds`` seeds × 2 runs give seeds × (locations left)
+comparisons; the same pairs in groups of ``--group`` seeds test the floor of a mean over
+replicates.
+
+Prints JSON lines (benchmarks/README.md): the false-alarm rate of the floor without the near
+vehicles' correlation, the correlation ρ that brings it to 5 %, the rate with the committed ρ
+(``exposure.NEAR_CORRELATION``) per run and over groups of ``--group`` replicates, and the
+same with each half of the seeds judged by the ρ fitted on the other half; each with its 95 %
+Clopper–Pearson interval, ``runs`` and ``cpu_s`` (the CPU of the run processes this call
+simulated: 0 when every run was there already). Runs are kept in ``--out`` (a second call
+reuses them); ``--save-diffs`` writes each pair's total difference for
+``bench_interval_coverage.py``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import resource
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+from scipy import stats as sps
+
+from dcpp_sumo.report import exposure, statistics
+from dcpp_sumo.run import folder as runs
+
+ROOT = Path(__file__).resolve().parents[1]
+SETTINGS = """
+[set]
+"simulation.end" = 500.0
+"demand.random_trips.end" = 500.0
+"ego.depart" = 120.0
+"obstacle.begin" = 100.0
+"obstacle.duration" = 300.0
+"""
+
+
+def write_sweeps(out: Path, seeds: int, edge: str) -> tuple[Path, Path]:
+    """The two sweep files (without and with the extra vehicle) in ``out``."""
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "extra.rou.xml").write_text(
+        f'<routes>\n    <vehicle id="noise_extra" depart="0.00">\n'
+        f'        <route edges="{edge}"/>\n    </vehicle>\n</routes>\n'
+    )
+    grid = f'\n[grid]\n"simulation.seed" = {list(range(1, seeds + 1))}\n'
+    files = []
+    for name, extra in (("plain", ""), ("extra", '"demand.route_files" = ["extra.rou.xml"]\n')):
+        path = out / f"noise_{name}.toml"
+        path.write_text(
+            f'name = "noise_{name}"\nscenario = "{ROOT / "scenarios" / "grid_town.toml"}"\n'
+            f'strategies = ["baseline"]\n{SETTINGS}{extra}{grid}'
+        )
+        files.append(path)
+    return files[0], files[1]
+
+
+def simulate(path: Path, out: Path, workers: int) -> dict[int, Path]:
+    """Run a sweep file into ``out`` (complete runs are kept): seed → run folder."""
+    from dcpp_sumo.sweep import execute, spec
+
+    sweep = spec.load_sweep(path)
+    execute.run_sweep(sweep, out, workers=workers, force=True)  # our own folder
+    return {dict(s.params)["simulation.seed"]: out / "runs" / s.id for s in spec.expand(sweep)}
+
+
+def locations() -> list[list[dict]]:
+    """The obstacles of each placement of ``sweeps/grid_town_city.toml``."""
+    from dcpp_sumo.sweep import spec
+
+    sweep = spec.load_sweep(ROOT / "sweeps" / "grid_town_city.toml")
+    seen, out = set(), []
+    for s in spec.expand(sweep):
+        lane = dict(s.params)["placement.lane"]
+        if lane not in seen:
+            seen.add(lane)
+            out.append(spec.scenario_of(sweep, s)["obstacle"])
+    return out
+
+
+def comparisons(plain: dict[int, Path], extra: dict[int, Path], edge: str) -> list[tuple]:
+    """Per seed and location: (seed, location, near sum, near count, the raw noise draws:
+    unscaled sums of as many far vehicles)."""
+    net = str(ROOT / "networks" / "grid_town" / "net.net.xml")
+    places = []
+    for obstacles in locations():
+        points = tuple(tuple(map(float, p)) for p in exposure.obstacle_points(net, obstacles))
+        edges = exposure.near_edges(net, points, exposure.NEAR_RADIUS)
+        if edge not in edges:
+            places.append(edges)
+    rows = []
+    for seed in sorted(plain):
+        a, b = plain[seed], extra[seed]
+        exclude = runs.excluded_ids(a) | runs.excluded_ids(b) | {"noise_extra"}
+        deltas, _, _ = runs.time_loss_deltas(
+            runs.read_tripinfo(b / runs.TRIPINFO), runs.read_tripinfo(a / runs.TRIPINFO), exclude
+        )
+        routes = exposure.read_routes([a / runs.DEMAND_ROUTES])
+        for i, edges in enumerate(places):
+            near = exposure.Near(frozenset(v for v, e in routes.vehicles.items() if e & edges))
+            mask = near.mask(deltas.index)
+            far = deltas[~mask].to_numpy(dtype=float)
+            k = int(mask.sum())
+            draws = exposure.noise_draws(far, k, f"{seed}/{i}", correlation=0.0)
+            rows.append((seed, i, float(deltas[mask].sum()), k, draws))
+    return rows
+
+
+def save_diffs(plain: dict[int, Path], extra: dict[int, Path], path: Path) -> None:
+    """Each pair's total time-loss difference [s] (extra − plain) as a CSV of
+    ``bench_interval_coverage.py``'s data (case 0, strategy ``chance``, the seed as replicate):
+    the shape of differences made by chance alone."""
+    import pandas as pd
+
+    rows = []
+    for seed in sorted(plain):
+        exclude = runs.excluded_ids(plain[seed]) | runs.excluded_ids(extra[seed]) | {"noise_extra"}
+        deltas, _, _ = runs.time_loss_deltas(runs.read_tripinfo(extra[seed] / runs.TRIPINFO),
+                                             runs.read_tripinfo(plain[seed] / runs.TRIPINFO),
+                                             exclude)  # fmt: skip
+        total = round(float(deltas.sum()), 2)
+        rows.append({"case": 0, "strategy": "chance", "replicate": seed, "seed": seed,
+                     "diff_s": total, "near_diff_s": float("nan")})  # fmt: skip
+    pd.DataFrame(rows).to_csv(path, index=False)
+
+
+def alarms(rows: list[tuple], rho: float) -> np.ndarray:
+    """Per comparison: |near sum| above the floor of draws scaled for correlation ``rho``."""
+    return np.array([abs(s) > exposure.noise_floor(d * np.sqrt(1 + (k - 1) * rho))
+                     for _, _, s, k, d in rows])  # fmt: skip
+
+
+def pooled_alarms(rows: list[tuple], rho: float, group: int) -> np.ndarray:
+    """Per location and group of ``group`` seeds: the mean near sum above the floor of the
+    mean of the scaled draws (the report's floor over replicates)."""
+    out = []
+    for i in sorted({r[1] for r in rows}):
+        mine = sorted((r for r in rows if r[1] == i), key=lambda r: r[0])
+        for start in range(0, len(mine) - group + 1, group):
+            g = mine[start : start + group]
+            draws = np.mean([d * np.sqrt(1 + (k - 1) * rho) for _, _, _, k, d in g], axis=0)
+            out.append(abs(np.mean([r[2] for r in g])) > exposure.noise_floor(draws))
+    return np.array(out)
+
+
+def fit(rows: list[tuple]) -> float:
+    """The smallest ρ (a step of 0.001) whose false-alarm rate on ``rows`` is at most 5 %."""
+    for rho in np.arange(0.0, 1.0005, 0.001):
+        if alarms(rows, rho).mean() <= 0.05:
+            return round(float(rho), 3)
+    return 1.0
+
+
+def rate_line(name: str, flags: np.ndarray, **extra) -> dict:
+    k, m = int(flags.sum()), len(flags)
+    lo = sps.beta.ppf(0.025, k, m - k + 1) if k > 0 else 0.0
+    hi = sps.beta.ppf(0.975, k + 1, m - k) if k < m else 1.0
+    return {"bench": name, "comparisons": m, "alarms": k, "rate": round(k / m, 4),
+            "rate_ci95": [round(float(lo), 4), round(float(hi), 4)], "nominal": 0.05,
+            **extra}  # fmt: skip
+
+
+def report(rows: list[tuple], group: int, common: dict) -> None:
+    """The JSON lines: the floor without the correlation, the fitted ρ, and the false-alarm
+    rate of the committed ρ (per run and pooled), and cross-validated: each half of the seeds
+    judged with the ρ fitted on the other half."""
+    print(json.dumps(rate_line("noise_floor_null_uncorrected", alarms(rows, 0.0), rho=0.0,
+                               **common)))  # fmt: skip
+    rho = exposure.NEAR_CORRELATION
+    print(json.dumps({"bench": "noise_floor_fit", "rho": fit(rows), "committed_rho": rho,
+                      "near_vehicles_median": float(np.median([r[3] for r in rows])),
+                      **common}))  # fmt: skip
+    ps = np.array([statistics.noise_p(s, d * np.sqrt(1 + (k - 1) * rho))
+                   for _, _, s, k, d in rows])  # fmt: skip
+    small_p = round(float((ps <= 0.05).mean()), 4)
+    line = rate_line("noise_floor_null", alarms(rows, rho), rho=rho, p_below_005=small_p, **common)
+    print(json.dumps(line))
+    print(json.dumps(rate_line("noise_floor_null_pooled", pooled_alarms(rows, rho, group),
+                               rho=rho, group=group, **common)))  # fmt: skip
+    seeds = sorted({r[0] for r in rows})
+    halves = [set(seeds[0::2]), set(seeds[1::2])]
+    held, held_pooled, fitted = [], [], []
+    for judged, other in (halves, halves[::-1]):
+        rho_other = fit([r for r in rows if r[0] in other])
+        fitted.append(rho_other)
+        mine = [r for r in rows if r[0] in judged]
+        held.append(alarms(mine, rho_other))
+        held_pooled.append(pooled_alarms(mine, rho_other, group))
+    print(json.dumps(rate_line("noise_floor_null_crossvalidated", np.concatenate(held),
+                               rho_halves=fitted, **common)))  # fmt: skip
+    print(json.dumps(rate_line("noise_floor_null_pooled_crossvalidated",
+                               np.concatenate(held_pooled), rho_halves=fitted, group=group,
+                               **common)))  # fmt: skip
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seeds", type=int, default=24)
+    parser.add_argument("--group", type=int, default=4, help="replicates per pooled test")
+    parser.add_argument("--workers", type=int, default=1)
+    parser.add_argument("--extra-edge", default="A0A1")
+    parser.add_argument("--out", type=Path, default=None, help="the runs' folder (kept)")
+    parser.add_argument("--save-diffs", type=Path, default=None,
+                        help="write each pair's time-loss difference to this CSV")  # fmt: skip
+    args = parser.parse_args(argv)
+    out = args.out or Path(tempfile.mkdtemp(prefix="noise_floor_"))
+    plain_file, extra_file = write_sweeps(out, args.seeds, args.extra_edge)
+    plain = simulate(plain_file, out / "plain", args.workers)
+    extra = simulate(extra_file, out / "extra", args.workers)
+    used = resource.getrusage(resource.RUSAGE_CHILDREN)
+    rows = comparisons(plain, extra, args.extra_edge)
+    if args.save_diffs:
+        save_diffs(plain, extra, args.save_diffs)
+    common = {"runs": len(plain) + len(extra), "cpu_s": round(used.ru_utime + used.ru_stime, 1),
+              "locations": len({r[1] for r in rows})}  # fmt: skip
+    report(rows, args.group, common)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
