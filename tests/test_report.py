@@ -15,6 +15,7 @@ import numpy as np
 import pandas as pd
 import pytest
 from PIL import Image
+from scipy import stats as scipy_stats
 from scipy.stats import t as t_dist
 
 from dcpp_sumo import cli
@@ -71,12 +72,14 @@ def test_numbers_match_a_recomputation_from_the_run_folders(report):
         if strategy != "baseline":
             mean = g["vs_baseline.time_loss_diff_s"].mean()
             assert summary.loc[strategy, "diff_vs_baseline_s"] == pytest.approx(mean, abs=0.01)
-            # the percentile bootstrap of two runs' values: their range (a resample of the
-            # mean is one of them with probability 1/4 each, beyond the 2.5 % tails)
+            # two runs (below 5, where no coverage was measured): Student's t, recomputed with
+            # scipy from the two values, and the table says so
             diffs = g["vs_baseline.time_loss_diff_s"]
             assert len(diffs) == 2 and diffs.min() < diffs.max()
-            assert summary.loc[strategy, "ci_low_s"] == pytest.approx(diffs.min(), abs=0.01)
-            assert summary.loc[strategy, "ci_high_s"] == pytest.approx(diffs.max(), abs=0.01)
+            low, high = scipy_stats.t.interval(0.95, 1, loc=mean, scale=scipy_stats.sem(diffs))
+            assert summary.loc[strategy, "ci_low_s"] == pytest.approx(low, abs=0.01)
+            assert summary.loc[strategy, "ci_high_s"] == pytest.approx(high, abs=0.01)
+            assert summary.loc[strategy, "ci_method"] == "t"
     assert summary.loc["dcpp", "runs"] == (sweep_runs["strategy"] == "dcpp").sum()
 
 
