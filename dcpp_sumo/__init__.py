@@ -3,7 +3,7 @@
 Modules are exposed, not a flat bag of names: ``dcpp_sumo.network.segments.load_segment_map``.
 """
 
-from dcpp_sumo import errors, network
+from dcpp_sumo import errors
 
-__all__ = ["errors", "network"]
+__all__ = ["errors"]
 __version__ = "0.1.0"

@@ -19,7 +19,7 @@ from pathlib import Path
 
 from dcpp_sumo import __version__
 from dcpp_sumo.errors import DcppError, InputError, located
-from dcpp_sumo.run import strategies as registry
+from dcpp_sumo.study import strategies as registry
 from dcpp_sumo.terminal import RunProgress, paired_table, rows_table
 
 log = logging.getLogger("dcpp_sumo")
@@ -533,7 +533,7 @@ def cmd_report(args: argparse.Namespace) -> int:
 
 
 def cmd_operator_fit(args: argparse.Namespace) -> int:
-    from dcpp_sumo.operators.fit import fit_operator, output_names
+    from dcpp_sumo.report.operator_fit import fit_operator, output_names
 
     report = fit_operator(args.runs, args.out, force=args.force)
     rt, choice = report["response_time"], report["choice"]

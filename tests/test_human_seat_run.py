@@ -10,7 +10,7 @@ import time
 
 import pytest
 
-from dcpp_sumo.operators import fit
+from dcpp_sumo.report import operator_fit as fit
 from dcpp_sumo.run import folder as runs
 from dcpp_sumo.study.scenario import load_scenario
 from tests.conftest import ROOT

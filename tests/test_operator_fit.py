@@ -16,9 +16,9 @@ from scipy import stats
 from dcpp_sumo.cli import main
 from dcpp_sumo.errors import InputError
 from dcpp_sumo.fileio import write_json
-from dcpp_sumo.operators import fit
 from dcpp_sumo.operators.control_centre import ControlCentre
 from dcpp_sumo.operators.remote_operator import POLICIES, Fixed, LogNormal
+from dcpp_sumo.report import operator_fit as fit
 from dcpp_sumo.run import folder as runs
 from dcpp_sumo.run.summary import write_requests
 from dcpp_sumo.study.scenario import load_scenario, parse_scenario

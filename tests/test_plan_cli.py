@@ -175,7 +175,7 @@ SLALOM = [*NET_ODD, "--ego", "E1_3:40", "--obstacle", "E1_3:50", "--obstacle", "
 """One lane-aligned shift cannot pass both cars: RRT* samples a path (it depends on the seed)."""
 
 
-def _plan_json(tmp_path: Path, scene: list, seed: int, name: str) -> dict:
+def plan_json(tmp_path: Path, scene: list, seed: int, name: str) -> dict:
     out = tmp_path / f"{name}.json"
     argv = [str(a) for a in (*scene, "--seed", str(seed), "--out", out)]
     proc = subprocess.run(
@@ -198,7 +198,7 @@ def _plan_json(tmp_path: Path, scene: list, seed: int, name: str) -> dict:
     "scene", [[*SCENE, *OBSTACLE], SLALOM], ids=["bypass", "rrt"]
 )  # fmt: skip
 def test_same_seed_same_json_in_two_processes(tmp_path, scene):
-    first, second = (_plan_json(tmp_path, scene, 7, f"c{i}") for i in range(2))
+    first, second = (plan_json(tmp_path, scene, 7, f"c{i}") for i in range(2))
     assert first["seed"] == 7
     assert json.dumps(first, sort_keys=True) == json.dumps(second, sort_keys=True)
 
@@ -206,7 +206,7 @@ def test_same_seed_same_json_in_two_processes(tmp_path, scene):
 @pytest.mark.slow
 def test_the_seed_reaches_rrt_star(tmp_path):
     """Another seed samples other RRT* paths: --seed is not ignored."""
-    runs = {seed: _plan_json(tmp_path, SLALOM, seed, f"s{seed}") for seed in (7, 8, 9)}
+    runs = {seed: plan_json(tmp_path, SLALOM, seed, f"s{seed}") for seed in (7, 8, 9)}
     assert any(c["planner"] == "rrt_star" for d in runs.values() for c in d["candidates"])
     assert [d["seed"] for d in runs.values()] == [7, 8, 9]
     paths = {json.dumps([c["path"] for c in d["candidates"]]) for d in runs.values()}

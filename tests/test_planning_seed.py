@@ -71,14 +71,14 @@ def test_the_seed_must_be_positive():
 def test_a_request_plans_in_a_busy_process_what_it_plans_in_a_fresh_one(tmp_path):
     """``dcpp-sumo plan`` of a scene RRT* samples, seed 7, after other requests (seeds 8 and 7)
     in this process: the JSON of a fresh process."""
-    from tests.test_plan_cli import SLALOM, _plan_json, run
+    from tests.test_plan_cli import SLALOM, plan_json, run
 
     for seed, name in ((8, "other"), (7, "busy")):
         code, _, err = run(*SLALOM, "--seed", seed, "--out", tmp_path / f"{name}.json")
         assert code == 0, err
     busy = json.loads((tmp_path / "busy.json").read_text())
     busy.pop("timing_ms")
-    fresh = _plan_json(tmp_path, SLALOM, 7, "fresh")
+    fresh = plan_json(tmp_path, SLALOM, 7, "fresh")
     assert any(c["planner"] == "rrt_star" for c in fresh["candidates"])
 
     def paths(data):

@@ -9,7 +9,8 @@ import xml.etree.ElementTree as ET
 from dcpp_sumo.network.prepare import has_opposites
 from dcpp_sumo.network.segments import load_segment_map
 from dcpp_sumo.run import folder as runs
-from dcpp_sumo.run import setup, strategies
+from dcpp_sumo.run import setup
+from dcpp_sumo.study import strategies
 from dcpp_sumo.study.scenario import load_scenario
 from tests.conftest import DATA, NETWORKS, ROOT
 

@@ -16,8 +16,8 @@ from dcpp_sumo.dcpp.assistance_settings import AssistanceConfig
 from dcpp_sumo.errors import InputError, NetworkFileError
 from dcpp_sumo.network.sumo_reader import read_net
 from dcpp_sumo.operators import remote_operator as ro
-from dcpp_sumo.run import strategies as registry
 from dcpp_sumo.study import scenario as sc
+from dcpp_sumo.study import strategies as registry
 from tests.conftest import DATA, NETWORKS, ROOT
 
 SCENARIOS = ROOT / "scenarios"

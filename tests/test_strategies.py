@@ -8,8 +8,8 @@ from dcpp_sumo import cli
 from dcpp_sumo.cosim.assistance import Mode
 from dcpp_sumo.errors import InputError
 from dcpp_sumo.report import tables
-from dcpp_sumo.run import strategies
 from dcpp_sumo.study import scenario as sc
+from dcpp_sumo.study import strategies
 from tests.conftest import ROOT
 
 CREEP = strategies.Strategy(

@@ -1,7 +1,7 @@
 """Algorithm 1's settings, a leaf (it imports nothing of dcpp_sumo): the loop's :class:`Mode`
 and its times and limits (:class:`AssistanceConfig`, the scenario's ``[assistance]`` table).
 
-The scenario (``study``) validates and stores them, the strategy registry (``run.strategies``)
+The scenario (``study``) validates and stores them, the strategy registry (``study.strategies``)
 names a mode per strategy, and the state machine (``cosim.assistance``) runs by them; here,
 on the DCPP side, all three read them without ``study`` importing the co-simulation.
 """

@@ -16,7 +16,7 @@ from dcpp_sumo.report import exposure, plotting
 from dcpp_sumo.report.data import Collected, RunRef, strategies_in
 from dcpp_sumo.report.tables import STRATEGY_ORDER
 from dcpp_sumo.run import folder as runs
-from dcpp_sumo.run import strategies as registry
+from dcpp_sumo.study import strategies as registry
 
 _plt = plotting.pyplot
 

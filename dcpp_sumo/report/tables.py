@@ -11,7 +11,7 @@ import pandas as pd
 
 from dcpp_sumo.report import exposure
 from dcpp_sumo.report.data import Collected, strategies_in
-from dcpp_sumo.run import strategies as registry
+from dcpp_sumo.study import strategies as registry
 
 STRATEGY_ORDER = registry.STRATEGIES
 """The order of the strategies in tables and figures: the registry's (a live view of it)."""

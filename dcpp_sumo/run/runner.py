@@ -44,9 +44,9 @@ from dcpp_sumo.run.setup import (
     ssm_vehicles,
     vehicle_types,
 )
-from dcpp_sumo.run.strategies import plan as strategy_plan
 from dcpp_sumo.run.summary import fleet_outputs, manifest, run_summary
 from dcpp_sumo.study.scenario import Scenario
+from dcpp_sumo.study.strategies import plan as strategy_plan
 
 log = logging.getLogger(__name__)
 

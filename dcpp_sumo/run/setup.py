@@ -27,9 +27,9 @@ from dcpp_sumo.operators.control_centre import ControlCentre, Link
 from dcpp_sumo.resources import cache_root
 from dcpp_sumo.run import demand
 from dcpp_sumo.run import folder as runs
-from dcpp_sumo.run.strategies import Strategy
 from dcpp_sumo.study.fleet import SEAT_NAME
 from dcpp_sumo.study.scenario import UNTIL_END, Scenario
+from dcpp_sumo.study.strategies import Strategy
 
 log = logging.getLogger(__name__)
 

@@ -23,8 +23,8 @@ from dcpp_sumo.cosim.session import EGO_ID
 from dcpp_sumo.operators.control_centre import REQUEST_COLUMNS, ControlCentre
 from dcpp_sumo.run import folder as runs
 from dcpp_sumo.run.loop import TRAJECTORY_COLUMNS, RunRecord
-from dcpp_sumo.run.strategies import Strategy
 from dcpp_sumo.study.scenario import Scenario
+from dcpp_sumo.study.strategies import Strategy
 
 log = logging.getLogger(__name__)
 

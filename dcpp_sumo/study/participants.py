@@ -28,7 +28,7 @@ from dcpp_sumo import validate
 from dcpp_sumo.errors import InputError
 from dcpp_sumo.fileio import read_input_text, write_json
 from dcpp_sumo.run import folder as runs
-from dcpp_sumo.run import strategies as registry
+from dcpp_sumo.study import strategies as registry
 from dcpp_sumo.study.fleet import SEAT_NAME
 
 if TYPE_CHECKING:

@@ -46,8 +46,8 @@ from dcpp_sumo.errors import InputError, located
 from dcpp_sumo.ids import DEFAULT_EGO_ID
 from dcpp_sumo.network.sumo_reader import NetRecord, read_additional, read_net
 from dcpp_sumo.operators import remote_operator as ro
-from dcpp_sumo.run import strategies as registry
 from dcpp_sumo.study import fleet
+from dcpp_sumo.study import strategies as registry
 
 if TYPE_CHECKING:
     from dcpp_sumo.dcpp.planning import Vehicle

@@ -26,9 +26,9 @@ import numpy as np
 
 from dcpp_sumo.errors import InputError, located
 from dcpp_sumo.network.sumo_reader import read_net
-from dcpp_sumo.run.strategies import STRATEGIES
 from dcpp_sumo.study.placement import WHERE, Placement, sample_placements
 from dcpp_sumo.study.scenario import Scenario, load_scenario, parse_scenario
+from dcpp_sumo.study.strategies import STRATEGIES
 from dcpp_sumo.validate import check_keys as _check_keys
 from dcpp_sumo.validate import read_toml as _read_toml
 
