@@ -22,7 +22,7 @@ from types import MappingProxyType
 import pytest
 
 from dcpp_sumo import cache as cache_mod
-from dcpp_sumo.network import segments, sumo_reader
+from dcpp_sumo.network import segment_cache, segments, sumo_reader
 from dcpp_sumo.network.prepare import has_opposites, prepared_net
 from dcpp_sumo.network.segments import load_segment_map
 from dcpp_sumo.network.sumo_reader import read_net
@@ -81,11 +81,11 @@ def test_an_edited_map_with_its_checksum_recomputed_is_detected(tmp_path, net, c
     built = load_segment_map(net, cache=cache)
     assert built.opposite  # the net pairs opposite lanes
     (path,) = entries(cache, "*.segments")
-    key = segments.cache_key(net, [], segments.DEFAULT_OFF_ROAD_WIDTH)
+    key = segment_cache.cache_key(net, [], segments.DEFAULT_OFF_ROAD_WIDTH)
     good = path.read_bytes()
-    original = segments.decode_segment_map(payload_of(good), key, str(net))
+    original = segment_cache.decode_segment_map(payload_of(good), key, str(net))
     edited = dataclasses.replace(original, opposite=MappingProxyType({}))
-    path.write_bytes(forged(good, segments.encode_segment_map(edited, key)))
+    path.write_bytes(forged(good, segment_cache.encode_segment_map(edited, key)))
     with caplog.at_level(logging.WARNING):
         again = load_segment_map(net, cache=cache)
     assert dict(again.opposite) == dict(built.opposite)
@@ -190,10 +190,10 @@ def test_a_cache_folder_of_another_user_is_refused(tmp_path, net, caplog):
     cache = tmp_path / "cache"
     built = load_segment_map(net, cache=cache)  # a good entry, then the folder changes hands
     (path,) = entries(cache, "*.segments")
-    key = segments.cache_key(net, [], segments.DEFAULT_OFF_ROAD_WIDTH)
-    original = segments.decode_segment_map(payload_of(path.read_bytes()), key, str(net))
+    key = segment_cache.cache_key(net, [], segments.DEFAULT_OFF_ROAD_WIDTH)
+    original = segment_cache.decode_segment_map(payload_of(path.read_bytes()), key, str(net))
     edited = dataclasses.replace(original, opposite=MappingProxyType({}))
-    path.write_bytes(forged(path.read_bytes(), segments.encode_segment_map(edited, key)))
+    path.write_bytes(forged(path.read_bytes(), segment_cache.encode_segment_map(edited, key)))
     for p in [cache, *cache.iterdir()]:
         os.chown(p, 65534, 65534)
     before = sorted(p.name for p in cache.iterdir())

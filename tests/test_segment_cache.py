@@ -12,7 +12,7 @@ import pickle
 import pytest
 
 from dcpp_sumo.errors import NetworkFileError
-from dcpp_sumo.network import segments
+from dcpp_sumo.network import segment_cache, segments
 from dcpp_sumo.network.segments import Segment, SegmentMap, load_segment_map
 from tests.conftest import shared_network
 
@@ -101,9 +101,9 @@ def test_changed_code_rebuilds(tmp_path, inputs, monkeypatch):
     """The key holds the code that builds maps: another version never reads this one's file."""
     net, add = inputs
     cache = tmp_path / "cache"
-    key = segments.cache_key(net, [add], 2.0)
-    monkeypatch.setattr(segments, "_code", b"another version of the code")
-    assert segments.cache_key(net, [add], 2.0) != key
+    key = segment_cache.cache_key(net, [add], 2.0)
+    monkeypatch.setattr(segment_cache, "_code", b"another version of the code")
+    assert segment_cache.cache_key(net, [add], 2.0) != key
     load_segment_map(net, [add], cache=cache)
     monkeypatch.undo()
     load_segment_map(net, [add], cache=cache)
@@ -111,14 +111,14 @@ def test_changed_code_rebuilds(tmp_path, inputs, monkeypatch):
 
 
 def _damaged(data: bytes) -> dict[str, bytes]:
-    head = len(segments.CACHE_MAGIC) + 2 * 65  # magic, key and checksum lines
+    head = len(segment_cache.CACHE_MAGIC) + 2 * 65  # magic, key and checksum lines
     middle = head + (len(data) - head) // 2
     return {
         "empty": b"",
         "truncated": data[: len(data) // 2],
         "flipped byte": data[:middle] + bytes([data[middle] ^ 0xFF]) + data[middle + 1 :],
         "garbage": b"\x00\xff" * 1000,
-        "another file's key": data.replace(data[len(segments.CACHE_MAGIC) :][:64], b"0" * 64),
+        "another file's key": data.replace(data[len(segment_cache.CACHE_MAGIC) :][:64], b"0" * 64),
     }
 
 
@@ -144,7 +144,7 @@ def test_a_cache_file_never_runs_code(tmp_path, inputs):
     cache = tmp_path / "cache"
     built = load_segment_map(net, [add], cache=cache)
     (path,) = cache_files(cache)
-    key = segments.cache_key(net, [add], segments.DEFAULT_OFF_ROAD_WIDTH)
+    key = segment_cache.cache_key(net, [add], segments.DEFAULT_OFF_ROAD_WIDTH)
 
     class Boom:
         def __reduce__(self):
@@ -152,9 +152,9 @@ def test_a_cache_file_never_runs_code(tmp_path, inputs):
 
     payload = pickle.dumps({"fields": Boom()})
     digest = hashlib.sha256(payload).hexdigest()
-    path.write_bytes(segments.CACHE_MAGIC + f"{key}\n{digest}\n".encode() + payload)
+    path.write_bytes(segment_cache.CACHE_MAGIC + f"{key}\n{digest}\n".encode() + payload)
     with pytest.raises(pickle.UnpicklingError, match="not plain data"):
-        segments.decode_segment_map(path.read_bytes(), key, str(net))
+        segment_cache.decode_segment_map(path.read_bytes(), key, str(net))
     assert_same_map(built, load_segment_map(net, [add], cache=cache))
 
 
