@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 from shapely import affinity
 from shapely.geometry import LineString, Point, Polygon, box
 
-from dcpp_sumo.dcpp import bypass
+from dcpp_sumo.dcpp import bypass, frenet
 from dcpp_sumo.dcpp.planning import PlannerSettings, Pose, Vehicle
 
 VEHICLE = Vehicle()
@@ -175,9 +175,9 @@ def test_the_lateral_profile_is_smooth_and_meets_its_knots(raw):
     s, knots = 0.0, []
     for gap, d, slope in raw:
         s += gap
-        knots.append(bypass.Knot(s, d, slope))
+        knots.append(frenet.Knot(s, d, slope))
     grid = np.linspace(knots[0].s, knots[-1].s, 4000)
-    d, slope = bypass.profile(knots, grid)
+    d, slope = frenet.profile(knots, grid)
     for k in knots:
         i = int(np.argmin(np.abs(grid - k.s)))
         assert abs(d[i] - k.d) < 0.05 + abs(k.slope) * abs(grid[i] - k.s) * 2
@@ -199,7 +199,7 @@ def test_project_inverts_poses(s, d):
     angles = np.linspace(0.0, 1.2, 80)
     centre = 60.0 * np.column_stack([np.sin(angles), 1.0 - np.cos(angles)])
     ref = bypass.ReferenceLine.from_polyline(centre)
-    s_ref = s + bypass.EXTENSION
+    s_ref = s + frenet.EXTENSION
     ((x, y, _),) = ref.poses(np.array([s_ref]), np.array([d]), np.zeros(1))
     s2, d2, _ = ref.project(x, y)
     assert s2 == pytest.approx(s_ref, abs=0.02)

@@ -14,11 +14,9 @@ lanelet2 = pytest.importorskip("lanelet2")
 from lanelet2 import routing, traffic_rules  # noqa: E402
 
 from dcpp_sumo.errors import InputError  # noqa: E402
-from dcpp_sumo.network.lanelet2_export import (  # noqa: E402
+from dcpp_sumo.network.lanelet2_export import DEFAULT_ORIGIN, Lanelet2Export, export_lanelet2  # noqa: E402
+from dcpp_sumo.network.lanelet2_tags import (  # noqa: E402
     AREA_SUBTYPE,
-    DEFAULT_ORIGIN,
-    Lanelet2Export,
-    export_lanelet2,
     is_walking_area,
     lanelet_subtype,
     participant_tags,

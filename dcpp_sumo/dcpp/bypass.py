@@ -10,12 +10,13 @@ and the heading has no kink at any join); their length is the shortest whose cur
 within ``min(1 / R_min, a_lat / v²)`` at the manoeuvre speed ``v`` (Autoware's shift lines
 bound the lateral acceleration the same way).
 
-The layout is searched, cheapest first, against the exact footprint (shapely): the hold
-offset nearest the ego's lane that clears everything in the way (with the preferred lateral
-clearance where the space allows), the latest shift-out and the earliest shift-back (the
-least time in the O+ area), and a straight reverse first when the ego stands too close
-behind the obstacle to pull out forward. Deterministic, no sampling; None when no layout
-fits (the caller falls back to RRT*).
+The reference line and the shifts are :mod:`~dcpp_sumo.dcpp.frenet`, the footprint check
+:mod:`~dcpp_sumo.dcpp.footprint_check`. The layout is searched, cheapest first, against the
+exact footprint (shapely): the hold offset nearest the ego's lane that clears everything in
+the way (with the preferred lateral clearance where the space allows), the latest shift-out
+and the earliest shift-back (the least time in the O+ area), and a straight reverse first
+when the ego stands too close behind the obstacle to pull out forward. Deterministic, no
+sampling; None when no layout fits (the caller falls back to RRT*).
 """
 
 from __future__ import annotations
@@ -29,20 +30,14 @@ from dataclasses import dataclass
 import numpy as np
 import shapely
 import shapely.ops
-from scipy.ndimage import gaussian_filter1d
-from shapely.geometry import LineString, box
+from shapely.geometry import box
 from shapely.geometry.base import BaseGeometry
 
-from dcpp_sumo.dcpp.planning import PlannedPath, PlannerSettings, Pose, Vehicle, footprints
-from dcpp_sumo.network.geometry import cumulative_length, dedupe, locate, steps
+from dcpp_sumo.dcpp.footprint_check import ExactChecker, LaneRule
+from dcpp_sumo.dcpp.frenet import Knot, ReferenceLine, path_curvature, profile, shift_length
+from dcpp_sumo.dcpp.planning import PlannedPath, PlannerSettings, Pose, Vehicle
+from dcpp_sumo.network.geometry import locate, steps
 
-REFERENCE_SPACING = 0.25
-"""Spacing of the reference line's points [m]."""
-SMOOTHING = 1.5
-"""Gaussian smoothing of the lane centre lines, standard deviation [m]: removes the heading
-kinks at the vertices of SUMO's lane shapes."""
-EXTENSION = 15.0
-"""The reference line is extended straight beyond both ends by this much [m]."""
 BAND_SPACING = 0.25
 """Length [m] of the pieces of the band the vehicle sweeps along the reference that are
 tested against the blockers."""
@@ -51,8 +46,6 @@ PATH_SPACING = 0.4
 of a bend would space them more than :data:`MAX_STEP` along the path."""
 MAX_STEP = 0.45
 """Largest distance between two poses of a path [m] (the candidates JSON promises 0.5)."""
-QUINTIC_PEAK = 10.0 / math.sqrt(3.0)
-"""Peak of the second derivative of the quintic shift of unit height over unit length."""
 OFFSET_STEP = 0.1
 """Lateral resolution of the hold-offset search [m]."""
 CLEAR_BATCH = 4
@@ -65,17 +58,6 @@ SCAN_STEPS = 3
 """The search first strides this many resolution steps at a time."""
 REVERSE = (1.0, 2.0, 3.0, 4.5, 6.0, 8.0, 10.0)
 """Straight reversing distances tried when no forward pull-out fits [m]."""
-GAP_CLOSING = 0.3
-"""Gaps narrower than twice this [m] between the segments of a corridor are closed (the
-lanes of two opposite edges of an OSM import rarely touch exactly)."""
-CORNERS = np.array([[1.0, 1.0], [-1.0, 1.0], [-1.0, -1.0], [1.0, -1.0]])
-"""The footprint's corners in units of half its length and half its width."""
-ZONE_WIDTH = 10.0
-"""Half the width of the band around a lane's centre line within which its lane rule is
-checked [m] (wider than any lane)."""
-LANE_GAP = 1.0
-"""Longitudinal room [m] kept between the ego and an obstacle on the lane SUMO maps the
-ego's front to (one simulation step at manoeuvre speed, and some)."""
 SETTLED_OFFSET = 0.15
 """A path is back on the reference within this offset [m] ..."""
 SETTLED_SLOPE = 0.05
@@ -84,231 +66,13 @@ SETTLE = 2.0
 """A path that cannot reach its goal along the reference ends no sooner than this [m] after
 it is back on it."""
 LENGTH_GROWTH = 1.15
+"""Shift lengths grow by this factor when the curvature check of a path fails."""
 SHALLOWER = (1.0, 1.4, 2.0)
 """Shift lengths tried, as multiples of the shortest: a longer shift turns less and sweeps a
 narrower band (a sidewalk pull-out)."""
-"""Shift lengths grow by this factor when the curvature check of a path fails."""
 
-
-@dataclass(frozen=True, eq=False)
-class ReferenceLine:
-    """A smooth polyline: points [m], arc length [m], heading [rad], curvature [1/m]."""
-
-    xy: np.ndarray
-    s: np.ndarray
-    heading: np.ndarray
-    curvature: np.ndarray
-
-    @classmethod
-    def from_polyline(cls, points: np.ndarray, sigma: float = SMOOTHING) -> ReferenceLine:
-        """Resample ``points`` (N, 2), extend both ends straight, smooth; ValueError when the
-        polyline is degenerate."""
-        pts = dedupe(np.asarray(points, dtype=float)[:, :2])
-        if len(pts) < 2 or cumulative_length(pts)[-1] < 1.0:
-            raise ValueError("reference polyline shorter than 1 m")
-        pts = _extended(pts, EXTENSION)
-        xy = _resampled(pts, REFERENCE_SPACING)
-        smooth = gaussian_filter1d(xy, sigma / REFERENCE_SPACING, axis=0, mode="nearest")
-        xy = _resampled(smooth, REFERENCE_SPACING)
-        s = cumulative_length(xy)
-        d = np.gradient(xy, axis=0)
-        heading = np.unwrap(np.arctan2(d[:, 1], d[:, 0]))
-        curvature = np.gradient(heading) / np.maximum(np.gradient(s), 1e-9)
-        return cls(xy, s, heading, curvature)
-
-    @property
-    def length(self) -> float:
-        return float(self.s[-1])
-
-    @functools.cached_property
-    def line(self) -> LineString:
-        """The points as one line string (for projections)."""
-        return LineString(self.xy)
-
-    def frame(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Points (N, 2), headings and curvatures at arc lengths ``s``."""
-        x = np.interp(s, self.s, self.xy[:, 0])
-        y = np.interp(s, self.s, self.xy[:, 1])
-        return (
-            np.column_stack([x, y]),
-            np.interp(s, self.s, self.heading),
-            np.interp(s, self.s, self.curvature),
-        )
-
-    def project(self, x: float, y: float) -> tuple[float, float, float]:
-        """Arc length [m], signed lateral offset [m, left positive] and heading there [rad]."""
-        s = float(shapely.line_locate_point(self.line, shapely.Point(x, y)))
-        (p,), (th,), _ = self.frame(np.array([s]))
-        d = -(x - p[0]) * math.sin(th) + (y - p[1]) * math.cos(th)
-        return s, float(d), float(th)
-
-    def poses(self, s: np.ndarray, d: np.ndarray, slope: np.ndarray) -> np.ndarray:
-        """Centre poses (N, 3) at offsets ``d`` [m] with ``slope`` = dd/ds."""
-        p, th, k = self.frame(s)
-        normal = np.column_stack([-np.sin(th), np.cos(th)])
-        xy = p + d[:, None] * normal
-        yaw = th + np.arctan2(slope, 1.0 - k * d)
-        return np.column_stack([xy, np.angle(np.exp(1j * yaw))])
-
-
-def _extended(pts: np.ndarray, distance: float) -> np.ndarray:
-    head = pts[0] - _unit(pts[1] - pts[0]) * distance
-    tail = pts[-1] + _unit(pts[-1] - pts[-2]) * distance
-    return np.vstack([head, pts, tail])
-
-
-def _unit(v: np.ndarray) -> np.ndarray:
-    return v / max(float(np.linalg.norm(v)), 1e-9)
-
-
-def _resampled(pts: np.ndarray, spacing: float) -> np.ndarray:
-    s = cumulative_length(pts)
-    grid = np.linspace(0.0, s[-1], max(2, math.ceil(s[-1] / spacing) + 1))
-    return np.column_stack([np.interp(grid, s, pts[:, 0]), np.interp(grid, s, pts[:, 1])])
-
-
-# --- the lateral profile ------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class Knot:
-    """A point of the lateral profile: arc length [m], offset [m], slope dd/ds."""
-
-    s: float
-    d: float
-    slope: float = 0.0
-
-
-def profile(knots: list[Knot], s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Offset and slope at ``s`` of the quintic Hermite pieces between ``knots`` (second
-    derivative zero at every knot); constant before the first and after the last."""
-    at = np.array([k.s for k in knots])
-    offset = np.array([k.d for k in knots])
-    rate = np.array([k.slope for k in knots])
-    piece = np.searchsorted(at, s, side="right") - 1  # at[piece] <= s < at[piece + 1]
-    d = np.where(piece < 0, offset[0], offset[-1])
-    slope = np.zeros(len(s))
-    inside = (piece >= 0) & (piece < len(knots) - 1)
-    if inside.any():
-        i = piece[inside]
-        h = at[i + 1] - at[i]
-        t = (s[inside] - at[i]) / h
-        t2 = t * t
-        t3 = t2 * t
-        t4, t5 = t3 * t, t3 * t2
-        h0, h1 = 1 - 10 * t3 + 15 * t4 - 6 * t5, t - 6 * t3 + 8 * t4 - 3 * t5
-        h4, h5 = 10 * t3 - 15 * t4 + 6 * t5, -4 * t3 + 7 * t4 - 3 * t5
-        g0, g1 = -30 * t2 + 60 * t3 - 30 * t4, 1 - 18 * t2 + 32 * t3 - 15 * t4
-        g4, g5 = 30 * t2 - 60 * t3 + 30 * t4, -12 * t2 + 28 * t3 - 15 * t4
-        a, b, ma, mb = offset[i], offset[i + 1], h * rate[i], h * rate[i + 1]
-        d[inside] = a * h0 + ma * h1 + b * h4 + mb * h5
-        slope[inside] = (a * g0 + ma * g1 + b * g4 + mb * g5) / h
-    return d, slope
-
-
-def shift_length(shift: float, curvature: float) -> float:
-    """Shortest quintic shift [m] of ``shift`` [m] whose lateral curvature stays ≤ ``curvature``."""
-    return max(2.0, math.sqrt(QUINTIC_PEAK * abs(shift) / curvature))
-
-
-def path_curvature(poses: np.ndarray) -> np.ndarray:
-    """Heading change per metre between consecutive poses [1/m]."""
-    ds = steps(poses)
-    dyaw = np.abs(np.angle(np.exp(1j * np.diff(poses[:, 2]))))
-    return dyaw / np.maximum(ds, 1e-6)
-
-
-# --- validity -------------------------------------------------------------------------------
-
-
-@dataclass(frozen=True, eq=False)
-class LaneRule:
-    """SUMO's view of a lane with an obstacle on it: a vehicle is on the lane its front centre
-    is on, and occupies ``[front - length, front]`` along it; SUMO reports a collision when that
-    overlaps the obstacle's ``[s0, s1]`` [m along ``centerline``], however far apart the bodies
-    are sideways."""
-
-    polygon: BaseGeometry
-    centerline: LineString
-    s0: float
-    s1: float
-
-
-def _zone(rule: LaneRule, length: float) -> BaseGeometry:
-    """The part of the rule's lane where a front centre can conflict (prepared)."""
-    a, b = rule.s0 - LANE_GAP - 1.0, rule.s1 + LANE_GAP + length + 1.0
-    piece = shapely.ops.substring(rule.centerline, max(a, 0.0), b)
-    zone = rule.polygon.intersection(piece.buffer(ZONE_WIDTH, cap_style="flat"))
-    shapely.prepare(zone)
-    return zone
-
-
-class ExactChecker:
-    """The footprint rectangle against exact geometry: inside ``allowed`` by ``edge_margin``,
-    ``margin`` [m] clear of ``blockers``, and never where a :class:`LaneRule` would see an
-    overlap (with :data:`LANE_GAP` to spare)."""
-
-    def __init__(self, allowed: BaseGeometry, blockers: BaseGeometry, vehicle: Vehicle,
-                 margin: float, edge_margin: float, window: BaseGeometry,
-                 lane_rules: tuple[LaneRule, ...] = ()) -> None:  # fmt: skip
-        """``window``: where the footprints will be (the geometry is clipped to it)."""
-        self.length = vehicle.length
-        zones = [_zone(rule, vehicle.length) for rule in lane_rules]
-        self.lane_rules = tuple((r, z, z.bounds) for r, z in zip(lane_rules, zones, strict=True))
-        outer = window.buffer(GAP_CLOSING + edge_margin + 1.0, join_style="mitre")
-        inner = shapely.clip_by_rect(allowed, *outer.bounds)  # outer is a rectangle
-        inner = inner.buffer(GAP_CLOSING, join_style="mitre")
-        inner = inner.buffer(-GAP_CLOSING - edge_margin, join_style="mitre")
-        blockers = blockers.intersection(window)
-        self.blockers = blockers.buffer(margin) if not blockers.is_empty else blockers
-        free = inner.difference(self.blockers) if not self.blockers.is_empty else inner
-        self.forbidden = window.buffer(50.0, join_style="mitre").difference(free)
-        """Where no part of a footprint may be: one prepared geometry (every test of a
-        batch of poses is one call)."""
-        shapely.prepare(self.forbidden)
-        if not self.blockers.is_empty:
-            shapely.prepare(self.blockers)
-        self.vehicle = vehicle
-
-    def valid(self, poses: np.ndarray) -> np.ndarray:
-        """Per pose: the footprint is allowed. A corner in a forbidden area decides at once
-        (point tests are cheap); the rest get the exact rectangle test."""
-        bad = self._lane_overlap(poses) if self.lane_rules else np.zeros(len(poses), bool)
-        c, s = np.cos(poses[:, 2:3]), np.sin(poses[:, 2:3])
-        hl, hw = self.vehicle.length / 2.0, self.vehicle.width / 2.0
-        x = poses[:, 0:1] + c * (hl * CORNERS[:, 0]) - s * (hw * CORNERS[:, 1])
-        y = poses[:, 1:2] + s * (hl * CORNERS[:, 0]) + c * (hw * CORNERS[:, 1])
-        bad |= shapely.contains_xy(self.forbidden, x, y).any(axis=1)
-        rest = np.flatnonzero(~bad)
-        if len(rest):
-            bad[rest] = shapely.intersects(footprints(poses[rest], self.vehicle), self.forbidden)
-        return ~bad
-
-    def _lane_overlap(self, poses: np.ndarray) -> np.ndarray:
-        half = self.length / 2.0
-        front = poses[:, :2] + half * np.column_stack([np.cos(poses[:, 2]), np.sin(poses[:, 2])])
-        bad = np.zeros(len(poses), dtype=bool)
-        for rule, zone, (x0, y0, x1, y1) in self.lane_rules:
-            x, y = front[:, 0], front[:, 1]
-            near = np.flatnonzero((x >= x0) & (x <= x1) & (y >= y0) & (y <= y1))
-            if not len(near):
-                continue
-            points = shapely.points(front[near])
-            inside = shapely.contains(zone, points)
-            if not inside.any():
-                continue
-            s = shapely.line_locate_point(rule.centerline, points[inside])
-            bad[near[inside]] |= (s > rule.s0 - LANE_GAP) & (s - self.length < rule.s1 + LANE_GAP)
-        return bad
-
-    def all_valid(self, poses: np.ndarray) -> bool:
-        """Every pose valid; every third is checked first (most layouts tried fail)."""
-        if len(poses) == 0:
-            return True
-        sparse = np.zeros(len(poses), dtype=bool)
-        sparse[::3] = True
-        sparse[-1] = True
-        return bool(self.valid(poses[sparse]).all() and self.valid(poses[~sparse]).all())
+__all__ = ["LaneRule", "ReferenceLine", "max_curvature", "plan_bypass"]
+"""With the reference line and the lane rule the caller builds a bypass from."""
 
 
 # --- the layout search ----------------------------------------------------------------------
