@@ -22,7 +22,7 @@ Graphs are a networkx ``DiGraph`` (weights read from the edge attribute ``weight
 :class:`Weighted`: plain dicts of weights both ways, which is what Phase I searches (no
 conversion, no attribute look-ups in the hot loops). The reverse Dijkstra can be handed every
 distance at once by a compiled search (:class:`Completion`): the enumeration then reads exact
-distances where it needs them and converts only those.
+distances where it needs them and converts only those (:mod:`~dcpp_sumo.dcpp.lazy_dijkstra`).
 """
 
 from __future__ import annotations
@@ -31,191 +31,22 @@ import heapq
 import itertools
 import math
 from collections.abc import Callable, Iterator, Mapping
-from typing import NamedTuple, Protocol
 
 import networkx as nx
+
+from dcpp_sumo.dcpp.lazy_dijkstra import (
+    Completion,
+    LazyDijkstra,
+    ReverseDijkstra,
+    Weighted,
+    weighted,
+)
 
 MAX_POPS = 50_000
 """Walks examined at most before the enumeration gives up (a guard, never hit on road graphs)."""
 
 _INF = math.inf
-
-
-class Weighted(NamedTuple):
-    """A directed graph as dicts of edge weights: ``succ[u][v]`` and ``pred[v][u]`` (the same
-    edges both ways; every node has an entry in both)."""
-
-    succ: Mapping
-    pred: Mapping
-
-
-def weighted(graph: nx.DiGraph | Weighted, weight: str = "weight") -> Weighted:
-    """``graph`` as a :class:`Weighted` (a networkx graph is converted: O(edges))."""
-    if isinstance(graph, Weighted):
-        return graph
-    # networkx's adjacency dicts: the fast path, read only
-    succ = {u: {v: d[weight] for v, d in nbrs.items()} for u, nbrs in graph._succ.items()}
-    pred = {v: {u: d[weight] for u, d in nbrs.items()} for v, nbrs in graph._pred.items()}
-    return Weighted(succ, pred)
-
-
-class Completion(Protocol):
-    """Every node's distance to (or from) an origin at once, handed over in increasing
-    distance: what :class:`LazyDijkstra` takes from a compiled search instead of settling on."""
-
-    def distance(self, node) -> float:
-        """The node's distance (infinite when it cannot be reached, or is no node)."""
-
-    def take(self, into: dict, limit: float) -> float:
-        """Put the nodes at most ``limit`` away into ``into`` (node → distance; those given
-        before may be given again, with the same distance), and return the least distance of
-        the nodes left (infinite when none is left)."""
-
-
-class LazyDijkstra:
-    """Distances from (or, ``reverse``, to) ``origin`` and next hops, settled lazily: only as
-    far as a query needs. Of two nodes at the same distance the smaller is settled first, and
-    of two equally short hops the one to the smaller node is kept.
-
-    ``complete``: a function giving every node's distance at once (a :class:`Completion`;
-    e.g. a compiled Dijkstra on the same weights), called once more than ``complete_after``
-    nodes are settled: from then on, nodes are settled from it in increasing distance (as far
-    as a query needs, as before), and the next hops of the nodes it settled are found when
-    asked for (:meth:`hop`), by the same rule.
-    """
-
-    def __init__(
-        self,
-        graph: nx.DiGraph | Weighted,
-        origin,
-        weight: str = "weight",
-        reverse: bool = False,
-        complete: Callable[[], Completion] | None = None,
-        complete_after: int = 0,
-    ):
-        adjacency = weighted(graph, weight)
-        self._adjacent = adjacency.pred if reverse else adjacency.succ
-        self._away = adjacency.succ if reverse else adjacency.pred
-        self.dist: dict = {}  # settled nodes only
-        self.nxt: dict = {}  # reverse: the next hop towards the origin; else the previous one
-        self._best = {origin: 0.0}
-        self._hop: dict = {}
-        self._heap = [(0.0, origin)]
-        self._origin = origin
-        self._complete, self._complete_after = complete, complete_after
-        self._rest: Completion | None = None  # once completed: what is left to settle
-        self._radius = 0.0  # once completed: the radius
-
-    @property
-    def radius(self) -> float:
-        """Every node not settled yet is at least this far from the origin."""
-        if self._rest is not None:
-            return self._radius
-        return self._heap[0][0] if self._heap else _INF
-
-    def settle(self, node, limit: float = _INF) -> bool:
-        """Run until ``node`` is settled (True) or the radius passes ``limit`` (False)."""
-        if self._rest is not None:
-            return self._settle_rest(node, limit)
-        heap, best, dist, nxt, hop = self._heap, self._best, self.dist, self.nxt, self._hop
-        adjacent, pop, push = self._adjacent, heapq.heappop, heapq.heappush
-        while node not in dist and heap and heap[0][0] <= limit:
-            if self._complete is not None and len(dist) > self._complete_after:
-                self._finish()
-                return self._settle_rest(node, limit)
-            d, v = pop(heap)
-            if v in dist:
-                continue
-            dist[v] = d
-            if v in hop:
-                nxt[v] = hop[v]
-            for u, w in adjacent[v].items():
-                du = d + w
-                bu = best.get(u, _INF)
-                if du < bu:
-                    best[u] = du
-                    hop[u] = v
-                    push(heap, (du, u))
-                elif du == bu and u not in dist and v < hop[u]:
-                    hop[u] = v  # as short: the smaller hop
-        return node in dist
-
-    def _finish(self) -> None:
-        """Every distance from :attr:`_complete`: settled from it from now on."""
-        self._rest = self._complete()
-        self._complete = None
-        self._radius = self._heap[0][0] if self._heap else _INF
-        self._heap.clear()
-
-    def _settle_rest(self, node, limit: float) -> bool:
-        dist = self.dist
-        if node in dist:
-            return True
-        rest = self._rest
-        upto = rest.distance(node)
-        if upto == limit == _INF and node is not _NEVER:
-            return False  # it cannot be reached: nothing to settle for it
-        upto = min(limit, upto)
-        if upto >= self._radius:
-            self._radius = rest.take(dist, upto)
-        return node in dist
-
-    def peek(self, node) -> float | None:
-        """The node's distance when it is known without settling anything: settled, or (once
-        completed) from the completion, infinite when it cannot be reached; else None."""
-        found = self.dist.get(node)
-        if found is None and self._rest is not None:
-            return self._rest.distance(node)
-        return found
-
-    def hop(self, node):
-        """The next hop of a settled node (towards the origin when ``reverse``)."""
-        found = self.nxt.get(node)
-        if found is None and node != self._origin:
-            away = self._away[node]
-            if len(away) == 1:  # the only way on (a settled node has one)
-                found = next(iter(away))
-            else:  # the shortest way on, of two as short the one to the smaller node
-                get, best = self.dist.get, _INF
-                for v, w in away.items():
-                    dv = get(v)
-                    if dv is not None:
-                        dv += w
-                        if dv < best or (dv == best and v < found):
-                            best, found = dv, v
-            self.nxt[node] = found
-        return found
-
-    def settle_within(self, limit: float) -> None:
-        """Settle every node at most ``limit`` away; :attr:`radius` is then above it."""
-        self.settle(_NEVER, limit)
-
-
-_NEVER = object()
-"""A node no graph has."""
-
-
-class ReverseDijkstra(LazyDijkstra):
-    """Distances to ``target`` and next hops towards it, settled lazily."""
-
-    def __init__(
-        self,
-        graph: nx.DiGraph | Weighted,
-        target,
-        weight: str = "weight",
-        complete: Callable[[], Completion] | None = None,
-        complete_after: int = 0,
-    ) -> None:
-        super().__init__(graph, target, weight, True, complete, complete_after)
-
-
-def reverse_dijkstra(
-    graph: nx.DiGraph | Weighted, target, weight: str = "weight"
-) -> tuple[dict, dict]:
-    """Distance of every node to ``target`` and its next hop on a shortest path there."""
-    tree = ReverseDijkstra(graph, target, weight)
-    tree.settle_within(_INF)
-    return tree.dist, {n: tree.hop(n) for n in tree.dist if n != target}
+__all__ = ["Completion", "LazyDijkstra", "ReverseDijkstra", "Weighted", "shortest_simple_paths"]
 
 
 class _TreePaths:
@@ -462,27 +293,45 @@ def shortest_simple_paths(
     tree = ReverseDijkstra(adjacency, target, complete=complete, complete_after=complete_after)
     if not tree.settle(source):
         raise nx.NetworkXNoPath(f"no path from {source} to {target}")
-    dist, succ = tree.dist, adjacency.succ
-    tree_path = _TreePaths(tree, target)
-    sidetracks = _Sidetracks(tree, succ, target)
-    detours = _Detours(tree, succ, target)
-    counter = itertools.count()
-    pop, push = heapq.heappop, heapq.heappush
-    # (key, the walk's sidetracks, tie, kind, path, item); a path: [nodes, positions (None
-    # until a sidetrack off it is taken), cost, sidetracks, where its tree part begins]
-    heap: list = []
+    dist = tree.dist
+    max_cost = max_ratio * dist[source] if dist[source] > 0 else _INF
+    if dist[source] > max_cost:
+        return
+    enumeration = _Enumeration(tree, adjacency.succ, target)
+    first = enumeration.walk(enumeration.tree_path(source), dist[source], 0, ())
+    yield dist[source], list(first[0])
+    yield from enumeration.paths(max_cost)
 
-    def walk(nodes: tuple, cost: float, tree_from: int, seq: tuple) -> list:
+
+class _Enumeration:
+    """The state of one enumeration of :func:`shortest_simple_paths`: the heap of walks and
+    what it reads (the reverse tree, its paths, the sidetracks, the detours).
+
+    A heap entry is ``(key, the walk's sidetracks, tie, kind, path, item)``; a path is
+    ``[nodes, positions (None until a sidetrack off it is taken), cost, sidetracks, where its
+    tree part begins]``.
+    """
+
+    def __init__(self, tree: LazyDijkstra, succ: Mapping, target) -> None:
+        self.tree, self.dist, self.succ = tree, tree.dist, succ
+        self.tree_path = _TreePaths(tree, target)
+        self.sidetracks = _Sidetracks(tree, succ, target)
+        self.detours = _Detours(tree, succ, target)
+        self.counter = itertools.count()
+        self.heap: list = []
+
+    def walk(self, nodes: tuple, cost: float, tree_from: int, seq: tuple) -> list:
         """The loopless path [nodes, None, cost, sidetracks, tree_from] with its heap of
         sidetracks pushed. From ``tree_from`` on, ``nodes`` is a tree path."""
         path = [nodes, None, cost, seq, tree_from]
-        first = sidetracks.heap(nodes[tree_from])
+        first = self.sidetracks.heap(nodes[tree_from])
         if first is not None:
             u, (_, v, w, far, _) = first[2]
-            key = (cost - dist[u] + w) + far
-            push(heap, (key, (*seq, (u, v)), next(counter), _HEAP, path, first))
+            key = (cost - self.dist[u] + w) + far
+            heapq.heappush(self.heap, (key, (*seq, (u, v)), next(self.counter), _HEAP, path, first))
         return path
 
+    @staticmethod
     def positions(path: list) -> dict:
         index = path[1]
         if index is None:
@@ -490,44 +339,48 @@ def shortest_simple_paths(
             index = path[1] = dict(zip(nodes, range(len(nodes)), strict=True))
         return index
 
-    def sidetrack(path: list, u, v, w: float, cost: float, tag: tuple) -> list | None:
+    def sidetrack(self, path: list, u, v, w: float, cost: float, tag: tuple) -> list | None:
         """The path up to u, then v's tree path, when loopless (else a detour is pushed)."""
         nodes, tree_from = path[0], path[4]
-        index = positions(path)
+        index = self.positions(path)
         at = index[u]
         if index.get(v, at + 1) <= at:
             return None  # v lies before u: every path beginning so has a loop
-        if v not in dist:
-            tree.settle(v)  # its distance was known (a completed tree): settled now
-        rest = tree_path(v)
+        if v not in self.dist:
+            self.tree.settle(v)  # its distance was known (a completed tree): settled now
+        rest = self.tree_path(v)
         merged = max(at + 1, tree_from)  # the path's nodes from here on: a tree path
         for x in rest:  # up to where v's tree path joins the path's tree part after u
             i = index.get(x)
             if i is not None:
                 if i <= at:  # v's tree path runs back into the prefix: a detour from v
                     prefix = nodes[: at + 1]
-                    detoured_from(prefix, cost - dist[v], detours(v, set(prefix)), tag)
+                    base = cost - self.dist[v]
+                    self.detoured_from(prefix, base, self.detours(v, set(prefix)), tag)
                     return None
                 if i >= merged:
                     break  # the rest is the path's own tail, after u
-        return walk(nodes[: at + 1] + rest, cost, at + 1, tag)
+        return self.walk(nodes[: at + 1] + rest, cost, at + 1, tag)
 
-    def detoured_from(prefix: tuple, base: float, detour, tag: tuple) -> None:
+    def detoured_from(self, prefix: tuple, base: float, detour, tag: tuple) -> None:
         """Push the detour (``base``: the prefix and the move to its start), or its search
         run as far as the next entry's key."""
+        heap, push = self.heap, heapq.heappush
         if isinstance(detour, _Detour):
             search = detour
             detour = search.run((heap[0][0] if heap else _INF) - base)
             if isinstance(detour, float):  # not known yet: back under the least it can cost
                 item = (base, search)
-                push(heap, (base + detour, tag, next(counter), _SEARCH, prefix, item))
+                push(heap, (base + detour, tag, next(self.counter), _SEARCH, prefix, item))
                 return
         if detour is not None:
-            push(heap, (base + detour[0], tag, next(counter), _DETOUR, prefix, (base, detour[1])))
+            item = (base, detour[1])
+            push(heap, (base + detour[0], tag, next(self.counter), _DETOUR, prefix, item))
 
-    def detoured(prefix: tuple, base: float, detour: tuple, cost: float, tag: tuple) -> tuple:
+    def detoured(self, prefix: tuple, base: float, detour: tuple, cost: float, tag: tuple) -> tuple:
         """The prefix and the detour (up to where a tree path avoids both), with its
         sidetracks: off the detour one by one, then from the heap where the tree path begins."""
+        tree_path, heap, push, counter = self.tree_path, self.heap, heapq.heappush, self.counter
         banned, seen, m = set(prefix), set(), 0
         for m, x in enumerate(detour):  # noqa: B007 - m is used after the loop
             rest = tree_path(x)
@@ -535,8 +388,9 @@ def shortest_simple_paths(
                 break
             seen.add(x)
         nodes = prefix + detour[:m] + tree_path(detour[m])
-        path = walk(nodes, cost, len(prefix) + m, tag)
-        index, end, radius, reached = positions(path), len(nodes), tree.radius, base
+        path = self.walk(nodes, cost, len(prefix) + m, tag)
+        index, end, radius, reached = self.positions(path), len(nodes), self.tree.radius, base
+        dist, succ = self.dist, self.succ
         for i in range(len(prefix), len(prefix) + m):
             u, on_path = nodes[i], nodes[i + 1]
             for v, w in succ[u].items():
@@ -544,7 +398,7 @@ def shortest_simple_paths(
                     continue  # the path's own move, or back into it
                 dv, t = dist.get(v), (*tag, (u, v))
                 if dv is None:
-                    dv = tree.peek(v)  # known without settling it (a completed tree)
+                    dv = self.tree.peek(v)  # known without settling it (a completed tree)
                     if dv == _INF:
                         continue  # no way on from v
                 if dv is not None:
@@ -555,37 +409,48 @@ def shortest_simple_paths(
             reached += succ[u][on_path]
         return nodes
 
-    max_cost = max_ratio * dist[source] if dist[source] > 0 else _INF
-    if dist[source] > max_cost:
-        return
-    first = walk(tree_path(source), dist[source], 0, ())
-    yield dist[source], list(first[0])
-    pops = 0
-    while heap and pops < MAX_POPS:
-        cost, tag, _, kind, path, item = pop(heap)
-        if cost > max_cost:
-            return
-        if kind == _PENDING:  # v's distance is needed now; it is at least `radius`
-            u, v, w, base, radius = item
-            if tree.settle(v, limit=radius):
-                push(heap, (base + dist[v], tag, next(counter), _SIDE, path, (u, v, w)))
-            elif tree.radius < _INF:
-                item = (u, v, w, base, tree.radius)
-                push(heap, (base + tree.radius, tag, next(counter), _PENDING, path, item))
-            continue
-        if kind == _SEARCH:  # a detour's search, resumed
-            base, search = item
-            detoured_from(path, base, search, tag)
-            continue
-        pops += 1
-        if kind == _DETOUR:
-            yield cost, list(detoured(path, *item, cost, tag))
-            continue
-        if kind == _SIDE:  # one sidetrack, at its exact cost
-            found = sidetrack(path, *item, cost, tag)
+    def paths(self, max_cost: float) -> Iterator[tuple[float, list]]:
+        """The paths after the first, in cost order up to ``max_cost``."""
+        heap, pop, push, counter, tree = (
+            self.heap,
+            heapq.heappop,
+            heapq.heappush,
+            self.counter,
+            self.tree,
+        )
+        dist = self.dist
+        pops = 0
+        while heap and pops < MAX_POPS:
+            cost, tag, _, kind, path, item = pop(heap)
+            if cost > max_cost:
+                return
+            if kind == _PENDING:  # v's distance is needed now; it is at least `radius`
+                u, v, w, base, radius = item
+                if tree.settle(v, limit=radius):
+                    push(heap, (base + dist[v], tag, next(counter), _SIDE, path, (u, v, w)))
+                elif tree.radius < _INF:
+                    item = (u, v, w, base, tree.radius)
+                    push(heap, (base + tree.radius, tag, next(counter), _PENDING, path, item))
+                continue
+            if kind == _SEARCH:  # a detour's search, resumed
+                base, search = item
+                self.detoured_from(path, base, search, tag)
+                continue
+            pops += 1
+            if kind == _DETOUR:
+                yield cost, list(self.detoured(path, *item, cost, tag))
+                continue
+            if kind == _SIDE:  # one sidetrack, at its exact cost
+                found = self.sidetrack(path, *item, cost, tag)
+            else:
+                found = self.off_heap(cost, tag, kind, path, item)
             if found is not None:
                 yield cost, list(found[0])
-            continue
+
+    def off_heap(self, cost: float, tag: tuple, kind: int, path: list, item) -> list | None:
+        """A popped entry of a sidetrack heap (``_HEAP``: a node of an H_T, ``_CHAIN``: the
+        r-th best sidetrack of a node): its successors pushed, its sidetrack taken."""
+        heap, push, counter, dist = self.heap, heapq.heappush, self.counter, self.dist
         # every key of a sidetrack (u, v) off a path: (its cost - dist[u] + w) + dist[v], so
         # that one walk gets one cost whichever way it is reached
         seq, reached = path[3], path[2]
@@ -598,7 +463,7 @@ def shortest_simple_paths(
             u, r = item[2][0], 0
         else:  # _CHAIN: the r-th best sidetrack of u
             u, r = item
-        options = sidetracks.of(u)
+        options = self.sidetracks.of(u)
         if r + 1 < len(options):
             _, v, w, far, _ = options[r + 1]
             key = (reached - dist[u] + w) + far
@@ -607,7 +472,5 @@ def shortest_simple_paths(
         if not exact:  # its cost was a lower bound: settle v first
             item = (u, v, w, reached - dist[u] + w, far)
             push(heap, (cost, tag, next(counter), _PENDING, path, item))
-            continue
-        found = sidetrack(path, u, v, w, cost, tag)
-        if found is not None:
-            yield cost, list(found[0])
+            return None
+        return self.sidetrack(path, u, v, w, cost, tag)
