@@ -347,57 +347,104 @@ def with_obstacles(
     new = [n for sid in blocked for n in pieces.get(sid, ())]
     fresh = set(new)
     gone = {n for sid in blocked for n in (sid, sid + OPPOSITE) if n in base.node}
-    node, data, succ, pred = dict(base.node), dict(base.data), dict(base.succ), dict(base.pred)
-    segment, params_at, spans = dict(base.segment), dict(base.params_at), dict(base.spans)
-    transitions = dict(base.transitions)
-    outs, ins = set(), set()  # surviving nodes that lose moves to / from a removed one
-    for r in gone:
-        ins.update(base.succ[r])
-        outs.update(base.pred[r])
-        del node[r], data[r], succ[r], pred[r], segment[r], spans[r]
-        params_at.pop(r, None)
-        transitions.pop(r, None)
-    outs -= gone
-    ins -= gone
-    for u in outs:
-        data[u] = {v: e for v, e in base.data[u].items() if v not in gone}
-        succ[u] = {v: w for v, w in base.succ[u].items() if v not in gone}
-        if u in transitions:
-            transitions[u] = {v: t for v, t in transitions[u].items() if v not in gone}
-    for v in ins:
-        pred[v] = {u: w for u, w in base.pred[v].items() if u not in gone}
-    for n in new:
-        node[n], data[n], succ[n], pred[n] = nodes[n], {}, {}, {}
-        segment[n], spans[n] = nodes[n]["segment"], _span(nodes[n])
-        if nodes[n]["params"]:
-            params_at[n] = nodes[n]["params"]
-    copied = outs | fresh
-    added: dict[str, list[str]] = defaultdict(list)
-    for u, v, e in edges:
-        if u not in fresh and v not in fresh:
-            continue  # a move between two unchanged nodes: the cached graph has it
-        if u not in copied:
-            data[u], succ[u] = dict(data[u]), dict(succ[u])
-            copied.add(u)
-        old = data[u].get(v)
-        if old is None:
-            data[u][v] = e
-        else:
-            old.update(e)
-        succ[u][v] = data[u][v]["weight"]
-        added[v].append(u)
-    for v, us in added.items():
-        for u in us:
-            moves = dict(transitions.get(u, {}))
-            moves.pop(v, None)
-            if data[u][v]["transition"]:
-                moves[v] = data[u][v]["transition"]
-            transitions[u] = moves
-    for v, us in added.items():
-        if v not in fresh and v not in ins:
-            pred[v] = dict(pred[v])
-        for u in us:
-            pred[v][u] = succ[u][v]
+    g = _Copy.of(base)
+    outs, ins = g.remove(base, gone)
+    g.add_nodes(new, nodes)
+    copied = g.add_moves(edges, fresh, outs | fresh, ins)
+    transitions = {u: moves for u, moves in g.transitions.items() if moves}
+    special = (base.special - gone) | {n for n in new if n != g.segment[n]}
+    return CostGraph(g.node, g.data, g.succ, g.pred, _pieces_after(base, blocked, pieces),
+                     g.segment, g.params_at, transitions, special, g.spans, False,
+                     frozenset(rebuilt), base.lock, shared_rows=base.rows,
+                     changed=frozenset(copied))  # fmt: skip
+
+
+@dataclass
+class _Copy:
+    """The per-node tables of a graph being changed: shallow copies of the cached graph's,
+    an entry copied again only where it changes."""
+
+    node: dict
+    data: dict
+    succ: dict
+    pred: dict
+    segment: dict
+    params_at: dict
+    spans: dict
+    transitions: dict
+
+    @classmethod
+    def of(cls, base: CostGraph) -> _Copy:
+        return cls(dict(base.node), dict(base.data), dict(base.succ), dict(base.pred),
+                   dict(base.segment), dict(base.params_at), dict(base.spans),
+                   dict(base.transitions))  # fmt: skip
+
+    def remove(self, base: CostGraph, gone: set[str]) -> tuple[set[str], set[str]]:
+        """Drop the nodes ``gone`` and the moves to and from them; return the surviving nodes
+        that lost moves to one (outs) and from one (ins)."""
+        outs, ins = set(), set()
+        for r in gone:
+            ins.update(base.succ[r])
+            outs.update(base.pred[r])
+            del self.node[r], self.data[r], self.succ[r], self.pred[r]
+            del self.segment[r], self.spans[r]
+            self.params_at.pop(r, None)
+            self.transitions.pop(r, None)
+        outs -= gone
+        ins -= gone
+        transitions = self.transitions
+        for u in outs:
+            self.data[u] = {v: e for v, e in base.data[u].items() if v not in gone}
+            self.succ[u] = {v: w for v, w in base.succ[u].items() if v not in gone}
+            if u in transitions:
+                transitions[u] = {v: t for v, t in transitions[u].items() if v not in gone}
+        for v in ins:
+            self.pred[v] = {u: w for u, w in base.pred[v].items() if u not in gone}
+        return outs, ins
+
+    def add_nodes(self, new: list[str], nodes: Mapping[str, dict]) -> None:
+        """Add the pieces ``new`` (their attributes in ``nodes``), without moves yet."""
+        for n in new:
+            self.node[n], self.data[n], self.succ[n], self.pred[n] = nodes[n], {}, {}, {}
+            self.segment[n], self.spans[n] = nodes[n]["segment"], _span(nodes[n])
+            if nodes[n]["params"]:
+                self.params_at[n] = nodes[n]["params"]
+
+    def add_moves(self, edges, fresh: set[str], copied: set[str], ins: set[str]) -> set[str]:
+        """Add the moves of ``edges`` that touch a piece (``fresh``); return every node whose
+        moves were copied (``copied`` grows)."""
+        data, succ, pred, transitions = self.data, self.succ, self.pred, self.transitions
+        added: dict[str, list[str]] = defaultdict(list)
+        for u, v, e in edges:
+            if u not in fresh and v not in fresh:
+                continue  # a move between two unchanged nodes: the cached graph has it
+            if u not in copied:
+                data[u], succ[u] = dict(data[u]), dict(succ[u])
+                copied.add(u)
+            old = data[u].get(v)
+            if old is None:
+                data[u][v] = e
+            else:
+                old.update(e)
+            succ[u][v] = data[u][v]["weight"]
+            added[v].append(u)
+        for v, us in added.items():
+            for u in us:
+                moves = dict(transitions.get(u, {}))
+                moves.pop(v, None)
+                if data[u][v]["transition"]:
+                    moves[v] = data[u][v]["transition"]
+                transitions[u] = moves
+        for v, us in added.items():
+            if v not in fresh and v not in ins:
+                pred[v] = dict(pred[v])
+            for u in us:
+                pred[v][u] = succ[u][v]
+        return copied
+
+
+def _pieces_after(base: CostGraph, blocked: list[str], pieces: Mapping[str, list]) -> dict:
+    """The pieces per segment once the ``blocked`` segments are split into ``pieces``."""
     all_pieces = dict(base.pieces)
     for sid in blocked:
         all_pieces.pop(sid + OPPOSITE, None)
@@ -405,11 +452,7 @@ def with_obstacles(
             all_pieces[sid] = tuple(pieces[sid])
         else:
             all_pieces.pop(sid, None)
-    transitions = {u: moves for u, moves in transitions.items() if moves}
-    special = (base.special - gone) | {n for n in new if n != segment[n]}
-    return CostGraph(node, data, succ, pred, all_pieces, segment, params_at, transitions,
-                     special, spans, False, frozenset(rebuilt), base.lock,
-                     shared_rows=base.rows, changed=frozenset(copied))  # fmt: skip
+    return all_pieces
 
 
 @contextmanager

@@ -265,20 +265,39 @@ def plot_candidates(
         (x0, y0, x1, y1) view in net XY [m]; default: the paths and obstacles plus
         :data:`SCENE_MARGIN`.
     """
-    import matplotlib.patheffects as pe
-    from matplotlib.collections import LineCollection
-    from matplotlib.lines import Line2D
-    from matplotlib.patches import Patch
-    from matplotlib.patches import Polygon as PolygonPatch
-
-    from dcpp_sumo.dcpp.candidates import footprints
-
     plt = pyplot()
     x0, y0, x1, y1 = bbox or _candidate_bounds(result, SCENE_MARGIN)
     view = box(x0, y0, x1, y1)
     fig, ax, side = _candidate_figure(plt, (y1 - y0) / max(x1 - x0, 1e-6))
     best = result.recommended.path.poses
     oncoming = _oncoming_lanes(segment_map, view, float(best[0, 2]))
+    solid = _draw_scene(ax, segment_map, classes, result, view, oncoming)
+    _draw_ego(ax, result)
+    colours = _candidate_colours(result)
+    reversing = _draw_paths(ax, result, colours)
+    _frame(ax, x0, y0, x1, y1, "", 0.0)
+    width, height = fig.get_size_inches()
+    fig.text(
+        _LEFT / width,
+        1.0 - 0.12 / height,
+        title or Path(segment_map.source).name,
+        ha="left",
+        va="top",
+        fontsize=12,
+    )
+    _scale_bar(ax, x1 - x0)
+    _candidate_legend(fig, result, bool(oncoming), bool(solid), reversing)
+    _side_panel(side, result, colours)
+    return save_png(fig, out, dpi)
+
+
+def _draw_scene(ax, segment_map: SegmentMap, classes: Mapping[str, str], result: CandidateSet,
+                view: Polygon, oncoming: list[str]) -> list:  # fmt: skip
+    """The map by ODD class (the ``oncoming`` lanes extended and hatched), the solid lines
+    (returned) and the obstacles."""
+    from matplotlib.collections import LineCollection
+    from matplotlib.patches import Polygon as PolygonPatch
+
     shown = {**classes, **dict.fromkeys(oncoming, EXTENDED)}  # driving them is O+
     draw_segments(ax, segment_map, shown, view, alpha=0.45, edge_alpha=0.6, edge_width=0.4)
     for sid in oncoming:
@@ -300,6 +319,17 @@ def plot_candidates(
                 zorder=4,
             )
         )
+    return solid
+
+
+def _draw_ego(ax, result: CandidateSet) -> None:
+    """The ego's footprint at the start (with an arrow in its heading) and, dashed, at the end
+    of the recommended path."""
+    from matplotlib.patches import Polygon as PolygonPatch
+
+    from dcpp_sumo.dcpp.candidates import footprints
+
+    best = result.recommended.path.poses
     start, end = footprints(best[[0, -1], :3], result.vehicle)
     ax.add_patch(
         PolygonPatch(
@@ -332,7 +362,12 @@ def plot_candidates(
         zorder=9,
     )
 
-    colours = _candidate_colours(result)
+
+def _draw_paths(ax, result: CandidateSet, colours: Mapping[int, str]) -> bool:
+    """Every candidate path (the recommended one on top, thicker), arrows in the driving
+    direction along reverse stretches; True when some path reverses."""
+    import matplotlib.patheffects as pe
+
     reversing = False
     for cand in sorted(result.candidates, key=lambda c: c.recommended):  # recommended on top
         poses = cand.path.poses
@@ -365,17 +400,15 @@ def plot_candidates(
                 headaxislength=3.5,
                 zorder=7,
             )
-    _frame(ax, x0, y0, x1, y1, "", 0.0)
-    width, height = fig.get_size_inches()
-    fig.text(
-        _LEFT / width,
-        1.0 - 0.12 / height,
-        title or Path(segment_map.source).name,
-        ha="left",
-        va="top",
-        fontsize=12,
-    )
-    _scale_bar(ax, x1 - x0)
+    return reversing
+
+
+def _candidate_legend(fig, result: CandidateSet, oncoming: bool, solid: bool,
+                      reversing: bool) -> None:  # fmt: skip
+    """The legend under the map: what is drawn (oncoming lanes, solid lines and reversing
+    arrows only when there are any)."""
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
 
     handles = [
         *_class_handles(alpha=0.45),
@@ -412,8 +445,6 @@ def plot_candidates(
         fontsize=8,
         frameon=False,
     )
-    _side_panel(side, result, colours)
-    return save_png(fig, out, dpi)
 
 
 # figure layout of plot_candidates [inches]
