@@ -183,16 +183,36 @@ def module_aliases(tree: ast.AST, path: Path) -> set[str]:
     return names
 
 
+def named_attribute(node: ast.AST) -> tuple[str, str] | None:
+    """(object, attribute) of ``setattr``/``getattr``/``hasattr``/``delattr`` with a literal
+    name (``monkeypatch.setattr(module, "name", ...)`` too), else None."""
+    if not (isinstance(node, ast.Call) and len(node.args) >= 2):
+        return None
+    func = node.func
+    name = func.id if isinstance(func, ast.Name) else getattr(func, "attr", None)
+    first, second = node.args[:2]
+    if name not in ("setattr", "getattr", "hasattr", "delattr") or not (
+        isinstance(second, ast.Constant) and isinstance(second.value, str)
+    ):
+        return None
+    return ast.unparse(first), second.value
+
+
 def private_attributes() -> set[str]:
-    """``module._name`` of an imported dcpp_sumo module or class, in the package; in tests
-    also ``thing._name`` of any object (tests use the public interface only, as a user would:
-    a name a test needs is public)."""
+    """``module._name`` (or ``setattr(module, "_name", ...)``) of an imported dcpp_sumo module
+    or class, in the package; in tests also ``thing._name`` of any object (tests use the
+    public interface only, as a user would: a name a test needs is public)."""
     found = set()
     for path in sources("dcpp_sumo", "tests"):
         tree = parse(path)
         aliases = module_aliases(tree, path)
         is_test = path.is_relative_to(ROOT / "tests")
         for node in ast.walk(tree):
+            if by_name := named_attribute(node):  # setattr(x, "_y", ...), getattr(x, "_y")
+                owner, attr = by_name
+                if private(attr) and (owner in aliases or is_test):
+                    found.add(f"{path.relative_to(ROOT)}: {owner}.{attr}")
+                continue
             if not (isinstance(node, ast.Attribute) and private(node.attr)):
                 continue
             owner = node.value.id if isinstance(node.value, ast.Name) else None

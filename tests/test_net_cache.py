@@ -80,7 +80,7 @@ def test_the_path_is_the_net_asked_for_and_changes_rebuild(tmp_path, net):
 def test_changed_code_rebuilds(tmp_path, net, monkeypatch):
     cache = tmp_path / "cache"
     read_net(net, cache=cache)
-    monkeypatch.setattr(sumo_reader, "_code", b"another version of the reader")
+    monkeypatch.setattr(sumo_reader, "code_digest", lambda: b"another version of the reader")
     read_net(net, cache=cache)
     assert len(cache_files(cache)) == 2
 

@@ -102,7 +102,7 @@ def test_changed_code_rebuilds(tmp_path, inputs, monkeypatch):
     net, add = inputs
     cache = tmp_path / "cache"
     key = segment_cache.cache_key(net, [add], 2.0)
-    monkeypatch.setattr(segment_cache, "_code", b"another version of the code")
+    monkeypatch.setattr(segment_cache, "code_digest", lambda: b"another version of the code")
     assert segment_cache.cache_key(net, [add], 2.0) != key
     load_segment_map(net, [add], cache=cache)
     monkeypatch.undo()

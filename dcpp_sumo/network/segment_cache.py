@@ -4,6 +4,7 @@ the options and the code that builds a map) and the file format (plain data and 
 
 from __future__ import annotations
 
+import functools
 import logging
 from collections.abc import Callable, Iterable
 from dataclasses import fields
@@ -30,28 +31,24 @@ MAX_CACHED_BYTES = 256 * 1024 * 1024
 """A cached map larger than this [bytes] is neither written nor read (docs/guarantees.md)."""
 _GEOMETRY_FIELDS = ("centerline", "left", "right", "polygon")
 _SEGMENT_FIELDS = tuple(f.name for f in fields(Segment))
-_code: bytes | None = None
 
 
-def _code_digest() -> bytes:
-    """Hash of what a map is made by: the source of the modules that build it, the vehicle
-    classes sumolib knows and the geometry library's versions (GEOS decides buffers and
-    repairs)."""
-    global _code
-    if _code is None:
-        extra = " ".join(sorted(ALL_CLASSES))
-        extra += f"{shapely.__version__} {shapely.geos_version_string}"
-        _code = cache.code_digest(
-            (model, lane_attributes, segment_build, sumo_reader, geom, geo, cache), extra
-        )
-    return _code
+@functools.cache
+def code_digest() -> bytes:
+    """Hash of what a map is made by (part of its cache key): the source of the modules that
+    build it, the vehicle classes sumolib knows and the geometry library's versions (GEOS
+    decides buffers and repairs)."""
+    extra = " ".join(sorted(ALL_CLASSES))
+    extra += f"{shapely.__version__} {shapely.geos_version_string}"
+    modules = (model, lane_attributes, segment_build, sumo_reader, geom, geo, cache)
+    return cache.code_digest(modules, extra)
 
 
 def cache_key(net_path: Path, additional: Iterable[Path], off_road_width: float) -> str:
     """The key a map is cached under: the content of the net and of each additional file (in
-    order), ``off_road_width`` and :func:`_code_digest` (hex). InputError when a file cannot
+    order), ``off_road_width`` and :func:`code_digest` (hex). InputError when a file cannot
     be read."""
-    return cache.content_key((net_path, *additional), _code_digest(),
+    return cache.content_key((net_path, *additional), code_digest(),
                              f"{CACHE_FORMAT} {off_road_width!r}",
                              sumo_reader.MAX_XML_BYTES)  # fmt: skip
 

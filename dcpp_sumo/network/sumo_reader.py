@@ -348,7 +348,7 @@ def read_net(path: str | Path, cache: str | Path | None = None) -> NetRecord:
     path = Path(path)
     if cache is not None:
         try:
-            key = cache_mod.content_key((path,), _code_digest(), f"{NET_CACHE_FORMAT}",
+            key = cache_mod.content_key((path,), code_digest(), f"{NET_CACHE_FORMAT}",
                                         MAX_XML_BYTES)  # fmt: skip
         except InputError:
             return read_net(path)  # raises, naming the file and the problem
@@ -394,17 +394,13 @@ MAX_CACHED_BYTES = 256 * 1024 * 1024
 """A cached record larger than this [bytes] is neither written nor read (docs/guarantees.md)."""
 _LANE_FIELDS = tuple(f.name for f in fields(LaneRecord))
 _LANE_ARRAYS = ("shape", "outline")
-_code: bytes | None = None
 
 
-def _code_digest() -> bytes:
-    """Hash of what a record is made by: this module's source and the vehicle classes."""
-    global _code
-    if _code is None:
-        _code = cache_mod.code_digest(
-            (sys.modules[__name__], cache_mod), " ".join(sorted(ALL_CLASSES))
-        )
-    return _code
+@functools.cache
+def code_digest() -> bytes:
+    """Hash of what a record is made by (part of its cache key): this module's source and the
+    vehicle classes."""
+    return cache_mod.code_digest((sys.modules[__name__], cache_mod), " ".join(sorted(ALL_CLASSES)))
 
 
 def _net_state(net: NetRecord) -> dict:

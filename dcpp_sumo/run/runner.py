@@ -99,26 +99,8 @@ def run_strategy(scenario: Scenario, strategy: str, folder: Path, command: Seque
                 session, segment_map, [o for o in placed if o.begin > 0.0],
                 {o.id: o.duration for o in placed}, end,
             )  # fmt: skip
-            planned = plan.mode == Mode.ASSIST  # only dcpp plans (and loads the planner)
-            vehicle = scenario.ego.vtype.planning_vehicle() if planned else None
-            ego = AutomatedEgo(
-                session, segment_map, scenario.odd, vehicle, [o.id for o in placed],
-                route=route, step_length=scenario.simulation.step_length,
-                accel=scenario.ego.vtype.accel, decel=scenario.ego.vtype.decel,
-                max_speed=scenario.ego.vtype.max_speed, seed=scenario.simulation.seed + 1,
-                vid=scenario.ego.id,
-            )  # fmt: skip
-            centre = control_centre(scenario, hooks.seat) if scenario.shared_centre else None
-            fleet = fleet_for(session, scenario, segment_map, plan, centre)
-            if centre is not None:  # the ego asks the shared centre too, over the same link
-                on = fleet.obstacles_on if fleet is not None else {}
-                operator = centre.port(scenario.ego.id,
-                                       lambda: queue_behind(session, ego.vid, on))  # fmt: skip
-                loop = AssistanceLoop(ego, operator, scenario.assistance, plan.mode,
-                                      link=centre.link)  # fmt: skip
-            else:
-                operator = scenario.operator.build(scenario.simulation.seed)
-                loop = AssistanceLoop(ego, operator, scenario.assistance, plan.mode)
+            ego, fleet, centre, loop = _automation(session, scenario, segment_map, plan, placed,
+                                                   route, hooks)  # fmt: skip
             ctx = RunContext(scenario, session, segment_map, loop, ego, fleet, centre)
             if hooks.on_start is not None:
                 hooks.on_start(ctx)
@@ -129,6 +111,43 @@ def run_strategy(scenario: Scenario, strategy: str, folder: Path, command: Seque
             sim_wall = time.perf_counter() - sim_started
     finally:
         replay.cancel()
+    summary = _write_outputs(folder, scenario, strategy, plan, loop, ego, rec, centre, fleet)
+    summary["timing"] = _timing(summary, rec, fleet, time.perf_counter() - started, sim_wall)
+    runs.write_summary(folder, summary)
+    return summary
+
+
+def _automation(session: SumoSession, scenario: Scenario, segment_map, plan, placed, route,
+                hooks: RunHooks):  # fmt: skip
+    """The automated ego, the fleet and the shared control centre (when the scenario has
+    them) and the ego's assistance loop: (ego, fleet, centre, loop)."""
+    planned = plan.mode == Mode.ASSIST  # only dcpp plans (and loads the planner)
+    vehicle = scenario.ego.vtype.planning_vehicle() if planned else None
+    ego = AutomatedEgo(
+        session, segment_map, scenario.odd, vehicle, [o.id for o in placed],
+        route=route, step_length=scenario.simulation.step_length,
+        accel=scenario.ego.vtype.accel, decel=scenario.ego.vtype.decel,
+        max_speed=scenario.ego.vtype.max_speed, seed=scenario.simulation.seed + 1,
+        vid=scenario.ego.id,
+    )  # fmt: skip
+    centre = control_centre(scenario, hooks.seat) if scenario.shared_centre else None
+    fleet = fleet_for(session, scenario, segment_map, plan, centre)
+    if centre is not None:  # the ego asks the shared centre too, over the same link
+        on = fleet.obstacles_on if fleet is not None else {}
+        operator = centre.port(scenario.ego.id,
+                               lambda: queue_behind(session, ego.vid, on))  # fmt: skip
+        loop = AssistanceLoop(ego, operator, scenario.assistance, plan.mode,
+                              link=centre.link)  # fmt: skip
+    else:
+        operator = scenario.operator.build(scenario.simulation.seed)
+        loop = AssistanceLoop(ego, operator, scenario.assistance, plan.mode)
+    return ego, fleet, centre, loop
+
+
+def _write_outputs(folder: Path, scenario: Scenario, strategy: str, plan, loop: AssistanceLoop,
+                   ego: AutomatedEgo, rec: RunRecord, centre, fleet) -> dict[str, Any]:  # fmt: skip
+    """Write what the run recorded into ``folder`` (candidates, events, trajectories, the
+    scene); return the summary (without its timing)."""
     if rec.clearance.steps:
         log.info("safety check: %d steps, %.1f µs a step", rec.clearance.steps,
                  rec.safety_s / rec.clearance.steps * 1e6)  # fmt: skip
@@ -146,9 +165,16 @@ def run_strategy(scenario: Scenario, strategy: str, folder: Path, command: Seque
     summary = run_summary(scenario, strategy, plan, loop, ego, rec, folder)
     if centre is not None or fleet is not None:
         summary["fleet"] = fleet_outputs(folder, scenario, plan, events, centre, fleet, rec)
+    return summary
+
+
+def _timing(summary: dict[str, Any], rec: RunRecord, fleet, wall_s: float,
+            sim_wall: float) -> dict[str, Any]:  # fmt: skip
+    """The summary's ``timing``: wall-clock seconds of the run and of its simulation (with and
+    without planning), simulated seconds, the safety check's and the fleet's share."""
     planning_s = summary["ego"]["planning_ms"] / 1000.0
-    summary["timing"] = {
-        "wall_s": round(time.perf_counter() - started, 3),
+    timing = {
+        "wall_s": round(wall_s, 3),
         "simulation_wall_s": round(sim_wall, 3),
         "simulation_wall_without_planning_s": round(sim_wall - planning_s, 3),
         "simulated_s": round(rec.end_time, 3),
@@ -156,7 +182,6 @@ def run_strategy(scenario: Scenario, strategy: str, folder: Path, command: Seque
         "safety_check_s": round(rec.safety_s, 3),
     }
     if fleet is not None:
-        summary["timing"]["fleet_loop_steps"] = fleet.stepped
-        summary["timing"]["fleet_planning_s"] = round(fleet.planning_s(), 3)
-    runs.write_summary(folder, summary)
-    return summary
+        timing["fleet_loop_steps"] = fleet.stepped
+        timing["fleet_planning_s"] = round(fleet.planning_s(), 3)
+    return timing
