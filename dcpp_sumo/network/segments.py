@@ -17,7 +17,7 @@ from pathlib import Path
 
 from dcpp_sumo.network import segment_cache
 from dcpp_sumo.network.lane_attributes import lane_attributes
-from dcpp_sumo.network.segment_build import DEFAULT_OFF_ROAD_WIDTH, build_segment_map
+from dcpp_sumo.network.segment_build import DEFAULT_OFF_ROAD_WIDTH, build_segment_map, polygonal
 from dcpp_sumo.network.segment_map import ATTRIBUTES, KINDS, Neighbour, Segment, SegmentMap
 from dcpp_sumo.network.sumo_reader import read_additional, read_net
 
@@ -31,6 +31,7 @@ __all__ = [
     "build_segment_map",
     "lane_attributes",
     "load_segment_map",
+    "polygonal",
 ]
 
 
