@@ -183,12 +183,3 @@ class ReverseDijkstra(LazyDijkstra):
         complete_after: int = 0,
     ) -> None:
         super().__init__(graph, target, weight, True, complete, complete_after)
-
-
-def reverse_dijkstra(
-    graph: nx.DiGraph | Weighted, target, weight: str = "weight"
-) -> tuple[dict, dict]:
-    """Distance of every node to ``target`` and its next hop on a shortest path there."""
-    tree = ReverseDijkstra(graph, target, weight)
-    tree.settle_within(_INF)
-    return tree.dist, {n: tree.hop(n) for n in tree.dist if n != target}
