@@ -242,7 +242,7 @@ def test_a_file_system_error_met_later_is_one_line(capsys, tmp_path, monkeypatch
     def full(path, *args, **kwargs):
         raise OSError(errno.ENOSPC, "No space left on device", str(path))
 
-    monkeypatch.setattr(document, "_write_md", full)
+    monkeypatch.setattr(document, "write_md", full)
     folder = fake_paired(tmp_path)
     argv = ["report", folder, "--out", tmp_path / "report", "--format", "md"]
     assert_bad_input(capsys, tmp_path, argv, "report.md", "no space left on device")

@@ -56,7 +56,7 @@ def test_skewness_corrections_move_the_interval_toward_the_long_tail():
         assert lo[0] > t_lo[0] and hi[0] > t_hi[0] - 1e-9, method
     gamma = np.array([0.0, 0.8, -1.5])  # Hall's g inverted: g(g⁻¹(y)) = y
     y = np.array([0.3, -0.2, 0.5])
-    back = statistics._hall_g(statistics._hall_inverse(y, gamma, 10), gamma, 10)
+    back = statistics.hall_g(statistics.hall_inverse(y, gamma, 10), gamma, 10)
     assert np.allclose(back, y)
 
 

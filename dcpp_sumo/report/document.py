@@ -481,7 +481,7 @@ def _write_cases(data: Collected, tmp: Path, formats: Sequence[str], report_titl
             _write_html(tmp / CASES_DIR / f"{name}.html", title, text, sections, back,
                         base=tmp / CASES_DIR)  # fmt: skip
         if "md" in formats:
-            _write_md(tmp / CASES_DIR / f"{name}.md", title, text, sections,
+            write_md(tmp / CASES_DIR / f"{name}.md", title, text, sections,
                       "[← the report](../report.md)", base=tmp / CASES_DIR)  # fmt: skip
     return {min(r.combination for r in cases[c]): figures_of[c] for c in cases}
 
@@ -523,7 +523,7 @@ def _write_html(path: Path, title: str, headline: str | Sequence[str],
     path.write_text("\n".join(parts), encoding="utf-8")
 
 
-def _write_md(path: Path, title: str, headline: str | Sequence[str],
+def write_md(path: Path, title: str, headline: str | Sequence[str],
               sections: Sequence[Section], nav: str = "",
               base: Path | None = None) -> None:  # fmt: skip
     """The markdown: the headline one sentence a line (one paragraph), then the sections."""
@@ -595,5 +595,5 @@ def build_report(
         if "html" in formats:
             _write_html(tmp / "report.html", title, headline, sections)
         if "md" in formats:
-            _write_md(tmp / "report.md", title, headline, sections)
+            write_md(tmp / "report.md", title, headline, sections)
     return out

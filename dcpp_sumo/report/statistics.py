@@ -104,7 +104,7 @@ def _tq(n: int, level: float) -> float:
     return float(sps.t.ppf(0.5 + level / 2, n - 1))
 
 
-def _hall_inverse(y: np.ndarray, gamma: np.ndarray, n: int) -> np.ndarray:
+def hall_inverse(y: np.ndarray, gamma: np.ndarray, n: int) -> np.ndarray:
     """The inverse of Hall's g at ``y`` (g(T) = ((1 + γT/3)³ − 1)/γ + γ/(6n))."""
     small = np.abs(gamma) < 1e-8
     g = np.where(small, 1.0, gamma)
@@ -112,7 +112,8 @@ def _hall_inverse(y: np.ndarray, gamma: np.ndarray, n: int) -> np.ndarray:
     return np.where(small, y, inv)
 
 
-def _hall_g(t: np.ndarray, gamma: np.ndarray, n: int) -> np.ndarray:
+def hall_g(t: np.ndarray, gamma: np.ndarray, n: int) -> np.ndarray:
+    """Hall's transformation g(T) = T + γT²/3 + γ²T³/27 + γ/(6n) of a studentized mean."""
     return t + gamma * t**2 / 3 + gamma**2 * t**3 / 27 + gamma / (6 * n)
 
 
@@ -174,7 +175,7 @@ def bounds(
     gamma = _gamma(sd, m3, n)
     if method == "hall":
         z = special.ndtri(0.5 + level / 2) / math.sqrt(n)
-        return mean - sd * _hall_inverse(z, gamma, n), mean - sd * _hall_inverse(-z, gamma, n)
+        return mean - sd * hall_inverse(z, gamma, n), mean - sd * hall_inverse(-z, gamma, n)
     if method not in BOOTSTRAPPED:
         raise ValueError(f"unknown interval method {method!r}")
     if boot is None:
@@ -191,10 +192,10 @@ def bounds(
             lo, hi = _quantiles(t, level)
             return mean - hi * se, mean - lo * se
         t0 = np.where(sds > 0, (means - mean[:, None]) / sds, np.nan)  # Hall's T*
-    g = math.sqrt(n) * _hall_g(t0, _gamma(sds, m3s, n), n)
+    g = math.sqrt(n) * hall_g(t0, _gamma(sds, m3s, n), n)
     lo, hi = _quantiles(g, level)
-    return (mean - sd * _hall_inverse(hi / math.sqrt(n), gamma, n),
-            mean - sd * _hall_inverse(lo / math.sqrt(n), gamma, n))  # fmt: skip
+    return (mean - sd * hall_inverse(hi / math.sqrt(n), gamma, n),
+            mean - sd * hall_inverse(lo / math.sqrt(n), gamma, n))  # fmt: skip
 
 
 def method_for(n: int, method: str = METHOD) -> str:
