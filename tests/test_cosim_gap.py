@@ -34,8 +34,9 @@ class FakeSession:
     def present(self, vid):
         return vid == EGO_ID
 
-    def neighbours(self, around, radius, exclude=()):
-        return [v for v, _ in self.others if math.dist(around, (v.x, v.y)) <= radius]
+    def neighbours(self, around, radius, exclude=(), lanes=None):
+        return [v for v, _ in self.others if math.dist(around, (v.x, v.y)) <= radius
+                and (lanes is None or v.lane in lanes)]  # fmt: skip
 
     def persons(self, around, radius):
         return []

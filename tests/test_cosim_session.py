@@ -80,3 +80,16 @@ def test_drive_the_ego_through_the_oncoming_lane_and_hand_back(session, tmp_path
     session.set_route(EGO_ID, ["E0", "Estub"])
     session.set_speed(EGO_ID, -1)
     assert run_until(session, lambda: EGO_ID in session.arrived(), limit=260.0)
+
+
+def test_neighbours_on_lanes_are_those_of_all_neighbours_on_them(session):
+    """Asking for the neighbours on some lanes only (the gap acceptance's upstream lanes)
+    gives exactly the neighbours on those lanes, in the same order, the order of SUMO's ids."""
+    assert run_until(session, lambda: session.present(EGO_ID) and session.time > 30)
+    ego = session.state(EGO_ID)
+    lanes = {"E0_1"}
+    only = session.neighbours((ego.x, ego.y), 300.0, (EGO_ID,), lanes)
+    every = session.neighbours((ego.x, ego.y), 300.0, (EGO_ID,))
+    assert only and [v.id for v in only] == [v.id for v in every if v.lane in lanes]
+    assert only == [session.state(v.id) for v in only]
+    assert [v.id for v in every] == sorted(v.id for v in every)

@@ -58,7 +58,12 @@ class TrafficHold:
         if t is None:
             return (), ()
         ego = self.seen.state()
-        others = self.seen.others(ego, ONCOMING_RANGE + ONCOMING_SLACK)
+        under = self.seen.lanes_under(ego) if m.moved else {}
+        lanes = {lane for st in m.oncoming.values() for lane in st.upstream} | under.keys()
+        if m.origin is not None:
+            lanes |= {m.origin.segment, *m.behind}
+        others = self.seen.others(ego, ONCOMING_RANGE + ONCOMING_SLACK, lanes)  # (no one else
+        # can meet it: read only these)
         rooms: dict[str, tuple[float, float]] = {}  # id → (room to its stop point [m], speed)
         for lane, st in m.oncoming.items():
             if st.path_exit <= t.s or not m.entered_oncoming:  # before: gap acceptance
@@ -71,12 +76,11 @@ class TrafficHold:
                     to_exit, v.speed, top, leave, held=v.id in self.held
                 ):
                     _closest(rooms, v, to_exit - HOLD_STAND_OFF)
-        under = self.seen.lanes_under(ego) if m.moved else {}
         for v in others:
             for room in (self._behind_origin(m, v), self._behind_body(v, under)):
                 if room is not None:
                     _closest(rooms, v, room)
-        self.keep_in_lane(ego, others)
+        self.keep_in_lane(ego, self.seen.others(ego, KEEP_LANE_RADIUS))
         return self._cap(rooms)
 
     def keep_in_lane(self, ego: VehicleState, others: Sequence[VehicleState]) -> None:

@@ -265,7 +265,8 @@ class Manoeuvre:
         near = {lane: st for lane, st in self.oncoming.items() if st.path_entry <= t.s + reach}
         if not near:
             return math.inf, []
-        others = self.seen.others(ego, ONCOMING_RANGE + reach + ONCOMING_SLACK)
+        upstream = {lane for st in near.values() for lane in st.upstream}  # (else no way there)
+        others = self.seen.others(ego, ONCOMING_RANGE + reach + ONCOMING_SLACK, upstream)
         coming = []
         for lane, st in near.items():
             need = gap.leave_time(t.time_to(st.path_exit))

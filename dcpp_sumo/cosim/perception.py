@@ -9,7 +9,7 @@ a new route), and the profile's classification of the map.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Container, Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
@@ -113,9 +113,12 @@ class Perception:
         users = [v.footprint() for v in around if moving or v.speed < STANDING_SPEED]
         return users + self.session.persons((ego.x, ego.y), PERCEPTION_RADIUS)
 
-    def others(self, ego: VehicleState, radius: float) -> list[VehicleState]:
-        """The vehicles within ``radius`` [m] of the ego but itself and its obstacles."""
-        return self.session.neighbours((ego.x, ego.y), radius, {self.vid, *self.obstacle_ids})
+    def others(self, ego: VehicleState, radius: float,
+               lanes: Container[str] | None = None) -> list[VehicleState]:  # fmt: skip
+        """The vehicles within ``radius`` [m] of the ego but itself and its obstacles (with
+        ``lanes``: only those on one of them)."""
+        skip = {self.vid, *self.obstacle_ids}
+        return self.session.neighbours((ego.x, ego.y), radius, skip, lanes)
 
     def stopped_behind_obstacle(self) -> bool:
         """Stopped, and the vehicles directly ahead are one of the obstacles or a standing

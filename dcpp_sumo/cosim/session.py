@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import logging
 import math
-from collections.abc import Iterable, Sequence
+from collections.abc import Container, Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -244,25 +244,28 @@ class SumoSession:
         return VehicleState(vid, v.getLaneID(vid), v.getLanePosition(vid), v.getSpeed(vid), x, y,
                             v.getAngle(vid), v.getLength(vid), v.getWidth(vid))  # fmt: skip
 
-    def neighbours(self, around: tuple[float, float], radius: float,
-                   exclude: Iterable[str] = ()) -> list[VehicleState]:  # fmt: skip
-        """Vehicles whose front is within ``radius`` [m] of ``around``, as of the last step.
+    def neighbours(self, around: tuple[float, float], radius: float, exclude: Iterable[str] = (),
+                   lanes: Container[str] | None = None) -> list[VehicleState]:  # fmt: skip
+        """Vehicles whose front is within ``radius`` [m] of ``around``, as of the last step;
+        with ``lanes``, only those on one of them (the rest is not read).
 
         The positions of every vehicle are read once a step, and each vehicle's state once a
         step, however many vehicles ask (libsumo's getters give the last step's values until
         the next step: commands such as ``moveToXY`` or ``setSpeed`` show after it)."""
+        v = _ts().vehicle
         if self._positions is None:
-            v = _ts().vehicle
             self._positions = [(vid, v.getPosition(vid)) for vid in v.getIDList()]
         skip = set(exclude)
         out = []
         for vid, (x, y) in self._positions:
-            if vid in skip:
+            if vid in skip or math.hypot(x - around[0], y - around[1]) > radius:
                 continue
-            if math.hypot(x - around[0], y - around[1]) <= radius:
-                st = self._states.get(vid)
-                if st is None:
-                    st = self._states[vid] = self.state(vid)
+            st = self._states.get(vid)
+            if st is None:
+                if lanes is not None and v.getLaneID(vid) not in lanes:
+                    continue
+                st = self._states[vid] = self.state(vid)
+            if lanes is None or st.lane in lanes:
                 out.append(st)
         return out
 

@@ -66,6 +66,7 @@ class RunRecord:
     end_time: float = 0.0
     clearance: clearance.ClearanceLog = field(default_factory=clearance.ClearanceLog)
     safety_s: float = 0.0  # wall-clock time [s] of the geometric safety check
+    sumo_step_s: float = 0.0  # wall-clock time [s] inside SUMO's steps (the rest is ours)
     scene: SceneRecorder | None = None  # the vehicles around the obstacles (fcd.parquet)
 
 
@@ -125,7 +126,9 @@ def simulate(session: SumoSession, scenario: Scenario, loop: AssistanceLoop, ego
     pause = _pause_at(os.environ.get(PAUSE_ENV, ""))
     now = session.time  # (it changes only with a step)
     while now < sim.end - 1e-9:
+        stepped = time.perf_counter()
         session.step()
+        rec.sumo_step_s += time.perf_counter() - stepped
         now = session.time
         if rec.scene is not None:
             rec.scene.sample(session, now)

@@ -154,6 +154,7 @@ def run_strategy(scenario: Scenario, strategy: str, folder: Path, command: Seque
         "simulated_s": round(rec.end_time, 3),
         "sim_s_per_wall_s": round(rec.end_time / sim_wall, 2) if sim_wall > 0 else None,
         "safety_check_s": round(rec.safety_s, 3),
+        "sumo_step_s": round(rec.sumo_step_s, 3),
     }
     if fleet is not None:
         summary["timing"]["fleet_loop_steps"] = fleet.stepped
