@@ -61,9 +61,9 @@ def _add_net_args(p: argparse.ArgumentParser) -> None:
     )
 
 
-def _add_scene_args(p: argparse.ArgumentParser) -> None:
+def _add_scene_args(p: argparse.ArgumentParser, net_required: bool = True) -> None:
     """--net, --additional, --off-road-width and --odd of the planning commands."""
-    p.add_argument("--net", type=Path, required=True, help="SUMO network")
+    p.add_argument("--net", type=Path, required=net_required, help="SUMO network")
     p.add_argument(
         "--additional",
         "-a",
@@ -310,25 +310,31 @@ def cmd_plan(args: argparse.Namespace) -> int:
         _positive("--target-distance", args.target_distance)
     if args.png is not None and args.png.resolve() == args.out.resolve():
         raise InputError(f"--png {args.png}: the same file as --out")
-    if not _split_numbers(args.ego, 1)[1]:
+    _check_plan_source(args)
+    if args.commonroad is None and not _split_numbers(args.ego, 1)[1]:
         raise InputError(f"--ego {args.ego!r}: expected LANE:POS (the front bumper)")
-    for spec in args.obstacle:  # malformed specs fail before the net is read
+    for spec in args.obstacle or ():  # malformed specs fail before the net is read
         _obstacle_box(spec)
     check_writable(args.out, args.force)
     if args.png is not None:
         check_writable(args.png, args.force)
 
     t0 = time.perf_counter()
-    segment_map = _load(args)
+    start = None
+    if args.commonroad is not None:
+        segment_map, obstacles, start, ego, target = _commonroad_request(args, vehicle)
+    else:
+        segment_map = _load(args)
     profile = odd.load_profile(args.odd)
     load_ms = (time.perf_counter() - t0) * 1000.0
-    ego = _resolve(segment_map, args.ego, "--ego", None)
-    obstacles = _obstacles(segment_map, args.obstacle, with_width=True)
-    if args.target:
-        target = _resolve(segment_map, args.target, "--target", None)
-    else:
-        distance = args.target_distance or profile.target_distance
-        target = _target_past_obstacle(segment_map, args.obstacle[0], distance)
+    if args.commonroad is None:
+        ego = _resolve(segment_map, args.ego, "--ego", None)
+        obstacles = _obstacles(segment_map, args.obstacle, with_width=True)
+        if args.target:
+            target = _resolve(segment_map, args.target, "--target", None)
+        else:
+            distance = args.target_distance or profile.target_distance
+            target = _target_past_obstacle(segment_map, args.obstacle[0], distance)
     result = candidates.find_path_candidates(
         segment_map,
         obstacles,
@@ -339,12 +345,14 @@ def cmd_plan(args: argparse.Namespace) -> int:
         k=args.k,
         seed=args.seed,
         resolution=args.resolution,
+        start_pose=start,
     )
     write_json(args.out, candidates.to_json(result))
     t1 = time.perf_counter()
     if args.png is not None:
+        scene_file = args.commonroad or args.net
         title = (
-            f"{args.net.parent.name}/{args.net.name} — {profile.name}: "
+            f"{scene_file.parent.name}/{scene_file.name} — {profile.name}: "
             f"ego {ego.segment}:{ego.pos:g} → {target.segment}:{target.pos:g}"
         )
         plot_candidates(
@@ -371,6 +379,60 @@ def cmd_plan(args: argparse.Namespace) -> int:
     if args.png is not None:
         print(args.png)
     return 0
+
+
+# --- CommonRoad (the optional extra): export commonroad, plan --commonroad ------------------
+
+
+def _check_plan_source(args: argparse.Namespace) -> None:
+    """``plan`` takes either --net, --ego and --obstacle, or --commonroad."""
+    if args.commonroad is not None:
+        given = {"--net": args.net, "--ego": args.ego, "--obstacle": args.obstacle,
+                 "--target": args.target}  # fmt: skip
+        for option, value in given.items():
+            if value:
+                raise InputError(f"{option}: not with --commonroad (the scenario gives it)")
+        return
+    missing = [o for o, v in (("--net", args.net), ("--ego", args.ego),
+                              ("--obstacle", args.obstacle)) if not v]  # fmt: skip
+    if missing:
+        raise InputError(f"{', '.join(missing)}: required (or --commonroad SCENARIO)")
+
+
+def _commonroad_request(args: argparse.Namespace, vehicle):
+    from dcpp_sumo.commonroad.commands import plan_request
+
+    r = plan_request(args.commonroad, vehicle.length)
+    return r.segment_map, list(r.obstacles), r.start, r.ego, r.target
+
+
+def cmd_export_commonroad(args: argparse.Namespace) -> int:
+    from dcpp_sumo.commonroad.commands import export
+
+    written = export(args.source, args.out, args.net, args.additional, args.force)
+    for w in written:
+        driven = w.meta["driven_rank"]
+        print(f"{w.scenario}: {len(w.meta['candidates'])} candidate(s)"
+              + (f", driven: {driven}" if driven else ""))  # fmt: skip
+    print(f"{len(written)} scenario(s) in {args.out}")
+    return 0
+
+
+def _add_commonroad_parsers(sub) -> None:
+    export = sub.add_parser("export", help="export scenes for other tools: commonroad")
+    esub = export.add_subparsers(dest="export_command", required=True, metavar="FORMAT")
+    cr = esub.add_parser(
+        "commonroad", help="one CommonRoad scenario per assistance request (docs/commonroad.md)"
+    )
+    cr.add_argument("source", type=Path, metavar="RUN_OR_SWEEP_DIR",
+                    help="a run, paired-runs or sweep folder, or a candidates JSON of "
+                    "`plan` (with --net)")  # fmt: skip
+    cr.add_argument("--out", type=Path, required=True, help="folder to write")
+    cr.add_argument("--net", type=Path, help="the SUMO network of a candidates JSON")
+    cr.add_argument("--additional", "-a", type=Path, nargs="+", default=[], metavar="FILE",
+                    help="additional files of that network")  # fmt: skip
+    cr.add_argument("--force", action="store_true", help="replace an existing --out")
+    cr.set_defaults(func=cmd_export_commonroad)
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
@@ -707,17 +769,22 @@ def build_parser() -> argparse.ArgumentParser:
     plan = sub.add_parser(
         "plan", help="FindPathCandidates on a static map: candidate paths around obstacles"
     )
-    _add_scene_args(plan)
+    _add_scene_args(plan, net_required=False)
+    plan.add_argument(
+        "--commonroad",
+        type=Path,
+        metavar="SCENARIO",
+        help="plan for a CommonRoad scenario's planning problem instead of --net, --ego, "
+        "--obstacle (needs the commonroad extra)",
+    )
     plan.add_argument(
         "--ego",
-        required=True,
         metavar="LANE:POS",
         help="the ego's lane and front bumper position [m] (SUMO's convention)",
     )
     plan.add_argument(
         "--obstacle",
         action="append",
-        required=True,
         metavar="LANE:POS[:LENGTH[:WIDTH]]",
         help="a box whose front is at POS [m] on LANE, LENGTH m long (default 5), WIDTH m "
         "wide (default: the lane's width less 0.4 m, at most 2); repeatable",
@@ -764,6 +831,7 @@ def build_parser() -> argparse.ArgumentParser:
     plan.add_argument("--png", type=Path, help="also draw the candidates into this PNG")
     plan.add_argument("--force", action="store_true", help="replace existing output files")
     plan.set_defaults(func=cmd_plan)
+    _add_commonroad_parsers(sub)
 
     prep = nsub.add_parser(
         "prepare", help="add opposite-lane relations (netconvert --opposites.guess)"

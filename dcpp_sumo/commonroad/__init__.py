@@ -1,0 +1,1 @@
+"""CommonRoad scenarios of our scenes: export, import, checks (needs the `commonroad` extra)."""

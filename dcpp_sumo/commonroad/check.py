@@ -1,0 +1,56 @@
+"""Exported scenarios judged by CommonRoad's drivability checker (commonroad-drivability-checker).
+
+- :func:`collides`: a solution trajectory (the vehicle's rectangle along it, time-variant)
+  against the scenario's static and dynamic obstacles.
+- :func:`leaves_road`: the same trajectory against the road boundary of the lanelets it may
+  use: the nominal ones (no type of :data:`~dcpp_sumo.commonroad.lanelets.NON_NOMINAL`) and
+  those its ODD modifications open (:data:`~dcpp_sumo.commonroad.lanelets.PARAMETER_TYPES`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+
+from commonroad.geometry.shape import Rectangle
+from commonroad.prediction.prediction import TrajectoryPrediction
+from commonroad.scenario.lanelet import LaneletNetwork
+from commonroad.scenario.scenario import Scenario
+from commonroad.scenario.trajectory import Trajectory
+from commonroad_dc.boundary.boundary import create_road_boundary_obstacle
+from commonroad_dc.collision.collision_detection.pycrcc_collision_dispatch import (
+    create_collision_checker,
+    create_collision_object,
+)
+
+from dcpp_sumo.commonroad.lanelets import NON_NOMINAL, PARAMETER_TYPES
+
+
+def _vehicle(trajectory: Trajectory, length: float, width: float):
+    return create_collision_object(TrajectoryPrediction(trajectory, Rectangle(length, width)))
+
+
+def collides(scenario: Scenario, trajectory: Trajectory, length: float, width: float) -> bool:
+    """True when the vehicle along ``trajectory`` touches a static or dynamic obstacle."""
+    return bool(create_collision_checker(scenario).collide(_vehicle(trajectory, length, width)))
+
+
+def allowed_network(network: LaneletNetwork, parameters: Iterable[str]) -> LaneletNetwork:
+    """The lanelets a vehicle using the O+ ``parameters`` may drive on."""
+    opened = set().union(*(PARAMETER_TYPES.get(p, set()) for p in parameters))
+    keep = [ll for ll in network.lanelets if not (set(ll.lanelet_type) & NON_NOMINAL - opened)]
+    return LaneletNetwork.create_from_lanelet_list(keep)
+
+
+def leaves_road(
+    scenario: Scenario,
+    trajectory: Trajectory,
+    length: float,
+    width: float,
+    parameters: Iterable[str] = (),
+) -> bool:
+    """True when the vehicle along ``trajectory`` leaves the lanelets ``parameters`` allow
+    (the drivability checker's road-compliance test: collision with the road boundary)."""
+    road = Scenario(scenario.dt)
+    road.add_objects(allowed_network(scenario.lanelet_network, parameters))
+    _, boundary = create_road_boundary_obstacle(road, method="triangulation")
+    return bool(boundary.collide(_vehicle(trajectory, length, width)))

@@ -1,0 +1,292 @@
+"""Segment map ↔ CommonRoad lanelet network (commonroad-io).
+
+Export: every lane-like segment of a region becomes a lanelet (walking areas, whose outline
+is no strip, are left out). Its types come from the Lanelet2 subtype of the segment
+(:func:`dcpp_sumo.network.lanelet2_export.lanelet_subtype`, the one mapping of our attributes
+to lanelet kinds) through :data:`SUBTYPE_TYPES`, plus ``intersection`` on junction lanes and
+``restricted`` on restricted roads. Area segments get :data:`AREA_TYPES`. Bounds facing a
+neighbour (same direction: ``segment_map.left``; opposite direction: ``segment_map.opposite``)
+are made one line (their mean), and a successor's first bound points are its predecessor's
+last ones when they lie within :data:`SNAP` m, so that the network has no slits. Line markings:
+dashed where a passenger car may change (and towards the oncoming lane), solid where it may
+not, a curb between a sidewalk and a lane, none on junction lanes and area outlines.
+
+Import: :func:`to_segment_map` maps the lanelet types back (:data:`TYPE_ATTRIBUTES`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass
+from types import MappingProxyType
+
+import numpy as np
+from commonroad.scenario.lanelet import Lanelet, LaneletNetwork, LaneletType, LineMarking
+from shapely.geometry import LineString, Polygon
+
+from dcpp_sumo.network import lanelet2_export
+from dcpp_sumo.network.segments import Neighbour, Segment, SegmentMap, polygonal
+from dcpp_sumo.network.sumo_reader import Location
+
+SUBTYPE_TYPES = {
+    "road": {LaneletType.URBAN},
+    "crosswalk": {LaneletType.CROSSWALK},
+    "walkway": {LaneletType.SIDEWALK},
+    "shared_walkway": {LaneletType.SIDEWALK, LaneletType.BICYCLE_LANE},
+    "bus_lane": {LaneletType.BUS_LANE},
+    "bicycle_lane": {LaneletType.BICYCLE_LANE},
+    "rail": {LaneletType.RESTRICTED},
+    "parking": {LaneletType.PARKING},
+    "emergency_lane": {LaneletType.SHOULDER},
+    "road_shoulder": {LaneletType.SHOULDER},
+}
+"""Lanelet2 subtype of a lane segment → CommonRoad lanelet types."""
+AREA_TYPES = {
+    "parking_area": {LaneletType.PARKING},
+    "parking_poly": {LaneletType.PARKING},
+    "bus_stop": {LaneletType.BUS_STOP},
+    "off_road": {LaneletType.BORDER},
+}
+"""Area segment kind → CommonRoad lanelet types."""
+TYPE_ATTRIBUTES = {
+    LaneletType.SIDEWALK: "sidewalk",
+    LaneletType.CROSSWALK: "sidewalk",
+    LaneletType.BUS_LANE: "bus_lane",
+    LaneletType.BUS_STOP: "bus_stop",
+    LaneletType.BICYCLE_LANE: "bike_lane",
+    LaneletType.PARKING: "parking",
+    LaneletType.SHOULDER: "shoulder",
+    LaneletType.RESTRICTED: "restricted_road",
+    LaneletType.BORDER: "off_road",
+    LaneletType.INTERSECTION: "junction",
+}
+"""CommonRoad lanelet type → our attribute (import); any other type is ``driving``."""
+NON_NOMINAL = frozenset(TYPE_ATTRIBUTES) - {LaneletType.INTERSECTION}
+"""Lanelet types outside the nominal ODD (every type of an O+ area parameter)."""
+PARAMETER_TYPES = {
+    "sidewalk": {LaneletType.SIDEWALK, LaneletType.CROSSWALK},
+    "bus_lane": {LaneletType.BUS_LANE},
+    "bus_stop": {LaneletType.BUS_STOP},
+    "bike_lane": {LaneletType.BICYCLE_LANE},
+    "parking": {LaneletType.PARKING},
+    "shoulder": {LaneletType.SHOULDER},
+    "restricted_road": {LaneletType.RESTRICTED},
+    "off_road": {LaneletType.BORDER},
+}
+"""O+ area parameter → the lanelet types it opens."""
+ATTRIBUTE_CLASSES = {
+    "driving": frozenset({"passenger", "private", "taxi", "bus", "truck", "delivery"}),
+    "sidewalk": frozenset({"pedestrian"}),
+    "bus_lane": frozenset({"bus", "coach", "taxi"}),
+    "bike_lane": frozenset({"bicycle"}),
+    "restricted_road": frozenset({"delivery"}),
+}
+"""Who may use an imported lanelet, by attribute (none: nobody, e.g. parking, shoulder)."""
+SNAP = 0.6
+"""Successor bound ends within this [m] of their predecessor's are joined (our corridor closes
+gaps under 0.6 m too)."""
+POINT_STEP = 2.0
+"""Vertices of a lanelet are at most this [m] apart (the bounds resampled to one count)."""
+DEFAULT_SPEED = 13.89
+"""Speed [m/s] of imported lanelets (CommonRoad keeps speed limits in traffic signs)."""
+
+
+@dataclass(frozen=True)
+class ExportedNetwork:
+    """The lanelet network and the ids: segment id ↔ lanelet id."""
+
+    network: LaneletNetwork
+    lanelet_ids: Mapping[str, int]
+
+    @property
+    def segment_ids(self) -> dict[int, str]:
+        return {v: k for k, v in self.lanelet_ids.items()}
+
+
+def lanelet_types(segment: Segment) -> set[LaneletType]:
+    """The CommonRoad types of a segment (module docstring)."""
+    if segment.kind != "lane":
+        return set(AREA_TYPES[segment.kind])
+    types = set(SUBTYPE_TYPES[lanelet2_export.lanelet_subtype(segment)])
+    if segment.has("junction"):
+        types.add(LaneletType.INTERSECTION)
+    if segment.has("restricted_road"):
+        types = {LaneletType.RESTRICTED} | (types & {LaneletType.INTERSECTION})
+    return types
+
+
+def exportable(segment: Segment) -> bool:
+    """Lane-like segments (walking areas and unknown kinds are left out)."""
+    if segment.kind == "lane":
+        return not lanelet2_export.is_walking_area(segment)
+    return segment.kind in AREA_TYPES
+
+
+def _resample(line: LineString, n: int) -> np.ndarray:
+    return np.array([line.interpolate(t, normalized=True).coords[0] for t in np.linspace(0, 1, n)])
+
+
+def _bounds(segment_map: SegmentMap, ids: list[str]) -> dict[str, list[np.ndarray]]:
+    """[left, right] of each segment, resampled to one count, facing bounds joined."""
+    bounds = {}
+    for sid in ids:
+        seg = segment_map[sid]
+        n = max(2, int(np.ceil(max(seg.left.length, seg.right.length) / POINT_STEP)) + 1)
+        bounds[sid] = [_resample(seg.left, n), _resample(seg.right, n)]
+    kept = set(ids)
+    for sid in ids:
+        nb = segment_map.left.get(sid)
+        if nb is not None and nb.segment in kept:  # my left = its right
+            mine, other = bounds[sid][0], bounds[nb.segment][1]
+            mean = (mine + _resample(LineString(other), len(mine))) / 2
+            bounds[sid][0] = mean
+            bounds[nb.segment][1] = _resample(LineString(mean), len(other))
+        opp = segment_map.opposite.get(sid)
+        if opp is not None and opp in kept and sid < opp:  # my left = its left, reversed
+            mine, other = bounds[sid][0], bounds[opp][0]
+            mean = (mine + _resample(LineString(other[::-1]), len(mine))) / 2
+            bounds[sid][0] = mean
+            bounds[opp][0] = _resample(LineString(mean[::-1]), len(other))
+    for sid in ids:
+        for nxt in segment_map.successors.get(sid, ()):
+            if nxt not in kept:
+                continue
+            for side in (0, 1):
+                end, start = bounds[sid][side][-1], bounds[nxt][side][0]
+                if np.linalg.norm(end - start) < SNAP:
+                    bounds[nxt][side][0] = end
+    return bounds
+
+
+def _marking(segment_map: SegmentMap, seg: Segment, side: str, kept: set[str]) -> LineMarking:
+    if seg.kind != "lane" or seg.has("junction"):
+        return LineMarking.NO_MARKING
+    nb = (segment_map.left if side == "left" else segment_map.right).get(seg.id)
+    if nb is not None and nb.segment in kept:
+        if seg.has("sidewalk") != segment_map[nb.segment].has("sidewalk"):
+            return LineMarking.CURB
+        return LineMarking.DASHED if nb.can_change else LineMarking.SOLID
+    if side == "left" and segment_map.opposite.get(seg.id) in kept:
+        return LineMarking.DASHED
+    return LineMarking.SOLID
+
+
+def to_lanelet_network(
+    segment_map: SegmentMap, segment_ids: Iterable[str], first_id: int = 1000
+) -> ExportedNetwork:
+    """The lanelets of ``segment_ids`` (those :func:`exportable`), ids from ``first_id``."""
+    ids = sorted(s for s in set(segment_ids) if exportable(segment_map[s]))
+    kept = set(ids)
+    lid = {sid: first_id + i for i, sid in enumerate(ids)}
+    bounds = _bounds(segment_map, ids)
+    network = LaneletNetwork()
+    for sid in ids:
+        seg = segment_map[sid]
+        left, right = bounds[sid]
+        nb_left, nb_right = segment_map.left.get(sid), segment_map.right.get(sid)
+        opp = segment_map.opposite.get(sid)
+        adj_left, same_left = None, None
+        if nb_left is not None and nb_left.segment in kept:
+            adj_left, same_left = lid[nb_left.segment], True
+        elif opp in kept:
+            adj_left, same_left = lid[opp], False
+        adj_right = lid[nb_right.segment] if nb_right and nb_right.segment in kept else None
+        network.add_lanelet(
+            Lanelet(
+                left_vertices=left,
+                center_vertices=(left + right) / 2,
+                right_vertices=right,
+                lanelet_id=lid[sid],
+                predecessor=[lid[p] for p in segment_map.predecessors.get(sid, ()) if p in kept],
+                successor=[lid[s] for s in segment_map.successors.get(sid, ()) if s in kept],
+                adjacent_left=adj_left,
+                adjacent_left_same_direction=same_left,
+                adjacent_right=adj_right,
+                adjacent_right_same_direction=True if adj_right is not None else None,
+                line_marking_left_vertices=_marking(segment_map, seg, "left", kept),
+                line_marking_right_vertices=_marking(segment_map, seg, "right", kept),
+                lanelet_type=lanelet_types(seg),
+            )
+        )
+    return ExportedNetwork(network, MappingProxyType(lid))
+
+
+# --- import ----------------------------------------------------------------------------------
+
+
+def attributes_of(types: Iterable[LaneletType]) -> frozenset[str]:
+    """Our attributes of a lanelet with ``types`` (:data:`TYPE_ATTRIBUTES`)."""
+    attrs = {TYPE_ATTRIBUTES[t] for t in types if t in TYPE_ATTRIBUTES}
+    if not attrs - {"junction"}:
+        attrs.add("driving")
+    return frozenset(attrs)
+
+
+def _allowed(attrs: frozenset[str]) -> frozenset[str]:
+    out: set[str] = set()
+    for attribute in attrs:
+        out |= ATTRIBUTE_CLASSES.get(attribute, frozenset())
+    return frozenset(out)
+
+
+def segment_id(lanelet_id: int) -> str:
+    """Our segment id of an imported lanelet."""
+    return f"lanelet{lanelet_id}"
+
+
+def _segment(lanelet: Lanelet) -> Segment:
+    attrs = attributes_of(lanelet.lanelet_type)
+    left, right = np.asarray(lanelet.left_vertices), np.asarray(lanelet.right_vertices)
+    centre = LineString(np.asarray(lanelet.center_vertices))
+    width = float(np.mean(np.linalg.norm(left - right, axis=1)))
+    return Segment(
+        id=segment_id(lanelet.lanelet_id),
+        kind="lane",
+        source=segment_id(lanelet.lanelet_id),
+        edge=None,
+        index=None,
+        attributes=attrs,
+        allowed=_allowed(attrs),
+        length=centre.length,
+        width=width,
+        speed=DEFAULT_SPEED,
+        centerline=centre,
+        left=LineString(left),
+        right=LineString(right),
+        polygon=polygonal(Polygon(np.vstack([left, right[::-1]]))),
+    )
+
+
+def _can_change(marking: LineMarking) -> bool:
+    return marking in (LineMarking.DASHED, LineMarking.BROAD_DASHED)
+
+
+def to_segment_map(network: LaneletNetwork, source: str) -> SegmentMap:
+    """A segment map of a CommonRoad lanelet network (ids ``lanelet<ID>``, plain XY)."""
+    segments, successors, left, right, opposite = {}, {}, {}, {}, {}
+    for ll in network.lanelets:
+        sid = segment_id(ll.lanelet_id)
+        segments[sid] = _segment(ll)
+        if ll.successor:
+            successors[sid] = tuple(segment_id(s) for s in ll.successor)
+        if ll.adj_left is not None:
+            if ll.adj_left_same_direction:
+                left[sid] = Neighbour(
+                    segment_id(ll.adj_left), _can_change(ll.line_marking_left_vertices)
+                )
+            else:
+                opposite[sid] = segment_id(ll.adj_left)
+        if ll.adj_right is not None and ll.adj_right_same_direction:
+            right[sid] = Neighbour(
+                segment_id(ll.adj_right), _can_change(ll.line_marking_right_vertices)
+            )
+    return SegmentMap(
+        source=source,
+        segments=MappingProxyType(segments),
+        successors=MappingProxyType(successors),
+        left=MappingProxyType(left),
+        right=MappingProxyType(right),
+        opposite=MappingProxyType(opposite),
+        skipped=(),
+        location=Location(),
+    )
