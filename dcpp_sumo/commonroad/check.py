@@ -29,8 +29,15 @@ def _vehicle(trajectory: Trajectory, length: float, width: float):
     return create_collision_object(TrajectoryPrediction(trajectory, Rectangle(length, width)))
 
 
-def collides(scenario: Scenario, trajectory: Trajectory, length: float, width: float) -> bool:
-    """True when the vehicle along ``trajectory`` touches a static or dynamic obstacle."""
+def collides(
+    scenario: Scenario, trajectory: Trajectory, length: float, width: float, dynamic: bool = True
+) -> bool:
+    """True when the vehicle along ``trajectory`` touches a static (or, with ``dynamic``, a
+    dynamic) obstacle of the scenario."""
+    if not dynamic:
+        only = Scenario(scenario.dt)
+        only.add_objects(list(scenario.static_obstacles))
+        scenario = only
     return bool(create_collision_checker(scenario).collide(_vehicle(trajectory, length, width)))
 
 

@@ -23,6 +23,8 @@ HORIZON = 40.0
 """Seconds of traffic after the request written as dynamic obstacles (less when the recorded
 window ends earlier; more when the driven execution lasts longer, up to :data:`MAX_HORIZON`)."""
 MAX_HORIZON = 120.0
+STATIC_HORIZON = 60.0
+"""The goal's time window [s] of a static scene (no recorded traffic)."""
 AFTER_EXECUTION = 3.0
 """Seconds kept after the driven execution ended [s]."""
 _ROUND = re.compile(r"round (\d+)")
@@ -167,5 +169,6 @@ def plan_scene(candidates_json: Path, net: Path, additional=()) -> RequestScene:
         net=Path(net),
         additional=tuple(Path(a) for a in additional),
         doc=doc,
+        horizon=STATIC_HORIZON,
         source={"candidates": str(candidates_json)},
     )
