@@ -11,6 +11,7 @@ initial state to the goal, in a curvilinear frame with commonroad-clcs' default 
 
 from __future__ import annotations
 
+import copy
 import logging
 import math
 import time
@@ -28,7 +29,7 @@ LATERAL = 4.0
 """Lateral sampling range [m] either side of the reference path."""
 DESIRED_SPEED = 3.0
 """Desired speed [m/s]: the speed our bypass is designed for."""
-STALL_STEPS = 50
+STALL_STEPS = 30
 """A run that has moved less than :data:`STALL_DISTANCE` m in this many steps has failed."""
 STALL_DISTANCE = 0.1
 
@@ -74,6 +75,7 @@ def _moved(poses) -> float:
 def drive(scenario, problem, length, width, min_turning_radius, max_steps=None) -> ReactiveResult:
     """Run the planner in its replanning loop from the initial state to the goal."""
     logging.getLogger("RP_LOGGER").setLevel(logging.ERROR)
+    problem = copy.deepcopy(problem)  # the planner edits the initial state it is given
     result = ReactiveResult()
     t0 = time.perf_counter()
     try:
