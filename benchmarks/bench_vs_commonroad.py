@@ -242,8 +242,9 @@ def main(argv=None) -> int:
             }
             for planner, row in results.items():
                 rows.append(row | {"planner": planner, "net": net, "kind": kind})
-                if not row["valid"]:
-                    print(f"FAIL {planner} {xml.parent.name}: {row['why']}", file=sys.stderr)
+                state = "ok" if row["valid"] else f"FAIL {row['why']}"
+                print(f"{planner} {xml.parent.name}: {row['ms']:.0f} ms {state}", file=sys.stderr,
+                      flush=True)  # fmt: skip
     for line in summarise(rows):
         print(json.dumps(line), flush=True)
     return 0
