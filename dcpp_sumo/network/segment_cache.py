@@ -20,7 +20,7 @@ from dcpp_sumo.network import geo, lane_attributes, segment_build, sumo_reader
 from dcpp_sumo.network import geometry as geom
 from dcpp_sumo.network import segment_map as model
 from dcpp_sumo.network.segment_map import Neighbour, Segment, SegmentMap
-from dcpp_sumo.network.sumo_reader import ALL_CLASSES, Location
+from dcpp_sumo.network.sumo_reader import ALL_CLASSES, GeoReference
 
 log = logging.getLogger(__name__)
 
@@ -125,5 +125,5 @@ def decode_segment_map(data: bytes, key: str, source: str) -> SegmentMap:
         right=MappingProxyType({k: Neighbour(*v) for k, v in state["right"].items()}),
         opposite=MappingProxyType(state["opposite"]),
         skipped=tuple(state["skipped"]),
-        location=Location(tuple(offset), tuple(boundary), proj),
+        location=GeoReference(tuple(offset), tuple(boundary), proj),
     )

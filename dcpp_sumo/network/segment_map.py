@@ -19,7 +19,7 @@ from shapely.geometry import LineString, MultiPolygon, Polygon
 from shapely.geometry.base import BaseGeometry
 
 from dcpp_sumo.network.geo import NetProjection, projection_of
-from dcpp_sumo.network.sumo_reader import Location
+from dcpp_sumo.network.sumo_reader import GeoReference
 
 ATTRIBUTES = (
     "driving",
@@ -88,7 +88,7 @@ class SegmentMap:
     right: Mapping[str, Neighbour]
     opposite: Mapping[str, str]
     skipped: tuple[str, ...]
-    location: Location
+    location: GeoReference
 
     def __len__(self) -> int:
         return len(self.segments)

@@ -87,7 +87,6 @@ class GeoReference:
     proj: str | None = None  # PROJ string; None when the net is not projected
 
 
-Location = GeoReference  # the old name, kept only until network/segments.py follows
 
 
 @dataclass(frozen=True, eq=False)
