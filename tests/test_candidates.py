@@ -279,6 +279,6 @@ def test_routes_that_drive_the_same_path_are_one_option():
         route = candidates.routing.Route((name,), (name,), cost, cost, 0.0, 20.0, ())
         return candidates.Candidate(route, PlannedPath(p, 20.0, 0, 1.0), (), {}, cost, 1.0)
 
-    kept = candidates._distinct_paths([cand(poses, 1.0, "a"), cand(poses + 0.01, 2.0, "b"),
+    kept = candidates.distinct_paths([cand(poses, 1.0, "a"), cand(poses + 0.01, 2.0, "b"),
                                        cand(other, 3.0, "c")])  # fmt: skip
     assert [c.route.nodes for c in kept] == [("a",), ("c",)]

@@ -124,7 +124,7 @@ def test_stale_temporary_folders_of_killed_writers_are_removed(tmp_path):
 
 
 def test_markdown_cells_are_escaped():
-    from dcpp_sumo.report.document import _md_escape
+    from dcpp_sumo.report.document import md_escape
 
-    assert _md_escape("a|b*c_d[e]<f>`g\\") == "a\\|b\\*c\\_d\\[e\\]\\<f\\>\\`g\\\\"
-    assert _md_escape("lane 34[1][1]_0") == "lane 34\\[1\\]\\[1\\]\\_0"
+    assert md_escape("a|b*c_d[e]<f>`g\\") == "a\\|b\\*c\\_d\\[e\\]\\<f\\>\\`g\\\\"
+    assert md_escape("lane 34[1][1]_0") == "lane 34\\[1\\]\\[1\\]\\_0"

@@ -180,10 +180,10 @@ def test_the_fleet_contact_check_finds_overlapping_footprints():
     standing = SimpleNamespace(ego=SimpleNamespace(moved=False))
     fleet = SimpleNamespace(session=session, active={"av": moved, "still": standing},
                             contacts={}, min_clearance=float("inf"))  # fmt: skip
-    Fleet._check_contacts(fleet, 12.5)
+    Fleet.check_contacts(fleet, 12.5)
     assert fleet.contacts == {("av", "near"): 12.5}  # 5-m cars 4 m apart overlap
     assert fleet.min_clearance == 0.0
     others["near"] = car("near", 16.0)  # 1 m between them
     fleet.contacts, fleet.min_clearance = {}, float("inf")
-    Fleet._check_contacts(fleet, 13.0)
+    Fleet.check_contacts(fleet, 13.0)
     assert fleet.contacts == {} and fleet.min_clearance == pytest.approx(1.0)

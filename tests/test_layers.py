@@ -25,15 +25,8 @@ ROW = re.compile(r"^\s*(\d+)\s+([\w., ]+?)\s*(?:\(.*\))?\s*$")
 NAMEDTUPLE_API = {"_replace", "_asdict", "_fields", "_make", "_field_defaults"}
 """Public methods of named tuples despite their underscore."""
 PENDING = {
-    "tests/test_candidates.py: candidates._distinct_paths",
     "tests/test_cli.py: from dcpp_sumo.cli import _obstacle_spec",
     "tests/test_cli.py: from dcpp_sumo.cli import _split_numbers",
-    "tests/test_fileio.py: from dcpp_sumo.report.document import _md_escape",
-    "tests/test_fleet_run.py: Fleet._check_contacts",
-    "tests/test_report.py: figures._save",
-    "tests/test_report.py: document._html_table",
-    "tests/test_run_overhead.py: summary._column_sum",
-    "tests/test_run_overhead.py: summary._column_mean",
 }
 """Uses of private names by tests of modules under rework now (the ego, the events, the
 report, the CLI): each goes with that work, and its entry with it (a stale entry fails)."""

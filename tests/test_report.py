@@ -331,7 +331,7 @@ def test_collisions_against_the_baseline_of_the_same_case(two_cases, tmp_path):
     assert safety.loc["dcpp", ["collisions", "collisions_vs_baseline", "cases_more_collisions",
                                "ego_collisions"]].tolist() == [3, 1, 1, 1]  # fmt: skip
     assert safety.loc["wait", ["collisions", "collisions_vs_baseline"]].tolist() == [2, 0]
-    html = document._html_table(tables.safety(data), "safety")
+    html = document.html_table(tables.safety(data), "safety")
     cells = dict(re.findall(r"<tr><td>(\w+)</td>(.*?)</tr>", html))
     assert cells["dcpp"].count('class="bad"') == 5  # collisions, +1, 1 case, ego 1, ego +1
     assert 'class="bad"' not in cells["wait"] and 'class="bad"' not in cells["baseline"]
@@ -422,7 +422,7 @@ def test_city_map_frames_the_placements_and_marks_the_unresolved(two_cases, tmp_
     import matplotlib.pyplot as plt
 
     drawn = {}
-    original = figures._save
+    original = figures.save_figure
 
     def keep(fig, out):
         drawn["axes"] = [(ax.get_xlim(), ax.get_ylim(), ax.collections) for ax in fig.axes]
@@ -432,11 +432,11 @@ def test_city_map_frames_the_placements_and_marks_the_unresolved(two_cases, tmp_
     summary = json.loads(status.read_text())
     status.write_text(json.dumps({**summary, "status": "mrm"}))
     data = report_data.collect(two_cases)
-    figures._save = keep
+    figures.save_figure = keep
     try:
         assert figures.city_map(data, tmp_path / "city.png") is not None
     finally:
-        figures._save = original
+        figures.save_figure = original
     plt.close("all")
     (x0, x1), (y0, y1), collections = drawn["axes"][0]
     # the placements: (65, 298) on A2B2 and (452, 60) on D0D1 (the net: 0-450 m x 0-450 m)

@@ -115,8 +115,8 @@ def test_traffic_figures_are_pandas_sums_and_means(tmp_path):
     assert got["mean_time_loss_s"] == round(float(others["timeLoss"].mean()), 3)
     assert got["obstacle_edge_time_loss_s"] == round(float(through["timeLoss"].sum()), 3)
     loss = others["timeLoss"].tolist()
-    assert summary._column_sum(loss) == float(others["timeLoss"].sum())  # bit for bit
-    assert summary._column_mean(loss) == float(others["timeLoss"].mean())
+    assert summary.column_sum(loss) == float(others["timeLoss"].sum())  # bit for bit
+    assert summary.column_mean(loss) == float(others["timeLoss"].mean())
 
 
 def test_records_are_the_frames_rows(tmp_path):

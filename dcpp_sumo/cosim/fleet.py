@@ -234,7 +234,7 @@ class Fleet:
                 if vid not in self.active:  # room to manoeuvre behind the obstacle
                     member.gap = self.session.set_min_gap(vid, self.min_gap)
                 self.active[vid] = member
-        self._check_contacts(now)
+        self.check_contacts(now)
         for vid, member in list(self.active.items()):
             phase = member.loop.step(now)
             self.stepped += 1
@@ -243,7 +243,7 @@ class Fleet:
                 if member.gap is not None and not member.arrived:
                     self.session.set_min_gap(vid, member.gap)
 
-    def _check_contacts(self, now: float) -> None:
+    def check_contacts(self, now: float) -> None:
         """The geometric safety check of the vehicles under remote control (away from where
         they stood): their footprints against every vehicle around, as of this step (SUMO's
         collision records see their lane boxes, not where they are)."""

@@ -193,7 +193,7 @@ def find_path_candidates(
             f"Zero candidates found: none of {len(tried)} routes from {ego.segment}:{ego.pos:g} "
             f"could be planned under profile {profile.name}"
         )
-    found = _distinct_paths(sorted(found, key=lambda c: c.cost))
+    found = distinct_paths(sorted(found, key=lambda c: c.cost))
     ranked = tuple(replace(c, rank=i + 1, recommended=i == 0) for i, c in enumerate(found))
     timing = {"map_update": t1 - t0, "phase1": phase1, "phase2": t3 - t1 - phase1, "total": t3 - t0}
     categories = {m.parameter: profile.category(m.parameter) or ""
@@ -207,7 +207,7 @@ SAME_PATH = 0.05
 """Two candidates whose poses all lie within this [m] of each other are one option."""
 
 
-def _distinct_paths(ranked: list[Candidate]) -> list[Candidate]:
+def distinct_paths(ranked: list[Candidate]) -> list[Candidate]:
     """The candidates, cheapest first, without those that drive the same path as a cheaper
     one (two routes that part only beyond where their paths end)."""
     kept: list[Candidate] = []

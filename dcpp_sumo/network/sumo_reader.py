@@ -87,8 +87,6 @@ class GeoReference:
     proj: str | None = None  # PROJ string; None when the net is not projected
 
 
-
-
 @dataclass(frozen=True, eq=False)
 class JunctionRecord:
     """One ``<junction>`` with its outline [m] (may be empty)."""

@@ -97,7 +97,7 @@ def red(column: str, value, row: dict) -> bool:
     return False
 
 
-def _html_table(frame: pd.DataFrame, table_id: str, links: Sequence[tuple[str, str]] = ()) -> str:
+def html_table(frame: pd.DataFrame, table_id: str, links: Sequence[tuple[str, str]] = ()) -> str:
     head = "".join(f"<th>{html.escape(str(c))}</th>" for c in frame.columns)
     hrefs = dict(links)
     body = []
@@ -127,15 +127,15 @@ MD_PROSE = re.compile(r"([\\`*\[\]<>|]|(?<![A-Za-z0-9])_|_(?![A-Za-z0-9]))")
 CommonMark leaves alone."""
 
 
-def _md_escape(text: object, special: re.Pattern = MD_SPECIAL) -> str:
+def md_escape(text: object, special: re.Pattern = MD_SPECIAL) -> str:
     """``text`` on one line with markdown's inline specials backslash-escaped (a value from
     the runs, ``<script>`` or ``|``, stays text in every markdown viewer)."""
     return special.sub(r"\\\1", " ".join(str(text).splitlines()))
 
 
 def _md_text(text: object) -> str:
-    """:func:`_md_escape` for prose, titles and headers (:data:`MD_PROSE`)."""
-    return _md_escape(text, MD_PROSE)
+    """:func:`md_escape` for prose, titles and headers (:data:`MD_PROSE`)."""
+    return md_escape(text, MD_PROSE)
 
 
 def _md_table(frame: pd.DataFrame, links: Sequence[tuple[str, str]] = ()) -> str:
@@ -147,7 +147,7 @@ def _md_table(frame: pd.DataFrame, links: Sequence[tuple[str, str]] = ()) -> str
     for row in frame.to_dict("records"):
         cells = []
         for column, value in row.items():
-            text = _md_escape(_cell(value))
+            text = md_escape(_cell(value))
             if column in hrefs and text:
                 text = f"[{text}]({hrefs[column].format(value=value)})"
             cells.append(text)
@@ -516,7 +516,7 @@ def _write_html(path: Path, title: str, headline: str | Sequence[str],
             data = base64.b64encode(s.figure.read_bytes()).decode()
             parts.append(f"<img alt='{html.escape(s.title)}' src='data:image/png;base64,{data}'>")
         if s.table is not None and s.table_name != "runs":
-            parts.append(_html_table(s.table, s.table_id or s.table_name, s.links))
+            parts.append(html_table(s.table, s.table_id or s.table_name, s.links))
         elif s.table is not None:
             parts.append(f"<p>The per-run table is in tables/{s.table_name}.csv and .parquet.</p>")
     parts.append(f"<p><small>dcpp_sumo {__version__}</small></p></body></html>")

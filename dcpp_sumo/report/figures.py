@@ -25,7 +25,8 @@ FIGURE_DPI = 110
 """Resolution of the report's figures [dots per inch]."""
 
 
-def _save(fig, out: Path) -> Path:
+def save_figure(fig, out: Path) -> Path:
+    """Write a report figure to ``out`` (PNG at the report's resolution); its path."""
     from dcpp_sumo.report.plotting import save_png
 
     return save_png(fig, out, FIGURE_DPI)
@@ -56,7 +57,7 @@ def delay_boxplot(data: Collected, strategies: Sequence[str], out: Path) -> Path
     ax.axhline(0.0, color="black", linewidth=0.8)
     ax.set_ylabel("extra delay vs baseline [s]")
     ax.set_title(f"Vehicles near the obstacle: extra delay ({len(d)} vehicle-runs)")
-    return _save(fig, out)
+    return save_figure(fig, out)
 
 
 def _time_space_panels(refs: Sequence[RunRef]) -> list[tuple]:
@@ -173,7 +174,7 @@ def sensitivity_plot(key: str, frame: pd.DataFrame, out: Path) -> Path | None:
         ax.set_xlabel(key)
     axes[0][0].set_ylabel("time loss vs baseline [s]")
     fig.suptitle(f"bars: {MEAN_CI}", fontsize=8)
-    return _save(fig, out)
+    return save_figure(fig, out)
 
 
 MEAN_CI = f"{statistics.METHODS[statistics.METHOD]} 95 % CI (coverage: docs/statistics.md)"
@@ -223,7 +224,7 @@ def staffing_curves(frame: pd.DataFrame, keys: Sequence[str], target_s: float,
                       title_fontsize=7)  # fmt: skip
     fig.suptitle("bars: p95 wait, percentile cluster bootstrap of nominal 95 % (coverage not "
                  f"measured); the means, {MEAN_CI}", fontsize=8)  # fmt: skip
-    return _save(fig, out)
+    return save_figure(fig, out)
 
 
 @functools.lru_cache(maxsize=4)
@@ -404,4 +405,4 @@ def _draw_city(net, panels, points, cases, unresolved, out: Path, column: str) -
         who = "vehicles near the obstacle" if column == "near.diff_s" else "traffic"
         fig.colorbar(scatter, ax=axes[0].tolist(), shrink=0.8, extend="both",
                      label=f"time loss vs baseline, {who} [s]")  # fmt: skip
-    return _save(fig, out)
+    return save_figure(fig, out)

@@ -132,12 +132,12 @@ def sumo_ego_collisions(collisions: Iterable[Mapping[str, Any]],
     ]
 
 
-def _column_sum(values: Sequence[float]) -> float:
+def column_sum(values: Sequence[float]) -> float:
     """The sum of a float column as pandas takes it (NaN left out; numpy's pairwise sum)."""
     return float(np.nansum(np.asarray(values, dtype=float)))
 
 
-def _column_mean(values: Sequence[float]) -> float:
+def column_mean(values: Sequence[float]) -> float:
     """The mean of a float column as pandas takes it (NaN left out)."""
     column = np.asarray(values, dtype=float)
     return float(np.nansum(column) / np.count_nonzero(~np.isnan(column)))
@@ -157,10 +157,10 @@ def traffic_summary(tripinfo: Sequence[Mapping[str, Any]], exclude: set[str], re
     return {
         "vehicles": len(others),
         "arrived": sum(1 for trip in others if trip["arrived"]),
-        "time_loss_s": round(_column_sum(loss), 3),
-        "mean_time_loss_s": round(_column_mean(loss), 3) if others else 0.0,
+        "time_loss_s": round(column_sum(loss), 3),
+        "mean_time_loss_s": round(column_mean(loss), 3) if others else 0.0,
         "obstacle_edge_vehicles": len(through),
-        "obstacle_edge_time_loss_s": round(_column_sum([t["timeLoss"] for t in through]), 3),
+        "obstacle_edge_time_loss_s": round(column_sum([t["timeLoss"] for t in through]), 3),
         "max_queue_vehicles": rec.max_queue,
         "teleports": int(stats.get("teleports.total", 0)),
         "collisions": len(collisions),
