@@ -35,6 +35,7 @@ import pandas as pd
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIO = ROOT / "scenarios" / "two_way_single.toml"
+PAUSE_ENV = "DCPP_SUMO_PAUSE"  # docs/runs.md: a run stops at a simulated time on a pipe
 TIMEOUT = 120.0
 """A probe still running after this many seconds hangs [s]."""
 
@@ -637,16 +638,19 @@ def special(kind: str, s: str, w: Path, env: dict) -> tuple[int, str]:
         errs = [p.communicate(timeout=TIMEOUT)[1] for p in procs]
         return max(p.returncode for p in procs), "".join(errs)
     (w / "long.toml").write_text(scenario_text(end=1200.0))
+    gate = w / "gate"  # the run stops at simulated 30 s on this pipe (DCPP_SUMO_PAUSE)
+    os.mkfifo(gate)
     p = subprocess.Popen(
         cli("run", str(w / "long.toml"), "--strategy", "baseline", "--out", str(w / "exp")),
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
-        env=env,
+        env={**env, PAUSE_ENV: f"30:{gate}"},
         start_new_session=True,
     )
-    time.sleep(6.0)  # in the simulation
+    held = os.open(gate, os.O_WRONLY)  # returns once the run waits at the gate: mid-run
     os.killpg(p.pid, signal.SIGKILL)
     p.wait()
+    os.close(held)
     again = subprocess.run(
         cli("run", s, "--strategy", "baseline", "--out", str(w / "exp")),
         capture_output=True,
