@@ -476,6 +476,16 @@ def _report_failed(out: Path, kept: bool) -> int:
     return FAILED_RUN_EXIT
 
 
+def cmd_console(args: argparse.Namespace) -> int:
+    try:
+        from dcpp_sumo.console import cli as console_cli
+    except ImportError as exc:  # the web stack is an optional extra
+        raise InputError(f"console: needs the console extra ({exc.name} is missing): "
+                         'pip install "dcpp-sumo[console]"') from None  # fmt: skip
+    _check_out_folder(args.out, "--out")
+    return console_cli.main(args, ["dcpp-sumo", *sys.argv[1:]])
+
+
 FAILED_RUNS_EXIT = 100
 """``sweep`` exits with this plus the number of failed runs (capped at 255)."""
 DRY_RUN_ROWS = 10
@@ -611,6 +621,31 @@ def build_parser() -> argparse.ArgumentParser:
     )
     run.add_argument("--force", action="store_true", help="replace an existing run folder")
     run.set_defaults(func=cmd_run)
+
+    console = sub.add_parser(
+        "console", help="people in the loop: a live run answered in the browser (docs/console.md)"
+    )
+    console.add_argument("scenario", type=Path, nargs="?",
+                         help="scenario file (TOML; default: the bundled demo scene)")  # fmt: skip
+    console.add_argument("--out", type=Path, help="run folder to write (runs/NAME); with "
+                         "--study the study's folder (default: the study file's out)")  # fmt: skip
+    console.add_argument("--strategy", default="dcpp", help="the strategy (default dcpp)")
+    console.add_argument("--host", default="127.0.0.1",
+                         help="address to serve on (default 127.0.0.1: this machine)")  # fmt: skip
+    console.add_argument("--port", type=int, default=0, help="port (default: a free one)")
+    console.add_argument("--speed", type=float, default=1.0, metavar="F",
+                         help="simulated seconds per wall-clock second while a request is "
+                         "pending or executed (default 1: real time)")  # fmt: skip
+    console.add_argument("--no-fast-forward", action="store_true",
+                         help="keep the pace also while nobody needs help")  # fmt: skip
+    console.add_argument("--seat", default="operator",
+                         help="the seat's name when the scenario names none "
+                         "(default operator)")  # fmt: skip
+    console.add_argument("--study", type=Path, metavar="STUDY.toml",
+                         help="play a study's scenarios for one participant "
+                         "(docs/console.md)")  # fmt: skip
+    console.add_argument("--participant", metavar="ID", help="the participant (with --study)")
+    console.set_defaults(func=cmd_console)
 
     sweep = sub.add_parser("sweep", help="run a sweep of scenarios: parallel, resumable, Ray")
     sweep.add_argument("sweep", type=Path, help="sweep file (TOML, docs/sweep.md)")

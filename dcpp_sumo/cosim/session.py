@@ -563,3 +563,20 @@ class SumoSession:
                 ids.append(other)
                 rows.append(row)
         return own, ids, rows
+
+    # --- used by the operator console's live view (dcpp_sumo.console) ------------------------
+
+    def snapshot(self) -> tuple[list[tuple[str, float, float, float]], list[tuple]]:
+        """Every vehicle's and person's ``(id, x, y, angle)`` as of the last step: ``x, y``
+        [m] the front bumper (a person's centre), ``angle`` [deg, SUMO's: clockwise from
+        north]. Two calls per road user: for a live view a few times a second, not every step."""
+        ts = _ts()
+        v, p = ts.vehicle, ts.person
+        cars = [(vid, *v.getPosition(vid), v.getAngle(vid)) for vid in v.getIDList()]
+        people = [(pid, *p.getPosition(pid), p.getAngle(pid)) for pid in p.getIDList()]
+        return cars, people
+
+    def shape_of(self, vid: str) -> tuple[float, float, str]:
+        """A vehicle's length, width [m] and SUMO vehicle class."""
+        v = _ts().vehicle
+        return v.getLength(vid), v.getWidth(vid), v.getVehicleClass(vid)
