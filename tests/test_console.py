@@ -95,6 +95,7 @@ def test_hub_slots_coalesce_when_a_page_stops_reading():
     try:
         box = hub.connect("a", loop)
         for i in range(1000):
+            hub.register([[i, f"v{i}", 45, 18, 0]])
             hub.frame(f"frame {i}")
             hub.state("a", f"state {i}")
             hub.notice(f"notice {i}")
@@ -104,6 +105,8 @@ def test_hub_slots_coalesce_when_a_page_stops_reading():
         notices = [t for t in sent if t.startswith("notice")]
         assert len(notices) == NOTICES and notices[-1] == "notice 999"
         assert "not for a" not in sent
+        numbered = [json.loads(t) for t in sent if t.startswith('{"type":"vehicles"')]
+        assert [n for m in numbered for n, *_ in m["items"]] == list(range(1000))  # none lost
         again = hub.connect("a", loop)  # a reload takes the seat over
         assert box.closed and not again.closed
         assert "state 999" in hub.take(again)  # the seat's state at once
@@ -170,7 +173,7 @@ def test_malformed_messages_are_refused_on_the_page_and_answers_reach_the_inbox(
 
     async def talk():
         ws = await _ws(url, f"http://127.0.0.1:{srv.port}")
-        got = [json.loads(await ws.recv()) for _ in range(2)]  # hello, vehicles
+        got = [json.loads(await ws.recv()) for _ in range(1)]  # hello
         await ws.send("{broken")
         refused = json.loads(await ws.recv())
         await ws.send(answer())
@@ -178,7 +181,7 @@ def test_malformed_messages_are_refused_on_the_page_and_answers_reach_the_inbox(
         return got, refused
 
     got, refused = asyncio.run(talk())
-    assert [m["type"] for m in got] == ["hello", "vehicles"]
+    assert [m["type"] for m in got] == ["hello"]
     assert refused["type"] == "refused" and "not JSON" in refused["reason"]
     item = hub.wait(5.0)
     assert item is not None and item.seat == "alice" and item.message["rank"] == 2

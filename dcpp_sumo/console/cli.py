@@ -43,6 +43,6 @@ def main(args: argparse.Namespace, command: Sequence[str]) -> int:
     from dcpp_sumo.study.scenario import load_scenario
 
     path: Path = args.scenario or resources.scenario(DEMO_SCENARIO)
-    scenario = for_people(load_scenario(path), args.seat)
+    scenario = for_people(load_scenario(path), [args.seat])
     summary = run_console(scenario, args.out, args.strategy, options, serving, command)
     return 3 if summary.get("status") == "failed" else 0

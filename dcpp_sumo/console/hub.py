@@ -44,12 +44,17 @@ class Mailbox:
     notices: deque[str] = field(default_factory=lambda: deque(maxlen=NOTICES))
     closed: bool = False
     dropped: int = 0  # frames replaced before they were sent
+    numbered: int = 0  # the hub's registry entries this page has been sent
 
-    def take(self) -> list[str]:
-        """Everything to send now, in order (called with the hub's lock held)."""
+    def take(self, registry: list[list]) -> list[str]:
+        """Everything to send now, in order (called with the hub's lock held): the road users
+        numbered since the last time are never dropped (the frames need them)."""
         out = [*self.first, *self.notices]
         self.first.clear()
         self.notices.clear()
+        if len(registry) > self.numbered:
+            out.append(protocol.encode("vehicles", items=registry[self.numbered :]))
+            self.numbered = len(registry)
         if self.state is not None:
             out.append(self.state)
         if self.frame is not None:
@@ -85,6 +90,7 @@ class Hub:
         self.last_left: float | None = None  # [s, wall clock] the last connection closed
         self.stopping = threading.Event()  # the run should end (Ctrl-C, the last seat left)
         self.ended: str | None = None  # the ``end`` message once the run is over
+        self.paused: str | None = None  # the ``pause`` message between a study's sittings
 
     # --- the server's side -----------------------------------------------------------------
 
@@ -97,13 +103,14 @@ class Hub:
                     box.closed = True
                     box.loop.call_soon_threadsafe(box.wake.set)
             box = Mailbox(seat, next(self._numbers), loop)
-            box.first = [*self.greeting, protocol.encode("vehicles", items=self.registry)]
+            box.first = list(self.greeting)
             if self.recent:
                 box.first.append(protocol.encode("events", items=list(self.recent)))
             if seat in self.last_state:
                 box.state = self.last_state[seat]
-            if self.ended is not None:
-                box.notices.append(self.ended)
+            for told in (self.paused, self.ended):
+                if told is not None:
+                    box.notices.append(told)
             self._boxes[box.number] = box
             box.wake.set()  # (called in the server's event loop: the greeting goes at once)
             self.connected_once = True
@@ -119,7 +126,7 @@ class Hub:
 
     def take(self, box: Mailbox) -> list[str]:
         with self._lock:
-            return box.take()
+            return box.take(self.registry)
 
     def submit(self, item: Inbound) -> bool:
         """Queue an answer for the simulation's thread; False when the queue is full."""
@@ -131,6 +138,21 @@ class Hub:
 
     # --- the simulation's side -------------------------------------------------------------
 
+    def restart(self, greeting: list[str]) -> None:
+        """A new run begins (the next sitting of a study): every page gets ``greeting`` (hello
+        and the scene) and the road users numbered from scratch; the run's end, events and
+        states are forgotten."""
+        with self._lock:
+            self.greeting = list(greeting)
+            self.registry, self.last_state, self.ended, self.paused = [], {}, None, None
+            self.recent.clear()
+            for box in self._boxes.values():
+                box.first = list(greeting)
+                box.frame = box.state = None
+                box.notices.clear()
+                box.numbered = 0
+                self._post(box)
+
     def seats_online(self) -> set[str]:
         with self._lock:
             return {b.seat for b in self._boxes.values() if not b.closed}
@@ -139,8 +161,8 @@ class Hub:
         box.loop.call_soon_threadsafe(box.wake.set)
 
     def register(self, new: list[list]) -> None:
-        """Vehicles the frames numbered for the first time (pages that connect later get
-        them all)."""
+        """Road users the frames numbered for the first time: every page gets each of them
+        once, before the first frame that needs them."""
         with self._lock:
             self.registry.extend(new)
 
@@ -175,6 +197,12 @@ class Hub:
                 if connection is None or box.number == connection:
                     box.notices.append(text)
                     self._post(box)
+
+    def pause(self, text: str) -> None:
+        """Between two runs of a study: every page shows the pause page (``text``) until the
+        next run's greeting."""
+        self.paused = text
+        self.notice(text)
 
     def end(self, text: str) -> None:
         """The run is over: every page gets ``text`` (and new connections too)."""

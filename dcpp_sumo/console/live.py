@@ -123,6 +123,10 @@ class LiveView:
 
     def _answer(self, item: Inbound) -> None:
         msg = item.message
+        if msg["type"] != "answer":
+            self.hub.notice(protocol.encode("refused", reason="a run is under way: nothing "
+                                            "to continue"), item.connection)  # fmt: skip
+            return
         answered = item.received
         shown = answered - msg["decision_ms"] / 1000.0
         try:

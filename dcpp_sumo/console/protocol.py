@@ -1,7 +1,9 @@
 """The console's message protocol (``docs/console.md``): JSON text messages over one
 WebSocket per page.
 
-The page sends one kind of message, an answer to a request it was offered::
+The page sends two kinds of message: ``{"type": "continue"}`` (the participant is ready for
+the next scenario of a study, on its pause page), and an answer to a request it was
+offered::
 
     {"type": "answer", "request": 3, "action": "approve", "rank": 2,
      "shown_ms": 1766400000123.4, "answered_ms": 1766400004567.8}
@@ -17,7 +19,7 @@ static geometry) and ``vehicles`` (every road user numbered so far), then ``fram
 (positions, a few times a second), ``state`` (the requests
 offered to the seat, the centre's queue, the automated vehicles' phases: whenever it changes),
 ``events`` (new lines of the loops' timelines), ``accepted`` / ``refused`` (the answer to an
-answer) and ``end``.
+answer), ``pause`` (a study between two scenarios) and ``end``.
 """
 
 from __future__ import annotations
@@ -35,7 +37,7 @@ MAX_MESSAGE_BYTES = 4096
 ACTIONS = ("approve", "reject", "replan")
 ANSWER_KEYS = frozenset({"type", "request", "action", "rank", "shown_ms", "answered_ms"})
 SERVER_TYPES = ("hello", "scene", "vehicles", "frame", "state", "events", "accepted", "refused",
-                "end")  # fmt: skip
+                "pause", "end")  # fmt: skip
 MAX_DECISION_MS = 24 * 3600 * 1000.0
 """A decision said to have taken longer than a day is refused (a broken clock)."""
 
@@ -52,9 +54,10 @@ def _number(msg: dict[str, Any], key: str) -> float:
 
 
 def parse_client(text: str | bytes) -> dict[str, Any]:
-    """One message of the page, validated: ``{"type": "answer", "request": int, "action": str,
-    "rank": int | None, "decision_ms": float}``. ProtocolError when it is not JSON, too long,
-    of an unknown type, has unknown or missing keys, or values of the wrong kind."""
+    """One message of the page, validated: ``{"type": "continue"}`` or ``{"type": "answer",
+    "request": int, "action": str, "rank": int | None, "decision_ms": float}``.
+    ProtocolError when it is not JSON, too long, of an unknown type, has unknown or missing
+    keys, or values of the wrong kind."""
     if isinstance(text, bytes):
         raise ProtocolError("binary messages are not part of the protocol (send JSON text)")
     if len(text.encode("utf-8", "replace")) > MAX_MESSAGE_BYTES:
@@ -65,8 +68,11 @@ def parse_client(text: str | bytes) -> dict[str, Any]:
         raise ProtocolError(f"not JSON: {exc}") from None
     if not isinstance(msg, dict):
         raise ProtocolError("expected a JSON object")
+    if msg.get("type") == "continue" and len(msg) == 1:
+        return {"type": "continue"}
     if msg.get("type") != "answer":
-        raise ProtocolError(f"unknown message type {msg.get('type')!r} (expected 'answer')")
+        raise ProtocolError(f"unknown message type {msg.get('type')!r} (expected 'answer' "
+                            "or 'continue')")  # fmt: skip
     unknown = sorted(set(msg) - ANSWER_KEYS)
     if unknown:
         raise ProtocolError(f"unknown key(s): {', '.join(map(str, unknown))}")

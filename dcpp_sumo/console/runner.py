@@ -105,18 +105,87 @@ def _terminal() -> TextIO:
     return os.fdopen(os.dup(sys.stdout.fileno()), "w", buffering=1, encoding="utf-8")
 
 
-def for_people(scenario: Scenario, seat: str) -> Scenario:
+def for_people(scenario: Scenario, seats: Sequence[str]) -> Scenario:
     """``scenario`` as the console runs it: unchanged when its control centre has seats
-    already; else its operator is a person at one seat named ``seat`` (``[operator] policy =
-    "human"``, ``[operators] seats = [seat]``), its simulated operators' settings dropped."""
+    already; else its operator is a person at each of ``seats`` (``[operator] policy =
+    "human"``, ``[operators] seats``; the simulated operator's settings dropped)."""
     if control_centre(scenario).seats:
         return scenario
     document = scenario.resolved()
-    document["operator"] = {"policy": "human", "latency": scenario.operator.latency}
-    table = dict(document.get("operators") or {})
-    table.update(seats=[seat], count=0)
-    document["operators"] = table
+    document["operator"] = {**document["operator"], "policy": "human"}
+    document["operator"].pop("preference_order", None)
+    document["operators"] = {**(document.get("operators") or {}), "seats": list(seats),
+                             "count": 0}  # fmt: skip
     return parse_scenario(document, str(scenario.source))
+
+
+def seats_of(scenario: Scenario) -> tuple[str, ...]:
+    """The human seats of the scenario's control centre; InputError when it has none."""
+    seats = tuple(control_centre(scenario).seats)
+    if not seats:
+        raise InputError(f"{scenario.source}: operator: the console needs human seats "
+                         '([operator] policy = "human" or [operators] seats)')  # fmt: skip
+    return seats
+
+
+class ConsoleHost:
+    """The hub and the web server of a console run, or of a study's sittings one after
+    another (one address for the participant): :meth:`sitting` runs one scenario."""
+
+    def __init__(self, seats: Sequence[str], serving: Serving | None = None, ego: str = "ego",
+                 say: Callable[[str], None] | None = None) -> None:  # fmt: skip
+        serving = serving or Serving()
+        self.terminal = _terminal()
+        self.say = say or (lambda line: print(line, file=self.terminal, flush=True))
+        self.hub = Hub(tuple(seats))
+        self.server = ConsoleServer(self.hub, serving.host, serving.port, serving.token,
+                                    page={"ego": ego}).start()  # fmt: skip
+
+    @property
+    def url(self) -> str:
+        return self.server.url
+
+    def close(self, end: str | None = None) -> None:
+        """Send the pages ``end`` (an ``end`` message) and stop the server."""
+        if end is not None:
+            self.hub.end(end)
+            time.sleep(FLUSH_S)
+        self.server.stop()
+        self.terminal.close()
+
+    def sitting(self, scenario: Scenario, out: Path, strategy: str, options: Options,
+                command: Sequence[str] = (), prepare: Callable[[Path], Any] | None = None,
+                ) -> tuple[dict[str, Any], str]:  # fmt: skip
+        """Run ``scenario`` into the run folder ``out`` (``prepare(folder)`` first: files of
+        the caller's in the temporary folder); (the summary, why it ended early or "")."""
+        if tuple(seats_of(scenario)) != self.hub.seats:
+            raise InputError(f"{scenario.source}: operators.seats: the console serves the "
+                             f"seats {', '.join(self.hub.seats)}")  # fmt: skip
+        if out.exists():
+            raise InputError(f"{out}: exists already (choose another --out or remove it)")
+        segment_map = load_segment_map(net_for(scenario), scenario.network.additional,
+                                       cache=segment_cache())  # fmt: skip
+        self.hub.restart([
+            protocol.encode("hello", protocol=protocol.PROTOCOL, scenario=scenario.name,
+                            strategy=strategy, speed=options.speed,
+                            fast_forward=options.fast_forward, seats=list(self.hub.seats),
+                            ego=scenario.ego.id, step_length=scenario.simulation.step_length),
+            scene_message(segment_map, scenario.odd),
+        ])  # fmt: skip
+        views: list[LiveView] = []
+        roles = {o.id: "obstacle" for o in scenario.obstacles}
+
+        def start(ctx: RunContext) -> None:
+            views.append(LiveView(self.hub, options, ctx.session, ctx.centre, ctx.loop,
+                                  scenario.ego.id, ctx.fleet, roles))  # fmt: skip
+
+        hooks = RunHooks(self.hub.seats[0], start, lambda ctx, now: views[0].step(now))
+        with _interrupts(self.hub, self.say), atomic_dir(out) as tmp, _run_outputs(tmp):
+            if prepare is not None:
+                prepare(tmp)
+            summary = run_strategy(scenario, strategy, tmp, command, hooks=hooks)
+            runs.relative_headers(tmp)
+        return summary, views[0].stopped_by if views else ""
 
 
 def run_console(scenario: Scenario, out: Path, strategy: str = "dcpp",
@@ -126,59 +195,25 @@ def run_console(scenario: Scenario, out: Path, strategy: str = "dcpp",
     """Run ``scenario`` with ``strategy`` for the people at its seats; write the run folder
     ``out`` (an existing one is an error). ``say`` prints a line on the terminal, ``on_url``
     gets the page's address once it is served. Returns the run's summary."""
-    options, serving = options or Options(), serving or Serving()
-    terminal = _terminal()
-    say = say or (lambda line: print(line, file=terminal, flush=True))
-    centre = control_centre(scenario)
-    seats = tuple(getattr(centre, "seats", ()))
-    if not seats:
-        raise InputError(f"{scenario.source}: operator: the console needs human seats "
-                         '([operator] policy = "human" or [operators] seats)')  # fmt: skip
+    options = options or Options()
+    seats = seats_of(scenario)
     if out.exists():
         raise InputError(f"{out}: exists already (choose another --out or remove it)")
-    segment_map = load_segment_map(net_for(scenario), scenario.network.additional,
-                                   cache=segment_cache())  # fmt: skip
-    hub = Hub(seats)
-    hub.greeting = [
-        protocol.encode("hello", protocol=protocol.PROTOCOL, scenario=scenario.name,
-                        strategy=strategy, speed=options.speed,
-                        fast_forward=options.fast_forward, seats=list(seats),
-                        ego=scenario.ego.id, step_length=scenario.simulation.step_length),
-        scene_message(segment_map, scenario.odd),
-    ]  # fmt: skip
-    server = ConsoleServer(hub, serving.host, serving.port, serving.token,
-                           page={"ego": scenario.ego.id}).start()  # fmt: skip
-    say(f"console: {scenario.name} ({strategy}), seats: {', '.join(seats)}")
-    say(f"console: open {server.url}")
+    host = ConsoleHost(seats, serving, scenario.ego.id, say)
+    host.say(f"console: {scenario.name} ({strategy}), seats: {', '.join(seats)}")
+    host.say(f"console: open {host.url}")
     if on_url is not None:
-        on_url(server.url)
-    views: list[LiveView] = []
-    roles = {o.id: "obstacle" for o in scenario.obstacles}
-
-    def start(ctx: RunContext) -> None:
-        views.append(LiveView(hub, options, ctx.session, ctx.centre, ctx.loop, scenario.ego.id,
-                              ctx.fleet, roles))  # fmt: skip
-
-    hooks = RunHooks(seats[0], start, lambda ctx, now: views[0].step(now))
+        on_url(host.url)
     started = time.monotonic()
     try:
-        with _interrupts(hub, say), atomic_dir(out) as tmp, _run_outputs(tmp):
-            summary = run_strategy(scenario, strategy, tmp, command, hooks=hooks)
-            runs.relative_headers(tmp)
+        summary, why = host.sitting(scenario, out, strategy, options, command)
     except BaseException as exc:
-        hub.end(protocol.encode("end", status="failed", message=str(exc) or type(exc).__name__))
-        time.sleep(FLUSH_S / 2)
-        server.stop()
-        terminal.close()
+        host.close(protocol.encode("end", status="failed", message=str(exc) or type(exc).__name__))
         raise
-    why = views[0].stopped_by if views else ""
-    hub.end(protocol.encode(
+    host.say(f"console: {summary['status']} after {time.monotonic() - started:.0f} s"
+             + (f" ({why})" if why else "") + f"; wrote {out}/")  # fmt: skip
+    host.close(protocol.encode(
         "end", status=summary["status"], folder=str(out),
         message=f"The run folder is {out}." + (f" Ended early: {why}." if why else ""),
     ))  # fmt: skip
-    time.sleep(FLUSH_S)
-    server.stop()
-    say(f"console: {summary['status']} after {time.monotonic() - started:.0f} s"
-        + (f" ({why})" if why else "") + f"; wrote {out}/")  # fmt: skip
-    terminal.close()
     return summary

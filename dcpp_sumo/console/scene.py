@@ -107,8 +107,8 @@ def _bounds(segment_map: SegmentMap) -> tuple[float, float, float, float]:
 
 class Frames:
     """The road users' positions as ``frame`` messages. Each vehicle gets a number the first
-    time it is seen (``new``: ``[number, id, length_dm, width_dm, kind]``, also kept in
-    :attr:`registry` for pages that connect later); ``v`` is ``number, x, y, angle`` per vehicle
+    time it is seen (:meth:`build` returns ``[number, id, length_dm, width_dm, kind]`` of the
+    new ones: the ``vehicles`` message); ``v`` is ``number, x, y, angle`` per vehicle
     (x, y [dm] of the front bumper, angle [deg, SUMO's: clockwise from north]), ``p`` ``x, y``
     per person [dm]."""
 
@@ -117,7 +117,6 @@ class Frames:
         self.roles = roles  # vehicle id → kind (the ego, the obstacles)
         self.automated = automated  # a container of the fleet's automated vehicle ids
         self.numbers: dict[str, int] = {}
-        self.registry: list[list] = []
         self.last_bytes = 0
 
     def _kind(self, vid: str, vclass: str) -> int:
@@ -140,8 +139,7 @@ class Frames:
                 new.append([number, vid, _dm(length), _dm(width), self._kind(vid, vclass)])
             flat += (number, _dm(x), _dm(y), round(angle))
         persons = [v for _, x, y, _ in people for v in (_dm(x), _dm(y))]
-        self.registry += new
-        text = protocol.encode("frame", t=round(now, 2), v=flat, p=persons, new=new)
+        text = protocol.encode("frame", t=round(now, 2), v=flat, p=persons)
         self.last_bytes = len(text)
         return text, new
 

@@ -151,7 +151,7 @@ async def _receive(ws: WebSocket, hub: Hub, box: Mailbox) -> None:
             hub.notice(protocol.encode("refused", reason=str(exc)), box.number)
             continue
         if not hub.submit(Inbound(box.seat, box.number, msg, received)):
-            busy = protocol.encode("refused", request=msg["request"],
+            busy = protocol.encode("refused", request=msg.get("request"),
                                    reason="the console is busy: answer again")  # fmt: skip
             hub.notice(busy, box.number)
 

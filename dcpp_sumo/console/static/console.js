@@ -84,14 +84,21 @@ function setLink(text, cls) { const el = $("link"); el.textContent = text; el.cl
 
 const HANDLERS = {
   hello(m) {
+    st.vehicles.clear(); st.byId.clear(); st.prev = st.curr = null; st.persons = [];
+    st.queue = []; st.phases = []; st.ended = false;
+    showOffer(null); drawVehicles(); tickTables();
+    $("events").innerHTML = "";
+    $("paused").classList.add("hidden"); $("ended").classList.add("hidden");
+    CONFIG.ego = m.ego;
     $("scenario").textContent = `${m.scenario} · ${m.strategy}`;
     $("pace").textContent = `×${m.speed}${m.fast_forward ? " · fast-forward when idle" : ""}`;
   },
   scene(m) {
     st.bounds = m.bounds;
-    st.legend = m.legend;
     const colour = Object.fromEntries(m.legend.map((r) => [r.key, r.colour]));
     st.layers = m.layers.map(([key, rings]) => ({ colour: colour[key] || "#ccc", path: ringsPath(rings) }));
+    const present = new Set(m.layers.map(([key]) => key));
+    st.legend = m.legend.filter((r) => present.has(r.key));
     const solid = new Path2D();
     for (const line of m.solid) {
       solid.moveTo(line[0] / 10, line[1] / 10);
@@ -103,7 +110,6 @@ const HANDLERS = {
   },
   vehicles(m) { for (const item of m.items) register(item); },
   frame(m) {
-    for (const item of m.new) register(item);
     const map = new Map();
     for (let i = 0; i < m.v.length; i += 4) map.set(m.v[i], [m.v[i + 1] / 10, m.v[i + 2] / 10, m.v[i + 3]]);
     const at = performance.now();
@@ -136,6 +142,13 @@ const HANDLERS = {
   refused(m) {
     st.sent = false; setButtons();
     toast(`refused${m.request ? ` (request ${m.request})` : ""}: ${m.reason}`, true);
+  },
+  pause(m) {
+    const what = m.practice ? "a practice scenario (not part of the results)" : `scenario ${m.position} of ${m.sittings - 1}`;
+    $("paused-title").textContent = m.practice ? "Practice" : "Short break";
+    $("paused-text").textContent = `Next: ${what}. ${m.description || ""} Take a breath; start when you are ready.`;
+    $("paused").classList.remove("hidden");
+    $("continue").disabled = false;
   },
   end(m) {
     st.ended = true;
@@ -192,7 +205,7 @@ function showOffer(offer) {
       + `<td class="rank">${c.rank}</td><td class="cost">${c.cost.toFixed(1)}</td>`
       + `<td class="length">${c.length_m.toFixed(1)} m</td><td class="mods">${mods}</td>`
       + `<td class="clearance">${clear}</td>`
-      + `<td><button class="approve" data-rank="${c.rank}">Approve${c.rank <= 9 ? ` <kbd>${c.rank}</kbd>` : ""}</button></td>`;
+      + `<td><button class="approve" data-rank="${c.rank}" title="approve candidate ${c.rank}${c.rank <= 9 ? ` (key ${c.rank})` : ""}">Approve</button></td>`;
     tr.onmouseenter = () => { st.hover = c.rank; };
     tr.onmouseleave = () => { st.hover = null; };
     tr.querySelector("button").onclick = (e) => { e.stopPropagation(); answer("approve", c.rank); };
@@ -255,6 +268,7 @@ document.addEventListener("keydown", (e) => {
   else if (e.key === "+" || e.key === "=") zoom(1.25);
   else if (e.key === "-") zoom(0.8);
 });
+$("continue").onclick = () => { if (send({ type: "continue" })) $("continue").disabled = true; };
 $("reject").onclick = () => answer("reject");
 $("replan").onclick = () => answer("replan");
 
@@ -264,7 +278,8 @@ function tickTables() {
   if (st.offer) {
     const simWait = Math.max(0, st.t - st.offer.assigned_s);
     const wall = st.shownAt ? (nowMs() - st.shownAt) / 1000 : 0;
-    $("request-age").textContent = `${wall.toFixed(1)} s on screen · ${simWait.toFixed(1)} s simulated`;
+    $("request-shown").textContent = `${wall.toFixed(1)} s`;
+    $("request-age").textContent = `${simWait.toFixed(1)} s simulated`;
   }
   const body = $("queue").querySelector("tbody");
   body.innerHTML = st.queue.length ? "" : '<tr><td colspan="5" class="muted">nobody waits</td></tr>';
