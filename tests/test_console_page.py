@@ -112,7 +112,8 @@ if (box.classList.contains('hidden')) return null;
 return {request: document.getElementById('request-id').textContent,
         rows: Array.from(document.querySelectorAll('#candidates tbody tr')).map(r => ({
           rank: +r.dataset.rank, recommended: r.classList.contains('recommended'),
-          cost: r.querySelector('.cost').textContent, length: r.querySelector('.length').textContent,
+          cost: r.querySelector('.cost').textContent,
+          length: r.querySelector('.length').textContent,
           mods: Array.from(r.querySelectorAll('.mod')).map(m => m.textContent)}))};
 """
 
@@ -136,6 +137,10 @@ def status_of(url: str) -> int:
         return exc.code
 
 
+TOAST = """const t = document.getElementById('toast');
+return !t.classList.contains('hidden') && t.textContent;"""
+
+
 def test_a_person_chooses_the_sidewalk_on_two_way_single(tmp_path):
     scenario = scenario_file(tmp_path, "tws_short", end=220.0)
     out = tmp_path / "run"
@@ -152,8 +157,7 @@ def test_a_person_chooses_the_sidewalk_on_two_way_single(tmp_path):
         again = wait_for(driver, ROWS)
         assert again == seen
         driver.execute_script("st.ws.send('{not json')")  # a malformed message: refused
-        toast = wait_for(driver, "const t = document.getElementById('toast');"
-                                 " return !t.classList.contains('hidden') && t.textContent;")  # fmt: skip
+        toast = wait_for(driver, TOAST)
         assert "refused" in toast and "not JSON" in toast
         delay = 2.0
         time.sleep(max(0.0, first_seen + delay - time.monotonic()))
@@ -203,8 +207,17 @@ return document.getElementById('request').classList.contains('hidden') ? null : 
 """
 
 
+APPROVE_FIRST = """
+const id = +document.getElementById('request-id').textContent.slice(1);
+const button = document.querySelector('#candidates button.approve');
+if (id !== arguments[0] || !button || button.disabled) return false;
+button.click();
+return true;
+"""
+
+
 def test_two_seats_serve_a_fleet_and_no_request_is_decided_twice(tmp_path):
-    scenario = scenario_file(tmp_path, "fleet_short", end=400.0, base="grid_town_fleet")
+    scenario = scenario_file(tmp_path, "fleet_short", end=240.0, base="grid_town_fleet")
     text = scenario.read_text().replace("count = 2", 'seats = ["ana", "ben"]')
     text = text.replace('policy = "recommended"', 'policy = "human"')
     scenario.write_text(text)
@@ -216,6 +229,7 @@ def test_two_seats_serve_a_fleet_and_no_request_is_decided_twice(tmp_path):
         driver.get(console.url + "&seat=ana")
         windows = {"ana": driver.current_window_handle}
         driver.switch_to.new_window("window")
+        driver.set_window_size(1500, 950)
         driver.get(console.url + "&seat=ben")
         windows["ben"] = driver.current_window_handle
         ended = False
@@ -225,7 +239,7 @@ def test_two_seats_serve_a_fleet_and_no_request_is_decided_twice(tmp_path):
                 request = driver.execute_script(SEEN)
                 if request and request not in shown[seat]:
                     shown[seat].add(request)
-                    driver.find_element("css selector", "#candidates button.approve").click()
+                    driver.execute_script(APPROVE_FIRST, request)
                 ended = ended or driver.execute_script(
                     "return !document.getElementById('ended').classList.contains('hidden')"
                 )

@@ -129,6 +129,8 @@ def test_the_wheel_holds_the_package_the_data_and_the_license(wheel):
     for module in (ROOT / "dcpp_sumo").rglob("*.py"):
         if "__pycache__" not in module.parts:
             assert module.relative_to(ROOT).as_posix() in names, module  # every subpackage
+    for page in (ROOT / "dcpp_sumo" / "console" / "static").iterdir():  # the console's page
+        assert page.relative_to(ROOT).as_posix() in names, page
     dist = next(n.split("/")[0] for n in names if n.endswith(".dist-info/METADATA"))
     assert f"{dist}/licenses/LICENSE" in names
     meta = HeaderParser().parsestr(zipfile.ZipFile(wheel).read(f"{dist}/METADATA").decode("utf-8"))

@@ -52,7 +52,7 @@ class Serving:
 
 
 @contextlib.contextmanager
-def _interrupts(hub: Hub, say: Callable[[str], None]) -> Iterator[None]:
+def interrupts(hub: Hub, say: Callable[[str], None]) -> Iterator[None]:
     """Ctrl-C ends the run at the next step (the folder is written); a second one raises
     KeyboardInterrupt."""
 
@@ -180,7 +180,7 @@ class ConsoleHost:
                                   scenario.ego.id, ctx.fleet, roles))  # fmt: skip
 
         hooks = RunHooks(self.hub.seats[0], start, lambda ctx, now: views[0].step(now))
-        with _interrupts(self.hub, self.say), atomic_dir(out) as tmp, _run_outputs(tmp):
+        with interrupts(self.hub, self.say), atomic_dir(out) as tmp, _run_outputs(tmp):
             if prepare is not None:
                 prepare(tmp)
             summary = run_strategy(scenario, strategy, tmp, command, hooks=hooks)

@@ -16,7 +16,7 @@ from pathlib import Path
 
 from dcpp_sumo.console import protocol
 from dcpp_sumo.console.live import Options
-from dcpp_sumo.console.runner import ConsoleHost, Serving, for_people
+from dcpp_sumo.console.runner import ConsoleHost, Serving, for_people, interrupts
 from dcpp_sumo.errors import InputError
 from dcpp_sumo.study import participants as p
 from dcpp_sumo.study.scenario import load_scenario
@@ -49,6 +49,35 @@ def _wait_for_continue(host: ConsoleHost, text: str) -> bool:
     return False
 
 
+def _play(host: ConsoleHost, study: p.Study, participant: str, todo: Sequence[p.Sitting],
+          plan: Sequence[p.Sitting], options: Options, strategy: str | None,
+          command: Sequence[str]) -> None:  # fmt: skip
+    """Each sitting of ``todo`` after its pause page, until one is cut short."""
+    for sitting in todo:
+        scenario = p.sitting_scenario(study, for_people(load_scenario(sitting.scenario),
+                                                        study.seats))  # fmt: skip
+        pause = protocol.encode(
+            "pause", participant=participant, position=sitting.position,
+            sittings=len(plan), practice=sitting.practice, scenario=scenario.name,
+            description=scenario.description,
+        )  # fmt: skip
+        if not _wait_for_continue(host, pause):
+            break
+
+        def prepare(tmp: Path, s: p.Sitting = sitting) -> None:
+            p.write_study_json(tmp, s)
+
+        summary, why = host.sitting(scenario, sitting.folder, strategy or study.strategy,
+                                    options, command, prepare)  # fmt: skip
+        if why:
+            kept = _set_aside(sitting.folder)
+            host.say(f"console: sitting {sitting.position} cut short ({why}): kept in "
+                     f"{kept}/; it is played again next time")  # fmt: skip
+            break
+        host.say(f"console: sitting {sitting.position} ({scenario.name}): "
+                 f"{summary['status']}; wrote {sitting.folder}/")  # fmt: skip
+
+
 def run_study(study_file: Path, participant: str, out: Path | None, options: Options,
               serving: Serving, strategy: str | None = None,
               command: Sequence[str] = ()) -> int:  # fmt: skip
@@ -63,35 +92,14 @@ def run_study(study_file: Path, participant: str, out: Path | None, options: Opt
         print(f"console: {participant} has finished {study.name} ({len(plan)} sittings)")
         return 0
     todo = plan[plan.index(first) :]
-    speed = Options(study.speed, options.fast_forward, options.linger_s, options.wait_for_page)
+    paced = replace(options, speed=study.speed)  # the study's pace
     host = ConsoleHost(study.seats, serving)
     host.say(f"console: study {study.name}, participant {participant}: sitting "
              f"{first.position + 1} of {len(plan)} next ({', '.join(first.order)})")  # fmt: skip
     host.say(f"console: open {host.url}")
     try:
-        for sitting in todo:
-            scenario = p.sitting_scenario(study, for_people(load_scenario(sitting.scenario),
-                                                            study.seats))  # fmt: skip
-            pause = protocol.encode(
-                "pause", participant=participant, position=sitting.position,
-                sittings=len(plan), practice=sitting.practice, scenario=scenario.name,
-                description=scenario.description,
-            )  # fmt: skip
-            if not _wait_for_continue(host, pause):
-                break
-
-            def prepare(tmp: Path, s: p.Sitting = sitting) -> None:
-                p.write_study_json(tmp, s)
-
-            summary, why = host.sitting(scenario, sitting.folder, strategy or study.strategy,
-                                        speed, command, prepare)  # fmt: skip
-            if why:
-                kept = _set_aside(sitting.folder)
-                host.say(f"console: sitting {sitting.position} cut short ({why}): kept in "
-                         f"{kept}/; it is played again next time")  # fmt: skip
-                break
-            host.say(f"console: sitting {sitting.position} ({scenario.name}): "
-                     f"{summary['status']}; wrote {sitting.folder}/")  # fmt: skip
+        with interrupts(host.hub, host.say):
+            _play(host, study, participant, todo, plan, paced, strategy, command)
     except InputError:
         host.close(protocol.encode("end", status="failed", message="the study stopped"))
         raise

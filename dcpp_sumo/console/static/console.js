@@ -23,7 +23,7 @@ const st = {
   vehicles: new Map(), // number → {id, len, wid, kind}
   byId: new Map(), // vehicle id → number
   prev: null, curr: null, currAt: 0, interval: 100, // frames: Map number → [x, y, angle]
-  persons: [], t: 0,
+  persons: [], t: 0, dirty: true,
   offer: null, shownAt: null, sent: false, hover: null, seen: new Set(),
   queue: [], phases: [], stateT: 0,
   view: { cx: 0, cy: 0, s: 2 }, follow: true, drag: null,
@@ -104,7 +104,7 @@ const HANDLERS = {
       solid.moveTo(line[0] / 10, line[1] / 10);
       for (let i = 2; i < line.length; i += 2) solid.lineTo(line[i] / 10, line[i + 1] / 10);
     }
-    st.solid = solid;
+    st.solid = solid; st.dirty = true;
     drawLegend();
     if (!st.offer) fitBounds(m.bounds);
   },
@@ -115,11 +115,12 @@ const HANDLERS = {
     const at = performance.now();
     if (st.curr) st.interval = Math.min(Math.max(at - st.currAt, 16), 500);
     st.prev = st.curr; st.curr = map; st.currAt = at;
-    st.persons = m.p; st.t = m.t;
+    st.persons = m.p; st.t = m.t; st.dirty = true;
     $("clock").textContent = `${m.t.toFixed(1)} s`;
     tickTables();
   },
   state(m) {
+    st.dirty = true;
     st.queue = m.queue; st.phases = m.vehicles; st.stateT = m.t;
     showOffer(m.offers[0] || null);
     drawVehicles(); tickTables();
@@ -206,8 +207,8 @@ function showOffer(offer) {
       + `<td class="length">${c.length_m.toFixed(1)} m</td><td class="mods">${mods}</td>`
       + `<td class="clearance">${clear}</td>`
       + `<td><button class="approve" data-rank="${c.rank}" title="approve candidate ${c.rank}${c.rank <= 9 ? ` (key ${c.rank})` : ""}">Approve</button></td>`;
-    tr.onmouseenter = () => { st.hover = c.rank; };
-    tr.onmouseleave = () => { st.hover = null; };
+    tr.onmouseenter = () => { st.hover = c.rank; st.dirty = true; };
+    tr.onmouseleave = () => { st.hover = null; st.dirty = true; };
     tr.querySelector("button").onclick = (e) => { e.stopPropagation(); answer("approve", c.rank); };
     body.appendChild(tr);
   }
@@ -344,6 +345,7 @@ function fitBox(x0, y0, x1, y1) {
   const w = canvas.clientWidth || 800, h = canvas.clientHeight || 600;
   st.view.cx = (x0 + x1) / 2; st.view.cy = (y0 + y1) / 2;
   st.view.s = Math.min(w / Math.max(x1 - x0, 1), h / Math.max(y1 - y0, 1)) * 0.9;
+  st.dirty = true;
 }
 function fitBounds(b) { if (b) fitBox(b[0], b[1], b[2], b[3]); }
 function fitOffer(offer) {
@@ -361,12 +363,13 @@ function zoom(f, px, py) {
   st.view.s = Math.min(Math.max(st.view.s * f, 0.02), 80);
   st.view.cx = wx - (px - w / 2) / st.view.s;
   st.view.cy = wy + (py - h / 2) / st.view.s;
+  st.dirty = true;
 }
 function toWorld(px, py) {
   const w = canvas.clientWidth, h = canvas.clientHeight;
   return [st.view.cx + (px - w / 2) / st.view.s, st.view.cy - (py - h / 2) / st.view.s];
 }
-function toggleFollow(on) { st.follow = on; $("follow").classList.toggle("on", on); }
+function toggleFollow(on) { st.follow = on; st.dirty = true; $("follow").classList.toggle("on", on); }
 $("zoom-in").onclick = () => zoom(1.25);
 $("zoom-out").onclick = () => zoom(0.8);
 $("follow").onclick = () => toggleFollow(!st.follow);
@@ -396,17 +399,24 @@ function pose(number, alpha) {
   return [p[0] + (c[0] - p[0]) * alpha, p[1] + (c[1] - p[1]) * alpha, p[2] + da * alpha];
 }
 
+const SMOOTH_MS = 80;
+// Frames closer than this are drawn as they come; sparser ones (a slow pace) are interpolated.
+
 function render() {
+  requestAnimationFrame(render);
   const dpr = window.devicePixelRatio || 1;
   const w = canvas.clientWidth, h = canvas.clientHeight;
   if (canvas.width !== Math.round(w * dpr) || canvas.height !== Math.round(h * dpr)) {
-    canvas.width = Math.round(w * dpr); canvas.height = Math.round(h * dpr);
+    canvas.width = Math.round(w * dpr); canvas.height = Math.round(h * dpr); st.dirty = true;
   }
-  const alpha = st.curr ? Math.min(1, (performance.now() - st.currAt) / st.interval) : 1;
+  const smooth = st.interval > SMOOTH_MS;
+  const alpha = st.curr && smooth ? Math.min(1, (performance.now() - st.currAt) / st.interval) : 1;
+  if (!st.dirty && !(smooth && alpha < 1)) return; // nothing new to draw
+  st.dirty = false;
   if (st.follow && st.curr) {
     const n = st.byId.get(focusId());
     const at = n != null && st.curr.has(n) ? pose(n, alpha) : null;
-    if (at) { st.view.cx += (at[0] - st.view.cx) * 0.15; st.view.cy += (at[1] - st.view.cy) * 0.15; }
+    if (at) { st.view.cx = at[0]; st.view.cy = at[1]; }
   }
   const { cx, cy, s } = st.view;
   ctx.setTransform(1, 0, 0, 1, 0, 0);
@@ -421,7 +431,6 @@ function render() {
   if (st.curr) drawRoadUsers(alpha, s);
   ctx.setTransform(1, 0, 0, 1, 0, 0);
   drawScale(w);
-  requestAnimationFrame(render);
 }
 
 function drawOffer(s) {
