@@ -217,7 +217,7 @@ return true;
 
 
 def test_two_seats_serve_a_fleet_and_no_request_is_decided_twice(tmp_path):
-    scenario = scenario_file(tmp_path, "fleet_short", end=240.0, base="grid_town_fleet")
+    scenario = scenario_file(tmp_path, "fleet_short", end=330.0, base="grid_town_fleet")
     text = scenario.read_text().replace("count = 2", 'seats = ["ana", "ben"]')
     text = text.replace('policy = "recommended"', 'policy = "human"')
     scenario.write_text(text)
@@ -243,7 +243,7 @@ def test_two_seats_serve_a_fleet_and_no_request_is_decided_twice(tmp_path):
                 ended = ended or driver.execute_script(
                     "return !document.getElementById('ended').classList.contains('hidden')"
                 )
-            time.sleep(0.1)
+            time.sleep(0.25)
             assert console.proc.poll() is None or ended or console.proc.returncode == 0
     finally:
         driver.quit()

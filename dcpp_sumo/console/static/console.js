@@ -25,6 +25,7 @@ const st = {
   prev: null, curr: null, currAt: 0, interval: 100, // frames: Map number → [x, y, angle]
   persons: [], t: 0, dirty: true,
   offer: null, shownAt: null, sent: false, hover: null, seen: new Set(),
+  asked: null, driving: new Map(), // the answer on its way; vehicle → the approved path
   queue: [], phases: [], stateT: 0,
   view: { cx: 0, cy: 0, s: 2 }, follow: true, drag: null,
 };
@@ -122,6 +123,8 @@ const HANDLERS = {
   state(m) {
     st.dirty = true;
     st.queue = m.queue; st.phases = m.vehicles; st.stateT = m.t;
+    const assisted = new Set(m.vehicles.filter((v) => v.phase !== "blocked").map((v) => v.vehicle));
+    for (const vid of [...st.driving.keys()]) if (!assisted.has(vid)) st.driving.delete(vid);
     showOffer(m.offers[0] || null);
     drawVehicles(); tickTables();
     const busy = m.offers.length || m.vehicles.some((v) => v.phase !== "blocked");
@@ -139,7 +142,11 @@ const HANDLERS = {
     }
     while (list.children.length > 80) list.lastChild.remove();
   },
-  accepted(m) { toast(`request ${m.request}: ${m.action}${m.rank ? ` candidate ${m.rank}` : ""} sent`); },
+  accepted(m) {
+    if (st.asked && st.asked.request === m.request && m.action === "approve") {
+      st.driving.set(st.asked.vehicle, st.asked.cand);
+    }
+    toast(`request ${m.request}: ${m.action}${m.rank ? ` candidate ${m.rank}` : ""} sent`); },
   refused(m) {
     st.sent = false; setButtons();
     toast(`refused${m.request ? ` (request ${m.request})` : ""}: ${m.reason}`, true);
@@ -238,7 +245,11 @@ function answer(action, rank = null) {
   }
   const msg = { type: "answer", request: st.offer.request, action, rank,
     shown_ms: st.shownAt || nowMs(), answered_ms: nowMs() };
-  if (send(msg)) { st.sent = true; setButtons(); }
+  if (send(msg)) {
+    st.sent = true; setButtons();
+    const cand = st.offer.candidates.find((c) => c.rank === rank);
+    st.asked = { request: st.offer.request, vehicle: st.offer.vehicle, cand };
+  }
 }
 
 function setButtons() {
@@ -280,7 +291,7 @@ function tickTables() {
     const simWait = Math.max(0, st.t - st.offer.assigned_s);
     const wall = st.shownAt ? (nowMs() - st.shownAt) / 1000 : 0;
     $("request-shown").textContent = `${wall.toFixed(1)} s`;
-    $("request-age").textContent = `${simWait.toFixed(1)} s simulated`;
+    $("request-age").textContent = `${simWait.toFixed(1)} s`;
   }
   const body = $("queue").querySelector("tbody");
   body.innerHTML = st.queue.length ? "" : '<tr><td colspan="5" class="muted">nobody waits</td></tr>';
@@ -316,7 +327,7 @@ function drawLegend() {
   const rows = [...st.legend].reverse().map((r) => [r.colour, r.label, false]);
   rows.push(["#ffffff", "ego", false], [KIND_FILL.automated, "automated vehicle", false],
     [KIND_FILL.car, "human-driven vehicle", false], [KIND_FILL.obstacle, "obstacle", false],
-    [REC_COLOUR, "recommended candidate", true]);
+    [REC_COLOUR, "recommended candidate (dashed: being driven)", true]);
   for (const [colour, label, line] of rows) {
     const div = document.createElement("div");
     div.className = "row";
@@ -427,10 +438,19 @@ function render() {
     ctx.globalAlpha = 1; ctx.strokeStyle = "rgba(40,50,60,0.35)"; ctx.lineWidth = 1 / s; ctx.stroke(layer.path);
   }
   if (st.solid) { ctx.strokeStyle = "#111"; ctx.lineWidth = Math.max(0.15, 1.6 / s); ctx.stroke(st.solid); }
+  drawDriving(s);
   if (st.offer) drawOffer(s);
   if (st.curr) drawRoadUsers(alpha, s);
   ctx.setTransform(1, 0, 0, 1, 0, 0);
   drawScale(w);
+}
+
+function drawDriving(s) {
+  for (const c of st.driving.values()) {
+    ctx.strokeStyle = c.colour; ctx.globalAlpha = 0.8; ctx.lineWidth = 3 / s;
+    ctx.setLineDash([8 / s, 5 / s]); ctx.stroke(c.path2d);
+    ctx.setLineDash([]); ctx.globalAlpha = 1;
+  }
 }
 
 function drawOffer(s) {
