@@ -250,8 +250,9 @@ def test_two_seats_serve_a_fleet_and_no_request_is_decided_twice(tmp_path):
         code = console.wait()
     assert code == 0, console.errors
     requests = pd.read_csv(out / "requests.csv")
-    answered = requests[requests["operator"].astype(str).str.startswith("human:")]
-    assert set(answered["operator"]) == {"human:ana", "human:ben"}  # both seats served
+    answered = requests[requests["action"] == "approve"]  # (not those withdrawn meanwhile)
+    assert set(answered["operator"]) == {"human:ana", "human:ben"}  # both seats served, only
+    assert (requests["operator"].dropna().astype(str).str.startswith("human:")).all()  # people
     assert answered["request"].is_unique
     assert not shown["ana"] & shown["ben"]  # no request on both screens
     by_seat = {s: set(answered[answered["operator"] == f"human:{s}"]["request"]) for s in shown}

@@ -166,7 +166,8 @@ class ConsoleHost:
         segment_map = load_segment_map(net_for(scenario), scenario.network.additional,
                                        cache=segment_cache())  # fmt: skip
         self.hub.restart([
-            protocol.encode("hello", protocol=protocol.PROTOCOL, scenario=scenario.name,
+            protocol.encode("hello", protocol=protocol.PROTOCOL, run=f"{out.name}-{time.time_ns()}",
+                            scenario=scenario.name,
                             strategy=strategy, speed=options.speed,
                             fast_forward=options.fast_forward, seats=list(self.hub.seats),
                             ego=scenario.ego.id, step_length=scenario.simulation.step_length),

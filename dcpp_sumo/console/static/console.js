@@ -86,7 +86,8 @@ function setLink(text, cls) { const el = $("link"); el.textContent = text; el.cl
 const HANDLERS = {
   hello(m) {
     st.vehicles.clear(); st.byId.clear(); st.prev = st.curr = null; st.persons = [];
-    st.queue = []; st.phases = []; st.ended = false;
+    st.queue = []; st.phases = []; st.ended = false; st.run = m.run;
+    st.seen.clear(); st.driving.clear();
     showOffer(null); drawVehicles(); tickTables();
     $("events").innerHTML = "";
     $("paused").classList.add("hidden"); $("ended").classList.add("hidden");
@@ -220,7 +221,7 @@ function showOffer(offer) {
     body.appendChild(tr);
   }
   setButtons();
-  const key = `shown:${CONFIG.token.slice(0, 8)}:${offer.request}`;
+  const key = `shown:${st.run}:${offer.request}`;
   const stored = Number(sessionStorage.getItem(key));
   requestAnimationFrame(() => requestAnimationFrame(() => {
     st.shownAt = stored || nowMs();
