@@ -277,3 +277,23 @@ def test_ctrl_c_ends_the_run_with_a_complete_folder(tmp_path):
     summary = json.loads((out / "summary.json").read_text())
     assert 20 < summary["timing"]["simulated_s"] < 600
     assert (out / "tripinfo.xml").is_file() and (out / "ego.parquet").is_file()
+
+
+def test_closing_the_last_page_ends_the_run_with_a_complete_folder(tmp_path):
+    scenario = scenario_file(tmp_path, "tws_leave", end=600.0)
+    out = tmp_path / "run"
+    console = Console(str(scenario), "--out", str(out))
+    driver = browser(tmp_path / "profile")
+    try:
+        driver.get(console.url)
+        wait_for(driver, "return parseFloat(document.getElementById('clock').textContent) > 20")
+    finally:
+        driver.quit()
+    try:
+        code = console.wait(120)
+    finally:
+        console.kill()
+    assert code == 0, console.errors
+    assert any("the last page closed" in line for line in console.lines), console.lines
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["timing"]["simulated_s"] < 600
