@@ -433,17 +433,39 @@ function render() {
   const { cx, cy, s } = st.view;
   ctx.setTransform(1, 0, 0, 1, 0, 0);
   ctx.fillStyle = "#f7f8f9"; ctx.fillRect(0, 0, canvas.width, canvas.height);
+  drawMap(w, h, dpr);
   ctx.setTransform(s * dpr, 0, 0, -s * dpr, (w / 2 - cx * s) * dpr, (h / 2 + cy * s) * dpr);
-  for (const layer of st.layers) {
-    ctx.fillStyle = layer.colour; ctx.globalAlpha = 0.75; ctx.fill(layer.path);
-    ctx.globalAlpha = 1; ctx.strokeStyle = "rgba(40,50,60,0.35)"; ctx.lineWidth = 1 / s; ctx.stroke(layer.path);
-  }
-  if (st.solid) { ctx.strokeStyle = "#111"; ctx.lineWidth = Math.max(0.15, 1.6 / s); ctx.stroke(st.solid); }
   drawDriving(s);
   if (st.offer) drawOffer(s);
   if (st.curr) drawRoadUsers(alpha, s);
   ctx.setTransform(1, 0, 0, 1, 0, 0);
   drawScale(w);
+}
+
+// The static map is drawn once into a bitmap 1.5 times the view's size and copied while the view
+// stays inside it at the same scale (a city's thousands of lanes are not filled every frame).
+const mapCache = { canvas: document.createElement("canvas"), s: 0, layers: null, x0: 0, y1: 0, w: 0, h: 0 };
+
+function drawMap(w, h, dpr) {
+  const { cx, cy, s } = st.view;
+  const c = mapCache;
+  const left = cx - w / 2 / s, top = cy + h / 2 / s; // the view's corner [m]
+  const inside = c.s === s && c.layers === st.layers && left >= c.x0 && top <= c.y1
+    && left + w / s <= c.x0 + c.w / s && top - h / s >= c.y1 - c.h / s;
+  if (!inside) {
+    c.w = 1.5 * w; c.h = 1.5 * h; c.s = s; c.layers = st.layers;
+    c.x0 = cx - c.w / 2 / s; c.y1 = cy + c.h / 2 / s;
+    c.canvas.width = Math.round(c.w * dpr); c.canvas.height = Math.round(c.h * dpr);
+    const m = c.canvas.getContext("2d");
+    m.setTransform(s * dpr, 0, 0, -s * dpr, -c.x0 * s * dpr, c.y1 * s * dpr);
+    for (const layer of st.layers) {
+      m.fillStyle = layer.colour; m.globalAlpha = 0.75; m.fill(layer.path); m.globalAlpha = 1;
+      if (s > 1.5) { m.strokeStyle = "rgba(40,50,60,0.35)"; m.lineWidth = 1 / s; m.stroke(layer.path); }
+    }
+    if (st.solid) { m.strokeStyle = "#111"; m.lineWidth = Math.max(0.15, 1.6 / s); m.stroke(st.solid); }
+  }
+  ctx.setTransform(1, 0, 0, 1, 0, 0);
+  ctx.drawImage(c.canvas, Math.round((c.x0 - left) * s * dpr), Math.round((top - c.y1) * s * dpr));
 }
 
 function drawDriving(s) {
@@ -470,30 +492,43 @@ function drawOffer(s) {
   }
 }
 
+// One path per kind of road user (a fill and a stroke each), not a few calls per vehicle: a
+// city's thousand vehicles cost a dozen canvas calls.
 function drawRoadUsers(alpha, s) {
   const focus = st.byId.get(focusId());
+  const paths = new Map();
+  let ring = null;
   for (const [number] of st.curr) {
     const v = st.vehicles.get(number);
     if (!v) continue;
     const [x, y, angle] = pose(number, alpha);
     const yaw = (90 - angle) * Math.PI / 180;
-    ctx.save();
-    ctx.translate(x, y); ctx.rotate(yaw);
-    ctx.fillStyle = KIND_FILL[v.kind];
-    ctx.fillRect(-v.len, -v.wid / 2, v.len, v.wid);
-    ctx.lineWidth = (v.kind === "ego" || number === focus ? 2 : 0.8) / s;
-    ctx.strokeStyle = v.kind === "obstacle" ? "#ff8c00" : "#1d2733";
-    ctx.strokeRect(-v.len, -v.wid / 2, v.len, v.wid);
-    if (number === focus) {
-      ctx.strokeStyle = "#c62828"; ctx.lineWidth = 2 / s;
-      ctx.beginPath(); ctx.arc(-v.len / 2, 0, Math.max(v.len, 6 / s), 0, 2 * Math.PI); ctx.stroke();
-    }
-    ctx.restore();
+    const c = Math.cos(yaw), sn = Math.sin(yaw), hw = v.wid / 2;
+    let p = paths.get(v.kind);
+    if (!p) { p = new Path2D(); paths.set(v.kind, p); }
+    p.moveTo(x - sn * hw, y + c * hw);
+    p.lineTo(x + sn * hw, y - c * hw);
+    p.lineTo(x + sn * hw - c * v.len, y - c * hw - sn * v.len);
+    p.lineTo(x - sn * hw - c * v.len, y + c * hw - sn * v.len);
+    p.closePath();
+    if (number === focus) ring = [x - c * v.len / 2, y - sn * v.len / 2, Math.max(v.len, 6 / s)];
   }
-  ctx.fillStyle = "#c2185b";
+  for (const [kind, p] of paths) {
+    ctx.fillStyle = KIND_FILL[kind]; ctx.fill(p);
+    ctx.strokeStyle = kind === "obstacle" ? "#ff8c00" : "#1d2733";
+    ctx.lineWidth = (kind === "ego" ? 2 : 0.8) / s; ctx.stroke(p);
+  }
+  if (ring) {
+    ctx.strokeStyle = "#c62828"; ctx.lineWidth = 2 / s;
+    ctx.beginPath(); ctx.arc(ring[0], ring[1], ring[2], 0, 2 * Math.PI); ctx.stroke();
+  }
+  const people = new Path2D();
+  const r = Math.max(0.35, 2 / s);
   for (let i = 0; i < st.persons.length; i += 2) {
-    ctx.beginPath(); ctx.arc(st.persons[i] / 10, st.persons[i + 1] / 10, Math.max(0.35, 2 / s), 0, 2 * Math.PI); ctx.fill();
+    const px = st.persons[i] / 10, py = st.persons[i + 1] / 10;
+    people.moveTo(px + r, py); people.arc(px, py, r, 0, 2 * Math.PI);
   }
+  ctx.fillStyle = "#c2185b"; ctx.fill(people);
 }
 
 function drawScale(w) {
