@@ -530,7 +530,8 @@ def cmd_console(args: argparse.Namespace) -> int:
     except ImportError as exc:  # the web stack is an optional extra
         raise InputError(f"console: needs the console extra ({exc.name} is missing): "
                          'pip install "dcpp-sumo[console]"') from None  # fmt: skip
-    check_out_folder(args.out, "--out")
+    if args.out is not None:  # (a study's default: the study file's out)
+        check_out_folder(args.out, "--out")
     return console_cli.main(args, ["dcpp-sumo", *sys.argv[1:]])
 
 

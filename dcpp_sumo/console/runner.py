@@ -14,6 +14,7 @@ import logging
 import os
 import signal
 import sys
+import tempfile
 import time
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
@@ -163,8 +164,10 @@ class ConsoleHost:
                              f"seats {', '.join(self.hub.seats)}")  # fmt: skip
         if out.exists():
             raise InputError(f"{out}: exists already (choose another --out or remove it)")
-        segment_map = load_segment_map(net_for(scenario), scenario.network.additional,
-                                       cache=segment_cache())  # fmt: skip
+        with tempfile.TemporaryDirectory() as scratch:  # a prepared net the cache cannot hold
+            segment_map = load_segment_map(
+                net_for(scenario, Path(scratch)), scenario.network.additional, cache=segment_cache()
+            )
         self.hub.restart([
             protocol.encode("hello", protocol=protocol.PROTOCOL, run=f"{out.name}-{time.time_ns()}",
                             scenario=scenario.name,
