@@ -26,7 +26,7 @@ from shapely.geometry import LineString, Polygon
 
 from dcpp_sumo.network import lanelet2_export
 from dcpp_sumo.network.segments import Neighbour, Segment, SegmentMap, polygonal
-from dcpp_sumo.network.sumo_reader import Location
+from dcpp_sumo.network.sumo_reader import GeoReference
 
 SUBTYPE_TYPES = {
     "road": {LaneletType.URBAN},
@@ -288,5 +288,5 @@ def to_segment_map(network: LaneletNetwork, source: str) -> SegmentMap:
         right=MappingProxyType(right),
         opposite=MappingProxyType(opposite),
         skipped=(),
-        location=Location(),
+        location=GeoReference(),
     )
