@@ -71,8 +71,8 @@ def measure(name: str, count: int, seed: int, shared: Path) -> dict:
                     search, t_ours = _timed(wp.searched, pair)
                 except InputError:
                     continue
-                shared = pair.graph is not None
-                ref, t_ref = (pair.graph, 0.0) if shared else _timed(oracle, pair.area)
+                given = pair.graph is not None
+                ref, t_ref = (pair.graph, 0.0) if given else _timed(oracle, pair.area)
                 if ref.node_at(pair.start) is None or ref.node_at(pair.target) is None:
                     continue
                 best = ref.k_shortest(pair.start, pair.target, 1)
