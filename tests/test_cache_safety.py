@@ -27,7 +27,7 @@ from dcpp_sumo.network.prepare import has_opposites, prepared_net
 from dcpp_sumo.network.segments import load_segment_map
 from dcpp_sumo.network.sumo_reader import read_net
 from dcpp_sumo.run import demand
-from dcpp_sumo.study.scenario import RandomTrips
+from dcpp_sumo.study.scenario_values import RandomTrips
 from tests.conftest import NETWORKS
 
 TWO_WAY = NETWORKS / "two_way_single" / "net.net.xml"

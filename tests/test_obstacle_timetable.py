@@ -8,7 +8,7 @@ from dataclasses import dataclass, field
 from dcpp_sumo.cosim.session import VehicleState
 from dcpp_sumo.network.segments import load_segment_map
 from dcpp_sumo.run.setup import ObstacleTimetable
-from dcpp_sumo.study.scenario import ObstacleSpec
+from dcpp_sumo.study.scenario_values import ObstacleSpec
 from tests.conftest import NETWORKS
 
 NET = NETWORKS / "grid_town" / "net.net.xml"

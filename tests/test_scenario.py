@@ -17,6 +17,7 @@ from dcpp_sumo.errors import InputError, NetworkFileError
 from dcpp_sumo.network.sumo_reader import read_net
 from dcpp_sumo.operators import remote_operator as ro
 from dcpp_sumo.study import scenario as sc
+from dcpp_sumo.study import scenario_checks as checks
 from dcpp_sumo.study import strategies as registry
 from tests.conftest import DATA, NETWORKS, ROOT
 
@@ -673,22 +674,22 @@ def test_valid_alternatives_load(tmp_path):
 
 def test_grid_town_edges_are_strongly_connected_for_passenger_cars():
     net = read_net(NETWORKS / "grid_town" / "net.net.xml")
-    graph = sc.edge_graph(net, "passenger")
+    graph = checks.edge_graph(net, "passenger")
     normal = {e.id for e in net.edges.values() if e.function == "normal"}
     assert len(normal) == 48
-    assert sc.reachable(graph, "A0A1") == normal
+    assert checks.reachable(graph, "A0A1") == normal
     digraph = nx.DiGraph([(a, b) for a, nexts in graph.items() for b in nexts])
     assert nx.is_strongly_connected(digraph)
 
 
 def test_reachable_matches_networkx_on_urban_street():
     net = read_net(URBAN / "net.net.xml")
-    graph = sc.edge_graph(net, "passenger")
+    graph = checks.edge_graph(net, "passenger")
     digraph = nx.DiGraph([(a, b) for a, nexts in graph.items() for b in nexts])
     for start in digraph:
-        assert sc.reachable(graph, start) == nx.descendants(digraph, start) | {start}
-    assert sc.reachable(graph, "Estub") == {"Estub"}  # leaves the net, no turnarounds
-    assert "E1" in graph["E0"] and "E0" not in sc.reachable(graph, "E1")
+        assert checks.reachable(graph, start) == nx.descendants(digraph, start) | {start}
+    assert checks.reachable(graph, "Estub") == {"Estub"}  # leaves the net, no turnarounds
+    assert "E1" in graph["E0"] and "E0" not in checks.reachable(graph, "E1")
 
 
 # --- overrides and the resolved document ------------------------------------------------------

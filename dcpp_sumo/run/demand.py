@@ -17,7 +17,7 @@ from dcpp_sumo.errors import InputError, NetworkFileError
 from dcpp_sumo.fileio import atomic_path
 from dcpp_sumo.network.netconvert import run_tool, sumo_binary, sumo_tool, tool_version
 from dcpp_sumo.network.sumo_reader import MAX_XML_BYTES
-from dcpp_sumo.study.scenario import RandomTrips
+from dcpp_sumo.study.scenario_values import RandomTrips
 
 log = logging.getLogger(__name__)
 

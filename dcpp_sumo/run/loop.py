@@ -103,30 +103,76 @@ def simulate(session: SumoSession, scenario: Scenario, loop: AssistanceLoop, ego
     and obstacles, and stepped after the ego). ``timetable``: when the obstacles appear and pull
     out (``run.setup.ObstacleTimetable``; None: the run has none). ``on_step(now)``: called
     after every step (``run.hooks``); True ends the run there."""
-    sim = scenario.simulation
-    obstacle_ids = {o.id for o in scenario.obstacles}
-    obstacle_lane = {o.id: o.lane for o in scenario.obstacles}
-    placed = {o.id: f"on {o.lane} at {o.pos:g} m" for o in scenario.obstacles}
-    standing: set[str] = set()  # obstacles in the network whose stop is not over
-
-    def gone(vid: str) -> None:
-        """Obstacle ``vid``'s stop is over: from now on it is traffic like any other (it
-        drives off to the end of its edge and may queue there)."""
-        standing.discard(vid)
-        loop.events.append(_event(now, EventKind.OBSTACLE_REMOVED, vehicles=(vid,)))
-        ego.obstacle_ids = [o for o in ego.obstacle_ids if o != vid]
-        if fleet is not None:
-            fleet.obstacle_removed(vid)
-
-    obstacle_edges = sorted({o.edge for o in scenario.obstacles})
-    obstacle_lanes = sorted({o.lane for o in scenario.obstacles})
-    label = _parameter_labels(segment_map, scenario)
-    ego_id = ego.vid
-    next_sample, next_beat, next_status = 0.0, HEARTBEAT_PERIOD, 0.0
-    watching = False  # the geometric safety check is on (the ego is assisted)
-    pause = _pause_at(os.environ.get(PAUSE_ENV, ""))
+    run = _Steps(session, scenario, loop, ego, segment_map, automated, rec, clock, fleet,
+                 timetable)  # fmt: skip
     now = session.time  # (it changes only with a step)
-    while now < sim.end - 1e-9:
+    while now < scenario.simulation.end - 1e-9:
+        now, remaining = run.step()
+        if remaining == 0 and not (timetable is not None and timetable.pending):
+            break
+        if on_step is not None and on_step(now):
+            break
+    rec.clearance.pause()
+    rec.end_time = session.time
+
+
+@dataclass
+class _Steps:
+    """One run's simulation loop, a step at a time: what each step asks of SUMO and records,
+    and the state kept between steps (the obstacles standing, the next sample, heartbeat and
+    status times, whether the geometric safety check is on, the pending pause)."""
+
+    session: SumoSession
+    scenario: Scenario
+    loop: AssistanceLoop
+    ego: AutomatedEgo
+    segment_map: SegmentMap
+    automated: bool
+    rec: RunRecord
+    clock: Any
+    fleet: Fleet | None
+    timetable: ObstacleTimetable | None
+
+    def __post_init__(self) -> None:
+        obstacles = self.scenario.obstacles
+        self.obstacle_ids = {o.id for o in obstacles}
+        self.obstacle_lane = {o.id: o.lane for o in obstacles}
+        self.placed = {o.id: f"on {o.lane} at {o.pos:g} m" for o in obstacles}
+        self.standing: set[str] = set()  # obstacles in the network whose stop is not over
+        self.obstacle_edges = sorted({o.edge for o in obstacles})
+        self.obstacle_lanes = sorted({o.lane for o in obstacles})
+        self.label = _parameter_labels(self.segment_map, self.scenario)
+        self.ego_id = self.ego.vid
+        self.next_sample, self.next_beat, self.next_status = 0.0, HEARTBEAT_PERIOD, 0.0
+        self.watching = False  # the geometric safety check is on (the ego is assisted)
+        self.pause = _pause_at(os.environ.get(PAUSE_ENV, ""))
+
+    def step(self) -> tuple[float, int]:
+        """One SUMO step and everything after it: (the simulated time [s], the vehicles
+        running or to come)."""
+        now = self._advance()
+        self._count_emergency_brakes()
+        self._departed(now)
+        self._arrived(now)
+        self._sample(now)
+        self._drive_ego(now)
+        if self.fleet is not None:
+            self.fleet.step(now)
+        if self.timetable is not None:
+            for vid in self.timetable.step(now):
+                self._gone(vid, now)
+        if self.pause is not None and now >= self.pause[0] - 1e-9:
+            _wait_at(self.pause[1], now)
+            self.pause = None
+        remaining = self.session.remaining()
+        if now >= self.next_beat - 1e-9:
+            self.next_beat += HEARTBEAT_PERIOD
+            log.info("t=%.1f s: %d vehicles running or to come", now, remaining)
+        return now, remaining
+
+    def _advance(self) -> float:
+        """SUMO's step (timed), the scene's sample and the progress in ``clock``."""
+        session, rec, clock = self.session, self.rec, self.clock
         stepped = time.perf_counter()
         session.step()
         rec.sumo_step_s += time.perf_counter() - stepped
@@ -135,73 +181,83 @@ def simulate(session: SumoSession, scenario: Scenario, loop: AssistanceLoop, ego
             rec.scene.sample(session, now)
         if clock is not None:
             clock[0] = now
-            if now >= next_status - 1e-9:
-                next_status = now + STATUS_PERIOD
-                clock[1], clock[2] = session.running(), PHASES.index(loop.phase)
-        for vid in session.emergency_brakes():
-            if vid == ego_id:
-                rec.ego_emergency_brakes += 1
-            elif vid not in obstacle_ids:
-                rec.emergency_brakes.add(vid)
+            if now >= self.next_status - 1e-9:
+                self.next_status = now + STATUS_PERIOD
+                clock[1], clock[2] = session.running(), PHASES.index(self.loop.phase)
+        return now
+
+    def _count_emergency_brakes(self) -> None:
+        for vid in self.session.emergency_brakes():
+            if vid == self.ego_id:
+                self.rec.ego_emergency_brakes += 1
+            elif vid not in self.obstacle_ids:
+                self.rec.emergency_brakes.add(vid)
+
+    def _departed(self, now: float) -> None:
+        """The vehicles that entered the network in this step: the ego, obstacles, traffic."""
+        session, fleet = self.session, self.fleet
         for vid in session.departed():
-            if vid == ego_id:
+            if vid == self.ego_id:
                 session.follow(vid)  # its state every step without a call per value
-                if automated:
-                    ego.restrict_to_nominal()
-            elif vid in obstacle_ids:
+                if self.automated:
+                    self.ego.restrict_to_nominal()
+            elif vid in self.obstacle_ids:
                 session.follow(vid)
-                standing.add(vid)
-                if timetable is not None:
-                    timetable.placed(vid, now)
-                loop.events.append(
-                    _event(now, EventKind.OBSTACLE_PLACED, vehicles=(vid,), note=placed[vid])
+                self.standing.add(vid)
+                if self.timetable is not None:
+                    self.timetable.placed(vid, now)
+                self.loop.events.append(
+                    _event(now, EventKind.OBSTACLE_PLACED, vehicles=(vid,), note=self.placed[vid])
                 )
                 if fleet is not None:
-                    fleet.obstacle_placed(vid, obstacle_lane[vid])
+                    fleet.obstacle_placed(vid, self.obstacle_lane[vid])
             elif fleet is not None:
                 fleet.departed(vid, now)
-        for vid in session.arrived():
-            if vid == ego_id:
-                rec.ego_arrived = now
-                loop.events.append(_event(now, EventKind.ARRIVED))
-            elif vid in standing:  # it left before its time was over
-                if timetable is not None:
-                    timetable.forget(vid)
-                gone(vid)
-            elif fleet is not None and vid not in obstacle_ids:
-                fleet.arrived(vid, now)
-        if now >= next_sample - 1e-9:
-            next_sample = now + EDGE_SAMPLE_PERIOD
-            _sample_edges(session, obstacle_edges, now, rec)
-        for lane in obstacle_lanes:
-            rec.max_queue = max(rec.max_queue, session.halting(lane))
+
+    def _arrived(self, now: float) -> None:
+        """The vehicles that left the network in this step."""
+        for vid in self.session.arrived():
+            if vid == self.ego_id:
+                self.rec.ego_arrived = now
+                self.loop.events.append(_event(now, EventKind.ARRIVED))
+            elif vid in self.standing:  # it left before its time was over
+                if self.timetable is not None:
+                    self.timetable.forget(vid)
+                self._gone(vid, now)
+            elif self.fleet is not None and vid not in self.obstacle_ids:
+                self.fleet.arrived(vid, now)
+
+    def _gone(self, vid: str, now: float) -> None:
+        """Obstacle ``vid``'s stop is over: from now on it is traffic like any other (it
+        drives off to the end of its edge and may queue there)."""
+        self.standing.discard(vid)
+        self.loop.events.append(_event(now, EventKind.OBSTACLE_REMOVED, vehicles=(vid,)))
+        self.ego.obstacle_ids = [o for o in self.ego.obstacle_ids if o != vid]
+        if self.fleet is not None:
+            self.fleet.obstacle_removed(vid)
+
+    def _sample(self, now: float) -> None:
+        """The vehicles on the obstacles' edges (every :data:`EDGE_SAMPLE_PERIOD`) and the
+        longest queue on their lanes."""
+        if now >= self.next_sample - 1e-9:
+            self.next_sample = now + EDGE_SAMPLE_PERIOD
+            _sample_edges(self.session, self.obstacle_edges, now, self.rec)
+        for lane in self.obstacle_lanes:
+            self.rec.max_queue = max(self.rec.max_queue, self.session.halting(lane))
+
+    def _drive_ego(self, now: float) -> None:
+        """The ego's assistance loop, its trajectory row, and the geometric safety check on
+        while it is assisted (automated runs) and off once it is not or has arrived."""
+        session, rec, ego_id = self.session, self.rec, self.ego_id
         if rec.ego_arrived is None and session.observed(ego_id) is not None:
-            if watching:
+            if self.watching:
                 check_clearance(session, now, rec, ego_id)
-            phase = loop.step(now)
-            _record_ego(session, ego_id, segment_map, phase, label, now, rec)
-            if (automated and phase != Phase.NOMINAL) != watching:
-                watching = _watch(session, ego_id, not watching, rec)
-        elif watching:
-            watching = _watch(session, ego_id, False, rec)
-        if fleet is not None:
-            fleet.step(now)
-        if timetable is not None:
-            for vid in timetable.step(now):
-                gone(vid)
-        if pause is not None and now >= pause[0] - 1e-9:
-            _wait_at(pause[1], now)
-            pause = None
-        remaining = session.remaining()
-        if now >= next_beat - 1e-9:
-            next_beat += HEARTBEAT_PERIOD
-            log.info("t=%.1f s: %d vehicles running or to come", now, remaining)
-        if remaining == 0 and not (timetable is not None and timetable.pending):
-            break
-        if on_step is not None and on_step(now):
-            break
-    rec.clearance.pause()
-    rec.end_time = session.time
+            phase = self.loop.step(now)
+            _record_ego(session, ego_id, self.segment_map, phase, self.label, now, rec)
+            if (self.automated and phase != Phase.NOMINAL) != self.watching:
+                self.watching = _watch(session, ego_id, not self.watching, rec)
+        elif self.watching:
+            self.watching = _watch(session, ego_id, False, rec)
 
 
 def _pause_at(value: str) -> tuple[float, str] | None:

@@ -28,7 +28,8 @@ from dcpp_sumo.resources import cache_root
 from dcpp_sumo.run import demand
 from dcpp_sumo.run import folder as runs
 from dcpp_sumo.study.fleet import SEAT_NAME
-from dcpp_sumo.study.scenario import UNTIL_END, Scenario
+from dcpp_sumo.study.scenario import Scenario
+from dcpp_sumo.study.scenario_values import UNTIL_END
 from dcpp_sumo.study.strategies import Strategy
 
 log = logging.getLogger(__name__)

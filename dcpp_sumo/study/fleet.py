@@ -49,6 +49,7 @@ from dcpp_sumo.operators.control_centre import (
     Link,
     outage_intervals,
 )
+from dcpp_sumo.study.scenario_values import OBSTACLE_KINDS
 
 FLEET_KEYS = ("automated_share",)
 OPERATORS_KEYS = ("count", "discipline", "seats", "human_timeout_s", "on_timeout",
@@ -264,8 +265,6 @@ def _where(value: Any, net: NetRecord, source: str, key: str) -> str | tuple[str
 
 def read_processes(data: Mapping[str, Any], base: Path, net: NetRecord,
                    source: str) -> tuple[ObstacleProcess, ...]:  # fmt: skip
-    from dcpp_sumo.study.scenario import OBSTACLE_KINDS
-
     items = data.get("obstacle_process", [])
     if not isinstance(items, list):
         reason = f"expected an array of tables ([[obstacle_process]]), got {items!r}"
