@@ -26,6 +26,10 @@ Every problem is an :class:`~dcpp_sumo.errors.InputError` whose message is
 :func:`~dcpp_sumo.network.sumo_reader.read_net`; the ODD profile is loaded with
 :func:`~dcpp_sumo.dcpp.odd.load_profile` and the operator table is validated by
 :func:`~dcpp_sumo.operators.remote_operator.operator_from_config`. Nothing here runs SUMO.
+
+The values live in :mod:`~dcpp_sumo.study.scenario_values` (re-exported here), their rules and
+the checks against the net in :mod:`~dcpp_sumo.study.scenario_checks`, the reading of each
+table in :mod:`~dcpp_sumo.study.scenario_tables` and :mod:`~dcpp_sumo.study.scenario_obstacles`.
 """
 
 from __future__ import annotations

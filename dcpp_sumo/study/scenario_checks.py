@@ -144,6 +144,8 @@ def cached_net(path: Path) -> NetRecord:
 
 
 def check_additional(path: Path, net_path: Path) -> None:
+    """The lanes of the stops and parking areas of additional file ``path`` exist in the net
+    (checked once while both files are unchanged)."""
     key = (_stamp(path), _stamp(net_path))
     if key not in _ADDITIONAL_CHECKED:
         read_additional([path], cached_net(net_path))
