@@ -120,7 +120,7 @@ return {request: document.getElementById('request-id').textContent,
 
 def expected_rows(candidates_json: Path) -> list[dict]:
     """The rows the page should list, from the run folder's candidates JSON."""
-    from dcpp_sumo.report.plotting import modification_label
+    from dcpp_sumo.terminal import modification_label
 
     data = json.loads(candidates_json.read_text())
     return [{"rank": c["rank"], "recommended": c["recommended"], "cost": f"{c['cost']:.1f}",

@@ -149,7 +149,7 @@ def offer_json(offer: Any, candidate_json: Mapping[str, Any]) -> dict[str, Any]:
     candidate as the candidates JSON has it (rank, cost, length, clearance, modifications with
     their label) with its path as flat ``x, y`` [m] and the reversing stretches' pose
     indices."""
-    from dcpp_sumo.report.plotting import modification_label
+    from dcpp_sumo.terminal import modification_label
 
     cands = []
     for c in candidate_json["candidates"]:
