@@ -299,9 +299,9 @@ def test_routes_zero_candidates_and_bad_input(capsys):
 
 
 def test_location_parsing_keeps_lane_ids_whole():
-    from dcpp_sumo.cli import _obstacle_spec, _split_numbers
+    from dcpp_sumo.cli import obstacle_spec, split_numbers
 
-    assert _split_numbers(":J1_0_0:3.5", 1) == (":J1_0_0", [3.5])
-    assert _split_numbers("123_0", 1) == ("123_0", [])  # float("123_0") would be 1230
-    assert _obstacle_spec("E0_1:80") == ("E0_1", 80.0, 5.0)
-    assert _obstacle_spec("-E0_1:80:7") == ("-E0_1", 80.0, 7.0)
+    assert split_numbers(":J1_0_0:3.5", 1) == (":J1_0_0", [3.5])
+    assert split_numbers("123_0", 1) == ("123_0", [])  # float("123_0") would be 1230
+    assert obstacle_spec("E0_1:80") == ("E0_1", 80.0, 5.0)
+    assert obstacle_spec("-E0_1:80:7") == ("-E0_1", 80.0, 7.0)

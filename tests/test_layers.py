@@ -24,10 +24,7 @@ ROW = re.compile(r"^\s*(\d+)\s+([\w., ]+?)\s*(?:\(.*\))?\s*$")
 
 NAMEDTUPLE_API = {"_replace", "_asdict", "_fields", "_make", "_field_defaults"}
 """Public methods of named tuples despite their underscore."""
-PENDING = {
-    "tests/test_cli.py: from dcpp_sumo.cli import _obstacle_spec",
-    "tests/test_cli.py: from dcpp_sumo.cli import _split_numbers",
-}
+PENDING: set[str] = set()
 """Uses of private names by tests of modules under rework now (the ego, the events, the
 report, the CLI): each goes with that work, and its entry with it (a stale entry fails)."""
 THIRD_PARTY_PRIVATE = {"parser._actions", "argparse._SubParsersAction"}
