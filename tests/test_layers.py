@@ -262,3 +262,24 @@ def test_imports_resolve_to_the_module_they_load():
     assert layer_of("dcpp_sumo.network.segments") < layer_of("dcpp_sumo.dcpp.odd")
     assert layer_of("dcpp_sumo.run.folder") < layer_of("dcpp_sumo.study.participants")
     assert cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c"]]
+
+
+MAX_MODULE_LINES = 600
+MAX_FUNCTION_LINES = 80
+
+
+def test_modules_and_functions_stay_small():
+    """No module over 600 lines and no function over 80 (docs/architecture.md: one
+    responsibility per module; a long function is several steps that want names)."""
+    too_long = []
+    for path in sorted(PACKAGE.rglob("*.py")):
+        text = path.read_text()
+        name = path.relative_to(PACKAGE.parent)
+        if text.count("\n") > MAX_MODULE_LINES:
+            too_long.append(f"{name}: {text.count(chr(10))} lines")
+        for node in ast.walk(ast.parse(text)):
+            if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef):
+                lines = node.end_lineno - node.lineno + 1
+                if lines > MAX_FUNCTION_LINES:
+                    too_long.append(f"{name}:{node.lineno} {node.name}: {lines} lines")
+    assert not too_long, "\n".join(["", *too_long])
