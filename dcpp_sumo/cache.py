@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import contextlib
 import errno
+import gc
 import hashlib
 import hmac
 import io
@@ -115,7 +116,13 @@ def decode(magic: bytes, data: bytes, key: str) -> Any:
         raise ValueError("not the cached value of these files")
     if hashlib.sha256(payload).hexdigest() != digest.decode(errors="replace"):
         raise ValueError("damaged (checksum)")
-    return _PlainData(io.BytesIO(payload)).load()
+    collecting = gc.isenabled()
+    gc.disable()  # plain data has no cycles: the collector would only rescan what it makes
+    try:
+        return _PlainData(io.BytesIO(payload)).load()
+    finally:
+        if collecting:
+            gc.enable()
 
 
 def entry_name(stem: str, key: str, suffix: str) -> str:
