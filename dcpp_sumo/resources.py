@@ -113,6 +113,19 @@ def cache_root() -> Path:
     return Path(os.environ.get("DCPP_SUMO_CACHE", Path.home() / ".cache" / "dcpp_sumo"))
 
 
+def segment_cache() -> Path:
+    """Segment maps, by the content of the net and additional files and the code that builds
+    them (``segments.load_segment_map``)."""
+    return cache_root() / "segments"
+
+
+def profile_cache() -> Path:
+    """What a segment map and an ODD profile make (the drivable area without obstacles, Phase
+    I's cost graph), by the map's key, the profile's values and the code
+    (``dcpp.profile_cache``)."""
+    return cache_root() / "graphs"
+
+
 def net_cache() -> Path:
     """The records of the nets scenario validation has read (``sumo_reader.read_net``), by
     net content and reader code."""

@@ -53,7 +53,9 @@ def test_candidates_json(planned):
     assert data["seed"] == 1  # the plan command's default
     assert data["vehicle"] == {"length": 4.6, "width": 1.9, "min_turning_radius": 5.0}
     assert len(data["obstacles"]) == 1 and len(data["obstacles"][0]["polygon"]) == 5
-    assert set(data["timing_ms"]) == {"map_update", "phase1", "phase2", "total"}
+    t = data["timing_ms"]
+    assert set(t) == {"load", "prepare", "map_update", "phase1", "phase2", "total"}
+    assert t["total"] >= t["prepare"] + t["map_update"] + t["phase1"] + t["phase2"] - 0.01
     found = data["candidates"]
     assert len(found) >= 1
     recommended = [c for c in found if c["recommended"]]

@@ -13,6 +13,7 @@ from dcpp_sumo.cli.scene import (
     load_map,
     obstacle_box,
     positive,
+    prepare_profile,
     resolve,
     split_numbers,
     target_past_obstacle,
@@ -99,9 +100,11 @@ def cmd_routes(args: argparse.Namespace) -> int:
         return now
 
     t1 = lap("load", t0)
+    prepare_profile(segment_map, profile)
+    tp = lap("prepare", t1)
     obstacles = lane_obstacles(segment_map, args.obstacle, with_width=False)
     overlay = drivable.update_map(segment_map, obstacles)
-    t2 = lap("map_update", t1)
+    t2 = lap("map_update", tp)
     area = drivable.calculate_drivable_area(segment_map, overlay, profile)
     t3 = lap("drivable_area", t2)
     start = resolve(segment_map, args.from_, "--from", 0.0)
@@ -156,7 +159,10 @@ def cmd_plan(args: argparse.Namespace) -> int:
     else:
         segment_map = load_map(args)
     profile = odd.load_profile(args.odd)
-    load_ms = (time.perf_counter() - t0) * 1000.0
+    t1 = time.perf_counter()
+    prepare_profile(segment_map, profile)
+    prepare_ms = (time.perf_counter() - t1) * 1000.0
+    load_ms = (t1 - t0) * 1000.0
     if args.commonroad is None:
         ego, obstacles, target = _plan_request(args, segment_map, profile)
     result = candidates.find_path_candidates(
@@ -171,6 +177,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
         resolution=args.resolution,
         start_pose=start,
     )
+    result = candidates.with_preparation(result, load_ms, prepare_ms)
     write_json(args.out, candidates.to_json(result))
     plot_ms = _plot_plan(args, segment_map, profile, result, ego, target)
     _print_plan(args, result, ego, target, load_ms, plot_ms)
@@ -231,11 +238,11 @@ def _plot_plan(args: argparse.Namespace, segment_map, profile, result, ego, targ
     """Draw the candidates into --png when given; the time that took [ms]."""
     import time
 
-    from dcpp_sumo.dcpp import odd
-    from dcpp_sumo.report.plotting import plot_candidates
-
     t1 = time.perf_counter()
     if args.png is not None:
+        from dcpp_sumo.dcpp import odd
+        from dcpp_sumo.report.plotting import plot_candidates
+
         scene_file = args.commonroad or args.net
         title = (
             f"{scene_file.parent.name}/{scene_file.name} — {profile.name}: "
@@ -260,8 +267,9 @@ def _print_plan(args: argparse.Namespace, result, ego, target, load_ms, plot_ms)
         f"to {target.segment}:{target.pos:g}, seed {args.seed}"
     )
     print(
-        f"timing: load {load_ms:.0f} ms, map update {t['map_update']:.0f} ms, "
-        f"phase I {t['phase1']:.0f} ms, phase II {t['phase2']:.0f} ms"
+        f"timing: load {load_ms:.0f} ms, prepare {t['prepare']:.0f} ms, "
+        f"map update {t['map_update']:.0f} ms, phase I {t['phase1']:.0f} ms, "
+        f"phase II {t['phase2']:.0f} ms, total {t['total']:.0f} ms"
         + (f", picture {plot_ms:.0f} ms" if args.png is not None else "")
     )
     print(args.out)

@@ -13,12 +13,25 @@ from dcpp_sumo.errors import InputError
 
 
 def load_map(args: argparse.Namespace):
-    """The segment map of ``--net``, ``--additional`` and ``--off-road-width`` [m]."""
+    """The segment map of ``--net``, ``--additional`` and ``--off-road-width`` [m] (through
+    the segment-map cache)."""
     from dcpp_sumo.network.segments import load_segment_map
+    from dcpp_sumo.resources import segment_cache
 
     if not 0 <= args.off_road_width < math.inf:  # also rejects nan
         raise InputError(f"--off-road-width: must be a number >= 0, got {args.off_road_width:g}")
-    return load_segment_map(args.net, args.additional, off_road_width=args.off_road_width)
+    return load_segment_map(
+        args.net, args.additional, off_road_width=args.off_road_width, cache=segment_cache()
+    )
+
+
+def prepare_profile(segment_map, profile) -> None:
+    """What ``segment_map`` and ``profile`` make of Phase I, before the clock: from the disk
+    cache (``dcpp.profile_cache``) or built and stored there."""
+    from dcpp_sumo.dcpp import profile_cache
+    from dcpp_sumo.resources import profile_cache as folder
+
+    profile_cache.prepare(segment_map, profile, folder())
 
 
 def inputs(args: argparse.Namespace) -> list[Path]:

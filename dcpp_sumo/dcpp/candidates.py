@@ -203,6 +203,16 @@ def find_path_candidates(
                         categories)  # fmt: skip
 
 
+def with_preparation(result: CandidateSet, load_ms: float, prepare_ms: float) -> CandidateSet:
+    """``result`` with the times [ms] of a one-shot request's preparation in ``timing_ms``:
+    ``load`` (reading the map and the profile; not part of ``total``) and ``prepare`` (what
+    the map and profile make before any request, read from the disk cache or built:
+    ``dcpp_sumo.dcpp.profile_cache``), which ``total`` then includes."""
+    timing = {"load": round(load_ms, 3), "prepare": round(prepare_ms, 3), **result.timing_ms}
+    timing["total"] = round(result.timing_ms["total"] + prepare_ms, 3)
+    return replace(result, timing_ms=timing)
+
+
 SAME_PATH = 0.05
 """Two candidates whose poses all lie within this [m] of each other are one option."""
 

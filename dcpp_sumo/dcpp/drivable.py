@@ -175,17 +175,37 @@ def calculate_drivable_area(
     What the profile makes of the map does not depend on the obstacles: it is computed once
     per map and profile (an assistance request on a city map then costs only its overlay).
     """
-    per_map = _AREAS.setdefault(segment_map, {})
-    cached = per_map.get(id(profile))
-    if cached is None or cached[0] is not profile:
-        cached = (profile, *_usable(segment_map, profile))
-        per_map[id(profile)] = cached
-    _, params, preference, nominal = cached
+    params, preference, nominal = profile_view(segment_map, profile)
     return DrivableArea(segment_map, overlay, profile, params, preference, nominal)
 
 
 _AREAS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 """SegmentMap → id(profile) → (profile, params, preference, nominal)."""
+
+View = tuple[Mapping[str, frozenset[str]], Mapping[str, float], frozenset[str]]
+"""What a profile makes of a map: ``params``, ``preference`` and ``nominal`` of
+:class:`DrivableArea`."""
+
+
+def profile_view(segment_map: SegmentMap, profile: OddProfile) -> View:
+    """The usable segments of ``segment_map`` under ``profile`` (``params``, ``preference``,
+    ``nominal``), computed once per map and profile object."""
+    per_map = _AREAS.setdefault(segment_map, {})
+    cached = per_map.get(id(profile))
+    if cached is None or cached[0] is not profile:
+        cached = (profile, *_usable(segment_map, profile))
+        per_map[id(profile)] = cached
+    return cached[1:]
+
+
+def adopt_view(segment_map: SegmentMap, profile: OddProfile, view: View) -> None:
+    """Use ``view`` (made by :func:`profile_view` for an equal map and profile, read back from
+    a disk cache) as the view of ``segment_map`` under ``profile`` from now on."""
+    params, preference, nominal = view
+    _AREAS.setdefault(segment_map, {})[id(profile)] = (
+        profile, MappingProxyType(dict(params)), MappingProxyType(dict(preference)),
+        frozenset(nominal),
+    )  # fmt: skip
 
 
 def _usable(segment_map: SegmentMap, profile: OddProfile):

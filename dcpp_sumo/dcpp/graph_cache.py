@@ -61,6 +61,18 @@ def free_graph(area: DrivableArea) -> CostGraph:
     return cached[3]
 
 
+def adopt_free_graph(area: DrivableArea, graph: CostGraph) -> None:
+    """Use ``graph`` (what :func:`free_graph` built for an equal map and profile, read back
+    from a disk cache) as the graph without obstacles of ``area``'s map and profile from now
+    on (``area``: its view, :func:`dcpp_sumo.dcpp.drivable.profile_view`)."""
+    _FREE.setdefault(area.segment_map, {})[id(area.profile)] = (
+        area.profile,
+        area.params,
+        area.preference,
+        graph,
+    )
+
+
 def drivable_graph(area: DrivableArea) -> CostGraph:
     """The whole cost graph of ``area``, its obstacles included: the cached graph without
     obstacles itself when none blocks a usable segment."""
@@ -81,6 +93,12 @@ def beside(m: SegmentMap) -> Mapping[str, tuple[str, ...]]:
             near[b].add(a)
         cached = _BESIDE[m] = {k: tuple(sorted(v)) for k, v in near.items()}
     return cached
+
+
+def adopt_beside(m: SegmentMap, near: Mapping[str, tuple[str, ...]]) -> None:
+    """Use ``near`` (what :func:`beside` made of an equal map, read back from a disk cache) as
+    :func:`beside` of ``m`` unless it has one already."""
+    _BESIDE.setdefault(m, dict(near))
 
 
 class Compiled:

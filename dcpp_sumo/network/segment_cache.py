@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import functools
 import logging
+import weakref
 from collections.abc import Callable, Iterable
 from dataclasses import fields
 from pathlib import Path
@@ -31,6 +32,8 @@ MAX_CACHED_BYTES = 256 * 1024 * 1024
 """A cached map larger than this [bytes] is neither written nor read (docs/guarantees.md)."""
 _GEOMETRY_FIELDS = ("centerline", "left", "right", "polygon")
 _SEGMENT_FIELDS = tuple(f.name for f in fields(Segment))
+_KEYS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+"""SegmentMap → the key of the files it was made from (:func:`cached_segment_map`)."""
 
 
 @functools.cache
@@ -56,16 +59,26 @@ def cache_key(net_path: Path, additional: Iterable[Path], off_road_width: float)
 def cached_segment_map(net_path: Path, additional: list[Path], off_road_width: float,
                        folder: Path, build: Callable[[], SegmentMap]) -> SegmentMap:  # fmt: skip
     """The map from ``folder`` when an entry there has its key; else ``build()`` and stored
-    there (:meth:`dcpp_sumo.cache.Cache.cached`)."""
+    there (:meth:`dcpp_sumo.cache.Cache.cached`). Either way the map's key is remembered
+    (:func:`map_key`)."""
     try:
         key = cache_key(net_path, additional, off_road_width)
     except InputError:  # the reader names the file and the problem
         return build()
-    return cache.Cache(folder, "segment-map", MAX_CACHED_BYTES, log).cached(
+    segment_map = cache.Cache(folder, "segment-map", MAX_CACHED_BYTES, log).cached(
         cache.entry_name(net_path.name.split(".")[0], key, ".segments"), key, build,
         lambda segment_map: encode_segment_map(segment_map, key),
         lambda data: decode_segment_map(data, key, str(net_path)),
     )  # fmt: skip
+    _KEYS[segment_map] = key
+    return segment_map
+
+
+def map_key(segment_map: SegmentMap) -> str | None:
+    """The key (:func:`cache_key`) of the files and options ``segment_map`` was made from, when
+    it came through :func:`cached_segment_map`; None otherwise (built in memory). What is
+    cached of a map's use (the cost graph per profile) is keyed on it."""
+    return _KEYS.get(segment_map)
 
 
 def encode_segment_map(segment_map: SegmentMap, key: str) -> bytes:
