@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from dcpp_sumo import resources
 from dcpp_sumo.run import folder as runs
 from dcpp_sumo.run import paired as paired_runs
 from dcpp_sumo.run import process, setup
@@ -52,6 +53,7 @@ def test_the_cache_root_is_read_when_used(monkeypatch, tmp_path):
     assert setup.cache_root() == tmp_path / "elsewhere"
     assert setup.prepared_cache() == tmp_path / "elsewhere" / "prepared"
     assert setup.demand_cache() == tmp_path / "elsewhere" / "demand"
-    assert setup.segment_cache() == tmp_path / "elsewhere" / "segments"
+    assert resources.segment_cache() == tmp_path / "elsewhere" / "segments"
+    assert resources.profile_cache() == tmp_path / "elsewhere" / "graphs"
     monkeypatch.delenv("DCPP_SUMO_CACHE")
     assert setup.cache_root() == Path.home() / ".cache" / "dcpp_sumo"

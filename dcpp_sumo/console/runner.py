@@ -29,10 +29,11 @@ from dcpp_sumo.console.server import ConsoleServer
 from dcpp_sumo.errors import InputError
 from dcpp_sumo.fileio import atomic_dir
 from dcpp_sumo.network.segments import load_segment_map
+from dcpp_sumo.resources import segment_cache
 from dcpp_sumo.run import folder as runs
 from dcpp_sumo.run.hooks import RunContext, RunHooks
 from dcpp_sumo.run.runner import run_strategy
-from dcpp_sumo.run.setup import control_centre, net_for, segment_cache
+from dcpp_sumo.run.setup import control_centre, net_for
 from dcpp_sumo.study.scenario import Scenario, parse_scenario
 
 log = logging.getLogger(__name__)

@@ -23,6 +23,7 @@ from dcpp_sumo.dcpp.drivable import calculate_drivable_area, update_map
 from dcpp_sumo.fileio import write_json, write_text
 from dcpp_sumo.network.prepare import has_opposites
 from dcpp_sumo.network.segments import load_segment_map
+from dcpp_sumo.resources import segment_cache
 from dcpp_sumo.run import folder as runs
 from dcpp_sumo.run.hooks import RunContext, RunHooks
 from dcpp_sumo.run.loop import EDGE_COLUMNS, TRAJECTORY_COLUMNS, RunRecord, simulate
@@ -40,7 +41,6 @@ from dcpp_sumo.run.setup import (
     place_obstacles,
     replay_routes,
     run_command,
-    segment_cache,
     ssm_vehicles,
     vehicle_types,
 )

@@ -59,12 +59,6 @@ def demand_cache() -> Path:
     return cache_root() / "demand"
 
 
-def segment_cache() -> Path:
-    """Segment maps, by the content of the net and additional files and the code that builds
-    them (``segments.load_segment_map``)."""
-    return cache_root() / "segments"
-
-
 # --- the run --------------------------------------------------------------------------------
 
 
