@@ -10,7 +10,7 @@ profile-graph cache's read or build; ``load``, the net through the segment-map c
 reported beside it) and process wall time; the warm calls' median and p95 of
 ``timing_ms.total``, their median ``prepare``, ``load``, process wall time and process CPU time
 (user + system, imports included); the share of scenes with a candidate the independent check
-accepts; whether every scene's candidates are the same as those of a call with an empty cache
+accepts; whether every scene's candidates (or error) are the same as with an empty cache
 (``identical``: the first scene cold, the others planned once more with a fresh cache folder
 of their own when ``--cold-all``); with ``--cpu``, the warm median of ``timing_ms.total``
 with the command's clock on its CPU time (each warm scene planned once more so: what a busy
@@ -118,12 +118,16 @@ def plan(scene, out: Path, cache: Path, cpu_clock: bool = False) -> dict:
     if done.returncode:
         print(f"{scene.label}: exit {done.returncode}: {done.stderr.strip()[-200:]}",
               file=sys.stderr)  # fmt: skip
-        return {"wall_ms": wall, "cpu_ms": cpu, "doc": None}
+        error = done.stderr.strip().splitlines()[-1:]
+        return {"wall_ms": wall, "cpu_ms": cpu, "doc": None, "error": error}
     return {"wall_ms": wall, "cpu_ms": cpu, "doc": json.loads(out.read_text())}
 
 
-def _without_timing(doc: dict | None) -> dict | None:
-    return None if doc is None else {k: v for k, v in doc.items() if k != "timing_ms"}
+def _outcome(row: dict):
+    """What a call gave, its timings left out: the candidates document, else its error."""
+    if row["doc"] is None:
+        return ("error", row.get("error"))
+    return {k: v for k, v in row["doc"].items() if k != "timing_ms"}
 
 
 def _p95(values: list[float]) -> float | None:
@@ -145,7 +149,7 @@ def measure(name: str, scenes: list, work: Path, cold_all: bool, cpu: bool) -> d
     cache, out = work / f"cache-{name}", work / "candidates.json"
     load_before = os.getloadavg()[0]
     first = plan(scenes[0], out, cache)
-    colds = {0: first["doc"]}
+    colds = {0: first}
     warm, valid = [], 0
     for i, scene in enumerate(scenes):
         row = plan(scene, out, cache)
@@ -159,12 +163,9 @@ def measure(name: str, scenes: list, work: Path, cold_all: bool, cpu: bool) -> d
             row["cpu_doc"] = plan(scene, out, cache, cpu_clock=True)["doc"]
         if cold_all and i > 0:
             fresh = work / f"fresh-{name}"
-            colds[i] = plan(scene, out, fresh)["doc"]
+            colds[i] = plan(scene, out, fresh)
             shutil.rmtree(fresh, ignore_errors=True)
-    same = all(
-        doc is not None and _without_timing(doc) == _without_timing(warm[i]["doc"])
-        for i, doc in colds.items()
-    )
+    same = all(_outcome(cold) == _outcome(warm[i]) for i, cold in colds.items())
     totals = [r["doc"]["timing_ms"]["total"] for r in warm if r["doc"] is not None]
     median = _median(totals)
     return {
