@@ -446,8 +446,11 @@ class StandingSession:
 
         return VehicleState(vid, "E0_1", 10.0, 0.0, 2.3, 0.0, 90.0, 4.6, 1.9)
 
-    def neighbours(self, around, radius, exclude=(), lanes=None):
+    def neighbours(self, around, radius, exclude=()):
         return []
+
+    def lane_users(self, around, radius, lanes, exclude=()):
+        return iter(())
 
     def persons(self, around, radius):
         return [p for p in self._persons if p.distance(Point(*around)) <= radius]

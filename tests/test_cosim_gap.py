@@ -35,9 +35,12 @@ class FakeSession:
     def present(self, vid):
         return vid == DEFAULT_EGO_ID
 
-    def neighbours(self, around, radius, exclude=(), lanes=None):
-        return [v for v, _ in self.others if math.dist(around, (v.x, v.y)) <= radius
-                and (lanes is None or v.lane in lanes)]  # fmt: skip
+    def neighbours(self, around, radius, exclude=()):
+        return [v for v, _ in self.others if math.dist(around, (v.x, v.y)) <= radius]
+
+    def lane_users(self, around, radius, lanes, exclude=()):  # lane by lane, as SUMO's
+        near = self.neighbours(around, radius, exclude)
+        return iter([v for lane in lanes for v in near if v.lane == lane])
 
     def persons(self, around, radius):
         return []
@@ -168,6 +171,19 @@ def test_distance_to_exit_asks_for_the_route_only_off_the_lane():
     assert gap.distance_to_exit("lane", 10.0, 4.6, *args) == pytest.approx(30.0)
     assert not asked
     assert gap.distance_to_exit("side", 10.0, 4.6, *args) is None and asked
+
+
+def test_the_route_is_asked_only_when_the_distance_would_count():
+    """With ``counts``, a vehicle off the lane whose distance would not count is None without
+    its route being asked; one whose distance counts is asked, and None when it turns away."""
+    asked = []
+    args = ("lane", STRETCH, LENGTHS.__getitem__, lambda: asked.append(1) or True)
+    far = gap.distance_to_exit("side", 45.0, 4.6, *args, counts=lambda d: d < 50.0)
+    assert far is None and not asked  # 57 m: would not count
+    near = gap.distance_to_exit("side", 45.0, 4.6, *args, counts=lambda d: d < 60.0)
+    assert near == pytest.approx(12.0 + 5.0 + 40.0) and asked
+    turns = ("lane", STRETCH, LENGTHS.__getitem__, lambda: False)
+    assert gap.distance_to_exit("side", 45.0, 4.6, *turns, counts=lambda d: True) is None
 
 
 def test_once_in_the_lane_drivers_who_would_meet_the_ego_are_held():

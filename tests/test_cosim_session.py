@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from dcpp_sumo.cosim.controller import PathTracker, speed_profile
+from dcpp_sumo.cosim.lane_users import LaneUser
 from dcpp_sumo.cosim.session import SumoSession, sumo_command
 from dcpp_sumo.dcpp import candidates, odd
 from dcpp_sumo.dcpp.drivable import lane_obstacle
@@ -81,6 +82,35 @@ def test_drive_the_ego_through_the_oncoming_lane_and_hand_back(session, tmp_path
     session.set_route(DEFAULT_EGO_ID, ["E0", "Estub"])
     session.set_speed(DEFAULT_EGO_ID, -1)
     assert run_until(session, lambda: DEFAULT_EGO_ID in session.arrived(), limit=260.0)
+
+
+def test_lane_users_are_the_neighbours_on_those_lanes(tmp_path):
+    """The vehicles on some lanes from SUMO's lists of the lanes' vehicles (the gap acceptance
+    and the holds) are those all neighbours' positions and lanes give, lane by lane in the
+    order asked for; a name that is no SUMO lane has none; a command changes nothing of what
+    libsumo shows before the next step."""
+    demand = ROOT / "benchmarks" / "grid_town_300.rou.xml"
+    command = sumo_command(NETWORKS / "grid_town" / "net.net.xml", [demand], [], seed=42,
+                           step_length=0.1, end=100.0, outputs=tmp_path)  # fmt: skip
+    with SumoSession(command) as s:
+        assert run_until(s, lambda: s.time >= 60.0)
+        everyone = s.neighbours((0.0, 0.0), 1e6)
+        assert len(everyone) > 100
+        x, y = np.mean([(v.x, v.y) for v in everyone], axis=0)
+        every = s.neighbours((x, y), 150.0, (everyone[0].id,))
+        on = sorted({v.lane for v in every})
+        lanes = ["no_such_lane", *on[::2], *(v.lane for v in everyone if v.lane.startswith(":"))]
+        lanes = list(dict.fromkeys(lanes))
+        users = list(s.lane_users((x, y), 150.0, lanes, (everyone[0].id,)))
+        want = [LaneUser(v.id, v.lane, v.pos, v.speed, v.length) for v in every if v.lane in lanes]
+        assert len(users) > 20 and any(u.lane.startswith(":") for u in users)
+        assert sorted(users, key=lambda u: u.id) == sorted(want, key=lambda u: u.id)
+        index = [lanes.index(u.lane) for u in users]
+        assert index == sorted(index)
+        first = next(s.lane_users((x, y), 150.0, lanes, (everyone[0].id,)))
+        assert first == users[0]
+        s.set_speed(first.id, 0.0)
+        assert list(s.lane_users((x, y), 150.0, lanes, (everyone[0].id,))) == users
 
 
 def test_neighbours_on_lanes_are_those_of_all_neighbours_on_them(session):

@@ -86,11 +86,13 @@ def distance_to_exit(
     stretch: OncomingStretch,
     lane_length: Callable[[str], float],
     heads_into: Callable[[], bool],
+    counts: Callable[[float], bool] | None = None,
 ) -> float | None:
     """Distance [m] a vehicle on ``vehicle_lane`` at ``vehicle_pos`` [m, its front] has to go
     to where the ego leaves ``lane`` (≤ 0: it is in the stretch); None when it cannot get
     there: not upstream, gone by (on the lane, its rear GONE_BY past the entry), or, from
-    another lane, its route turns away (``heads_into()`` False: asked only then)."""
+    another lane, its route turns away (``heads_into()`` False: asked only then, and with
+    ``counts`` only when ``counts(distance)``: None too when the caller would not count it)."""
     if vehicle_lane not in stretch.upstream:
         return None
     if vehicle_lane == lane:
@@ -98,10 +100,11 @@ def distance_to_exit(
         if to_exit <= 0.0 and vehicle_pos - vehicle_length > stretch.entry + GONE_BY:
             return None  # gone by
         return to_exit
-    if not heads_into():
-        return None
     length = lane_length(vehicle_lane)
-    return stretch.upstream[vehicle_lane] + (length - vehicle_pos) + stretch.exit
+    to_exit = stretch.upstream[vehicle_lane] + (length - vehicle_pos) + stretch.exit
+    if counts is not None and not counts(to_exit):
+        return None
+    return to_exit if heads_into() else None
 
 
 def leave_time(time_to_exit: float) -> float:

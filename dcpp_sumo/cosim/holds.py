@@ -12,10 +12,13 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from functools import partial
+from operator import attrgetter
 from typing import TYPE_CHECKING
 
 from dcpp_sumo.cosim import gap
 from dcpp_sumo.cosim.gap import HOLD_STAND_OFF, ONCOMING_RANGE, ONCOMING_SLACK
+from dcpp_sumo.cosim.lane_users import LaneUser
 from dcpp_sumo.cosim.perception import Perception
 from dcpp_sumo.cosim.session import VehicleState
 
@@ -62,8 +65,9 @@ class TrafficHold:
         lanes = {lane for st in m.oncoming.values() for lane in st.upstream} | under.keys()
         if m.origin is not None:
             lanes |= {m.origin.segment, *m.behind}
-        others = self.seen.others(ego, ONCOMING_RANGE + ONCOMING_SLACK, lanes)  # (no one else
-        # can meet it: read only these)
+        reach = ONCOMING_RANGE + ONCOMING_SLACK  # (no one else can meet it: read only these,
+        # in the order of SUMO's ids, the order the drivers are held and released in)
+        others = sorted(self.seen.on_lanes(ego, reach, lanes), key=attrgetter("id"))
         rooms: dict[str, tuple[float, float]] = {}  # id → (room to its stop point [m], speed)
         for lane, st in m.oncoming.items():
             if st.path_exit <= t.s or not m.entered_oncoming:  # before: gap acceptance
@@ -71,10 +75,10 @@ class TrafficHold:
             leave = gap.leave_time(t.time_to(st.path_exit)) if m.driving else math.inf
             top = self.seen.segment_map[lane].speed
             for v in others:
-                to_exit = self.seen.to_exit(v, lane, st)
-                if to_exit is not None and gap.meets_ego(
-                    to_exit, v.speed, top, leave, held=v.id in self.held
-                ):
+                meets = partial(gap.meets_ego, speed=v.speed, top=top, leave=leave,
+                                held=v.id in self.held)  # fmt: skip
+                to_exit = self.seen.to_exit(v, lane, st, meets)
+                if to_exit is not None and meets(to_exit):
                     _closest(rooms, v, to_exit - HOLD_STAND_OFF)
         for v in others:
             for room in (self._behind_origin(m, v), self._behind_body(v, under)):
@@ -131,7 +135,7 @@ class TrafficHold:
                 self.held[vid] = cap
         return tuple(new), released
 
-    def _behind_origin(self, m: Manoeuvre, v: VehicleState) -> float | None:
+    def _behind_origin(self, m: Manoeuvre, v: LaneUser) -> float | None:
         """Room [m] a driver behind has up to a gap behind where the ego started (None: not
         behind it, or already past that point)."""
         if m.origin is None:
@@ -146,7 +150,7 @@ class TrafficHold:
             return None
         return self._unless_past(v, room)
 
-    def _behind_body(self, v: VehicleState, under: Mapping[str, float]) -> float | None:
+    def _behind_body(self, v: LaneUser, under: Mapping[str, float]) -> float | None:
         """Room [m] a driver has up to FOLLOW_GAP behind the ego's body on a lane the body
         covers (None: not on one, or level with the body or past it)."""
         rear = under.get(v.lane)
@@ -154,13 +158,13 @@ class TrafficHold:
             return None
         return self._unless_past(v, rear - FOLLOW_GAP - v.pos)
 
-    def _unless_past(self, v: VehicleState, room: float) -> float | None:
+    def _unless_past(self, v: LaneUser, room: float) -> float | None:
         """``room`` [m], or None when the driver is past its mark (a held one a vehicle's
         length past it: no flapping at the mark)."""
         slack = self.vehicle.length if v.id in self.held else 1.0
         return room if room > -slack else None
 
 
-def _closest(rooms: dict[str, tuple[float, float]], v: VehicleState, room: float) -> None:
+def _closest(rooms: dict[str, tuple[float, float]], v: LaneUser, room: float) -> None:
     """Keep the smallest room [m] found for driver ``v`` (with its speed)."""
     rooms[v.id] = (min(room, rooms.get(v.id, (math.inf, 0.0))[0]), v.speed)

@@ -12,6 +12,7 @@ from __future__ import annotations
 import logging
 import math
 from dataclasses import dataclass, field
+from functools import partial
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -260,27 +261,32 @@ class Manoeuvre:
 
     def _oncoming_traffic(self, t: PathTracker, ego: VehicleState) -> tuple[float, list[str]]:
         """Gap acceptance before the ego enters an oncoming lane: where it waits (the arc
-        length of the first oncoming stretch) and the vehicles that reach a stretch's exit
-        point less than ONCOMING_MARGIN after the ego would have left it, or are in it."""
+        length of the first oncoming stretch) and a vehicle that reaches a stretch's exit point
+        less than ONCOMING_MARGIN after the ego would have left it, or is in it (the first one
+        found: one is enough to wait; none, the gap is accepted).
+
+        The upstream lanes are read nearest first (the stretch's own lane, then the lanes into
+        it), so a step that waits reads mostly the lane that holds it."""
         reach = LOOKAHEAD + t.stopping_distance()
         near = {lane: st for lane, st in self.oncoming.items() if st.path_entry <= t.s + reach}
         if not near:
             return math.inf, []
-        upstream = {lane for st in near.values() for lane in st.upstream}  # (else no way there)
-        others = self.seen.others(ego, ONCOMING_RANGE + reach + ONCOMING_SLACK, upstream)
-        coming = []
-        for lane, st in near.items():
-            need = gap.leave_time(t.time_to(st.path_exit))
-            for vehicle in others:
-                to_exit = self.seen.to_exit(vehicle, lane, st)
-                if to_exit is None or vehicle.id in coming:
-                    continue
-                top = self.seen.segment_map[lane].speed
-                if gap.rejects_gap(to_exit, vehicle.speed, top, need):
-                    log.debug("hold: %s reaches the oncoming stretch of %s", vehicle.id, lane)
-                    coming.append(vehicle.id)
         wait = min(st.path_entry for st in near.values()) - 0.5
-        return wait, coming
+        gaps = [(lane, st, gap.leave_time(t.time_to(st.path_exit)),
+                 self.seen.segment_map[lane].speed) for lane, st in near.items()]  # fmt: skip
+        ahead = {}  # upstream lane → its distance [m] from the nearest stretch (else no way there)
+        for st in near.values():
+            for lane, dist in st.upstream.items():
+                ahead[lane] = min(dist, ahead.get(lane, math.inf))
+        order = sorted(ahead, key=lambda lane: (ahead[lane], lane))
+        for vehicle in self.seen.on_lanes(ego, ONCOMING_RANGE + reach + ONCOMING_SLACK, order):
+            for lane, st, need, top in gaps:
+                rejects = partial(gap.rejects_gap, speed=vehicle.speed, top=top, need=need)
+                to_exit = self.seen.to_exit(vehicle, lane, st, rejects)  # (the route: asked
+                if to_exit is not None and rejects(to_exit):  # only when it would count)
+                    log.debug("hold: %s reaches the oncoming stretch of %s", vehicle.id, lane)
+                    return wait, [vehicle.id]
+        return wait, []
 
 
 def _coming(v: VehicleState, yaw: float) -> Polygon:

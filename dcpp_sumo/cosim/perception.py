@@ -9,7 +9,7 @@ a new route), and the profile's classification of the map.
 from __future__ import annotations
 
 import math
-from collections.abc import Container, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
@@ -18,6 +18,7 @@ from shapely.geometry import Point, Polygon
 
 from dcpp_sumo.cosim import gap
 from dcpp_sumo.cosim.gap import OncomingStretch
+from dcpp_sumo.cosim.lane_users import LaneUser
 from dcpp_sumo.cosim.session import SumoSession, VehicleState
 from dcpp_sumo.dcpp import odd
 from dcpp_sumo.dcpp.drivable import zone_polygons
@@ -79,6 +80,7 @@ class Perception:
     """The profile's classification of the map when the caller has it (else computed)."""
     _under: tuple[tuple, dict[str, float]] | None = field(default=None, repr=False)
     _zone_caps: list[tuple[Polygon, float]] | None = field(default=None, repr=False)
+    _edges_into: dict[str, frozenset[str]] = field(default_factory=dict, repr=False)
 
     def state(self) -> VehicleState:
         return self.session.state(self.vid)
@@ -113,12 +115,17 @@ class Perception:
         users = [v.footprint() for v in around if moving or v.speed < STANDING_SPEED]
         return users + self.session.persons((ego.x, ego.y), PERCEPTION_RADIUS)
 
-    def others(self, ego: VehicleState, radius: float,
-               lanes: Container[str] | None = None) -> list[VehicleState]:  # fmt: skip
-        """The vehicles within ``radius`` [m] of the ego but itself and its obstacles (with
-        ``lanes``: only those on one of them)."""
+    def others(self, ego: VehicleState, radius: float) -> list[VehicleState]:
+        """The vehicles within ``radius`` [m] of the ego but itself and its obstacles."""
         skip = {self.vid, *self.obstacle_ids}
-        return self.session.neighbours((ego.x, ego.y), radius, skip, lanes)
+        return self.session.neighbours((ego.x, ego.y), radius, skip)
+
+    def on_lanes(self, ego: VehicleState, radius: float,
+                 lanes: Iterable[str]) -> Iterator[LaneUser]:  # fmt: skip
+        """:meth:`others` on ``lanes`` only, lane by lane in their order (only their vehicles
+        are read, as far as the caller iterates: :meth:`.SumoSession.lane_users`)."""
+        skip = {self.vid, *self.obstacle_ids}
+        return self.session.lane_users((ego.x, ego.y), radius, lanes, skip)
 
     def stopped_behind_obstacle(self) -> bool:
         """Stopped, and the vehicles directly ahead are one of the obstacles or a standing
@@ -180,28 +187,33 @@ class Perception:
         segs = self.segment_map
         return gap.upstream_lanes(lane, segs.predecessors, lambda x: segs[x].length)
 
-    def to_exit(self, vehicle: VehicleState, lane: str, st: OncomingStretch) -> float | None:
+    def to_exit(self, vehicle: LaneUser, lane: str, st: OncomingStretch,
+                counts: Callable[[float], bool] | None = None) -> float | None:  # fmt: skip
         """Distance [m] ``vehicle`` has to go to where the ego leaves ``lane`` (≤ 0: it is in
         the stretch); None when it cannot get there (not upstream, gone by, or its route turns
-        away)."""
+        away: asked only when ``counts(distance)``, if given, holds; None then too)."""
         return gap.distance_to_exit(
             vehicle.lane, vehicle.pos, vehicle.length, lane, st,
             lane_length=lambda x: self.segment_map[x].length,
-            heads_into=lambda: self.heads_into(vehicle.id, lane),
+            heads_into=lambda: self.heads_into(vehicle.id, lane), counts=counts,
         )  # fmt: skip
 
     def heads_into(self, vid: str, lane: str) -> bool:
         """``vid``'s route goes on to ``lane``'s edge (or, for a junction lane, to the edge it
         leads to); True when SUMO does not tell."""
-        seg = self.segment_map[lane]
-        edges = {seg.edge}
-        if (seg.edge or "").startswith(":"):
-            edges |= {self.segment_map[s].edge for s in self.segment_map.successors.get(lane, ())}
+        edges = self._edges_into.get(lane)
+        if edges is None:
+            seg = self.segment_map[lane]
+            edges = {seg.edge}
+            if (seg.edge or "").startswith(":"):
+                succ = self.segment_map.successors.get(lane, ())
+                edges |= {self.segment_map[s].edge for s in succ}
+            edges = self._edges_into[lane] = frozenset(edges)
         try:
             ahead = self.session.route_ahead(vid)
         except Exception:  # libsumo's own exception types
             return True
-        return bool(edges & set(ahead))
+        return not edges.isdisjoint(ahead)
 
     def lanes_under(self, ego: VehicleState) -> dict[str, float]:
         """The lanes the ego's body covers → the position [m along the lane] of its rearmost

@@ -10,13 +10,14 @@ from __future__ import annotations
 
 import logging
 import math
-from collections.abc import Container, Iterable, Sequence
+from collections.abc import Container, Iterable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from shapely.geometry import Polygon
 
+from dcpp_sumo.cosim.lane_users import LaneReader, LaneUser
 from dcpp_sumo.errors import DcppError
 from dcpp_sumo.ids import lane_edge, lane_index
 
@@ -134,6 +135,7 @@ class SumoSession:
         self._followed: set[str] = set()
         self._positions: list[tuple[str, tuple[float, float]]] | None = None  # this step's
         self._states: dict[str, VehicleState] = {}  # this step's, of the neighbours asked for
+        self._lanes = LaneReader()  # this step's lists of the lanes' vehicles and their values
 
     def __enter__(self) -> SumoSession:
         try:
@@ -167,6 +169,7 @@ class SumoSession:
             raise SimulationError(f"t={self.time:.1f}: {exc}") from exc
         self._step = simulation.getSubscriptionResults()
         self._positions, self._states = None, {}
+        self._lanes.clear()
 
     def remaining(self) -> int:
         """Vehicles still to come or running."""
@@ -266,6 +269,13 @@ class SumoSession:
             if lanes is None or st.lane in lanes:
                 out.append(st)
         return out
+
+    def lane_users(self, around: tuple[float, float], radius: float, lanes: Iterable[str],
+                   exclude: Iterable[str] = ()) -> Iterator[LaneUser]:  # fmt: skip
+        """The vehicles :meth:`neighbours` gives on ``lanes`` (as :class:`.LaneUser`), lane by
+        lane in their order, read from SUMO's lists of those lanes' vehicles only, as far as
+        the caller iterates, each vehicle once a step (:class:`.LaneReader`)."""
+        return self._lanes.users(_ts(), around, radius, lanes, exclude)
 
     def persons(self, around: tuple[float, float], radius: float) -> list[Polygon]:
         """Footprints (0.5 m squares) of persons within ``radius`` [m]."""
@@ -457,7 +467,11 @@ class SumoSession:
         vehicle on the same lane, SUMO keeps that one as its leader (at a negative gap), stops
         it and drives it backwards. Moving it to a lane of another edge of its route and
         straight back (``moveTo`` twice, within the step) makes SUMO insert it in order; its
-        speed is kept. False when there is no such lane (a junction lane, a one-edge route)."""
+        speed is kept. False when there is no such lane (a junction lane, a one-edge route).
+        Unlike the other commands, ``moveTo`` shows in the getters at once: what this step
+        read of ``vid`` is read again."""
+        self._states.pop(vid, None)
+        self._lanes.changed(vid)
         v = _ts().vehicle
         lane, pos = v.getLaneID(vid), v.getLanePosition(vid)
         edge = lane_edge(lane)
