@@ -5,7 +5,9 @@ One invocation runs, one after another on the same demand (default
 ``process.run_isolated``), plain SUMO on that run folder's ``sumo.sumocfg`` (SUMO's own binary:
 the same net, demand, ego and options), ``wait``, ``dcpp``, and a fleet run (``dcpp`` with
 the fleet tables of ``scenarios/grid_town_fleet.toml`` and ``[fleet] automated_share =
---share``). Ratios are only meaningful within one invocation (the machine's load changes).
+--share``; not with ``--no-fleet``). Ratios are only meaningful within one invocation (the
+machine's load changes). The real-city case: ``--scenario
+benchmarks/bologna_pasubio_demand.toml --no-fleet`` (Bologna Pasubio with its own demand).
 
 - ``{"bench": "cosim_cost", "run": ...}``: per run the wall and CPU time [s] of its process,
   the ratio of both to plain SUMO, and (dcpp-sumo runs) the simulation loop's wall time, the
@@ -16,7 +18,7 @@ the fleet tables of ``scenarios/grid_town_fleet.toml`` and ``[fleet] automated_s
   of the runs' processes) against the targets (≤ 1.15, ≤ 1.3).
 
     python benchmarks/bench_cosim_cost.py [--scenario benchmarks/grid_town_300.toml]
-                                          [--end S] [--share 0.3] [--out DIR]
+                                          [--end S] [--share 0.3] [--no-fleet] [--out DIR]
 """
 
 from __future__ import annotations
@@ -104,6 +106,7 @@ def main() -> int:
     parser.add_argument("--scenario", type=Path, default=ROOT / "benchmarks" / "grid_town_300.toml")
     parser.add_argument("--end", type=float, default=None, help="simulated end [s]")
     parser.add_argument("--share", type=float, default=0.3, help="fleet run's automated share")
+    parser.add_argument("--no-fleet", action="store_true", help="no fleet run")
     parser.add_argument("--out", type=Path, default=None, help="keep the run folders here")
     args = parser.parse_args()
     scenario, fleet = scenarios(args.scenario, args.end, args.share)
@@ -114,7 +117,8 @@ def main() -> int:
         lines["plain_sumo"] = plain_line(out / "baseline")
         for strategy in ("wait", "dcpp"):
             lines[strategy] = run_line(strategy, scenario, strategy, out / strategy)
-        lines["fleet"] = run_line("fleet", fleet, "dcpp", out / "fleet")
+        if not args.no_fleet:
+            lines["fleet"] = run_line("fleet", fleet, "dcpp", out / "fleet")
     plain = lines["plain_sumo"]
     for line in lines.values():
         if plain["wall_s"] > 0:
@@ -127,7 +131,7 @@ def main() -> int:
         "bench": "cosim_cost_ratio", "scenario": scenario.name,
         "dcpp_vs_wait": dcpp_wait, "target_dcpp_vs_wait": TARGET_DCPP_VS_WAIT,
         "wait_vs_plain": wait_plain, "target_wait_vs_plain": TARGET_WAIT_VS_PLAIN,
-        "fleet_vs_plain": lines["fleet"]["wall_vs_plain"],
+        "fleet_vs_plain": lines["fleet"]["wall_vs_plain"] if "fleet" in lines else None,
         "ok": dcpp_wait <= TARGET_DCPP_VS_WAIT and wait_plain <= TARGET_WAIT_VS_PLAIN,
     }), flush=True)  # fmt: skip
     return 1 if any(line["status"] == "failed" for line in lines.values()) else 0
