@@ -78,9 +78,10 @@ class Manoeuvre:
     holds); ``tracker`` and ``oncoming``: the path driven now and its oncoming stretches;
     ``moved``: away from where it stood; ``driving``: the tracker drives it (False: standing,
     minimal risk or deadlock); ``entered_oncoming``: past the gap acceptance;
-    ``in_the_way``, ``gap_wait``: who the last gap check waited for, and whether only the gap
-    acceptance did; ``pose``: where it stands; ``against``: its front is on a lane against
-    its heading; ``speed_mode``: SUMO's speed mode before it was taken over.
+    ``in_the_way``, ``gap_wait``: who the last gap check waited for (of the oncoming traffic
+    the first vehicle found), and whether only the gap acceptance did; ``pose``: where it
+    stands; ``against``: its front is on a lane against its heading; ``speed_mode``: SUMO's
+    speed mode before it was taken over.
     """
 
     seen: Perception
