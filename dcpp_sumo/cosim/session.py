@@ -17,6 +17,7 @@ from typing import Any
 
 from shapely.geometry import Polygon
 
+from dcpp_sumo.cosim.nearby import PointGrid
 from dcpp_sumo.errors import DcppError
 from dcpp_sumo.ids import lane_edge, lane_index
 
@@ -132,7 +133,7 @@ class SumoSession:
         self._step: dict[int, Any] = {}
         self._departed = self._arrived = self._braked = -1  # their variables in ``_step``
         self._followed: set[str] = set()
-        self._positions: list[tuple[str, tuple[float, float]]] | None = None  # this step's
+        self._positions: PointGrid | None = None  # this step's
         self._states: dict[str, VehicleState] = {}  # this step's, of the neighbours asked for
 
     def __enter__(self) -> SumoSession:
@@ -223,6 +224,12 @@ class SumoSession:
         ts.vehicle.subscribe(vid, list(_state_variables(ts.constants)))
         self._followed.add(vid)
 
+    def unfollow(self, vid: str) -> None:
+        """End :meth:`follow` of ``vid``, in the network now (its state of this step stays
+        readable until the next step)."""
+        _ts().vehicle.unsubscribe(vid)
+        self._followed.discard(vid)
+
     def observed(self, vid: str) -> VehicleState | None:
         """The state of a followed vehicle as of the last step (what :meth:`state` returns
         unless a command since changed it at once); None when it has left the network."""
@@ -252,11 +259,13 @@ class SumoSession:
         the next step: commands such as ``moveToXY`` or ``setSpeed`` show after it)."""
         v = _ts().vehicle
         if self._positions is None:
-            self._positions = [(vid, v.getPosition(vid)) for vid in v.getIDList()]
+            self._positions = PointGrid([(vid, v.getPosition(vid)) for vid in v.getIDList()])
         skip = set(exclude)
         out = []
-        for vid, (x, y) in self._positions:
-            if vid in skip or math.hypot(x - around[0], y - around[1]) > radius:
+        positions = self._positions.positions
+        for k in self._positions.within(around, radius):
+            vid = positions[k][0]
+            if vid in skip:
                 continue
             st = self._states.get(vid)
             if st is None:
