@@ -17,7 +17,10 @@ shared :class:`~dcpp_sumo.operators.control_centre.ControlCentre`.
 Cost per step grows with the vehicles in assistance, not with the fleet: a loop is stepped
 only while its vehicle is in assistance (any phase but ``nominal``) or while the vehicle is on
 the lane of an obstacle in the network (read from the lanes' vehicle lists, one call per lane
-with an obstacle). Nothing scans every vehicle.
+with an obstacle). Nothing scans every vehicle. A member's ego and loop are made the first
+time it is stepped, and its state is subscribed to only while it is stepped: an automated
+vehicle that never meets an obstacle costs its departure (its class, colour and lane-change
+setting) and nothing after it.
 """
 
 from __future__ import annotations
@@ -77,12 +80,14 @@ def queue_behind(session: SumoSession, vid: str, obstacles_on: Mapping[str, set[
 
 @dataclass
 class Member:
-    """One automated vehicle of the fleet."""
+    """One automated vehicle of the fleet: its ``route`` when it departed; its ``ego`` and
+    ``loop`` are made the first time it is stepped (None before)."""
 
     vid: str
-    ego: AutomatedEgo
-    loop: AssistanceLoop
-    arrived: bool = False
+    route: tuple[str, ...]
+    ego: AutomatedEgo | None = None
+    loop: AssistanceLoop | None = None
+    arrived: float | None = None  # when it left the network [s]
     gap: float | None = None  # its own minimum gap [m] while it has the standing gap
 
 
@@ -172,11 +177,16 @@ class Fleet:
         if not self.session.automate(vid, AV_CLASS, AV_COLOUR):
             self.kept_human += 1
             return
-        self.session.follow(vid)
-        self.members[vid] = self._member(vid, route)
+        self.members[vid] = Member(vid, tuple(route))
         self._count(now, +1)
 
-    def _member(self, vid: str, route: Sequence[str]) -> Member:
+    def _built(self, member: Member) -> AssistanceLoop:
+        """The member's loop, made with its ego the first time it is asked for."""
+        if member.loop is None:
+            member.ego, member.loop = self._loop(member.vid, member.route)
+        return member.loop
+
+    def _loop(self, vid: str, route: Sequence[str]) -> tuple[AutomatedEgo, AssistanceLoop]:
         dyn = self.session.size_and_dynamics(vid)
         vehicle = None
         if self.mode == Mode.ASSIST:
@@ -192,14 +202,13 @@ class Fleet:
             port = self.centre.port(vid, lambda: queue_behind(self.session, vid, self.obstacles_on))
         else:
             port = _NoOperator()
-        return Member(vid, ego, AssistanceLoop(ego, port, self.config, self.mode, link=self.link))
+        return ego, AssistanceLoop(ego, port, self.config, self.mode, link=self.link)
 
     def arrived(self, vid: str, now: float) -> None:
         member = self.members.get(vid)
         if member is not None:
-            member.arrived = True
+            member.arrived = round(now, 3)
             self._count(now, -1)
-            member.loop.events.append(Event(round(now, 3), EventKind.ARRIVED))
             self.active.pop(vid, None)
 
     def obstacle_placed(self, oid: str, lane: str) -> None:
@@ -210,7 +219,7 @@ class Fleet:
         """Obstacle ``oid``'s time is over: traffic for everybody from now on (the vehicles
         in assistance see it as a road user, their gap checks included)."""
         for member in self.active.values():
-            if oid in member.ego.obstacle_ids:
+            if member.ego is not None and oid in member.ego.obstacle_ids:
                 member.ego.obstacle_ids = [o for o in member.ego.obstacle_ids if o != oid]
         lane = self.obstacle_lane.pop(oid, None)
         if lane is not None:
@@ -229,10 +238,11 @@ class Fleet:
                 if member is None:
                     continue
                 near.add(vid)
-                if member.loop.phase == Phase.NOMINAL:
-                    member.ego.obstacle_ids = sorted(ids)  # what may block it here
-                if vid not in self.active:  # room to manoeuvre behind the obstacle
+                if vid not in self.active:  # its state from now; room to manoeuvre behind
+                    self.session.follow(vid)
                     member.gap = self.session.set_min_gap(vid, self.min_gap)
+                if self._built(member).phase == Phase.NOMINAL:
+                    member.ego.obstacle_ids = sorted(ids)  # what may block it here
                 self.active[vid] = member
         self.check_contacts(now)
         for vid, member in list(self.active.items()):
@@ -240,8 +250,10 @@ class Fleet:
             self.stepped += 1
             if phase == Phase.NOMINAL and vid not in near:
                 del self.active[vid]
-                if member.gap is not None and not member.arrived:
-                    self.session.set_min_gap(vid, member.gap)
+                if member.arrived is None:
+                    self.session.unfollow(vid)
+                    if member.gap is not None:
+                        self.session.set_min_gap(vid, member.gap)
 
     def check_contacts(self, now: float) -> None:
         """The geometric safety check of the vehicles under remote control (away from where
@@ -271,15 +283,20 @@ class Fleet:
     def planning_s(self) -> float:
         """Wall time [s] the fleet's vehicles spent in FindPathCandidates (the ego's apart)."""
         return sum(r.timing_ms.get("total", 0.0) for m in self.members.values()
-                   for r in m.loop.rounds) / 1000.0  # fmt: skip
+                   if m.loop is not None for r in m.loop.rounds) / 1000.0  # fmt: skip
 
     def events(self) -> dict[str, list[Event]]:
         """Vehicle id → its loop's events, in time order."""
         touched: dict[str, list[Event]] = {}
         for (vid, other), t in self.contacts.items():
             touched.setdefault(vid, []).append(Event(t, EventKind.CONTACT, vehicles=(other,)))
-        return {vid: sorted([*m.loop.events, *touched.get(vid, [])], key=lambda e: e.time)
-                for vid, m in self.members.items()}  # fmt: skip
+        out = {}
+        for vid, m in self.members.items():
+            evs = list(m.loop.events) if m.loop is not None else []
+            if m.arrived is not None:
+                evs.append(Event(m.arrived, EventKind.ARRIVED))
+            out[vid] = sorted([*evs, *touched.get(vid, [])], key=lambda e: e.time)
+        return out
 
 
 CONTACT_REACH = 12.0
