@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from itertools import chain
 
 import numpy as np
 
@@ -33,7 +34,8 @@ class PointGrid:
     def __init__(self, positions: Sequence[tuple[str, tuple[float, float]]],
                  cell: float = CELL) -> None:  # fmt: skip
         self.positions, self.cell = positions, cell
-        xy = np.array([p for _, p in positions], dtype=float).reshape(-1, 2)
+        flat = chain.from_iterable(p for _, p in positions)
+        xy = np.fromiter(flat, dtype=float, count=2 * len(positions)).reshape(-1, 2)
         cells = np.floor(xy / cell).astype(np.int64)  # as math.floor(x / cell), per point
         keys = cells[:, 0] * _ROW + (cells[:, 1] + _COLUMN)
         self._order = np.argsort(keys, kind="stable")
