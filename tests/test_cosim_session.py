@@ -113,14 +113,11 @@ def test_lane_users_are_the_neighbours_on_those_lanes(tmp_path):
         assert list(s.lane_users((x, y), 150.0, lanes, (everyone[0].id,))) == users
 
 
-def test_neighbours_on_lanes_are_those_of_all_neighbours_on_them(session):
-    """Asking for the neighbours on some lanes only (the gap acceptance's upstream lanes)
-    gives exactly the neighbours on those lanes, in the same order, the order of SUMO's ids."""
+def test_neighbours_are_the_vehicles_states_in_the_order_of_sumos_ids(session):
+    """The neighbours are the vehicles' states as :meth:`state` reads them, in the order of
+    SUMO's ids (the holds' release order depends on it)."""
     assert run_until(session, lambda: session.present(DEFAULT_EGO_ID) and session.time > 30)
     ego = session.state(DEFAULT_EGO_ID)
-    lanes = {"E0_1"}
-    only = session.neighbours((ego.x, ego.y), 300.0, (DEFAULT_EGO_ID,), lanes)
     every = session.neighbours((ego.x, ego.y), 300.0, (DEFAULT_EGO_ID,))
-    assert only and [v.id for v in only] == [v.id for v in every if v.lane in lanes]
-    assert only == [session.state(v.id) for v in only]
+    assert every and every == [session.state(v.id) for v in every]
     assert [v.id for v in every] == sorted(v.id for v in every)

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import logging
 import math
-from collections.abc import Container, Iterable, Iterator, Sequence
+from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -18,6 +18,7 @@ from typing import Any
 from shapely.geometry import Polygon
 
 from dcpp_sumo.cosim.lane_users import LaneReader, LaneUser
+from dcpp_sumo.cosim.nearby import PointGrid
 from dcpp_sumo.errors import DcppError
 from dcpp_sumo.ids import lane_edge, lane_index
 
@@ -79,15 +80,8 @@ def _ts():
     return _LIBSUMO
 
 
-def sumo_command(
-    net: Path,
-    route_files: Sequence[Path],
-    additional: Sequence[Path],
-    seed: int,
-    step_length: float,
-    end: float,
-    outputs: Path,
-) -> list[str]:
+def sumo_command(net: Path, route_files: Sequence[Path], additional: Sequence[Path], seed: int,
+                 step_length: float, end: float, outputs: Path) -> list[str]:  # fmt: skip
     """The SUMO command line of a run: headless, deterministic, collisions checked and written."""
     args = [
         "sumo", "-n", str(net), "--seed", str(seed), "--threads", "1",
@@ -133,7 +127,7 @@ class SumoSession:
         self._step: dict[int, Any] = {}
         self._departed = self._arrived = self._braked = -1  # their variables in ``_step``
         self._followed: set[str] = set()
-        self._positions: list[tuple[str, tuple[float, float]]] | None = None  # this step's
+        self._positions: PointGrid | None = None  # this step's
         self._states: dict[str, VehicleState] = {}  # this step's, of the neighbours asked for
         self._lanes = LaneReader()  # this step's lists of the lanes' vehicles and their values
 
@@ -226,6 +220,12 @@ class SumoSession:
         ts.vehicle.subscribe(vid, list(_state_variables(ts.constants)))
         self._followed.add(vid)
 
+    def unfollow(self, vid: str) -> None:
+        """End :meth:`follow` of ``vid``, in the network now (its state of this step stays
+        readable until the next step)."""
+        _ts().vehicle.unsubscribe(vid)
+        self._followed.discard(vid)
+
     def observed(self, vid: str) -> VehicleState | None:
         """The state of a followed vehicle as of the last step (what :meth:`state` returns
         unless a command since changed it at once); None when it has left the network."""
@@ -245,29 +245,28 @@ class SumoSession:
         return VehicleState(vid, v.getLaneID(vid), v.getLanePosition(vid), v.getSpeed(vid), x, y,
                             v.getAngle(vid), v.getLength(vid), v.getWidth(vid))  # fmt: skip
 
-    def neighbours(self, around: tuple[float, float], radius: float, exclude: Iterable[str] = (),
-                   lanes: Container[str] | None = None) -> list[VehicleState]:  # fmt: skip
-        """Vehicles whose front is within ``radius`` [m] of ``around``, as of the last step;
-        with ``lanes``, only those on one of them (the rest is not read).
+    def neighbours(self, around: tuple[float, float], radius: float,
+                   exclude: Iterable[str] = ()) -> list[VehicleState]:  # fmt: skip
+        """Vehicles whose front is within ``radius`` [m] of ``around``, as of the last step, in
+        the order of SUMO's ids (:meth:`lane_users` reads only some lanes' vehicles).
 
         The positions of every vehicle are read once a step, and each vehicle's state once a
         step, however many vehicles ask (libsumo's getters give the last step's values until
         the next step: commands such as ``moveToXY`` or ``setSpeed`` show after it)."""
         v = _ts().vehicle
         if self._positions is None:
-            self._positions = [(vid, v.getPosition(vid)) for vid in v.getIDList()]
+            self._positions = PointGrid([(vid, v.getPosition(vid)) for vid in v.getIDList()])
         skip = set(exclude)
         out = []
-        for vid, (x, y) in self._positions:
-            if vid in skip or math.hypot(x - around[0], y - around[1]) > radius:
+        positions = self._positions.positions
+        for k in self._positions.within(around, radius):
+            vid = positions[k][0]
+            if vid in skip:
                 continue
             st = self._states.get(vid)
             if st is None:
-                if lanes is not None and v.getLaneID(vid) not in lanes:
-                    continue
                 st = self._states[vid] = self.state(vid)
-            if lanes is None or st.lane in lanes:
-                out.append(st)
+            out.append(st)
         return out
 
     def lane_users(self, around: tuple[float, float], radius: float, lanes: Iterable[str],
