@@ -23,6 +23,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+import shapely
 from commonroad.common.file_writer import CommonRoadFileWriter, OverwriteExistingFile
 from commonroad.common.solution import (
     CommonRoadSolutionWriter,
@@ -134,17 +135,25 @@ def _unwrap_interp(t: np.ndarray, tq: np.ndarray, yaw: np.ndarray) -> np.ndarray
     return np.interp(tq, t, np.unwrap(yaw))
 
 
+def _is_obstacle(rows, boxes) -> bool:
+    """True for the obstacle's own vehicle: its centre always inside one obstacle box (the
+    candidates document's obstacles carry no SUMO id)."""
+    x, y = rows.x.to_numpy(), rows.y.to_numpy()
+    return any(bool(shapely.contains_xy(b, x, y).all()) for b in boxes)
+
+
 def _dynamic(ids, scene: RequestScene, n_steps: int) -> tuple[list[DynamicObstacle], dict]:
     """The recorded road users (fcd every 0.5 s) interpolated to :data:`DT`."""
     out, names = [], {}
     if scene.traffic is None or not len(scene.traffic):
         return out, names
     static_ids = {o.get("id") for o in scene.doc["obstacles"]}
+    boxes = [Polygon(o["polygon"]) for o in scene.doc["obstacles"]]
     for vehicle, rows in scene.traffic.groupby("vehicle", sort=True):
         rows = rows.sort_values("time")
         t = rows.time.to_numpy() - scene.time
         k0, k1 = math.ceil(t[0] / DT - 1e-9), min(math.floor(t[-1] / DT + 1e-9), n_steps)
-        if vehicle in static_ids or k1 - k0 < 1:
+        if vehicle in static_ids or k1 - k0 < 1 or _is_obstacle(rows, boxes):
             continue
         tq = np.arange(k0, k1 + 1) * DT
         x, y = np.interp(tq, t, rows.x), np.interp(tq, t, rows.y)
