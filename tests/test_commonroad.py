@@ -28,8 +28,6 @@ from tests.conftest import ROOT, shared_network  # noqa: E402
 
 URBAN = ROOT / "networks" / "urban_street"
 PROFILE = ROOT / "odd_profiles" / "urban.toml"
-AREA = {"sidewalk", "parking", "bus_lane", "bus_stop", "bike_lane", "shoulder", "off_road",
-        "restricted_road"}  # fmt: skip
 
 
 def read_back(folder, caplog):
@@ -56,19 +54,10 @@ def trajectory(solution):
 
 def verdicts_agree(scenario, meta, solutions):
     """Per candidate: static collision ⇔ no clearance; leaves the nominal road ⇔ uses an O+
-    area; stays in the lanelets its own modifications open."""
-    length, width = meta["vehicle"]["length"], meta["vehicle"]["width"]
-    seen = set()
-    for c in meta["candidates"]:
-        traj = trajectory(solutions[c["rank"]])
-        params = {m["parameter"] for m in c["odd_modifications"]}
-        seen |= params
-        clear = c["min_clearance_m"]
-        hits = check.collides(scenario, traj, length, width, dynamic=False)
-        assert hits == (clear is not None and clear <= 0.0), c["rank"]
-        assert check.leaves_road(scenario, traj, length, width) == bool(params & AREA), c["rank"]
-        assert not check.leaves_road(scenario, traj, length, width, params), c["rank"]
-    return seen
+    area; stays in the lanelets its own modifications open (``check.disagreements``)."""
+    trajs = {c["rank"]: trajectory(solutions[c["rank"]]) for c in meta["candidates"]}
+    assert check.disagreements(scenario, meta, trajs) == []
+    return {m["parameter"] for c in meta["candidates"] for m in c["odd_modifications"]}
 
 
 def test_plan_scene_exports_reads_back_and_imports(tmp_path, caplog):

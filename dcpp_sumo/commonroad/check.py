@@ -61,3 +61,30 @@ def leaves_road(
     road.add_objects(allowed_network(scenario.lanelet_network, parameters))
     _, boundary = create_road_boundary_obstacle(road, method="triangulation")
     return bool(boundary.collide(_vehicle(trajectory, length, width)))
+
+
+AREA_PARAMETERS = frozenset(PARAMETER_TYPES)
+"""The O+ parameters that open lanelets outside the nominal road (``oncoming_lane`` opens
+none: the oncoming lane is a nominal lanelet)."""
+
+
+def disagreements(scenario: Scenario, meta: dict, solutions: dict) -> list[str]:
+    """Where the checker's verdicts on an exported scene's candidates differ from our figures
+    (empty: they agree). Per candidate (``solutions``: rank → its solution's trajectory):
+    a static collision ⇔ ``min_clearance_m`` ≤ 0; it leaves the nominal road ⇔ its ODD
+    modifications use an O+ area; it stays in the lanelets its own modifications open."""
+    length, width = meta["vehicle"]["length"], meta["vehicle"]["width"]
+    out = []
+    for c in meta["candidates"]:
+        traj = solutions[c["rank"]]
+        params = {m["parameter"] for m in c["odd_modifications"]}
+        clear = c["min_clearance_m"]
+        if collides(scenario, traj, length, width, dynamic=False) != (
+            clear is not None and clear <= 0.0
+        ):
+            out.append(f"candidate {c['rank']}: collision vs clearance {clear}")
+        if leaves_road(scenario, traj, length, width) != bool(params & AREA_PARAMETERS):
+            out.append(f"candidate {c['rank']}: nominal road vs {sorted(params)}")
+        if leaves_road(scenario, traj, length, width, params):
+            out.append(f"candidate {c['rank']}: leaves the lanelets {sorted(params)} open")
+    return out
