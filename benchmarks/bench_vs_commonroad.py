@@ -17,7 +17,10 @@ heading the other way. The reactive planner's timed trajectory is also checked a
 dynamic obstacles (``dynamic_contacts``). One JSON line per planner and net.
 
     python benchmarks/bench_vs_commonroad.py [--scenes 5] [--traffic SWEEP_DIR] [--networks DIR]
-        [--start-speed M/S]
+        [--start-speed M/S] [--time-limit S]
+
+A last line reports the drivability checker's verdicts on every candidate of every exported
+scene against our own clearance and ODD-modification figures (``disagreements``: 0 expected).
 """
 
 from __future__ import annotations
@@ -137,7 +140,7 @@ def ours(scene_xml: Path, scenario, problem) -> dict:
     return {"ms": ms, "valid": valid, "why": [] if valid else problems[0]}
 
 
-def reactive_run(scenario, problem, start_speed: float | None) -> dict:
+def reactive_run(scenario, problem, start_speed: float | None, time_limit: float) -> dict:
     import copy
 
     from dcpp_sumo.commonroad import reactive
@@ -145,7 +148,7 @@ def reactive_run(scenario, problem, start_speed: float | None) -> dict:
     if start_speed is not None:
         problem = copy.deepcopy(problem)
         problem.initial_state.velocity = start_speed
-    r = reactive.drive(scenario, problem, *VEHICLE)
+    r = reactive.drive(scenario, problem, *VEHICLE, time_limit=time_limit)
     if not r.reached:
         return {"ms": r.wall_s * 1000, "valid": False, "why": [r.failure or "goal not reached"]}
     path = [[x, y, yaw, 1 if v >= 0 else -1] for _, x, y, yaw, v in r.poses]
@@ -154,6 +157,31 @@ def reactive_run(scenario, problem, start_speed: float | None) -> dict:
     if contacts:
         why.append("dynamic obstacle contact")
     return {"ms": r.wall_s * 1000, "valid": not why, "why": why}
+
+
+def agreement(folders: list[Path]) -> dict:
+    """The drivability checker's verdicts against our clearance and ODD-modification figures,
+    for every candidate of every exported scene (``check.disagreements``)."""
+    from commonroad.common.file_reader import CommonRoadFileReader
+    from commonroad.common.solution import CommonRoadSolutionReader
+
+    from dcpp_sumo.commonroad import check as cr_check
+
+    candidates, wrong = 0, []
+    for folder in folders:
+        scenario, _ = CommonRoadFileReader(str(folder / "scenario.xml")).open()
+        meta = json.loads((folder / "meta.json").read_text())
+        trajs = {
+            c["rank"]: CommonRoadSolutionReader.open(str(folder / c["solution"]))
+            .planning_problem_solutions[0]
+            .trajectory
+            for c in meta["candidates"]
+        }
+        candidates += len(trajs)
+        wrong += [f"{folder.name} {w}" for w in cr_check.disagreements(scenario, meta, trajs)]
+    return {"bench": "vs_commonroad", "check": "drivability checker vs our figures",
+            "scenes": len(folders), "candidates": candidates,
+            "disagreements": len(wrong), "first": wrong[:3]}  # fmt: skip
 
 
 def _p(values, q):
@@ -220,6 +248,13 @@ def main(argv=None) -> int:
     ap.add_argument("--scenes", type=int, default=5, help="street lanes per net, two gaps each")
     ap.add_argument("--traffic", type=Path, help="a run or sweep folder with dcpp requests")
     ap.add_argument(
+        "--time-limit",
+        type=float,
+        default=120.0,
+        metavar="S",
+        help="wall seconds the reactive planner gets per scene (default 120)",
+    )
+    ap.add_argument(
         "--start-speed",
         type=float,
         metavar="M/S",
@@ -230,7 +265,10 @@ def main(argv=None) -> int:
 
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
-        todo = [("static", *s) for s in static_scenes(args.networks, args.scenes, Path(tmp) / "s")]
+        todo = []
+        if args.scenes > 0:
+            found = static_scenes(args.networks, args.scenes, Path(tmp) / "s")
+            todo += [("static", *s) for s in found]
         if args.traffic:
             todo += [("traffic", *s) for s in traffic_scenes(args.traffic, Path(tmp) / "t")]
         for kind, net, xml in todo:
@@ -238,15 +276,17 @@ def main(argv=None) -> int:
             problem = next(iter(problems.planning_problem_dict.values()))
             results = {
                 "dcpp": ours(xml, scenario, problem),
-                "reactive": reactive_run(scenario, problem, args.start_speed),
+                "reactive": reactive_run(scenario, problem, args.start_speed, args.time_limit),
             }
             for planner, row in results.items():
                 rows.append(row | {"planner": planner, "net": net, "kind": kind})
                 state = "ok" if row["valid"] else f"FAIL {row['why']}"
                 print(f"{planner} {xml.parent.name}: {row['ms']:.0f} ms {state}", file=sys.stderr,
                       flush=True)  # fmt: skip
+        checked = agreement([xml.parent for _, _, xml in todo])
     for line in summarise(rows):
         print(json.dumps(line), flush=True)
+    print(json.dumps(checked), flush=True)
     return 0
 
 
