@@ -132,7 +132,8 @@ def ours(scene_xml: Path, scenario, problem) -> dict:
         )  # fmt: skip
     except DcppError as exc:
         return {"ms": (time.perf_counter() - t0) * 1000, "valid": False,
-                "why": ["zero candidates" if "Zero" in str(exc) else "error"]}  # fmt: skip
+                "why": ["zero candidates" if "Zero" in str(exc) else
+                        f"error ({str(exc).rsplit(': ', 1)[-1]})"]}  # fmt: skip
     ms = (time.perf_counter() - t0) * 1000
     doc = candidates.to_json(found)
     problems = [check(scenario, problem, c["path"]) for c in doc["candidates"]]

@@ -89,6 +89,13 @@ def test_plan_scene_exports_reads_back_and_imports(tmp_path, caplog):
     assert two_way  # the oncoming lane is adjacent, opposite direction
     assert len(scenario.static_obstacles) == 1 and not scenario.dynamic_obstacles
     assert {"parking"} <= verdicts_agree(scenario, meta, solutions)
+    wrong = json.loads(json.dumps(meta))  # figures the checker contradicts are reported
+    (area,) = [c for c in wrong["candidates"] if "parking" in str(c["odd_modifications"])][:1]
+    area["min_clearance_m"], area["odd_modifications"] = 0.0, []
+    trajs = {c["rank"]: trajectory(solutions[c["rank"]]) for c in meta["candidates"]}
+    found = check.disagreements(scenario, wrong, trajs)
+    assert f"candidate {area['rank']}: collision vs clearance 0.0" in found
+    assert f"candidate {area['rank']}: nominal road vs []" in found
     problem = problems.planning_problem_dict[1]
     start = json.loads(cands.read_text())["candidates"][0]["path"][0]
     assert problem.initial_state.position.tolist() == pytest.approx(start[:2], abs=1e-3)
