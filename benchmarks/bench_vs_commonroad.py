@@ -17,7 +17,7 @@ heading the other way. The reactive planner's timed trajectory is also checked a
 dynamic obstacles (``dynamic_contacts``). One JSON line per planner and net.
 
     python benchmarks/bench_vs_commonroad.py [--scenes 5] [--traffic SWEEP_DIR] [--networks DIR]
-        [--start-speed M/S] [--time-limit S]
+        [--start-speed M/S] [--time-limit S] [--check-only]
 
 A last line reports the drivability checker's verdicts on every candidate of every exported
 scene against our own clearance and ODD-modification figures (``disagreements``: 0 expected).
@@ -30,6 +30,7 @@ import itertools
 import json
 import math
 import statistics
+import subprocess
 import sys
 import tempfile
 import time
@@ -160,29 +161,44 @@ def reactive_run(scenario, problem, start_speed: float | None, time_limit: float
     return {"ms": r.wall_s * 1000, "valid": not why, "why": why}
 
 
-def agreement(folders: list[Path]) -> dict:
-    """The drivability checker's verdicts against our clearance and ODD-modification figures,
-    for every candidate of every exported scene (``check.disagreements``)."""
+def scene_disagreements(folder: Path) -> tuple[int, list[str]]:
+    """The candidates of one exported scene and where the checker contradicts our figures."""
     from commonroad.common.file_reader import CommonRoadFileReader
     from commonroad.common.solution import CommonRoadSolutionReader
 
     from dcpp_sumo.commonroad import check as cr_check
 
-    candidates, wrong = 0, []
+    scenario, _ = CommonRoadFileReader(str(folder / "scenario.xml")).open()
+    meta = json.loads((folder / "meta.json").read_text())
+    trajs = {
+        c["rank"]: CommonRoadSolutionReader.open(str(folder / c["solution"]))
+        .planning_problem_solutions[0]
+        .trajectory
+        for c in meta["candidates"]
+    }
+    return len(trajs), cr_check.disagreements(scenario, meta, trajs)
+
+
+def agreement(folders: list[Path]) -> dict:
+    """The drivability checker's verdicts against our clearance and ODD-modification figures,
+    for every candidate of every exported scene (``check.disagreements``), each scene in a
+    process of its own: the checker's triangulation (the ``triangle`` library) can crash the
+    process on some lanelet networks, which is then counted, not fatal."""
+    candidates, wrong, crashed = 0, [], []
     for folder in folders:
-        scenario, _ = CommonRoadFileReader(str(folder / "scenario.xml")).open()
-        meta = json.loads((folder / "meta.json").read_text())
-        trajs = {
-            c["rank"]: CommonRoadSolutionReader.open(str(folder / c["solution"]))
-            .planning_problem_solutions[0]
-            .trajectory
-            for c in meta["candidates"]
-        }
-        candidates += len(trajs)
-        wrong += [f"{folder.name} {w}" for w in cr_check.disagreements(scenario, meta, trajs)]
+        run = subprocess.run([sys.executable, __file__, "--check-one", str(folder)],
+                             capture_output=True, text=True)  # fmt: skip
+        lines = [ln for ln in run.stdout.splitlines() if ln.startswith("{")]
+        if run.returncode != 0 or not lines:
+            crashed.append(f"{folder.name} (exit {run.returncode})")
+            continue
+        one = json.loads(lines[-1])
+        candidates += one["candidates"]
+        wrong += [f"{folder.name} {w}" for w in one["disagreements"]]
     return {"bench": "vs_commonroad", "check": "drivability checker vs our figures",
-            "scenes": len(folders), "candidates": candidates,
-            "disagreements": len(wrong), "first": wrong[:3]}  # fmt: skip
+            "scenes": len(folders) - len(crashed), "candidates": candidates,
+            "disagreements": len(wrong), "first": wrong[:3],
+            "checker_crashed": crashed}  # fmt: skip
 
 
 def _p(values, q):
@@ -261,7 +277,13 @@ def main(argv=None) -> int:
         metavar="M/S",
         help="the reactive planner starts at this speed (default: the scene's)",
     )
+    ap.add_argument("--check-only", action="store_true", help="export and check; no planners")
+    ap.add_argument("--check-one", type=Path, help=argparse.SUPPRESS)  # agreement's child
     args = ap.parse_args(argv)
+    if args.check_one:
+        count, wrong = scene_disagreements(args.check_one)
+        print(json.dumps({"candidates": count, "disagreements": wrong}), flush=True)
+        return 0
     from commonroad.common.file_reader import CommonRoadFileReader
 
     rows = []
@@ -272,7 +294,7 @@ def main(argv=None) -> int:
             todo += [("static", *s) for s in found]
         if args.traffic:
             todo += [("traffic", *s) for s in traffic_scenes(args.traffic, Path(tmp) / "t")]
-        for kind, net, xml in todo:
+        for kind, net, xml in [] if args.check_only else todo:
             scenario, problems = CommonRoadFileReader(str(xml)).open()
             problem = next(iter(problems.planning_problem_dict.values()))
             results = {
@@ -284,10 +306,9 @@ def main(argv=None) -> int:
                 state = "ok" if row["valid"] else f"FAIL {row['why']}"
                 print(f"{planner} {xml.parent.name}: {row['ms']:.0f} ms {state}", file=sys.stderr,
                       flush=True)  # fmt: skip
-        checked = agreement([xml.parent for _, _, xml in todo])
-    for line in summarise(rows):
-        print(json.dumps(line), flush=True)
-    print(json.dumps(checked), flush=True)
+        for line in summarise(rows):
+            print(json.dumps(line), flush=True)
+        print(json.dumps(agreement([xml.parent for _, _, xml in todo])), flush=True)
     return 0
 
 
