@@ -21,6 +21,7 @@ pytest.importorskip("commonroad_dc", reason="the commonroad extra is not install
 from commonroad.common.file_reader import CommonRoadFileReader  # noqa: E402
 from commonroad.common.solution import CommonRoadSolutionReader  # noqa: E402
 from commonroad.scenario.lanelet import LaneletType  # noqa: E402
+from shapely.geometry import Point  # noqa: E402
 
 from dcpp_sumo import cli  # noqa: E402
 from dcpp_sumo.commonroad import check  # noqa: E402
@@ -179,4 +180,14 @@ def test_a_city_run_exports_and_the_checker_agrees(city_run, tmp_path, caplog):
     assert driven == summary["ego"]["executions"]
     assert any(f.name.endswith("round-1") for f in folders)
     first = read_back(folders[0], caplog)[0]
-    assert first.dynamic_obstacles  # the traffic around the ego, recorded
+    meta = json.loads((folders[0] / "meta.json").read_text())
+    fcd = __import__("pandas").read_parquet(run / "fcd.parquet")
+    boxes = [o.occupancy_at_time(0).shape.shapely_object for o in first.static_obstacles]
+
+    def parked(rows):  # centre always inside an obstacle box: the obstacle's own vehicle
+        points = [Point(x, y) for x, y in zip(rows.x, rows.y, strict=True)]
+        return any(all(b.contains(q) for q in points) for b in boxes)
+
+    assert any(parked(rows) for _, rows in fcd.groupby("vehicle"))  # recorded, ...
+    for name in meta["dynamic_obstacles"].values():  # ... but no dynamic obstacle again
+        assert not parked(fcd[fcd.vehicle == name]), name
