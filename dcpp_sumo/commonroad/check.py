@@ -24,6 +24,11 @@ from commonroad_dc.collision.collision_detection.pycrcc_collision_dispatch impor
 
 from dcpp_sumo.commonroad.lanelets import NON_NOMINAL, PARAMETER_TYPES
 
+ROAD_BOUNDARY = "obb_rectangles"
+"""The drivability checker's road-boundary method (its default, the reactive planner's too):
+rectangles along the contour of the lanelets' union. Its Delaunay ``triangulation`` (the
+``triangle`` library) crashed the process on some exported networks."""
+
 
 def _vehicle(trajectory: Trajectory, length: float, width: float):
     return create_collision_object(TrajectoryPrediction(trajectory, Rectangle(length, width)))
@@ -59,7 +64,7 @@ def leaves_road(
     (the drivability checker's road-compliance test: collision with the road boundary)."""
     road = Scenario(scenario.dt)
     road.add_objects(allowed_network(scenario.lanelet_network, parameters))
-    _, boundary = create_road_boundary_obstacle(road, method="triangulation")
+    _, boundary = create_road_boundary_obstacle(road, method=ROAD_BOUNDARY)
     return bool(boundary.collide(_vehicle(trajectory, length, width)))
 
 
