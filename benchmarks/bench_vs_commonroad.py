@@ -17,7 +17,10 @@ heading the other way. The reactive planner's timed trajectory is also checked a
 dynamic obstacles (``dynamic_contacts``). One JSON line per planner and net.
 
     python benchmarks/bench_vs_commonroad.py [--scenes 5] [--traffic SWEEP_DIR] [--networks DIR]
-        [--start-speed M/S]
+        [--start-speed M/S] [--time-limit S] [--check-only]
+
+A last line reports the drivability checker's verdicts on every candidate of every exported
+scene against our own clearance and ODD-modification figures (``disagreements``: 0 expected).
 """
 
 from __future__ import annotations
@@ -27,6 +30,7 @@ import itertools
 import json
 import math
 import statistics
+import subprocess
 import sys
 import tempfile
 import time
@@ -129,7 +133,8 @@ def ours(scene_xml: Path, scenario, problem) -> dict:
         )  # fmt: skip
     except DcppError as exc:
         return {"ms": (time.perf_counter() - t0) * 1000, "valid": False,
-                "why": ["zero candidates" if "Zero" in str(exc) else "error"]}  # fmt: skip
+                "why": ["zero candidates" if "Zero" in str(exc) else
+                        f"error ({str(exc).rsplit(': ', 1)[-1]})"]}  # fmt: skip
     ms = (time.perf_counter() - t0) * 1000
     doc = candidates.to_json(found)
     problems = [check(scenario, problem, c["path"]) for c in doc["candidates"]]
@@ -137,7 +142,7 @@ def ours(scene_xml: Path, scenario, problem) -> dict:
     return {"ms": ms, "valid": valid, "why": [] if valid else problems[0]}
 
 
-def reactive_run(scenario, problem, start_speed: float | None) -> dict:
+def reactive_run(scenario, problem, start_speed: float | None, time_limit: float) -> dict:
     import copy
 
     from dcpp_sumo.commonroad import reactive
@@ -145,7 +150,7 @@ def reactive_run(scenario, problem, start_speed: float | None) -> dict:
     if start_speed is not None:
         problem = copy.deepcopy(problem)
         problem.initial_state.velocity = start_speed
-    r = reactive.drive(scenario, problem, *VEHICLE)
+    r = reactive.drive(scenario, problem, *VEHICLE, time_limit=time_limit)
     if not r.reached:
         return {"ms": r.wall_s * 1000, "valid": False, "why": [r.failure or "goal not reached"]}
     path = [[x, y, yaw, 1 if v >= 0 else -1] for _, x, y, yaw, v in r.poses]
@@ -154,6 +159,46 @@ def reactive_run(scenario, problem, start_speed: float | None) -> dict:
     if contacts:
         why.append("dynamic obstacle contact")
     return {"ms": r.wall_s * 1000, "valid": not why, "why": why}
+
+
+def scene_disagreements(folder: Path) -> tuple[int, list[str]]:
+    """The candidates of one exported scene and where the checker contradicts our figures."""
+    from commonroad.common.file_reader import CommonRoadFileReader
+    from commonroad.common.solution import CommonRoadSolutionReader
+
+    from dcpp_sumo.commonroad import check as cr_check
+
+    scenario, _ = CommonRoadFileReader(str(folder / "scenario.xml")).open()
+    meta = json.loads((folder / "meta.json").read_text())
+    trajs = {
+        c["rank"]: CommonRoadSolutionReader.open(str(folder / c["solution"]))
+        .planning_problem_solutions[0]
+        .trajectory
+        for c in meta["candidates"]
+    }
+    return len(trajs), cr_check.disagreements(scenario, meta, trajs)
+
+
+def agreement(folders: list[Path]) -> dict:
+    """The drivability checker's verdicts against our clearance and ODD-modification figures,
+    for every candidate of every exported scene (``check.disagreements``), each scene in a
+    process of its own: the checker's triangulation (the ``triangle`` library) can crash the
+    process on some lanelet networks, which is then counted, not fatal."""
+    candidates, wrong, crashed = 0, [], []
+    for folder in folders:
+        run = subprocess.run([sys.executable, __file__, "--check-one", str(folder)],
+                             capture_output=True, text=True)  # fmt: skip
+        lines = [ln for ln in run.stdout.splitlines() if ln.startswith("{")]
+        if run.returncode != 0 or not lines:
+            crashed.append(f"{folder.name} (exit {run.returncode})")
+            continue
+        one = json.loads(lines[-1])
+        candidates += one["candidates"]
+        wrong += [f"{folder.name} {w}" for w in one["disagreements"]]
+    return {"bench": "vs_commonroad", "check": "drivability checker vs our figures",
+            "scenes": len(folders) - len(crashed), "candidates": candidates,
+            "disagreements": len(wrong), "first": wrong[:3],
+            "checker_crashed": crashed}  # fmt: skip
 
 
 def _p(values, q):
@@ -220,33 +265,50 @@ def main(argv=None) -> int:
     ap.add_argument("--scenes", type=int, default=5, help="street lanes per net, two gaps each")
     ap.add_argument("--traffic", type=Path, help="a run or sweep folder with dcpp requests")
     ap.add_argument(
+        "--time-limit",
+        type=float,
+        default=120.0,
+        metavar="S",
+        help="wall seconds the reactive planner gets per scene (default 120)",
+    )
+    ap.add_argument(
         "--start-speed",
         type=float,
         metavar="M/S",
         help="the reactive planner starts at this speed (default: the scene's)",
     )
+    ap.add_argument("--check-only", action="store_true", help="export and check; no planners")
+    ap.add_argument("--check-one", type=Path, help=argparse.SUPPRESS)  # agreement's child
     args = ap.parse_args(argv)
+    if args.check_one:
+        count, wrong = scene_disagreements(args.check_one)
+        print(json.dumps({"candidates": count, "disagreements": wrong}), flush=True)
+        return 0
     from commonroad.common.file_reader import CommonRoadFileReader
 
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
-        todo = [("static", *s) for s in static_scenes(args.networks, args.scenes, Path(tmp) / "s")]
+        todo = []
+        if args.scenes > 0:
+            found = static_scenes(args.networks, args.scenes, Path(tmp) / "s")
+            todo += [("static", *s) for s in found]
         if args.traffic:
             todo += [("traffic", *s) for s in traffic_scenes(args.traffic, Path(tmp) / "t")]
-        for kind, net, xml in todo:
+        for kind, net, xml in [] if args.check_only else todo:
             scenario, problems = CommonRoadFileReader(str(xml)).open()
             problem = next(iter(problems.planning_problem_dict.values()))
             results = {
                 "dcpp": ours(xml, scenario, problem),
-                "reactive": reactive_run(scenario, problem, args.start_speed),
+                "reactive": reactive_run(scenario, problem, args.start_speed, args.time_limit),
             }
             for planner, row in results.items():
                 rows.append(row | {"planner": planner, "net": net, "kind": kind})
                 state = "ok" if row["valid"] else f"FAIL {row['why']}"
                 print(f"{planner} {xml.parent.name}: {row['ms']:.0f} ms {state}", file=sys.stderr,
                       flush=True)  # fmt: skip
-    for line in summarise(rows):
-        print(json.dumps(line), flush=True)
+        for line in summarise(rows):
+            print(json.dumps(line), flush=True)
+        print(json.dumps(agreement([xml.parent for _, _, xml in todo])), flush=True)
     return 0
 
 

@@ -21,6 +21,7 @@ pytest.importorskip("commonroad_dc", reason="the commonroad extra is not install
 from commonroad.common.file_reader import CommonRoadFileReader  # noqa: E402
 from commonroad.common.solution import CommonRoadSolutionReader  # noqa: E402
 from commonroad.scenario.lanelet import LaneletType  # noqa: E402
+from shapely.geometry import Point  # noqa: E402
 
 from dcpp_sumo import cli  # noqa: E402
 from dcpp_sumo.commonroad import check  # noqa: E402
@@ -28,8 +29,6 @@ from tests.conftest import ROOT, shared_network  # noqa: E402
 
 URBAN = ROOT / "networks" / "urban_street"
 PROFILE = ROOT / "odd_profiles" / "urban.toml"
-AREA = {"sidewalk", "parking", "bus_lane", "bus_stop", "bike_lane", "shoulder", "off_road",
-        "restricted_road"}  # fmt: skip
 
 
 def read_back(folder, caplog):
@@ -56,19 +55,10 @@ def trajectory(solution):
 
 def verdicts_agree(scenario, meta, solutions):
     """Per candidate: static collision ⇔ no clearance; leaves the nominal road ⇔ uses an O+
-    area; stays in the lanelets its own modifications open."""
-    length, width = meta["vehicle"]["length"], meta["vehicle"]["width"]
-    seen = set()
-    for c in meta["candidates"]:
-        traj = trajectory(solutions[c["rank"]])
-        params = {m["parameter"] for m in c["odd_modifications"]}
-        seen |= params
-        clear = c["min_clearance_m"]
-        hits = check.collides(scenario, traj, length, width, dynamic=False)
-        assert hits == (clear is not None and clear <= 0.0), c["rank"]
-        assert check.leaves_road(scenario, traj, length, width) == bool(params & AREA), c["rank"]
-        assert not check.leaves_road(scenario, traj, length, width, params), c["rank"]
-    return seen
+    area; stays in the lanelets its own modifications open (``check.disagreements``)."""
+    trajs = {c["rank"]: trajectory(solutions[c["rank"]]) for c in meta["candidates"]}
+    assert check.disagreements(scenario, meta, trajs) == []
+    return {m["parameter"] for c in meta["candidates"] for m in c["odd_modifications"]}
 
 
 def test_plan_scene_exports_reads_back_and_imports(tmp_path, caplog):
@@ -100,6 +90,13 @@ def test_plan_scene_exports_reads_back_and_imports(tmp_path, caplog):
     assert two_way  # the oncoming lane is adjacent, opposite direction
     assert len(scenario.static_obstacles) == 1 and not scenario.dynamic_obstacles
     assert {"parking"} <= verdicts_agree(scenario, meta, solutions)
+    wrong = json.loads(json.dumps(meta))  # figures the checker contradicts are reported
+    (area,) = [c for c in wrong["candidates"] if "parking" in str(c["odd_modifications"])][:1]
+    area["min_clearance_m"], area["odd_modifications"] = 0.0, []
+    trajs = {c["rank"]: trajectory(solutions[c["rank"]]) for c in meta["candidates"]}
+    found = check.disagreements(scenario, wrong, trajs)
+    assert f"candidate {area['rank']}: collision vs clearance 0.0" in found
+    assert f"candidate {area['rank']}: nominal road vs []" in found
     problem = problems.planning_problem_dict[1]
     start = json.loads(cands.read_text())["candidates"][0]["path"][0]
     assert problem.initial_state.position.tolist() == pytest.approx(start[:2], abs=1e-3)
@@ -183,4 +180,14 @@ def test_a_city_run_exports_and_the_checker_agrees(city_run, tmp_path, caplog):
     assert driven == summary["ego"]["executions"]
     assert any(f.name.endswith("round-1") for f in folders)
     first = read_back(folders[0], caplog)[0]
-    assert first.dynamic_obstacles  # the traffic around the ego, recorded
+    meta = json.loads((folders[0] / "meta.json").read_text())
+    fcd = __import__("pandas").read_parquet(run / "fcd.parquet")
+    boxes = [o.occupancy_at_time(0).shape.shapely_object for o in first.static_obstacles]
+
+    def parked(rows):  # centre always inside an obstacle box: the obstacle's own vehicle
+        points = [Point(x, y) for x, y in zip(rows.x, rows.y, strict=True)]
+        return any(all(b.contains(q) for q in points) for b in boxes)
+
+    assert any(parked(rows) for _, rows in fcd.groupby("vehicle"))  # recorded, ...
+    for name in meta["dynamic_obstacles"].values():  # ... but no dynamic obstacle again
+        assert not parked(fcd[fcd.vehicle == name]), name

@@ -24,6 +24,11 @@ from commonroad_dc.collision.collision_detection.pycrcc_collision_dispatch impor
 
 from dcpp_sumo.commonroad.lanelets import NON_NOMINAL, PARAMETER_TYPES
 
+ROAD_BOUNDARY = "obb_rectangles"
+"""The drivability checker's road-boundary method (its default, the reactive planner's too):
+rectangles along the contour of the lanelets' union. Its Delaunay ``triangulation`` (the
+``triangle`` library) crashed the process on some exported networks."""
+
 
 def _vehicle(trajectory: Trajectory, length: float, width: float):
     return create_collision_object(TrajectoryPrediction(trajectory, Rectangle(length, width)))
@@ -59,5 +64,32 @@ def leaves_road(
     (the drivability checker's road-compliance test: collision with the road boundary)."""
     road = Scenario(scenario.dt)
     road.add_objects(allowed_network(scenario.lanelet_network, parameters))
-    _, boundary = create_road_boundary_obstacle(road, method="triangulation")
+    _, boundary = create_road_boundary_obstacle(road, method=ROAD_BOUNDARY)
     return bool(boundary.collide(_vehicle(trajectory, length, width)))
+
+
+AREA_PARAMETERS = frozenset(PARAMETER_TYPES)
+"""The O+ parameters that open lanelets outside the nominal road (``oncoming_lane`` opens
+none: the oncoming lane is a nominal lanelet)."""
+
+
+def disagreements(scenario: Scenario, meta: dict, solutions: dict) -> list[str]:
+    """Where the checker's verdicts on an exported scene's candidates differ from our figures
+    (empty: they agree). Per candidate (``solutions``: rank → its solution's trajectory):
+    a static collision ⇔ ``min_clearance_m`` ≤ 0; it leaves the nominal road ⇔ its ODD
+    modifications use an O+ area; it stays in the lanelets its own modifications open."""
+    length, width = meta["vehicle"]["length"], meta["vehicle"]["width"]
+    out = []
+    for c in meta["candidates"]:
+        traj = solutions[c["rank"]]
+        params = {m["parameter"] for m in c["odd_modifications"]}
+        clear = c["min_clearance_m"]
+        if collides(scenario, traj, length, width, dynamic=False) != (
+            clear is not None and clear <= 0.0
+        ):
+            out.append(f"candidate {c['rank']}: collision vs clearance {clear}")
+        if leaves_road(scenario, traj, length, width) != bool(params & AREA_PARAMETERS):
+            out.append(f"candidate {c['rank']}: nominal road vs {sorted(params)}")
+        if leaves_road(scenario, traj, length, width, params):
+            out.append(f"candidate {c['rank']}: leaves the lanelets {sorted(params)} open")
+    return out
