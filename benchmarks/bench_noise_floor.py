@@ -13,13 +13,16 @@ comparisons; the same pairs in groups of ``--group`` seeds test the floor of a m
 replicates.
 
 Prints JSON lines (benchmarks/README.md): the false-alarm rate of the floor without the near
-vehicles' correlation, the correlation ρ that brings it to 5 %, the rate with the committed ρ
-(``exposure.NEAR_CORRELATION``) per run and over groups of ``--group`` replicates, and the
-same with each half of the seeds judged by the ρ fitted on the other half; each with its 95 %
-Clopper–Pearson interval, ``runs`` and ``cpu_s`` (the CPU of the run processes this call
-simulated: 0 when every run was there already). Runs are kept in ``--out`` (a second call
-reuses them); ``--save-diffs`` writes each pair's total difference for
-``bench_interval_coverage.py``.
+vehicles' correlation, of the floor calibrated from each run's own far vehicles (an edge
+random-effects model), the correlation ρ that brings it to 5 % on these comparisons, the rate
+with the committed ρ (``exposure.NEAR_CORRELATION``, fitted on the seeds
+``exposure.NEAR_CORRELATION_SEEDS``) per run and over groups of ``--group`` replicates, and
+the same with each half of the seeds judged by the ρ fitted on the other half; each with its
+95 % Clopper–Pearson interval, ``runs``, ``cpu_s`` (the CPU of the run processes this call
+simulated: 0 when every run was there already), the seeds and ``held_out`` (none of them a
+seed of the fit: ``--first-seed`` past them measures the committed ρ out of sample). Runs
+are kept in ``--out`` (a second call reuses them); ``--save-diffs`` writes each pair's total
+difference for ``bench_interval_coverage.py``.
 """
 
 from __future__ import annotations
@@ -48,14 +51,14 @@ SETTINGS = """
 """
 
 
-def write_sweeps(out: Path, seeds: int, edge: str) -> tuple[Path, Path]:
-    """The two sweep files (without and with the extra vehicle) in ``out``."""
+def write_sweeps(out: Path, seeds: range, edge: str) -> tuple[Path, Path]:
+    """The two sweep files (without and with the extra vehicle) of ``seeds`` in ``out``."""
     out.mkdir(parents=True, exist_ok=True)
     (out / "extra.rou.xml").write_text(
         f'<routes>\n    <vehicle id="noise_extra" depart="0.00">\n'
         f'        <route edges="{edge}"/>\n    </vehicle>\n</routes>\n'
     )
-    grid = f'\n[grid]\n"simulation.seed" = {list(range(1, seeds + 1))}\n'
+    grid = f'\n[grid]\n"simulation.seed" = {list(seeds)}\n'
     files = []
     for name, extra in (("plain", ""), ("extra", '"demand.route_files" = ["extra.rou.xml"]\n')):
         path = out / f"noise_{name}.toml"
@@ -90,9 +93,41 @@ def locations() -> list[list[dict]]:
     return out
 
 
+def edge_design_effect(far: np.ndarray, far_routes: list, near_routes: list) -> float:
+    """The design effect of the near sum that an edge random-effects model fitted to the far
+    vehicles alone predicts (a calibration from the run's own data): every edge adds one
+    random amount to each vehicle through it (variance τ), each vehicle its own (σ²); τ by
+    least squares on the products of far pairs' centred differences against the edges they
+    share, σ² from the rest of their variance. The predicted Var(near sum) = τ·Σₑ nₑ² + k·σ²
+    (nₑ near vehicles through edge e) over what k independent far draws give (at least 1)."""
+    from scipy import sparse
+
+    index: dict[str, int] = {}
+    cells = [[(j, index.setdefault(e, len(index))) for j, r in enumerate(rs) for e in r]
+             for rs in (far_routes, near_routes)]  # fmt: skip
+
+    def incidence(pairs: list, count: int) -> sparse.csr_matrix:
+        rows, cols = (list(c) for c in zip(*pairs, strict=True)) if pairs else ([], [])
+        return sparse.csr_matrix((np.ones(len(rows)), (rows, cols)), shape=(count, len(index)))
+
+    mf, mn = incidence(cells[0], len(far_routes)), incidence(cells[1], len(near_routes))
+    x = far - far.mean()
+    length = np.asarray(mf.sum(axis=1)).ravel()
+    per_edge = mf.T @ x
+    cross = float(per_edge @ per_edge - (x**2 * length).sum())  # Σ_{j≠l} shared_jl x_j x_l
+    shared = mf.T @ mf
+    squares = float(shared.multiply(shared).sum() - (length**2).sum())  # Σ_{j≠l} shared_jl²
+    tau = max(cross / squares, 0.0) if squares > 0 else 0.0
+    sigma2 = max(float((x**2).mean() - tau * length.mean()), 0.0)
+    n_e = np.asarray(mn.sum(axis=0)).ravel()
+    independent = len(near_routes) * float(x.var())
+    model = tau * float((n_e**2).sum()) + len(near_routes) * sigma2
+    return max(model / independent, 1.0) if independent > 0 else 1.0
+
+
 def comparisons(plain: dict[int, Path], extra: dict[int, Path], edge: str) -> list[tuple]:
     """Per seed and location: (seed, location, near sum, near count, the raw noise draws:
-    unscaled sums of as many far vehicles)."""
+    unscaled sums of as many far vehicles, and the edge model's design effect)."""
     net = str(ROOT / "networks" / "grid_town" / "net.net.xml")
     places = []
     for obstacles in locations():
@@ -114,7 +149,10 @@ def comparisons(plain: dict[int, Path], extra: dict[int, Path], edge: str) -> li
             far = deltas[~mask].to_numpy(dtype=float)
             k = int(mask.sum())
             draws = exposure.noise_draws(far, k, f"{seed}/{i}", correlation=0.0)
-            rows.append((seed, i, float(deltas[mask].sum()), k, draws))
+            ids = deltas.index.astype(str)
+            design = edge_design_effect(far, [routes.edges(v) for v in ids[~mask]],
+                                        [routes.edges(v) for v in ids[mask]])  # fmt: skip
+            rows.append((seed, i, float(deltas[mask].sum()), k, draws, design))
     return rows
 
 
@@ -139,20 +177,22 @@ def save_diffs(plain: dict[int, Path], extra: dict[int, Path], path: Path) -> No
 def alarms(rows: list[tuple], rho: float) -> np.ndarray:
     """Per comparison: |near sum| above the floor of draws scaled for correlation ``rho``."""
     return np.array([abs(s) > exposure.noise_floor(d * np.sqrt(1 + (k - 1) * rho))
-                     for _, _, s, k, d in rows])  # fmt: skip
+                     for _, _, s, k, d, _ in rows])  # fmt: skip
 
 
-def pooled_alarms(rows: list[tuple], rho: float, group: int) -> np.ndarray:
+def pooled_alarms(rows: list[tuple], rho: float, group: int) -> tuple[np.ndarray, list]:
     """Per location and group of ``group`` seeds: the mean near sum above the floor of the
-    mean of the scaled draws (the report's floor over replicates)."""
-    out = []
+    mean of the scaled draws (the report's floor over replicates); and each group's first
+    seed."""
+    out, firsts = [], []
     for i in sorted({r[1] for r in rows}):
         mine = sorted((r for r in rows if r[1] == i), key=lambda r: r[0])
         for start in range(0, len(mine) - group + 1, group):
             g = mine[start : start + group]
-            draws = np.mean([d * np.sqrt(1 + (k - 1) * rho) for _, _, _, k, d in g], axis=0)
+            draws = np.mean([d * np.sqrt(1 + (k - 1) * rho) for _, _, _, k, d, _ in g], axis=0)
             out.append(abs(np.mean([r[2] for r in g])) > exposure.noise_floor(draws))
-    return np.array(out)
+            firsts.append(g[0][0])
+    return np.array(out), firsts
 
 
 def fit(rows: list[tuple]) -> float:
@@ -163,70 +203,122 @@ def fit(rows: list[tuple]) -> float:
     return 1.0
 
 
-def rate_line(name: str, flags: np.ndarray, **extra) -> dict:
+def seed_interval(flags: np.ndarray, seeds: list) -> list[float]:
+    """A 95 % percentile interval of the rate over 2,000 resamples of whole seeds (the
+    comparisons of one seed share its two runs, so they are not independent)."""
+    ids = sorted(set(seeds))
+    per = {i: flags[[j for j, s in enumerate(seeds) if s == i]] for i in ids}
+    hits, counts = np.array([per[i].sum() for i in ids]), np.array([len(per[i]) for i in ids])
+    pick = np.random.default_rng(0).integers(0, len(ids), size=(2000, len(ids)))
+    rates = hits[pick].sum(axis=1) / counts[pick].sum(axis=1)
+    return [round(float(q), 4) for q in np.percentile(rates, [2.5, 97.5])]
+
+
+def rate_line(name: str, flags: np.ndarray, clusters: list, **extra) -> dict:
+    """The false-alarm rate with its Clopper–Pearson interval (comparisons independent) and
+    the interval over resampled seeds."""
     k, m = int(flags.sum()), len(flags)
     lo = sps.beta.ppf(0.025, k, m - k + 1) if k > 0 else 0.0
     hi = sps.beta.ppf(0.975, k + 1, m - k) if k < m else 1.0
     return {"bench": name, "comparisons": m, "alarms": k, "rate": round(k / m, 4),
-            "rate_ci95": [round(float(lo), 4), round(float(hi), 4)], "nominal": 0.05,
+            "rate_ci95": [round(float(lo), 4), round(float(hi), 4)],
+            "rate_ci95_seeds": seed_interval(flags, clusters), "nominal": 0.05,
             **extra}  # fmt: skip
+
+
+def edge_model_alarms(rows: list[tuple]) -> np.ndarray:
+    """Per comparison: |near sum| above the floor of the draws scaled by the edge model's
+    design effect (about their mean: k × the far mean)."""
+    out = []
+    for _, _, s, _, d, design in rows:
+        centre = d.mean()
+        out.append(abs(s) > exposure.noise_floor(centre + (d - centre) * np.sqrt(design)))
+    return np.array(out)
 
 
 def report(rows: list[tuple], group: int, common: dict) -> None:
     """The JSON lines: the floor without the correlation, the fitted ρ, and the false-alarm
     rate of the committed ρ (per run and pooled), and cross-validated: each half of the seeds
-    judged with the ρ fitted on the other half."""
-    print(json.dumps(rate_line("noise_floor_null_uncorrected", alarms(rows, 0.0), rho=0.0,
+    judged with the ρ fitted on the other half; the floor of the edge model."""
+    seeds = [r[0] for r in rows]
+    print(json.dumps(rate_line("noise_floor_null_uncorrected", alarms(rows, 0.0), seeds,
+                               rho=0.0, **common)))  # fmt: skip
+    designs = [r[5] for r in rows]
+    print(json.dumps(rate_line("noise_floor_null_edge_model", edge_model_alarms(rows), seeds,
+                               design_effect_median=round(float(np.median(designs)), 2),
                                **common)))  # fmt: skip
     rho = exposure.NEAR_CORRELATION
     print(json.dumps({"bench": "noise_floor_fit", "rho": fit(rows), "committed_rho": rho,
                       "near_vehicles_median": float(np.median([r[3] for r in rows])),
                       **common}))  # fmt: skip
     ps = np.array([statistics.noise_p(s, d * np.sqrt(1 + (k - 1) * rho))
-                   for _, _, s, k, d in rows])  # fmt: skip
+                   for _, _, s, k, d, _ in rows])  # fmt: skip
     small_p = round(float((ps <= 0.05).mean()), 4)
-    line = rate_line("noise_floor_null", alarms(rows, rho), rho=rho, p_below_005=small_p, **common)
+    line = rate_line("noise_floor_null", alarms(rows, rho), seeds, rho=rho, p_below_005=small_p,
+                     **common)  # fmt: skip
     print(json.dumps(line))
-    print(json.dumps(rate_line("noise_floor_null_pooled", pooled_alarms(rows, rho, group),
+    print(json.dumps(rate_line("noise_floor_null_pooled", *pooled_alarms(rows, rho, group),
                                rho=rho, group=group, **common)))  # fmt: skip
-    seeds = sorted({r[0] for r in rows})
-    halves = [set(seeds[0::2]), set(seeds[1::2])]
+    ordered = sorted(set(seeds))
+    halves = [set(ordered[0::2]), set(ordered[1::2])]
     held, held_pooled, fitted = [], [], []
     for judged, other in (halves, halves[::-1]):
         rho_other = fit([r for r in rows if r[0] in other])
         fitted.append(rho_other)
         mine = [r for r in rows if r[0] in judged]
-        held.append(alarms(mine, rho_other))
+        held.append((alarms(mine, rho_other), [r[0] for r in mine]))
         held_pooled.append(pooled_alarms(mine, rho_other, group))
-    print(json.dumps(rate_line("noise_floor_null_crossvalidated", np.concatenate(held),
-                               rho_halves=fitted, **common)))  # fmt: skip
-    print(json.dumps(rate_line("noise_floor_null_pooled_crossvalidated",
-                               np.concatenate(held_pooled), rho_halves=fitted, group=group,
-                               **common)))  # fmt: skip
+    for name, parts, more in (("noise_floor_null_crossvalidated", held, {}),
+                              ("noise_floor_null_pooled_crossvalidated", held_pooled,
+                               {"group": group})):  # fmt: skip
+        flags, firsts = np.concatenate([f for f, _ in parts]), [s for _, g in parts for s in g]
+        print(json.dumps(rate_line(name, flags, firsts, rho_halves=fitted, **more, **common)))
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, default=24)
+    parser.add_argument("--first-seed", type=int, default=1)
     parser.add_argument("--group", type=int, default=4, help="replicates per pooled test")
     parser.add_argument("--workers", type=int, default=1)
     parser.add_argument("--extra-edge", default="A0A1")
     parser.add_argument("--out", type=Path, default=None, help="the runs' folder (kept)")
+    parser.add_argument("--fit-on", nargs=4, action="append", default=[],
+                        metavar=("DIR", "FIRST_SEED", "SEEDS", "EDGE"),
+                        help="fit ρ on these runs too (simulated if missing)")  # fmt: skip
     parser.add_argument("--save-diffs", type=Path, default=None,
                         help="write each pair's time-loss difference to this CSV")  # fmt: skip
     args = parser.parse_args(argv)
     out = args.out or Path(tempfile.mkdtemp(prefix="noise_floor_"))
-    plain_file, extra_file = write_sweeps(out, args.seeds, args.extra_edge)
-    plain = simulate(plain_file, out / "plain", args.workers)
-    extra = simulate(extra_file, out / "extra", args.workers)
-    used = resource.getrusage(resource.RUSAGE_CHILDREN)
-    rows = comparisons(plain, extra, args.extra_edge)
+    seeds = range(args.first_seed, args.first_seed + args.seeds)
+    plain, extra, rows = pairs(out, seeds, args.extra_edge, args.workers)
     if args.save_diffs:
         save_diffs(plain, extra, args.save_diffs)
+    if args.fit_on:
+        fit_rows, fit_seeds = [], []
+        for folder, first, count, edge in args.fit_on:
+            more = range(int(first), int(first) + int(count))
+            fit_rows += pairs(Path(folder), more, edge, args.workers)[2]
+            fit_seeds.append([more[0], more[-1], edge])
+        print(json.dumps({"bench": "noise_floor_fit_on", "rho": fit(fit_rows),
+                          "comparisons": len(fit_rows), "seeds": fit_seeds}))  # fmt: skip
+    used = resource.getrusage(resource.RUSAGE_CHILDREN)
+    fitted_on = {s for a, b in exposure.NEAR_CORRELATION_SEEDS for s in range(a, b + 1)}
     common = {"runs": len(plain) + len(extra), "cpu_s": round(used.ru_utime + used.ru_stime, 1),
-              "locations": len({r[1] for r in rows})}  # fmt: skip
+              "locations": len({r[1] for r in rows}), "seeds": [seeds[0], seeds[-1]],
+              "extra_edge": args.extra_edge,
+              "held_out": not set(seeds) & fitted_on}  # fmt: skip
     report(rows, args.group, common)
     return 0
+
+
+def pairs(out: Path, seeds: range, edge: str, workers: int) -> tuple[dict, dict, list]:
+    """The runs without and with the extra vehicle on ``edge`` of ``seeds`` in ``out``
+    (simulated where missing) and their comparisons."""
+    plain_file, extra_file = write_sweeps(out, seeds, edge)
+    plain = simulate(plain_file, out / "plain", workers)
+    extra = simulate(extra_file, out / "extra", workers)
+    return plain, extra, comparisons(plain, extra, edge)
 
 
 if __name__ == "__main__":

@@ -11,9 +11,12 @@ The **noise floor** of a run is what as many vehicles as there are near ones, dr
 from the far ones, gain or lose together: the 95th percentile of the absolute sum of their
 differences over :data:`NOISE_DRAWS` draws (with replacement, seeded by the run id), each sum
 scaled by √(1 + (k − 1)·ρ) for k near vehicles. Near vehicles share streets, so their
-differences are correlated; independent far ones are not: ρ (:data:`NEAR_CORRELATION`) is the
-correlation ``benchmarks/bench_noise_floor.py`` measured, the one that makes "above the noise"
-appear in 5 % of comparisons of runs that differ by chance alone (without it: 15 %). A near
+differences are correlated; independent far ones are not: ρ (:data:`NEAR_CORRELATION`) was
+fitted by ``benchmarks/bench_noise_floor.py`` on null comparisons of grid_town (runs that
+differ by chance alone) and its false-alarm rate measured on other seeds, held out from the
+fit (:data:`FALSE_ALARMS`; docs/statistics.md). It is a property of that net and demand: a
+floor derived from a run's far vehicles alone did not reach 5 % there (the far vehicles of a
+small grid are its quieter periphery), so on other nets the level is not measured. A near
 vehicles' difference within the floor is not told apart from chance.
 """
 
@@ -41,13 +44,19 @@ NOISE_DRAWS = 1000
 """Random draws of far vehicles for a noise floor."""
 NOISE_QUANTILE = 95.0
 """The noise floor is this percentile of the drawn sums' absolute values."""
-NEAR_CORRELATION = 0.013
-"""ρ: the correlation of near vehicles' differences the draws are scaled for: fitted by
-``benchmarks/bench_noise_floor.py`` to 240 null comparisons on grid_town (docs/statistics.md:
-it brings the false alarms from 15 % to 5 %; 228 near vehicles: a scale of about 2)."""
-FALSE_ALARMS = (11, 240)
-"""What ``benchmarks/bench_noise_floor.py`` measured with :data:`NEAR_CORRELATION`: null
-comparisons above the noise, of all (per run)."""
+NEAR_CORRELATION = 0.010
+"""ρ: the correlation of near vehicles' differences the draws are scaled for: the smallest ρ
+(step 0.001) that ``benchmarks/bench_noise_floor.py`` found to bring the false alarms to at
+most 5 % on the null comparisons of :data:`NEAR_CORRELATION_SEEDS` on grid_town (540; 229
+near vehicles in the median: a scale of about 1.8). A constant fitted to that benchmark, not
+derived from the run: docs/statistics.md."""
+NEAR_CORRELATION_SEEDS = ((1, 24), (101, 130))
+"""The seeds (first, last of each range) of the null comparisons :data:`NEAR_CORRELATION` was
+fitted on; ``benchmarks/bench_noise_floor.py`` marks comparisons of other seeds ``held_out``."""
+FALSE_ALARMS = (14, 240)
+"""What ``benchmarks/bench_noise_floor.py`` measured with :data:`NEAR_CORRELATION` on null
+comparisons held out from its fit (grid_town, seeds 201–224, the extra vehicle on D3D2): those
+above the noise, of all (per run)."""
 MAX_ROUTE_BYTES = 1024 * 1024 * 1024
 """Route files larger than this are not read (their vehicles count as far unless seen)."""
 

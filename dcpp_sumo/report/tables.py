@@ -393,7 +393,8 @@ def _noise_sentence(by: dict, radius: float) -> str | None:
     alarms, comparisons = exposure.FALSE_ALARMS
     text += "vehicles drawn at random lose together, scaled for their correlation: chance alone "
     text += f"exceeded it in {100 * alarms / comparisons:.1f} % of {comparisons} null "
-    text += "comparisons (docs/statistics.md)."
+    text += "comparisons on grid_town held out from the fit of that correlation (not measured "
+    text += "on other networks; docs/statistics.md)."
     if rest:
         text += " The rest of the traffic (routes farther away: the noise, and queues that "
         text += "reach farther): " + ", ".join(rest) + "."
