@@ -53,10 +53,10 @@ derived from the run: docs/statistics.md."""
 NEAR_CORRELATION_SEEDS = ((1, 24), (101, 130))
 """The seeds (first, last of each range) of the null comparisons :data:`NEAR_CORRELATION` was
 fitted on; ``benchmarks/bench_noise_floor.py`` marks comparisons of other seeds ``held_out``."""
-FALSE_ALARMS = (14, 240)
+FALSE_ALARMS = (23, 480)
 """What ``benchmarks/bench_noise_floor.py`` measured with :data:`NEAR_CORRELATION` on null
-comparisons held out from its fit (grid_town, seeds 201–224, the extra vehicle on D3D2): those
-above the noise, of all (per run)."""
+comparisons held out from its fit (grid_town: seeds 201–224 with the extra vehicle on D3D2,
+14 of 240, and seeds 301–324 on A0A1, 9 of 240): those above the noise, of all (per run)."""
 MAX_ROUTE_BYTES = 1024 * 1024 * 1024
 """Route files larger than this are not read (their vehicles count as far unless seen)."""
 
