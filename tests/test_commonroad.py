@@ -26,9 +26,7 @@ from shapely.geometry import Point  # noqa: E402
 from dcpp_sumo import cli  # noqa: E402
 from dcpp_sumo.commonroad import check  # noqa: E402
 from tests.conftest import ROOT, shared_network  # noqa: E402
-
-URBAN = ROOT / "networks" / "urban_street"
-PROFILE = ROOT / "odd_profiles" / "urban.toml"
+from tests.urban_export import PROFILE, export_urban_scene  # noqa: E402
 
 
 def read_back(folder, caplog):
@@ -62,26 +60,8 @@ def verdicts_agree(scenario, meta, solutions):
 
 
 def test_plan_scene_exports_reads_back_and_imports(tmp_path, caplog):
-    cands = tmp_path / "c.json"
-    net, add = URBAN / "net.net.xml", URBAN / "urban_street.add.xml"
-    base = ["plan", "--net", str(net), "-a", str(add), "--odd", str(PROFILE)]
-    assert (
-        cli.main([*base, "--ego", "E2_1:52.5", "--obstacle", "E2_1:60", "--out", str(cands)]) == 0
-    )
-    out = tmp_path / "cr"
-    args = [
-        "export",
-        "commonroad",
-        str(cands),
-        "--net",
-        str(net),
-        "-a",
-        str(add),
-        "--out",
-        str(out),
-    ]
-    assert cli.main(args) == 0
-    scenario, problems, meta, solutions = read_back(out / "c", caplog)
+    folder = export_urban_scene(tmp_path, 52.5)
+    scenario, problems, meta, solutions = read_back(folder, caplog)
     types = set().union(*(ll.lanelet_type for ll in scenario.lanelet_network.lanelets))
     assert {LaneletType.URBAN, LaneletType.SIDEWALK, LaneletType.PARKING} <= types
     two_way = [
@@ -98,11 +78,11 @@ def test_plan_scene_exports_reads_back_and_imports(tmp_path, caplog):
     assert f"candidate {area['rank']}: collision vs clearance 0.0" in found
     assert f"candidate {area['rank']}: nominal road vs []" in found
     problem = problems.planning_problem_dict[1]
-    start = json.loads(cands.read_text())["candidates"][0]["path"][0]
+    start = json.loads((tmp_path / "c.json").read_text())["candidates"][0]["path"][0]
     assert problem.initial_state.position.tolist() == pytest.approx(start[:2], abs=1e-3)
 
     again = tmp_path / "again.json"  # import: our planner on the CommonRoad scenario
-    code = cli.main(["plan", "--commonroad", str(out / "c" / "scenario.xml"), "--odd",
+    code = cli.main(["plan", "--commonroad", str(folder / "scenario.xml"), "--odd",
                      str(PROFILE), "--out", str(again)])  # fmt: skip
     assert code == 0
     doc = json.loads(again.read_text())

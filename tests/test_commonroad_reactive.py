@@ -18,37 +18,16 @@ import commonroad_dc.pycrcc as pycrcc  # noqa: E402
 from commonroad.common.file_reader import CommonRoadFileReader  # noqa: E402
 from commonroad.scenario.lanelet import LaneletType  # noqa: E402
 
-from dcpp_sumo import cli  # noqa: E402
 from dcpp_sumo.commonroad import reactive  # noqa: E402
 from tests import real_streets  # noqa: E402
-from tests.conftest import ROOT  # noqa: E402
-
-URBAN = ROOT / "networks" / "urban_street"
-PROFILE = ROOT / "odd_profiles" / "urban.toml"
+from tests.urban_export import export_urban_scene  # noqa: E402
 
 
 @pytest.fixture(scope="module")
 def scene(tmp_path_factory):
     """The urban street, the ego standing 8 m behind a parked car, exported to CommonRoad."""
-    tmp = tmp_path_factory.mktemp("reactive")
-    net, add = URBAN / "net.net.xml", URBAN / "urban_street.add.xml"
-    cands = tmp / "c.json"
-    base = ["plan", "--net", str(net), "-a", str(add), "--odd", str(PROFILE)]
-    assert cli.main([*base, "--ego", "E2_1:47", "--obstacle", "E2_1:60", "--out", str(cands)]) == 0
-    out = tmp / "cr"
-    args = [
-        "export",
-        "commonroad",
-        str(cands),
-        "--net",
-        str(net),
-        "-a",
-        str(add),
-        "--out",
-        str(out),
-    ]
-    assert cli.main(args) == 0
-    scenario, problems = CommonRoadFileReader(str(out / "c" / "scenario.xml")).open()
+    folder = export_urban_scene(tmp_path_factory.mktemp("reactive"), 47)
+    scenario, problems = CommonRoadFileReader(str(folder / "scenario.xml")).open()
     return scenario, problems.planning_problem_dict[1]
 
 
