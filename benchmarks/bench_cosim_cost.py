@@ -5,8 +5,10 @@ One invocation runs, one after another on the same demand (default
 ``process.run_isolated``), plain SUMO on that run folder's ``sumo.sumocfg`` (SUMO's own binary:
 the same net, demand, ego and options), ``wait``, ``dcpp``, and a fleet run (``dcpp`` with
 the fleet tables of ``scenarios/grid_town_fleet.toml`` and ``[fleet] automated_share =
---share``; not with ``--no-fleet``). Ratios are only meaningful within one invocation (the
-machine's load changes). The real-city case: ``--scenario
+--share``; not with ``--no-fleet``), and plain SUMO on the wait run folder's ``sumo.sumocfg``
+(``plain_sumo_obstacle``: the same traffic with the obstacle standing as a stop as long as it
+stood in the run, the ego an ordinary car waiting behind it). Ratios are only meaningful
+within one invocation (the machine's load changes). The real-city case: ``--scenario
 benchmarks/bologna_pasubio_demand.toml --no-fleet`` (Bologna Pasubio with its own demand).
 
 - ``{"bench": "cosim_cost", "run": ...}``: per run the wall and CPU time [s] of its process,
@@ -15,7 +17,8 @@ benchmarks/bologna_pasubio_demand.toml --no-fleet`` (Bologna Pasubio with its ow
   ``ours_ms_per_sim_s``: the loop's time outside SUMO's steps and outside planning per
   simulated second [ms/s];
 - ``{"bench": "cosim_cost_ratio", ...}``: ``dcpp`` / ``wait`` and ``wait`` / plain SUMO (wall
-  of the runs' processes) against the targets (≤ 1.15, ≤ 1.3).
+  of the runs' processes) against the targets (≤ 1.15, ≤ 1.3), and ``wait`` / plain SUMO with
+  the obstacle (``wait_vs_plain_obstacle``).
 
     python benchmarks/bench_cosim_cost.py [--scenario benchmarks/grid_town_300.toml]
                                           [--end S] [--share 0.3] [--no-fleet] [--out DIR]
@@ -89,14 +92,17 @@ def run_line(name: str, scenario, strategy: str, folder: Path) -> dict:
     return line
 
 
-def plain_line(folder: Path) -> dict:
-    """SUMO's own binary on the run folder's ``sumo.sumocfg``."""
+def plain_line(folder: Path, name: str = "plain_sumo") -> dict:
+    """SUMO's own binary on the run folder's ``sumo.sumocfg`` (its replay: the obstacles
+    stand as stops for the time they stood in the run, the ego is an ordinary car); the
+    replay's outputs go beside the run's (``replay-`` prefix)."""
     cfg = folder / "sumo.sumocfg"
     cpu, started = _cpu_children(), time.perf_counter()
     proc = subprocess.run(["sumo", "-c", str(cfg)], cwd=folder, stdout=subprocess.DEVNULL,
                           stderr=subprocess.DEVNULL, check=False)  # fmt: skip
     wall, cpu = time.perf_counter() - started, _cpu_children() - cpu
-    return {"bench": "cosim_cost", "run": "plain_sumo", "command": "sumo -c sumo.sumocfg",
+    return {"bench": "cosim_cost", "run": name, "command": "sumo -c sumo.sumocfg",
+            "folder": folder.name,
             "status": "ok" if proc.returncode == 0 else f"exit {proc.returncode}",
             "wall_s": round(wall, 3), "cpu_s": round(cpu, 3)}  # fmt: skip
 
@@ -117,6 +123,7 @@ def main() -> int:
         lines["plain_sumo"] = plain_line(out / "baseline")
         for strategy in ("wait", "dcpp"):
             lines[strategy] = run_line(strategy, scenario, strategy, out / strategy)
+        lines["plain_sumo_obstacle"] = plain_line(out / "wait", "plain_sumo_obstacle")
         if not args.no_fleet:
             lines["fleet"] = run_line("fleet", fleet, "dcpp", out / "fleet")
     plain = lines["plain_sumo"]
@@ -127,10 +134,13 @@ def main() -> int:
         print(json.dumps(line), flush=True)
     dcpp_wait = round(lines["dcpp"]["wall_s"] / lines["wait"]["wall_s"], 3)
     wait_plain = lines["wait"]["wall_vs_plain"]
+    obstacle = lines["plain_sumo_obstacle"]["wall_s"]
+    wait_obstacle = round(lines["wait"]["wall_s"] / obstacle, 3) if obstacle > 0 else None
     print(json.dumps({
         "bench": "cosim_cost_ratio", "scenario": scenario.name,
         "dcpp_vs_wait": dcpp_wait, "target_dcpp_vs_wait": TARGET_DCPP_VS_WAIT,
         "wait_vs_plain": wait_plain, "target_wait_vs_plain": TARGET_WAIT_VS_PLAIN,
+        "wait_vs_plain_obstacle": wait_obstacle,
         "fleet_vs_plain": lines["fleet"]["wall_vs_plain"] if "fleet" in lines else None,
         "ok": dcpp_wait <= TARGET_DCPP_VS_WAIT and wait_plain <= TARGET_WAIT_VS_PLAIN,
     }), flush=True)  # fmt: skip

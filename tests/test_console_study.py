@@ -41,7 +41,7 @@ def play(console: Console, driver, stop_at_request: int | None = None) -> list[s
     ``stop_at_request`` of this sitting run, stop without answering); the states seen."""
     driver.get(console.url)
     seen: list[str] = []
-    requests = 0
+    requests, exited = 0, None
     deadline = time.monotonic() + 600
     while time.monotonic() < deadline:
         answer = stop_at_request is None or requests + 1 < stop_at_request
@@ -54,6 +54,11 @@ def play(console: Console, driver, stop_at_request: int | None = None) -> list[s
                     return seen
         if state == "ended":
             return seen
+        if console.proc.poll() is not None and exited is None:
+            exited = time.monotonic()  # the page may still be receiving the end
+        if exited is not None and time.monotonic() - exited > 10:
+            raise AssertionError(f"the console ended with {console.proc.returncode} at "
+                                 f"{seen}: {console.lines} {console.errors}")  # fmt: skip
         time.sleep(0.2)
     raise AssertionError(f"the study did not end: {seen}")
 

@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import math
+import os
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -121,3 +124,39 @@ def test_neighbours_are_the_vehicles_states_in_the_order_of_sumos_ids(session):
     every = session.neighbours((ego.x, ego.y), 300.0, (DEFAULT_EGO_ID,))
     assert every and every == [session.state(v.id) for v in every]
     assert [v.id for v in every] == sorted(v.id for v in every)
+
+
+CLOSED_WHILE_PLACED = """
+import sys
+from pathlib import Path
+from dcpp_sumo.cosim.session import SumoSession, sumo_command
+for i in range(3):
+    command = sumo_command(sys.argv[1], [], [], seed=1, step_length=0.1, end=300.0,
+                           outputs=Path(sys.argv[2]) / str(i))
+    with SumoSession(command) as s:
+        s.add_type("av", length=4.6, width=1.9, max_speed=13.9)
+        for k in range(40 * i):  # other vehicles first: the memory of the last run is reused
+            s.add_vehicle(f"bg{k}", ["Wstub", "E0", "Estub"], depart=k * 0.2, vtype="av")
+        s.add_vehicle("ego", ["Wstub", "E0", "Estub"], depart=5.0 + 10 * i, vtype="av")
+        while not s.present("ego"):
+            s.step()
+        s.step()
+        x, y = s.state("ego").centre
+        s.move_centre("ego", x + 1.0, y, 0.0, 4.6)  # the run ends with the placement pending
+        s.set_speed("ego", 5.0)
+print("three runs")
+"""
+
+
+def test_runs_one_after_another_in_a_process_survive_a_placement_left_at_the_end(tmp_path):
+    """libsumo keeps the vehicles placed by moveToXY in a table of the process that only the
+    next step empties; a simulation closed with one pending made the next simulation of the
+    process crash (SIGSEGV) once a vehicle of the same id existed (a console study's
+    sittings)."""
+    for i in range(3):
+        (tmp_path / str(i)).mkdir()
+    done = subprocess.run([sys.executable, "-c", CLOSED_WHILE_PLACED, str(NET), str(tmp_path)],
+                          capture_output=True, text=True, cwd=ROOT, timeout=300,
+                          env={**os.environ, "PYTHONPATH": str(ROOT)})  # fmt: skip
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert "three runs" in done.stdout

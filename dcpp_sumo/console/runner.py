@@ -10,6 +10,7 @@ gives up without a folder.
 from __future__ import annotations
 
 import contextlib
+import faulthandler
 import logging
 import os
 import signal
@@ -138,6 +139,9 @@ class ConsoleHost:
                  say: Callable[[str], None] | None = None) -> None:  # fmt: skip
         serving = serving or Serving()
         self.terminal = _terminal()
+        self._crashes_shown = not faulthandler.is_enabled()  # (else somebody shows them)
+        if self._crashes_shown:  # a crash of SUMO shows its stack on the terminal
+            faulthandler.enable(file=self.terminal)
         self.say = say or (lambda line: print(line, file=self.terminal, flush=True))
         self.hub = Hub(tuple(seats))
         self.server = ConsoleServer(self.hub, serving.host, serving.port, serving.token,
@@ -153,6 +157,8 @@ class ConsoleHost:
             self.hub.end(end)
             time.sleep(FLUSH_S)
         self.server.stop()
+        if self._crashes_shown:
+            faulthandler.disable()
         self.terminal.close()
 
     def sitting(self, scenario: Scenario, out: Path, strategy: str, options: Options,

@@ -8,10 +8,10 @@ this boundary (front bumper, angle in degrees clockwise from north) and the proj
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import math
 from collections.abc import Iterable, Iterator, Sequence
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -19,6 +19,8 @@ from shapely.geometry import Polygon
 
 from dcpp_sumo.cosim.lane_users import LaneReader, LaneUser
 from dcpp_sumo.cosim.nearby import PointGrid
+from dcpp_sumo.cosim.placements import Placements
+from dcpp_sumo.cosim.vehicle_state import VehicleState
 from dcpp_sumo.errors import DcppError
 from dcpp_sumo.ids import lane_edge, lane_index
 
@@ -30,40 +32,6 @@ KEEP_ROUTE_FREE = 6
 
 class SimulationError(DcppError, RuntimeError):
     """libsumo failed (the run ends with status "failed")."""
-
-
-@dataclass(frozen=True)
-class VehicleState:
-    """A vehicle as SUMO reports it; ``x, y`` front bumper [m], ``angle`` SUMO degrees."""
-
-    id: str
-    lane: str
-    pos: float  # [m] along the lane (front bumper)
-    speed: float  # [m/s]
-    x: float
-    y: float
-    angle: float
-    length: float
-    width: float
-
-    @property
-    def yaw(self) -> float:
-        """Heading [rad, CCW from +x]."""
-        return math.radians(90.0 - self.angle)
-
-    @property
-    def centre(self) -> tuple[float, float]:
-        """Geometric centre [m]."""
-        return (self.x - self.length / 2.0 * math.cos(self.yaw),
-                self.y - self.length / 2.0 * math.sin(self.yaw))  # fmt: skip
-
-    def footprint(self) -> Polygon:
-        """The rectangle the vehicle covers [m]."""
-        cx, cy = self.centre
-        c, s = math.cos(self.yaw), math.sin(self.yaw)
-        hl, hw = self.length / 2.0, self.width / 2.0
-        corners = [(hl, hw), (-hl, hw), (-hl, -hw), (hl, -hw)]
-        return Polygon([(cx + c * a - s * b, cy + s * a + c * b) for a, b in corners])
 
 
 _LIBSUMO: Any = None
@@ -130,6 +98,8 @@ class SumoSession:
         self._positions: PointGrid | None = None  # this step's
         self._states: dict[str, VehicleState] = {}  # this step's, of the neighbours asked for
         self._lanes = LaneReader()  # this step's lists of the lanes' vehicles and their values
+        self._placements = Placements()  # this step's moveToXY, sent just before the step
+        self._placed_now = False  # a moveToXY sent since the last step (:meth:`place_on`)
 
     def __enter__(self) -> SumoSession:
         try:
@@ -146,6 +116,10 @@ class SumoSession:
 
     def __exit__(self, *exc) -> None:
         if self._open:
+            self._placements.drop()  # never sent: nothing of this run stays in libsumo
+            if self._placed_now:  # a step empties libsumo's table of placed vehicles
+                with contextlib.suppress(Exception):
+                    _ts().simulation.step()
             _ts().close()
             self._open = False
 
@@ -156,9 +130,12 @@ class SumoSession:
 
     def step(self) -> None:
         """Advance one step; SimulationError on a libsumo failure."""
-        simulation = _ts().simulation
+        ts = _ts()
+        simulation = ts.simulation
         try:
+            self._placements.send(ts.vehicle)
             simulation.step()
+            self._placed_now = False
         except Exception as exc:
             raise SimulationError(f"t={self.time:.1f}: {exc}") from exc
         self._step = simulation.getSubscriptionResults()
@@ -303,14 +280,17 @@ class SumoSession:
         _ts().vehicle.setParameter(vid, f"laneChangeModel.{key}", str(value))
 
     def set_speed(self, vid: str, speed: float) -> None:
-        """Fix the speed [m/s]; -1 gives control back to the car-following model."""
-        _ts().vehicle.setSpeed(vid, speed)
+        """Fix the speed [m/s]; -1 gives control back to the car-following model. For a vehicle
+        placed in this step it is sent after the placement, just before the step."""
+        if not self._placements.speed(vid, speed):
+            _ts().vehicle.setSpeed(vid, speed)
 
     def move_centre(self, vid: str, x: float, y: float, yaw: float, length: float) -> None:
-        """Place the vehicle's centre at (x, y) with ``yaw`` [rad] (keepRoute 6: any lane)."""
+        """Place the vehicle's centre at (x, y) with ``yaw`` [rad] (keepRoute 6: any lane) in
+        the next step (sent just before it: :mod:`.placements`)."""
         fx, fy = x + length / 2.0 * math.cos(yaw), y + length / 2.0 * math.sin(yaw)
         angle = (90.0 - math.degrees(yaw)) % 360.0
-        _ts().vehicle.moveToXY(vid, "", -1, fx, fy, angle, KEEP_ROUTE_FREE)
+        self._placements.move(vid, "", -1, fx, fy, angle, KEEP_ROUTE_FREE)
 
     def set_route(self, vid: str, edges: Sequence[str]) -> None:
         """Replace the route (needed after moveToXY mapped the vehicle onto another edge);
@@ -443,13 +423,15 @@ class SumoSession:
         """Place the vehicle's centre at (x, y) with ``yaw`` [rad], mapped onto ``edge``'s lane
         ``lane_index`` where it is among the candidates (keepRoute 2: exact position, lane
         permissions respected). The mapping replaces the route by that edge: set the route in
-        the next step."""
+        the next step. Sent at once (whether SUMO can map it is the answer); a session closed
+        before the next step steps once more (:mod:`.placements`)."""
         fx, fy = x + length / 2.0 * math.cos(yaw), y + length / 2.0 * math.sin(yaw)
         angle = (90.0 - math.degrees(yaw)) % 360.0
         try:
             _ts().vehicle.moveToXY(vid, edge, lane_index, fx, fy, angle, keep_route)
         except Exception as exc:
             raise SimulationError(f"{vid}: cannot be placed on {edge}: {exc}") from exc
+        self._placed_now = True
 
     def add_moving(self, vid: str, edges: Sequence[str], depart: float, vtype: str,
                    lane_index: int, pos: float, speed: float) -> None:  # fmt: skip

@@ -223,8 +223,12 @@ function showOffer(offer) {
   setButtons();
   const key = `shown:${st.run}:${offer.request}`;
   const stored = Number(sessionStorage.getItem(key));
+  // on screen from the second frame on (the paint); until then from now: an answer before the
+  // paint never takes the previous request's time, nor none
+  st.shownAt = stored || nowMs();
   requestAnimationFrame(() => requestAnimationFrame(() => {
-    st.shownAt = stored || nowMs();
+    if (st.offer !== offer) return;
+    if (!stored && !st.sent) st.shownAt = nowMs();
     sessionStorage.setItem(key, String(st.shownAt));
   }));
   if (!st.seen.has(offer.request)) { st.seen.add(offer.request); alertRequest(); }
