@@ -160,3 +160,36 @@ def test_runs_one_after_another_in_a_process_survive_a_placement_left_at_the_end
                           env={**os.environ, "PYTHONPATH": str(ROOT)})  # fmt: skip
     assert done.returncode == 0, done.stderr[-2000:]
     assert "three runs" in done.stdout
+
+
+def test_the_radius_queries_of_a_watched_vehicle_give_what_a_scan_of_all_gives(tmp_path):
+    """While SUMO collects the road users around a vehicle, its radius queries look only at
+    those: the same vehicles in the same order as from every vehicle's position, at every
+    step, up to the watch's radius (grid_town with its 300-car benchmark demand)."""
+    net = NETWORKS / "grid_town" / "net.net.xml"
+    demand = ROOT / "benchmarks" / "grid_town_300.rou.xml"
+    command = sumo_command(net, [demand], [], seed=3, step_length=0.5, end=900.0,
+                           outputs=tmp_path)  # fmt: skip
+    with SumoSession(command) as s:
+        while s.time < 400.0:
+            s.step()
+        watched = s.departed()[0] if s.departed() else None
+        while watched is None:
+            s.step()
+            watched = next(iter(s.departed()), None)
+        s.watch_around(watched, 60.0)
+        compared = 0
+        while s.present(watched) and s.time < 600.0:
+            s.step()
+            if not s.present(watched):
+                break
+            me = s.state(watched)
+            for radius in (12.0, 30.0, 45.0, 59.0, 80.0):  # 80: beyond the watch (all read)
+                seen = [v.id for v in s.neighbours((me.x, me.y), radius, (watched,), watched)]
+                scan = [v.id for v in s.neighbours((me.x, me.y), radius, (watched,))]
+                assert seen == scan, (s.time, radius)
+                compared += bool(scan)
+            own, ids, _ = s.around(watched, 30.0)
+            near = [v.id for v in s.neighbours((me.x, me.y), 30.0, (watched,))]
+            assert own is not None and sorted(ids) == near  # the safety check's 30 m
+        assert compared > 100  # it met traffic

@@ -111,14 +111,14 @@ class Perception:
         elsewhere when the ego gets there; the gap checks of the execution handle them.
         """
         skip = {self.vid, *self.obstacle_ids}
-        around = self.session.neighbours((ego.x, ego.y), PERCEPTION_RADIUS, skip)
+        around = self.session.neighbours((ego.x, ego.y), PERCEPTION_RADIUS, skip, self.vid)
         users = [v.footprint() for v in around if moving or v.speed < STANDING_SPEED]
         return users + self.session.persons((ego.x, ego.y), PERCEPTION_RADIUS)
 
     def others(self, ego: VehicleState, radius: float) -> list[VehicleState]:
         """The vehicles within ``radius`` [m] of the ego but itself and its obstacles."""
         skip = {self.vid, *self.obstacle_ids}
-        return self.session.neighbours((ego.x, ego.y), radius, skip)
+        return self.session.neighbours((ego.x, ego.y), radius, skip, self.vid)
 
     def on_lanes(self, ego: VehicleState, radius: float,
                  lanes: Iterable[str]) -> Iterator[LaneUser]:  # fmt: skip

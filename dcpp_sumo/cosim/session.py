@@ -21,6 +21,7 @@ from dcpp_sumo.cosim.lane_users import LaneReader, LaneUser
 from dcpp_sumo.cosim.nearby import PointGrid
 from dcpp_sumo.cosim.placements import Placements
 from dcpp_sumo.cosim.vehicle_state import VehicleState
+from dcpp_sumo.cosim.watches import Around, Watches
 from dcpp_sumo.errors import DcppError
 from dcpp_sumo.ids import lane_edge, lane_index
 
@@ -100,6 +101,7 @@ class SumoSession:
         self._lanes = LaneReader()  # this step's lists of the lanes' vehicles and their values
         self._placements = Placements()  # this step's moveToXY, sent just before the step
         self._placed_now = False  # a moveToXY sent since the last step (:meth:`place_on`)
+        self._watches = Watches()  # SUMO's context subscriptions around vehicles
 
     def __enter__(self) -> SumoSession:
         try:
@@ -140,6 +142,7 @@ class SumoSession:
             raise SimulationError(f"t={self.time:.1f}: {exc}") from exc
         self._step = simulation.getSubscriptionResults()
         self._positions, self._states = None, {}
+        self._watches.new_step()
         self._lanes.clear()
 
     def remaining(self) -> int:
@@ -222,22 +225,19 @@ class SumoSession:
         return VehicleState(vid, v.getLaneID(vid), v.getLanePosition(vid), v.getSpeed(vid), x, y,
                             v.getAngle(vid), v.getLength(vid), v.getWidth(vid))  # fmt: skip
 
-    def neighbours(self, around: tuple[float, float], radius: float,
-                   exclude: Iterable[str] = ()) -> list[VehicleState]:  # fmt: skip
+    def neighbours(self, around: tuple[float, float], radius: float, exclude: Iterable[str] = (),
+                   of: str | None = None) -> list[VehicleState]:  # fmt: skip
         """Vehicles whose front is within ``radius`` [m] of ``around``, as of the last step, in
         the order of SUMO's ids (:meth:`lane_users` reads only some lanes' vehicles).
 
-        The positions of every vehicle are read once a step, and each vehicle's state once a
-        step, however many vehicles ask (libsumo's getters give the last step's values until
-        the next step: commands such as ``moveToXY`` or ``setSpeed`` show after it)."""
-        v = _ts().vehicle
-        if self._positions is None:
-            self._positions = PointGrid([(vid, v.getPosition(vid)) for vid in v.getIDList()])
+        ``of``: the vehicle at ``around``. While SUMO collects the road users around it
+        (:meth:`watch_around`) far enough, only those are looked at; else the positions of
+        every vehicle are read, once a step. Each vehicle's state is read once a step, however
+        many vehicles ask (libsumo's getters give the last step's values until the next step:
+        commands such as ``moveToXY`` or ``setSpeed`` show after it)."""
         skip = set(exclude)
         out = []
-        positions = self._positions.positions
-        for k in self._positions.within(around, radius):
-            vid = positions[k][0]
+        for vid in self._near(around, radius, of):
             if vid in skip:
                 continue
             st = self._states.get(vid)
@@ -245,6 +245,22 @@ class SumoSession:
                 st = self._states[vid] = self.state(vid)
             out.append(st)
         return out
+
+    def _near(self, around: tuple[float, float], radius: float, of: str | None) -> list[str]:
+        """The ids within ``radius`` [m] of ``around`` (the same test either way): from the
+        watch of ``of`` when it reaches ``radius`` around ``around``, else from every vehicle's
+        position (both in the order of SUMO's ids: its vehicles sorted by id)."""
+        reach = self._watches.radius(of) if of is not None else 0.0
+        ax, ay = around
+        if reach > 0.0:
+            own, vehicles = self._watches.vehicles(_ts(), of)
+            if own is not None and math.hypot(own[0] - ax, own[1] - ay) + radius < reach - 1e-6:
+                return [vid for vid, x, y in vehicles if math.hypot(x - ax, y - ay) <= radius]
+        if self._positions is None:
+            v = _ts().vehicle
+            self._positions = PointGrid([(vid, v.getPosition(vid)) for vid in v.getIDList()])
+        positions = self._positions.positions
+        return [positions[k][0] for k in self._positions.within(around, radius)]
 
     def lane_users(self, around: tuple[float, float], radius: float, lanes: Iterable[str],
                    exclude: Iterable[str] = ()) -> Iterator[LaneUser]:  # fmt: skip
@@ -490,25 +506,14 @@ class SumoSession:
     # --- used by the runner's geometric safety check (runner.py, cosim/clearance.py) ---------
 
     def watch_around(self, vid: str, radius: float) -> None:
-        """Context subscriptions on ``vid``: the position, angle, length and width of every
-        vehicle and person within ``radius`` [m] of it, collected by SUMO at each step (cheap:
-        no per-vehicle calls from Python). :meth:`around` reads them."""
-        ts = _ts()
-        tc = ts.constants
-        variables = [tc.VAR_POSITION, tc.VAR_ANGLE, tc.VAR_LENGTH, tc.VAR_WIDTH]
-        ts.vehicle.subscribeContext(vid, tc.CMD_GET_VEHICLE_VARIABLE, radius, variables)
-        ts.vehicle.subscribeContext(vid, tc.CMD_GET_PERSON_VARIABLE, radius, variables)
-        self._watched = {**getattr(self, "_watched", {}), vid: radius}
+        """SUMO collects the road users within ``radius`` [m] of ``vid`` each step
+        (:class:`.Watches`): :meth:`around` reads them, :meth:`neighbours` of ``vid`` looks
+        only at them."""
+        self._watches.start(_ts(), vid, radius)
 
     def unwatch_around(self, vid: str) -> None:
         """End :meth:`watch_around` (nothing when ``vid`` has left the network)."""
-        ts = _ts()
-        tc = ts.constants
-        radius = getattr(self, "_watched", {}).pop(vid, None)
-        if radius is None or vid not in ts.vehicle.getIDList():
-            return
-        for domain in (tc.CMD_GET_VEHICLE_VARIABLE, tc.CMD_GET_PERSON_VARIABLE):
-            ts.vehicle.unsubscribeContext(vid, domain, radius)
+        self._watches.stop(_ts(), vid)
 
     def watch_lane(self, lane: str, radius: float) -> None:
         """A context subscription on ``lane``: position, angle, speed, length and width of
@@ -536,29 +541,10 @@ class SumoSession:
                          v[tc.VAR_WIDTH]))  # fmt: skip
         return rows
 
-    def around(self, vid: str) -> tuple[tuple | None, list[str], list[tuple]]:
-        """The road users of :meth:`watch_around` as of the last step: ``vid``'s own row (None
-        when SUMO did not list it), the others' ids and their rows, each ``x, y`` [m, front
-        bumper], ``angle`` [deg, SUMO's], ``length``, ``width`` [m]."""
-        ts = _ts()
-        tc = ts.constants
-        found = ts.vehicle.getContextSubscriptionResults(vid)
-        own, ids, rows = None, [], []
-        for other, values in found.items():
-            if tc.VAR_POSITION not in values:
-                continue  # libsumo files a person's length and width under its type's id
-            x, y = values[tc.VAR_POSITION]
-            if tc.VAR_LENGTH in values:
-                length, width = values[tc.VAR_LENGTH], values[tc.VAR_WIDTH]
-            else:  # a person
-                length, width = ts.person.getLength(other), ts.person.getWidth(other)
-            row = (x, y, values[tc.VAR_ANGLE], length, width)
-            if other == vid:
-                own = row
-            else:
-                ids.append(other)
-                rows.append(row)
-        return own, ids, rows
+    def around(self, vid: str, radius: float | None = None) -> Around:
+        """The road users :meth:`watch_around` collected around ``vid`` in the last step
+        (:meth:`.Watches.around`)."""
+        return self._watches.around(_ts(), vid, radius)
 
     # --- used by the operator console's live view (dcpp_sumo.console) ------------------------
 

@@ -35,6 +35,11 @@ SAFETY_RADIUS = 30.0
 """While the ego is assisted, road users within this distance [m] of it (SUMO's position: the
 front bumper) enter the geometric safety check (every overlap is within it: a bus overlapping
 the ego has its front within the two lengths)."""
+WATCH_RADIUS = 60.0
+"""While the ego is assisted, SUMO collects the road users within this distance [m] of it each
+step: the safety check takes those within SAFETY_RADIUS, and the ego's own radius queries (the
+gap checks of its manoeuvre: at most 8 m + its stopping distance + 20 m, below this up to
+17 m/s; the drivers it keeps in their lanes) look only at them instead of every vehicle."""
 TRAJECTORY_COLUMNS = (
     "time", "x", "y", "yaw", "speed", "lane", "pos", "segment", "phase", "assisted",
     "odd_parameter",
@@ -281,7 +286,7 @@ def _wait_at(path: str, now: float) -> None:
 def _watch(session: SumoSession, ego_id: str, on: bool, rec: RunRecord) -> bool:
     """Start or stop the geometric safety check (SUMO's context subscriptions around the ego)."""
     if on:
-        session.watch_around(ego_id, SAFETY_RADIUS)
+        session.watch_around(ego_id, WATCH_RADIUS)
     else:
         session.unwatch_around(ego_id)
         rec.clearance.pause()
@@ -293,7 +298,7 @@ def check_clearance(session: SumoSession, now: float, rec: RunRecord,
     """The ego's distance to every road user around it (vehicles, obstacles, persons), from
     their footprints (shapely), as of this step."""
     started = time.perf_counter()
-    ego, others, rows = session.around(ego_id)
+    ego, others, rows = session.around(ego_id, SAFETY_RADIUS)
     if ego is None:  # SUMO lists the ego in its own context; should it not
         st = session.state(ego_id)
         ego = (st.x, st.y, st.angle, st.length, st.width)
