@@ -7,9 +7,11 @@ the same net, demand, ego and options), ``wait``, ``dcpp``, and a fleet run (``d
 the fleet tables of ``scenarios/grid_town_fleet.toml`` and ``[fleet] automated_share =
 --share``; not with ``--no-fleet``), and plain SUMO on the wait run folder's ``sumo.sumocfg``
 (``plain_sumo_obstacle``: the same traffic with the obstacle standing as a stop as long as it
-stood in the run, the ego an ordinary car waiting behind it). Ratios are only meaningful
-within one invocation (the machine's load changes). The real-city case: ``--scenario
-benchmarks/bologna_pasubio_demand.toml --no-fleet`` (Bologna Pasubio with its own demand).
+stood in the run, the ego an ordinary car waiting behind it) and on the fleet run's
+(``plain_sumo_fleet``: its obstacles, those the obstacle process made included, as stops).
+Ratios are only meaningful within one invocation (the machine's load changes). The real-city
+case: ``--scenario benchmarks/bologna_pasubio_demand.toml --no-fleet`` (Bologna Pasubio with
+its own demand).
 
 - ``{"bench": "cosim_cost", "run": ...}``: per run the wall and CPU time [s] of its process,
   the ratio of both to plain SUMO, and (dcpp-sumo runs) the simulation loop's wall time, the
@@ -17,8 +19,9 @@ benchmarks/bologna_pasubio_demand.toml --no-fleet`` (Bologna Pasubio with its ow
   ``ours_ms_per_sim_s``: the loop's time outside SUMO's steps and outside planning per
   simulated second [ms/s];
 - ``{"bench": "cosim_cost_ratio", ...}``: ``dcpp`` / ``wait`` and ``wait`` / plain SUMO (wall
-  of the runs' processes) against the targets (≤ 1.15, ≤ 1.3), and ``wait`` / plain SUMO with
-  the obstacle (``wait_vs_plain_obstacle``).
+  of the runs' processes) against the targets (≤ 1.15, ≤ 1.3), ``wait`` / plain SUMO with
+  the obstacle (``wait_vs_plain_obstacle``) and the fleet run / its replay in plain SUMO
+  (``fleet_vs_its_replay``).
 
     python benchmarks/bench_cosim_cost.py [--scenario benchmarks/grid_town_300.toml]
                                           [--end S] [--share 0.3] [--no-fleet] [--out DIR]
@@ -107,6 +110,13 @@ def plain_line(folder: Path, name: str = "plain_sumo") -> dict:
             "wall_s": round(wall, 3), "cpu_s": round(cpu, 3)}  # fmt: skip
 
 
+def _ratio(lines: dict, run: str, reference: str) -> float | None:
+    """Wall time of ``run`` over ``reference``'s (None without both)."""
+    if run not in lines or reference not in lines or lines[reference]["wall_s"] <= 0:
+        return None
+    return round(lines[run]["wall_s"] / lines[reference]["wall_s"], 3)
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--scenario", type=Path, default=ROOT / "benchmarks" / "grid_town_300.toml")
@@ -126,6 +136,7 @@ def main() -> int:
         lines["plain_sumo_obstacle"] = plain_line(out / "wait", "plain_sumo_obstacle")
         if not args.no_fleet:
             lines["fleet"] = run_line("fleet", fleet, "dcpp", out / "fleet")
+            lines["plain_sumo_fleet"] = plain_line(out / "fleet", "plain_sumo_fleet")
     plain = lines["plain_sumo"]
     for line in lines.values():
         if plain["wall_s"] > 0:
@@ -134,14 +145,13 @@ def main() -> int:
         print(json.dumps(line), flush=True)
     dcpp_wait = round(lines["dcpp"]["wall_s"] / lines["wait"]["wall_s"], 3)
     wait_plain = lines["wait"]["wall_vs_plain"]
-    obstacle = lines["plain_sumo_obstacle"]["wall_s"]
-    wait_obstacle = round(lines["wait"]["wall_s"] / obstacle, 3) if obstacle > 0 else None
     print(json.dumps({
         "bench": "cosim_cost_ratio", "scenario": scenario.name,
         "dcpp_vs_wait": dcpp_wait, "target_dcpp_vs_wait": TARGET_DCPP_VS_WAIT,
         "wait_vs_plain": wait_plain, "target_wait_vs_plain": TARGET_WAIT_VS_PLAIN,
-        "wait_vs_plain_obstacle": wait_obstacle,
+        "wait_vs_plain_obstacle": _ratio(lines, "wait", "plain_sumo_obstacle"),
         "fleet_vs_plain": lines["fleet"]["wall_vs_plain"] if "fleet" in lines else None,
+        "fleet_vs_its_replay": _ratio(lines, "fleet", "plain_sumo_fleet"),
         "ok": dcpp_wait <= TARGET_DCPP_VS_WAIT and wait_plain <= TARGET_WAIT_VS_PLAIN,
     }), flush=True)  # fmt: skip
     return 1 if any(line["status"] == "failed" for line in lines.values()) else 0
