@@ -1,16 +1,19 @@
 """The false-alarm rate of the report's "above the noise" verdict, measured on null comparisons.
 
-A null comparison is two real SUMO runs of ``scenarios/grid_town.toml`` (smoke's short day:
-500 s) with the same seed and demand that differ only by one extra vehicle driving one edge
-(``--extra-edge``) from t = 0: no effect in expectation, but SUMO's random draws differ from
-then on, everywhere. Both runs are the ``baseline`` strategy (no obstacle); onto each pair the
-near/far split of each obstacle location of ``sweeps/grid_town_city.toml`` is laid (its
-12 placements: the vehicles whose routes pass within 100 m of the location are near, as in the
-report), and the report's verdict is taken: above the noise when |Σ near differences| exceeds
-the run's noise floor (``exposure.noise_floor``). Locations whose near edges hold the extra
-vehicle's edge are left out. ``--seeds`` seeds × 2 runs give seeds × (locations left)
-comparisons; the same pairs in groups of ``--group`` seeds test the floor of a mean over
-replicates.
+A null comparison is two real SUMO runs of the base scenario of ``--sweep`` (default
+``sweeps/grid_town_city.toml``: ``scenarios/grid_town.toml`` on smoke's short day, 500 s;
+another sweep's null runs take its ``[set]``, not its grid or placements) with the same seed
+and demand that differ only by one extra vehicle driving one edge (``--extra-edge``, an edge
+of the sweep's net a passenger car may drive) from t = 0: no effect in expectation, but
+SUMO's random draws differ from then on, everywhere. Both runs are the ``baseline`` strategy
+(no obstacle); onto each pair the near/far split of each obstacle location of the sweep is
+laid (its placements, grid_town_city's 12: the vehicles whose routes pass within 100 m of the
+location are near, as in the report), and the report's verdict is taken: above the noise when
+|Σ near differences| exceeds the run's noise floor (``exposure.noise_floor``). Locations whose
+near edges hold the extra vehicle's edge are left out. ``--seeds`` seeds × 2 runs give
+seeds × (locations left) comparisons; the same pairs in groups of ``--group`` seeds test the
+floor of a mean over replicates. A wrong ``--extra-edge`` or ``--sweep`` is refused with one
+line (exit code 2) before anything runs.
 
 Prints JSON lines (benchmarks/README.md): the false-alarm rate of the floor without the near
 vehicles' correlation, of the floor calibrated from each run's own far vehicles (an edge
@@ -19,8 +22,9 @@ with the committed ρ (``exposure.NEAR_CORRELATION``, fitted on the seeds
 ``exposure.NEAR_CORRELATION_SEEDS``) per run and over groups of ``--group`` replicates, and
 the same with each half of the seeds judged by the ρ fitted on the other half; each with its
 95 % Clopper–Pearson interval, ``runs``, ``cpu_s`` (the CPU of the run processes this call
-simulated: 0 when every run was there already), the seeds and ``held_out`` (none of them a
-seed of the fit: ``--first-seed`` past them measures the committed ρ out of sample). Runs
+simulated: 0 when every run was there already), the seeds, ``held_out`` (none of them a
+seed of the fit: ``--first-seed`` past them, or another sweep, measures the committed ρ out
+of sample), ``sweep`` and ``net``. Runs
 are kept in ``--out`` (a second call reuses them); ``--save-diffs`` writes each pair's total
 difference for ``bench_interval_coverage.py``.
 """
@@ -32,16 +36,21 @@ import json
 import resource
 import sys
 import tempfile
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 from scipy import stats as sps
 
+from dcpp_sumo.errors import InputError
 from dcpp_sumo.report import exposure, statistics
 from dcpp_sumo.run import folder as runs
+from dcpp_sumo.validate import read_toml
 
 ROOT = Path(__file__).resolve().parents[1]
-SETTINGS = """
+FIT_SWEEP = ROOT / "sweeps" / "grid_town_city.toml"
+"""The sweep whose locations the committed ρ was fitted on (the default ``--sweep``)."""
+FIT_DAY = """
 [set]
 "simulation.end" = 500.0
 "demand.random_trips.end" = 500.0
@@ -49,9 +58,104 @@ SETTINGS = """
 "obstacle.begin" = 100.0
 "obstacle.duration" = 300.0
 """
+"""The null runs' day on :data:`FIT_SWEEP` (smoke's 500 s, the day ρ was fitted on, shorter
+than the sweep's own ``[set]``); other sweeps' null runs take their own ``[set]``."""
 
 
-def write_sweeps(out: Path, seeds: range, edge: str) -> tuple[Path, Path]:
+@dataclass(frozen=True)
+class Null:
+    """What the null comparisons of a sweep are made of: its name, its base scenario, the
+    ``[set]`` table of the null sweeps, the net and the obstacles of each location."""
+
+    sweep: str
+    scenario: Path
+    settings: str
+    net: str
+    locations: tuple[tuple[dict, ...], ...]
+    route_files: tuple[str, ...] = ()  # the sweep's own, kept beside the extra vehicle's
+
+    @property
+    def net_name(self) -> str:
+        """The net's path from its ``networks`` folder on (no path of this machine)."""
+        parts = Path(self.net).parts
+        last = max((i for i, p in enumerate(parts) if p == "networks"), default=len(parts) - 1)
+        return "/".join(parts[last:])
+
+
+def _toml(value: object) -> str:
+    """A TOML value (strings, numbers, booleans, arrays and inline tables of them)."""
+    if isinstance(value, dict):
+        return "{ " + ", ".join(f"{json.dumps(k)} = {_toml(v)}" for k, v in value.items()) + " }"
+    if isinstance(value, list):
+        return "[" + ", ".join(_toml(v) for v in value) + "]"
+    return json.dumps(value)
+
+
+def null_of(path: Path) -> Null:
+    """The null comparisons' setting of the sweep file ``path``: its base scenario with its
+    ``[set]`` (paths made absolute; :data:`FIT_DAY` on :data:`FIT_SWEEP`), without its grid
+    and placements; the obstacles of each placement (or the base's obstacles) as locations.
+
+    Raises
+    ------
+    InputError
+        The sweep file cannot be read or is not valid (``spec.load_sweep``).
+    """
+    from dcpp_sumo.sweep import spec
+
+    sweep = spec.load_sweep(path)
+    data = read_toml(sweep.source)
+    if sweep.source == FIT_SWEEP.resolve():
+        settings = FIT_DAY
+    else:
+        fixed = {k: _absolute(k, v, sweep.folder) for k, v in data.get("set", {}).items()
+                 if k != "demand.route_files"}  # fmt: skip
+        settings = "\n[set]\n" + "".join(f"{json.dumps(k)} = {_toml(v)}\n"
+                                          for k, v in fixed.items())  # fmt: skip
+    seen, places = set(), []
+    for s in spec.expand(sweep):
+        obstacles = spec.scenario_of(sweep, s)["obstacle"]
+        key = dict(s.params).get(spec.PLACEMENT_KEY) or json.dumps(obstacles, sort_keys=True)
+        if key not in seen:
+            seen.add(key)
+            places.append(tuple(obstacles))
+    return Null(sweep=sweep.name, scenario=(sweep.folder / data["scenario"]).resolve(),
+                settings=settings, net=str(sweep.base_doc["network"]["net"]),
+                locations=tuple(places),
+                route_files=tuple(sweep.base_doc["demand"]["route_files"]))  # fmt: skip
+
+
+def _absolute(key: str, value: object, folder: Path) -> object:
+    """A ``[set]`` value with the paths of path keys made absolute (relative to ``folder``)."""
+    from dcpp_sumo.sweep import spec
+
+    if key not in spec.PATH_KEYS:
+        return value
+    if isinstance(value, list):
+        return [str((folder / v).resolve()) for v in value]
+    return str((folder / str(value)).resolve())
+
+
+def check_edge(null: Null, edge: str) -> None:
+    """``edge`` is a normal edge of the null's net with a lane a passenger car may drive (a
+    one-edge route for the extra vehicle).
+
+    Raises
+    ------
+    InputError
+        It is not.
+    """
+    from dcpp_sumo.network.sumo_reader import read_net
+
+    net = read_net(null.net)
+    found = net.edges.get(edge)
+    if found is None or found.function not in ("normal", ""):
+        raise InputError(f"--extra-edge {edge!r}: no such edge in {null.net_name}")
+    if not any("passenger" in net.lanes[lane].allowed for lane in found.lanes):
+        raise InputError(f"--extra-edge {edge!r}: no lane of it allows passenger cars")
+
+
+def write_sweeps(out: Path, seeds: range, edge: str, null: Null) -> tuple[Path, Path]:
     """The two sweep files (without and with the extra vehicle) of ``seeds`` in ``out``."""
     out.mkdir(parents=True, exist_ok=True)
     (out / "extra.rou.xml").write_text(
@@ -60,11 +164,13 @@ def write_sweeps(out: Path, seeds: range, edge: str) -> tuple[Path, Path]:
     )
     grid = f'\n[grid]\n"simulation.seed" = {list(seeds)}\n'
     files = []
-    for name, extra in (("plain", ""), ("extra", '"demand.route_files" = ["extra.rou.xml"]\n')):
+    for name, files_of in (("plain", list(null.route_files)),
+                           ("extra", [*null.route_files, "extra.rou.xml"])):  # fmt: skip
+        extra = f'"demand.route_files" = {_toml(files_of)}\n' if files_of else ""
         path = out / f"noise_{name}.toml"
         path.write_text(
-            f'name = "noise_{name}"\nscenario = "{ROOT / "scenarios" / "grid_town.toml"}"\n'
-            f'strategies = ["baseline"]\n{SETTINGS}{extra}{grid}'
+            f'name = "noise_{name}"\nscenario = {json.dumps(str(null.scenario))}\n'
+            f'strategies = ["baseline"]\n{null.settings}{extra}{grid}'
         )
         files.append(path)
     return files[0], files[1]
@@ -77,20 +183,6 @@ def simulate(path: Path, out: Path, workers: int) -> dict[int, Path]:
     sweep = spec.load_sweep(path)
     execute.run_sweep(sweep, out, workers=workers, force=True)  # our own folder
     return {dict(s.params)["simulation.seed"]: out / "runs" / s.id for s in spec.expand(sweep)}
-
-
-def locations() -> list[list[dict]]:
-    """The obstacles of each placement of ``sweeps/grid_town_city.toml``."""
-    from dcpp_sumo.sweep import spec
-
-    sweep = spec.load_sweep(ROOT / "sweeps" / "grid_town_city.toml")
-    seen, out = set(), []
-    for s in spec.expand(sweep):
-        lane = dict(s.params)["placement.lane"]
-        if lane not in seen:
-            seen.add(lane)
-            out.append(spec.scenario_of(sweep, s)["obstacle"])
-    return out
 
 
 def edge_design_effect(far: np.ndarray, far_routes: list, near_routes: list) -> float:
@@ -125,12 +217,13 @@ def edge_design_effect(far: np.ndarray, far_routes: list, near_routes: list) -> 
     return max(model / independent, 1.0) if independent > 0 else 1.0
 
 
-def comparisons(plain: dict[int, Path], extra: dict[int, Path], edge: str) -> list[tuple]:
+def comparisons(plain: dict[int, Path], extra: dict[int, Path], edge: str,
+                null: Null) -> list[tuple]:  # fmt: skip
     """Per seed and location: (seed, location, near sum, near count, the raw noise draws:
     unscaled sums of as many far vehicles, and the edge model's design effect)."""
-    net = str(ROOT / "networks" / "grid_town" / "net.net.xml")
+    net = null.net
     places = []
-    for obstacles in locations():
+    for obstacles in null.locations:
         points = tuple(tuple(map(float, p)) for p in exposure.obstacle_points(net, obstacles))
         edges = exposure.near_edges(net, points, exposure.NEAR_RADIUS)
         if edge not in edges:
@@ -277,6 +370,8 @@ def report(rows: list[tuple], group: int, common: dict) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--sweep", type=Path, default=FIT_SWEEP,
+                        help="the sweep of the scenario and obstacle locations")  # fmt: skip
     parser.add_argument("--seeds", type=int, default=24)
     parser.add_argument("--first-seed", type=int, default=1)
     parser.add_argument("--group", type=int, default=4, help="replicates per pooled test")
@@ -289,36 +384,47 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--save-diffs", type=Path, default=None,
                         help="write each pair's time-loss difference to this CSV")  # fmt: skip
     args = parser.parse_args(argv)
+    try:
+        null = null_of(args.sweep)
+        for edge in [args.extra_edge] + [f[3] for f in args.fit_on]:
+            check_edge(null, edge)
+    except InputError as exc:
+        print(f"bench_noise_floor: {exc}", file=sys.stderr)
+        return 2
     out = args.out or Path(tempfile.mkdtemp(prefix="noise_floor_"))
     seeds = range(args.first_seed, args.first_seed + args.seeds)
-    plain, extra, rows = pairs(out, seeds, args.extra_edge, args.workers)
+    plain, extra, rows = pairs(out, seeds, args.extra_edge, args.workers, null)
     if args.save_diffs:
         save_diffs(plain, extra, args.save_diffs)
     if args.fit_on:
         fit_rows, fit_seeds = [], []
         for folder, first, count, edge in args.fit_on:
             more = range(int(first), int(first) + int(count))
-            fit_rows += pairs(Path(folder), more, edge, args.workers)[2]
+            fit_rows += pairs(Path(folder), more, edge, args.workers, null)[2]
             fit_seeds.append([more[0], more[-1], edge])
         print(json.dumps({"bench": "noise_floor_fit_on", "rho": fit(fit_rows),
                           "comparisons": len(fit_rows), "seeds": fit_seeds}))  # fmt: skip
     used = resource.getrusage(resource.RUSAGE_CHILDREN)
     fitted_on = {s for a, b in exposure.NEAR_CORRELATION_SEEDS for s in range(a, b + 1)}
+    if args.sweep.resolve() != FIT_SWEEP.resolve():
+        fitted_on = set()  # ρ was fitted on another sweep's net: every seed is held out
     common = {"runs": len(plain) + len(extra), "cpu_s": round(used.ru_utime + used.ru_stime, 1),
               "locations": len({r[1] for r in rows}), "seeds": [seeds[0], seeds[-1]],
               "extra_edge": args.extra_edge,
-              "held_out": not set(seeds) & fitted_on}  # fmt: skip
+              "held_out": not set(seeds) & fitted_on, "sweep": null.sweep,
+              "net": null.net_name}  # fmt: skip
     report(rows, args.group, common)
     return 0
 
 
-def pairs(out: Path, seeds: range, edge: str, workers: int) -> tuple[dict, dict, list]:
+def pairs(out: Path, seeds: range, edge: str, workers: int,
+          null: Null) -> tuple[dict, dict, list]:  # fmt: skip
     """The runs without and with the extra vehicle on ``edge`` of ``seeds`` in ``out``
     (simulated where missing) and their comparisons."""
-    plain_file, extra_file = write_sweeps(out, seeds, edge)
+    plain_file, extra_file = write_sweeps(out, seeds, edge, null)
     plain = simulate(plain_file, out / "plain", workers)
     extra = simulate(extra_file, out / "extra", workers)
-    return plain, extra, comparisons(plain, extra, edge)
+    return plain, extra, comparisons(plain, extra, edge, null)
 
 
 if __name__ == "__main__":
