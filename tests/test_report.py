@@ -370,6 +370,17 @@ def test_noise_floor_of_known_draws():
     assert np.all(exposure.noise_draws(np.array([1.0, 2.0]), 0, "run") == 0)
 
 
+def test_the_noise_sentence_says_on_which_nets_the_floor_was_measured():
+    """Both measured false-alarm rates (grid_town held out, the real city), nothing beyond."""
+    row = {"strategy": "wait", "diff_vs_baseline_s": 50.0, "ci_low_s": 20.0, "ci_high_s": 80.0,
+           "near_diff_s": 40.0, "noise_floor_s": 30.0, "runs": 12, "failed": 0,
+           "near_ci_low_s": 10.0, "near_ci_high_s": 70.0}  # fmt: skip
+    text = next(s for s in tables.headline_sentences(pd.DataFrame([row])) if "noise" in s)
+    assert "wait 40 s" in text and "above the noise, unadjusted, floor 30 s" in text
+    assert "4.8 % of 480 null comparisons on grid_town held out from the fit" in text
+    assert "6.4 % of 960 on Bologna Pasubio (not measured on other networks" in text
+
+
 def test_runs_needed_from_the_variance():
     # s = 141.42 s and the t quantile (z gave 8 and 31): 11 runs give 2.228 * 141.42 / √11 =
     # 95.0 s (10: 101.2 s); for 50 s, 34 give 49.3 s (33: 50.1 s)

@@ -14,10 +14,10 @@ scaled by √(1 + (k − 1)·ρ) for k near vehicles. Near vehicles share street
 differences are correlated; independent far ones are not: ρ (:data:`NEAR_CORRELATION`) was
 fitted by ``benchmarks/bench_noise_floor.py`` on null comparisons of grid_town (runs that
 differ by chance alone) and its false-alarm rate measured on other seeds, held out from the
-fit (:data:`FALSE_ALARMS`; docs/statistics.md). It is a property of that net and demand: a
-floor derived from a run's far vehicles alone did not reach 5 % there (the far vehicles of a
-small grid are its quieter periphery), so on other nets the level is not measured. A near
-vehicles' difference within the floor is not told apart from chance.
+fit (:data:`FALSE_ALARMS`; docs/statistics.md), and on a real city not used for the fit,
+Bologna Pasubio (:data:`FALSE_ALARMS_REAL_CITY`). A floor derived from a run's far vehicles
+alone did not reach 5 % on either net; on other nets and demands the level is not measured. A
+near vehicles' difference within the floor is not told apart from chance.
 """
 
 from __future__ import annotations
@@ -57,6 +57,10 @@ FALSE_ALARMS = (23, 480)
 """What ``benchmarks/bench_noise_floor.py`` measured with :data:`NEAR_CORRELATION` on null
 comparisons held out from its fit (grid_town: seeds 201–224 with the extra vehicle on D3D2,
 14 of 240, and seeds 301–324 on A0A1, 9 of 240): those above the noise, of all (per run)."""
+FALSE_ALARMS_REAL_CITY = ("Bologna Pasubio", 61, 960)
+"""The same on a real city ρ was not fitted on (``--sweep sweeps/bologna_pasubio_city.toml``:
+seeds 1–24 with the extra vehicle on edge 6, 32 of 480, and seeds 101–124 on edge 52, 29 of
+480): its name, those above the noise, of all (per run)."""
 MAX_ROUTE_BYTES = 1024 * 1024 * 1024
 """Route files larger than this are not read (their vehicles count as far unless seen)."""
 

@@ -391,10 +391,12 @@ def _noise_sentence(by: dict, radius: float) -> str | None:
     text = f"Of that, the vehicles whose routes pass within {radius:g} m of the obstacle: "
     text += "; ".join(parts) + ". The floor is the 95th percentile of what as many far "
     alarms, comparisons = exposure.FALSE_ALARMS
+    city, city_alarms, city_comparisons = exposure.FALSE_ALARMS_REAL_CITY
     text += "vehicles drawn at random lose together, scaled for their correlation: chance alone "
     text += f"exceeded it in {100 * alarms / comparisons:.1f} % of {comparisons} null "
-    text += "comparisons on grid_town held out from the fit of that correlation (not measured "
-    text += "on other networks; docs/statistics.md)."
+    text += "comparisons on grid_town held out from the fit of that correlation and in "
+    text += f"{100 * city_alarms / city_comparisons:.1f} % of {city_comparisons} on {city} "
+    text += "(not measured on other networks; docs/statistics.md)."
     if rest:
         text += " The rest of the traffic (routes farther away: the noise, and queues that "
         text += "reach farther): " + ", ".join(rest) + "."
