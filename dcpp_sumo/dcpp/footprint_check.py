@@ -8,6 +8,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import shapely
+import shapely.errors
 import shapely.ops
 from shapely.geometry import LineString
 from shapely.geometry.base import BaseGeometry
@@ -40,6 +41,16 @@ class LaneRule:
     s1: float
 
 
+def _clipped(geometry: BaseGeometry, rectangle: BaseGeometry) -> BaseGeometry:
+    """``geometry`` inside the axis-aligned ``rectangle``: GEOS's fast rectangle clip, or the
+    exact intersection where that clip rejects a valid input (it can build a ring of three
+    points from a thin wedge)."""
+    try:
+        return shapely.clip_by_rect(geometry, *rectangle.bounds)
+    except shapely.errors.GEOSException:
+        return geometry.intersection(rectangle)
+
+
 def _zone(rule: LaneRule, length: float) -> BaseGeometry:
     """The part of the rule's lane where a front centre can conflict (prepared)."""
     a, b = rule.s0 - LANE_GAP - 1.0, rule.s1 + LANE_GAP + length + 1.0
@@ -62,7 +73,7 @@ class ExactChecker:
         zones = [_zone(rule, vehicle.length) for rule in lane_rules]
         self.lane_rules = tuple((r, z, z.bounds) for r, z in zip(lane_rules, zones, strict=True))
         outer = window.buffer(GAP_CLOSING + edge_margin + 1.0, join_style="mitre")
-        inner = shapely.clip_by_rect(allowed, *outer.bounds)  # outer is a rectangle
+        inner = _clipped(allowed, outer)
         inner = inner.buffer(GAP_CLOSING, join_style="mitre")
         inner = inner.buffer(-GAP_CLOSING - edge_margin, join_style="mitre")
         blockers = blockers.intersection(window)

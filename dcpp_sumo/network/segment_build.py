@@ -13,6 +13,7 @@ from types import MappingProxyType
 
 import numpy as np
 import shapely
+import shapely.ops
 from shapely.geometry import LineString, MultiPolygon, Polygon
 from shapely.geometry.base import BaseGeometry
 
@@ -288,11 +289,11 @@ def _off_road_segments(
     for i, ((side, seg, sign), (inner, outer, poly)) in enumerate(zip(strips, raw, strict=True)):
         if hits.get(i):
             cut = shapely.union_all([blockers[j] for j in hits[i]])
-            poly = polygonal(poly.difference(cut, grid_size=0.01))
+            poly = _without_slivers(polygonal(poly.difference(cut)))
         if poly.is_empty or poly.area < 4 * MIN_AREA:
             continue
         center = (inner + outer) / 2.0
-        left, right = (inner, outer) if sign < 0 else (outer, inner)
+        left, right = _outline_bounds(poly, *((inner, outer) if sign < 0 else (outer, inner)))
         out.append(
             Segment(
                 id=f"off_road:{seg.edge}:{side}",
@@ -314,6 +315,54 @@ def _off_road_segments(
             )
         )
     return out
+
+
+def _without_slivers(poly: Polygon | MultiPolygon) -> Polygon | MultiPolygon:
+    """``poly`` without the parts under :data:`MIN_AREA` (slivers an exact cut leaves)."""
+    parts = [p for p in getattr(poly, "geoms", [poly]) if p.area >= MIN_AREA]
+    if len(parts) == len(getattr(poly, "geoms", [poly])):
+        return poly
+    return parts[0] if len(parts) == 1 else MultiPolygon(parts)
+
+
+def _ring_piece(ring: LineString, d0: float, d1: float) -> np.ndarray:
+    """The closed ``ring`` from ``d0`` to ``d1`` [m along it], forward, wrapping at its start."""
+    if d1 >= d0:
+        return np.asarray(shapely.ops.substring(ring, d0, d1).coords)
+    head = np.asarray(shapely.ops.substring(ring, d0, ring.length).coords)
+    return np.vstack([head, np.asarray(shapely.ops.substring(ring, 0.0, d1).coords)[1:]])
+
+
+def _ways(ring: LineString, a: float, b: float, raw: LineString) -> tuple[np.ndarray, ...]:
+    """The two ways round ``ring`` from ``a`` to ``b`` [m along it], the one nearer to ``raw``
+    first."""
+    ways = (_ring_piece(ring, a, b), _ring_piece(ring, b, a)[::-1])
+    near = [float(np.mean(shapely.distance(shapely.points(w), raw))) for w in ways]
+    return ways if near[0] <= near[1] else ways[::-1]
+
+
+def _outline_bounds(
+    poly: Polygon | MultiPolygon, left: np.ndarray, right: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Left and right bounds whose outline (left, then right backwards) is exactly ``poly``:
+    pieces of its exterior ring from the points nearest to the raw bounds' first points to those
+    nearest to their last ones; where that outline is not ``poly`` (a cut end), the ring split at
+    the ends of the raw centre line instead. The raw bounds for a strip in several parts or with
+    holes (no pair of lines outlines it)."""
+    if not isinstance(poly, Polygon) or poly.interiors:
+        return left, right
+    ring = LineString(poly.exterior.coords)
+    at = [ring.project(shapely.Point(p)) for p in (left[0], left[-1], right[0], right[-1])]
+    pair = (_ways(ring, *at[:2], LineString(left))[0], _ways(ring, *at[2:], LineString(right))[0])
+    if all(len(p) >= 2 for p in pair):
+        outline = polygonal(Polygon(np.vstack([pair[0], pair[1][::-1]])))
+        if outline.symmetric_difference(poly).area < 1e-6:
+            return pair
+    a = ring.project(shapely.Point((left[0] + right[0]) / 2.0))
+    b = ring.project(shapely.Point((left[-1] + right[-1]) / 2.0))
+    if abs(a - b) < 1e-9:
+        return left, right
+    return _ways(ring, a, b, LineString(left))
 
 
 def _polygon_geometries(
