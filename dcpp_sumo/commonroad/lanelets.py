@@ -16,11 +16,13 @@ Import: :func:`to_segment_map` maps the lanelet types back (:data:`TYPE_ATTRIBUT
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from types import MappingProxyType
 
 import numpy as np
+import shapely
 from commonroad.scenario.lanelet import Lanelet, LaneletNetwork, LaneletType, LineMarking
 from shapely.geometry import LineString, Polygon
 
@@ -86,7 +88,9 @@ SNAP = 0.6
 """Successor bound ends within this [m] of their predecessor's are joined (our corridor closes
 gaps under 0.6 m too)."""
 POINT_STEP = 2.0
-"""Vertices of a lanelet are at most this [m] apart (the bounds resampled to one count)."""
+"""Vertices of a bound are at most this [m] apart (points added on longer pieces)."""
+ON_LINE = 1e-6
+"""A vertex this close [m] to the line of a neighbouring lanelet's bound lies on it."""
 DEFAULT_SPEED = 13.89
 """Speed [m/s] of imported lanelets (CommonRoad keeps speed limits in traffic signs)."""
 
@@ -122,32 +126,121 @@ def exportable(segment: Segment) -> bool:
     return segment.kind in AREA_TYPES
 
 
-def _resample(line: LineString, n: int) -> np.ndarray:
-    return np.array([line.interpolate(t, normalized=True).coords[0] for t in np.linspace(0, 1, n)])
+def _params(points: np.ndarray) -> np.ndarray:
+    """Normalised arc length (0 … 1) at each point of a polyline."""
+    run = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(points, axis=0), axis=1))])
+    return run / run[-1] if run[-1] > 0 else np.linspace(0.0, 1.0, len(points))
 
 
-def _bounds(segment_map: SegmentMap, ids: list[str]) -> dict[str, list[np.ndarray]]:
-    """[left, right] of each segment, resampled to one count, facing bounds joined."""
-    bounds = {}
-    for sid in ids:
-        seg = segment_map[sid]
-        n = max(2, int(np.ceil(max(seg.left.length, seg.right.length) / POINT_STEP)) + 1)
-        bounds[sid] = [_resample(seg.left, n), _resample(seg.right, n)]
-    kept = set(ids)
-    for sid in ids:
+def _at(points: np.ndarray, params: np.ndarray) -> np.ndarray:
+    """The polyline's points at normalised arc lengths ``params``."""
+    line = LineString(points)
+    return shapely.get_coordinates(shapely.line_interpolate_point(line, params, normalized=True))
+
+
+def _densified(points: np.ndarray) -> np.ndarray:
+    """Points added on every piece longer than :data:`POINT_STEP`, each from its own two ends
+    only (a line two lanelets share gets the same points in both)."""
+    out = [points[:1]]
+    for a, b in itertools.pairwise(points):
+        k = int(np.ceil(np.linalg.norm(b - a) / POINT_STEP))
+        t = np.arange(1, k + 1)[:, None] / max(k, 1)
+        out.append(a + (b - a) * t)
+    return np.vstack(out)
+
+
+def _paired(left: np.ndarray, right: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Both bounds with one count and every vertex kept: walking both by normalised arc length,
+    a bound repeats its vertex while the other one catches up (no point moves, so the lanelet's
+    outline is exactly the two lines)."""
+    pl, pr = _params(left), _params(right)
+    i = j = 0
+    li, ri = [0], [0]
+    while i < len(left) - 1 or j < len(right) - 1:
+        ni = pl[i + 1] if i < len(left) - 1 else np.inf
+        nj = pr[j + 1] if j < len(right) - 1 else np.inf
+        if abs(ni - nj) < 1e-9:
+            i, j = i + 1, j + 1
+        elif ni < nj:
+            i += 1
+        else:
+            j += 1
+        li.append(i)
+        ri.append(j)
+    return left[li], right[ri]
+
+
+def _with_points(line: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """``line`` with those of ``points`` that lie on it (within :data:`ON_LINE`) and are no
+    vertex of it yet added as vertices, in their order along it (exact coordinates)."""
+    geometry = LineString(line)
+    pts = shapely.points(points)
+    on = points[shapely.distance(pts, geometry) < ON_LINE]
+    if not len(on):
+        return line
+    at_old = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(line, axis=0), axis=1))])
+    at_new = shapely.line_locate_point(geometry, shapely.points(on))
+    gap = np.abs(at_new[:, None] - at_old[None, :]).min(axis=1)
+    on, at_new = on[gap > 1e-9], at_new[gap > 1e-9]
+    if not len(on):
+        return line
+    order = np.argsort(np.concatenate([at_old, at_new]), kind="stable")
+    return np.vstack([line, on])[order]
+
+
+def _share_vertices(bounds: dict[str, list[np.ndarray]]) -> None:
+    """Every vertex of a bound that lies on another bound (within :data:`ON_LINE`) becomes a
+    vertex of that one too, so that lanelets meeting along a line have the same points on it
+    and their union no slit: an off-road strip's bound comes from its cut outline, whose
+    corners on a lane's edge (its own lane's, another edge's) that lane's bound lacks."""
+    keys = [(sid, k) for sid in bounds for k in (0, 1)]
+    points = np.vstack([bounds[sid][k] for sid, k in keys])
+    tree = shapely.STRtree(shapely.points(points))
+    lines = [LineString(bounds[sid][k]) for sid, k in keys]
+    line_of, point_of = tree.query(lines, predicate="dwithin", distance=ON_LINE)
+    found: dict[int, list[int]] = {}
+    for li, pi in zip(line_of.tolist(), point_of.tolist(), strict=True):
+        found.setdefault(li, []).append(pi)
+    bases: dict[int, tuple[np.ndarray, list[int]]] = {}  # a shared line stays one array
+    for i, (sid, k) in enumerate(keys):
+        b = bounds[sid][k]
+        base = b.base if b.base is not None and b.strides[0] < 0 else b
+        bases.setdefault(id(base), (base, []))[1].append(i)
+    for base, users in bases.values():
+        hits = [p for i in users for p in found.get(i, ())]
+        if not hits:
+            continue
+        line = _with_points(base, points[hits])
+        for i in users:
+            sid, k = keys[i]
+            bounds[sid][k] = line if bounds[sid][k].strides[0] > 0 else line[::-1]
+
+
+def _facing(bounds: dict[str, list[np.ndarray]], strip: Segment) -> tuple[np.ndarray, ...]:
+    """The bound of an off-road strip's lane that faces the strip, and the strip's."""
+    mine, theirs = (0, 1) if strip.id.endswith(":right") else (1, 0)  # segment_build's ids
+    return bounds[strip.host_lane][theirs], bounds[strip.id][mine]
+
+
+def _join(segment_map: SegmentMap, bounds: dict[str, list[np.ndarray]], kept: set[str]) -> None:
+    """Facing bounds of neighbours made one line: their mean, the same array in both."""
+    for sid in sorted(kept):
         nb = segment_map.left.get(sid)
         if nb is not None and nb.segment in kept:  # my left = its right
             mine, other = bounds[sid][0], bounds[nb.segment][1]
-            mean = (mine + _resample(LineString(other), len(mine))) / 2
-            bounds[sid][0] = mean
-            bounds[nb.segment][1] = _resample(LineString(mean), len(other))
+            mean = (mine + _at(other, _params(mine))) / 2
+            bounds[sid][0] = bounds[nb.segment][1] = mean
         opp = segment_map.opposite.get(sid)
         if opp is not None and opp in kept and sid < opp:  # my left = its left, reversed
             mine, other = bounds[sid][0], bounds[opp][0]
-            mean = (mine + _resample(LineString(other[::-1]), len(mine))) / 2
-            bounds[sid][0] = mean
-            bounds[opp][0] = _resample(LineString(mean[::-1]), len(other))
-    for sid in ids:
+            mean = (mine + _at(other[::-1], _params(mine))) / 2
+            bounds[sid][0], bounds[opp][0] = mean, mean[::-1]
+
+
+def _snap(segment_map: SegmentMap, bounds: dict[str, list[np.ndarray]], kept: set[str]) -> None:
+    """A successor's first bound points become its predecessor's last ones within :data:`SNAP`
+    (in place: a shared line moves in every lanelet that has it)."""
+    for sid in sorted(kept):
         for nxt in segment_map.successors.get(sid, ()):
             if nxt not in kept:
                 continue
@@ -155,7 +248,52 @@ def _bounds(segment_map: SegmentMap, ids: list[str]) -> dict[str, list[np.ndarra
                 end, start = bounds[sid][side][-1], bounds[nxt][side][0]
                 if np.linalg.norm(end - start) < SNAP:
                     bounds[nxt][side][0] = end
-    return bounds
+
+
+def _densify_all(bounds: dict[str, list[np.ndarray]]) -> None:
+    """Every bound :func:`_densified`, a line two lanelets share (one array, or its reversed
+    view for an opposite lane) once, so that it stays one line."""
+    done: dict[int, np.ndarray] = {}
+
+    def dense(b: np.ndarray) -> np.ndarray:
+        if b.base is not None and b.strides[0] < 0:  # an opposite lane's view, reversed
+            return dense(b.base)[::-1]
+        if id(b) not in done:
+            done[id(b)] = _densified(b)
+        return done[id(b)]
+
+    for pair in bounds.values():
+        pair[:] = [dense(b) for b in pair]
+
+
+def _bounds(segment_map: SegmentMap, ids: list[str]) -> dict[str, list[np.ndarray]]:
+    """[left, right] of each segment: its own lines (an off-road strip's outline it exactly,
+    see ``segment_build``), neighbours :func:`_join`-ed, :func:`_densify_all`, vertices on
+    other bounds shared (:func:`_share_vertices`), successors :func:`_snap`-ped (a strip's corner on
+    its lane's end follows; densified first, so a snap tilts ≤ :data:`POINT_STEP` of a bound),
+    then :func:`_paired`."""
+    bounds = {}
+    for sid in ids:
+        seg = segment_map[sid]
+        bounds[sid] = [shapely.get_coordinates(seg.left), shapely.get_coordinates(seg.right)]
+    kept = set(ids)
+    _join(segment_map, bounds, kept)
+    _densify_all(bounds)
+    _share_vertices(bounds)
+    shared = []
+    for sid in ids:
+        seg = segment_map[sid]
+        if seg.kind == "off_road" and seg.host_lane in kept:
+            lane, line = _facing(bounds, seg)
+            shared.append((sid, lane, lane[[0, -1]].copy(), line))
+    _snap(segment_map, bounds, kept)
+    for sid, lane, ends, line in shared:
+        for k in (0, -1):
+            if np.array_equal(line[k], ends[k]) and not np.array_equal(line[k], lane[k]):
+                old, line[k] = line[k].copy(), lane[k]
+                if not Polygon(np.vstack([bounds[sid][0], bounds[sid][1][::-1]])).is_valid:
+                    line[k] = old  # the strip's cut outline near the corner: it stays
+    return {sid: list(_paired(*bounds[sid])) for sid in ids}
 
 
 def _marking(segment_map: SegmentMap, seg: Segment, side: str, kept: set[str]) -> LineMarking:
@@ -238,7 +376,8 @@ def _segment(lanelet: Lanelet) -> Segment:
     attrs = attributes_of(lanelet.lanelet_type)
     left, right = np.asarray(lanelet.left_vertices), np.asarray(lanelet.right_vertices)
     centre = LineString(np.asarray(lanelet.center_vertices))
-    width = float(np.mean(np.linalg.norm(left - right, axis=1)))
+    polygon = polygonal(Polygon(np.vstack([left, right[::-1]])))
+    width = polygon.area / centre.length if centre.length > 0 else 0.0  # pairs may be skewed
     return Segment(
         id=segment_id(lanelet.lanelet_id),
         kind="lane",
@@ -253,7 +392,7 @@ def _segment(lanelet: Lanelet) -> Segment:
         centerline=centre,
         left=LineString(left),
         right=LineString(right),
-        polygon=polygonal(Polygon(np.vstack([left, right[::-1]]))),
+        polygon=polygon,
     )
 
 
