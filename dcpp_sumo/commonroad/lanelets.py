@@ -7,7 +7,9 @@ to lanelet kinds) through :data:`SUBTYPE_TYPES`, plus ``intersection`` on juncti
 ``restricted`` on restricted roads. Area segments get :data:`AREA_TYPES`. Bounds facing a
 neighbour (same direction: ``segment_map.left``; opposite direction: ``segment_map.opposite``)
 are made one line (their mean), and a successor's first bound points are its predecessor's
-last ones when they lie within :data:`SNAP` m, so that the network has no slits. Line markings:
+last ones when they lie within :data:`SNAP` m, so that the network has no slits; no vertex is
+moved otherwise and a bound point on another lanelet's bound is a point of both (the outline is
+the segment's, docs/commonroad.md "Lanelet geometry"). Line markings:
 dashed where a passenger car may change (and towards the oncoming lane), solid where it may
 not, a curb between a sidewalk and a lane, none on junction lanes and area outlines.
 
