@@ -8,7 +8,9 @@ the fleet tables of ``scenarios/grid_town_fleet.toml`` and ``[fleet] automated_s
 --share``; not with ``--no-fleet``), and plain SUMO on the wait run folder's ``sumo.sumocfg``
 (``plain_sumo_obstacle``: the same traffic with the obstacle standing as a stop as long as it
 stood in the run, the ego an ordinary car waiting behind it) and on the fleet run's
-(``plain_sumo_fleet``: its obstacles, those the obstacle process made included, as stops).
+(``plain_sumo_fleet``: its obstacles, those the obstacle process made included, as stops);
+and the wait run folder's configuration stepped through libsumo by a bare loop
+(``libsumo_obstacle``: what libsumo itself costs beside SUMO's binary).
 Ratios are only meaningful within one invocation (the machine's load changes). The real-city
 case: ``--scenario benchmarks/bologna_pasubio_demand.toml --no-fleet`` (Bologna Pasubio with
 its own demand).
@@ -20,8 +22,9 @@ its own demand).
   simulated second [ms/s];
 - ``{"bench": "cosim_cost_ratio", ...}``: ``dcpp`` / ``wait`` and ``wait`` / plain SUMO (wall
   of the runs' processes) against the targets (≤ 1.15, ≤ 1.3), ``wait`` / plain SUMO with
-  the obstacle (``wait_vs_plain_obstacle``) and the fleet run / its replay in plain SUMO
-  (``fleet_vs_its_replay``).
+  the obstacle (``wait_vs_plain_obstacle``), the bare libsumo loop over that and ``wait``
+  over it (``libsumo_vs_plain_obstacle``, ``wait_vs_libsumo_obstacle``), and the fleet run /
+  its replay in plain SUMO (``fleet_vs_its_replay``).
 
     python benchmarks/bench_cosim_cost.py [--scenario benchmarks/grid_town_300.toml]
                                           [--end S] [--share 0.3] [--no-fleet] [--out DIR]
@@ -110,6 +113,32 @@ def plain_line(folder: Path, name: str = "plain_sumo") -> dict:
             "wall_s": round(wall, 3), "cpu_s": round(cpu, 3)}  # fmt: skip
 
 
+BARE_LIBSUMO = """
+import sys
+import libsumo
+libsumo.start(["sumo", "-c", sys.argv[1], "--output-prefix", "bare-"])
+end = float(sys.argv[2])
+while libsumo.simulation.getTime() < end - 1e-9:
+    libsumo.simulationStep()
+libsumo.close()
+"""
+
+
+def bare_libsumo_line(folder: Path, end: float, name: str) -> dict:
+    """The run folder's ``sumo.sumocfg`` stepped through libsumo to ``end`` [s] by a bare
+    loop in a process of its own (no subscription, no Python work between the steps): what
+    libsumo itself costs beside SUMO's binary."""
+    cpu, started = _cpu_children(), time.perf_counter()
+    proc = subprocess.run([sys.executable, "-c", BARE_LIBSUMO, str(folder / "sumo.sumocfg"),
+                           f"{end:g}"], cwd=folder, stdout=subprocess.DEVNULL,
+                          stderr=subprocess.DEVNULL, check=False)  # fmt: skip
+    wall, cpu = time.perf_counter() - started, _cpu_children() - cpu
+    return {"bench": "cosim_cost", "run": name, "command": "libsumo loop on sumo.sumocfg",
+            "folder": folder.name,
+            "status": "ok" if proc.returncode == 0 else f"exit {proc.returncode}",
+            "wall_s": round(wall, 3), "cpu_s": round(cpu, 3)}  # fmt: skip
+
+
 def _ratio(lines: dict, run: str, reference: str) -> float | None:
     """Wall time of ``run`` over ``reference``'s (None without both)."""
     if run not in lines or reference not in lines or lines[reference]["wall_s"] <= 0:
@@ -134,6 +163,9 @@ def main() -> int:
         for strategy in ("wait", "dcpp"):
             lines[strategy] = run_line(strategy, scenario, strategy, out / strategy)
         lines["plain_sumo_obstacle"] = plain_line(out / "wait", "plain_sumo_obstacle")
+        lines["libsumo_obstacle"] = bare_libsumo_line(
+            out / "wait", scenario.simulation.end, "libsumo_obstacle"
+        )
         if not args.no_fleet:
             lines["fleet"] = run_line("fleet", fleet, "dcpp", out / "fleet")
             lines["plain_sumo_fleet"] = plain_line(out / "fleet", "plain_sumo_fleet")
@@ -150,6 +182,8 @@ def main() -> int:
         "dcpp_vs_wait": dcpp_wait, "target_dcpp_vs_wait": TARGET_DCPP_VS_WAIT,
         "wait_vs_plain": wait_plain, "target_wait_vs_plain": TARGET_WAIT_VS_PLAIN,
         "wait_vs_plain_obstacle": _ratio(lines, "wait", "plain_sumo_obstacle"),
+        "libsumo_vs_plain_obstacle": _ratio(lines, "libsumo_obstacle", "plain_sumo_obstacle"),
+        "wait_vs_libsumo_obstacle": _ratio(lines, "wait", "libsumo_obstacle"),
         "fleet_vs_plain": lines["fleet"]["wall_vs_plain"] if "fleet" in lines else None,
         "fleet_vs_its_replay": _ratio(lines, "fleet", "plain_sumo_fleet"),
         "ok": dcpp_wait <= TARGET_DCPP_VS_WAIT and wait_plain <= TARGET_WAIT_VS_PLAIN,
