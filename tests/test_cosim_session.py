@@ -193,3 +193,27 @@ def test_the_radius_queries_of_a_watched_vehicle_give_what_a_scan_of_all_gives(t
             near = [v.id for v in s.neighbours((me.x, me.y), 30.0, (watched,))]
             assert own is not None and sorted(ids) == near  # the safety check's 30 m
         assert compared > 100  # it met traffic
+
+
+def test_an_obstacle_held_up_before_its_stop_drives_on_when_its_time_is_over(tmp_path):
+    """An obstacle inserted behind a vehicle standing where it is to stop never reaches its
+    stop; when its time is over it drives on (libsumo's resume refused it: a city run of an
+    hour failed on Hamburg)."""
+    command = sumo_command(NET, [], [], seed=1, step_length=0.1, end=300.0, outputs=tmp_path)
+    with SumoSession(command) as s:
+        s.add_type("car", length=4.6, width=1.9, max_speed=13.9)
+        s.add_vehicle("standing", ["E0"], depart=0.0, vtype="car", depart_pos="100",
+                      depart_lane="1")  # fmt: skip
+        s.park("standing", "E0_1", 101.0, 1000.0)
+        s.add_vehicle("obstacle", ["E0"], depart=1.0, vtype="car", depart_pos="90",
+                      depart_lane="1")  # fmt: skip
+        s.park("obstacle", "E0_1", 103.0, 1000.0)  # its stop is taken: it cannot get there
+        while s.time < 20.0:
+            s.step()
+        held_at = s.state("obstacle").pos
+        assert held_at < 98.0  # held up behind the standing car
+        s.resume("obstacle")  # its time is over
+        s.resume("standing")
+        while s.present("obstacle") and s.time < 120.0:
+            s.step()
+        assert not s.present("obstacle")  # drove on to the end of its route

@@ -184,8 +184,14 @@ class SumoSession:
         ts.vehicle.setStop(vid, edge, pos=pos, laneIndex=index, duration=duration)
 
     def resume(self, vid: str) -> None:
-        """End ``vid``'s current stop: it drives on."""
-        _ts().vehicle.resume(vid)
+        """End ``vid``'s stop: it drives on. A stop it has not reached (held up on its way
+        to it, behind a vehicle standing there) is dropped instead: libsumo's ``resume``
+        refuses a stop not reached."""
+        v = _ts().vehicle
+        if v.isStopped(vid):
+            v.resume(vid)
+        else:
+            v.replaceStop(vid, 0, "")  # an empty edge removes the stop
 
     def present(self, vid: str) -> bool:
         """True while ``vid`` is in the network (a followed vehicle: as of the last step)."""
