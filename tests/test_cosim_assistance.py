@@ -446,7 +446,7 @@ class StandingSession:
 
         return VehicleState(vid, "E0_1", 10.0, 0.0, 2.3, 0.0, 90.0, 4.6, 1.9)
 
-    def neighbours(self, around, radius, exclude=()):
+    def neighbours(self, around, radius, exclude=(), of=None):
         return []
 
     def lane_users(self, around, radius, lanes, exclude=()):

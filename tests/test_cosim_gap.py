@@ -35,7 +35,7 @@ class FakeSession:
     def present(self, vid):
         return vid == DEFAULT_EGO_ID
 
-    def neighbours(self, around, radius, exclude=()):
+    def neighbours(self, around, radius, exclude=(), of=None):
         return [v for v, _ in self.others if math.dist(around, (v.x, v.y)) <= radius]
 
     def lane_users(self, around, radius, lanes, exclude=()):  # lane by lane, as SUMO's
