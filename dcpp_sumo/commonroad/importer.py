@@ -54,10 +54,13 @@ def read(path: Path):
 
 
 def _locate(segment_map: SegmentMap, x: float, y: float, yaw: float | None, what: str, path):
-    """The lane under (x, y) heading closest to ``yaw``, and the arc length there [m]."""
+    """The lane under (x, y) heading closest to ``yaw``, and the arc length there [m] (areas
+    beside a lane are no start or target: their lane is)."""
     p = Point(x, y)
     best = None
     for seg in segment_map.query(p.buffer(0.5)):
+        if seg.kind != "lane":
+            continue
         s = seg.centerline.project(p)
         a = seg.centerline.interpolate(max(s - 0.5, 0.0))
         b = seg.centerline.interpolate(min(s + 0.5, seg.centerline.length))

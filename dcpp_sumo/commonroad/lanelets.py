@@ -13,7 +13,9 @@ the segment's, docs/commonroad.md "Lanelet geometry"). Line markings:
 dashed where a passenger car may change (and towards the oncoming lane), solid where it may
 not, a curb between a sidewalk and a lane, none on junction lanes and area outlines.
 
-Import: :func:`to_segment_map` maps the lanelet types back (:data:`TYPE_ATTRIBUTES`).
+Import: :func:`to_segment_map` maps the lanelet types back (:data:`TYPE_ATTRIBUTES`); a
+lanelet of an area type that is nobody's lane and lies beside one becomes an area beside that
+lane again (:mod:`~dcpp_sumo.commonroad.areas`: an off-road strip, parking area, bus stop).
 """
 
 from __future__ import annotations
@@ -28,6 +30,7 @@ import shapely
 from commonroad.scenario.lanelet import Lanelet, LaneletNetwork, LaneletType, LineMarking
 from shapely.geometry import LineString, Polygon
 
+from dcpp_sumo.commonroad import areas
 from dcpp_sumo.network import lanelet2_export
 from dcpp_sumo.network.segments import Neighbour, Segment, SegmentMap, polygonal
 from dcpp_sumo.network.sumo_reader import GeoReference
@@ -403,7 +406,8 @@ def _can_change(marking: LineMarking) -> bool:
 
 
 def to_segment_map(network: LaneletNetwork, source: str) -> SegmentMap:
-    """A segment map of a CommonRoad lanelet network (ids ``lanelet<ID>``, plain XY)."""
+    """A segment map of a CommonRoad lanelet network (ids ``lanelet<ID>``, plain XY); areas
+    beside a lane (:func:`areas.hosted`) tied to it."""
     segments, successors, left, right, opposite = {}, {}, {}, {}, {}
     for ll in network.lanelets:
         sid = segment_id(ll.lanelet_id)
@@ -421,6 +425,8 @@ def to_segment_map(network: LaneletNetwork, source: str) -> SegmentMap:
             right[sid] = Neighbour(
                 segment_id(ll.adj_right), _can_change(ll.line_marking_right_vertices)
             )
+    kinds = areas.area_candidates(network.lanelets)
+    segments = areas.hosted(segments, {segment_id(k): v for k, v in kinds.items()})
     return SegmentMap(
         source=source,
         segments=MappingProxyType(segments),
