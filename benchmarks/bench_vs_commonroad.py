@@ -277,9 +277,17 @@ def main(argv=None) -> int:
         metavar="M/S",
         help="the reactive planner starts at this speed (default: the scene's)",
     )
+    ap.add_argument(
+        "--planners",
+        default="dcpp,reactive",
+        help="comma-separated planners to run: dcpp, reactive (default both)",
+    )
     ap.add_argument("--check-only", action="store_true", help="export and check; no planners")
     ap.add_argument("--check-one", type=Path, help=argparse.SUPPRESS)  # agreement's child
     args = ap.parse_args(argv)
+    planners = [p for p in args.planners.split(",") if p]
+    if not planners or set(planners) - {"dcpp", "reactive"}:
+        ap.error(f"--planners: dcpp and/or reactive, got {args.planners!r}")
     if args.check_one:
         count, wrong = scene_disagreements(args.check_one)
         print(json.dumps({"candidates": count, "disagreements": wrong}), flush=True)
@@ -297,10 +305,13 @@ def main(argv=None) -> int:
         for kind, net, xml in [] if args.check_only else todo:
             scenario, problems = CommonRoadFileReader(str(xml)).open()
             problem = next(iter(problems.planning_problem_dict.values()))
-            results = {
-                "dcpp": ours(xml, scenario, problem),
-                "reactive": reactive_run(scenario, problem, args.start_speed, args.time_limit),
-            }
+            results = {}
+            if "dcpp" in planners:
+                results["dcpp"] = ours(xml, scenario, problem)
+            if "reactive" in planners:
+                results["reactive"] = reactive_run(
+                    scenario, problem, args.start_speed, args.time_limit
+                )
             for planner, row in results.items():
                 rows.append(row | {"planner": planner, "net": net, "kind": kind})
                 state = "ok" if row["valid"] else f"FAIL {row['why']}"
