@@ -108,3 +108,30 @@ def test_an_area_drawn_the_other_way_is_turned_to_its_lane():
     assert strip.centerline.coords[0] == pytest.approx((0.0, -0.5))
     assert strip.left.coords[0] == pytest.approx((0.0, 0.0))  # the side facing the lane
     assert strip.host_range == pytest.approx((0.0, 40.0))
+
+
+def road_user(oid, speeds):
+    """A car at the origin heading +x with ``speeds`` [m/s] at steps 0, 1, ... (dt 0.1 s)."""
+    from commonroad.geometry.shape import Rectangle
+    from commonroad.prediction.prediction import TrajectoryPrediction
+    from commonroad.scenario.obstacle import DynamicObstacle, ObstacleType
+    from commonroad.scenario.state import InitialState, KSState
+    from commonroad.scenario.trajectory import Trajectory
+
+    x = np.concatenate([[0.0], np.cumsum(np.asarray(speeds[:-1]) * 0.1)])
+    states = [KSState(time_step=k, position=np.array([x[k], 0.0]), velocity=v, orientation=0.0,
+                      steering_angle=0.0) for k, v in enumerate(speeds)]  # fmt: skip
+    first = InitialState(
+        time_step=0, position=states[0].position, velocity=speeds[0], orientation=0.0,
+        yaw_rate=0.0, slip_angle=0.0, acceleration=0.0,
+    )  # fmt: skip
+    shape = Rectangle(4.6, 1.9)
+    prediction = TrajectoryPrediction(Trajectory(1, states[1:]), shape)
+    return DynamicObstacle(oid, ObstacleType.CAR, shape, first, prediction)
+
+
+def test_a_road_user_standing_at_the_start_but_moving_later_is_traffic_not_an_obstacle():
+    assert importer.parked(road_user(1, [0.0] * 50))
+    queued = road_user(2, [0.0] * 30 + [1.0] * 20)  # waits behind the ego, then drives on
+    assert not importer.parked(queued)
+    assert not importer.parked(road_user(3, [2.0] * 50))

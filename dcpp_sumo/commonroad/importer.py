@@ -2,10 +2,12 @@
 
 The lanelet network becomes a segment map (:func:`~dcpp_sumo.commonroad.lanelets.to_segment_map`:
 types mapped to our attributes, adjacency to neighbours and opposite lanes, dashed lines to
-lane changes), the static obstacles (and the dynamic ones standing at the initial time step)
-our obstacles, the planning problem's initial state the ego's start and the centre of its
-goal region the target. Moving obstacles are left out: FindPathCandidates plans in a static
-map, as the co-simulation does at a request.
+lane changes, areas beside their lanes), the static obstacles (and the dynamic ones standing
+over their whole trajectory) our obstacles, the planning problem's initial state the ego's
+start and the centre of its goal region the target. Traffic, every dynamic obstacle that moves
+at some time, is left out, also while it stands at the initial step (a car queued behind the
+ego): FindPathCandidates plans in a static map, as the co-simulation does at a request, whose
+obstacles are what blocks the road, not the road users its gap checks watch.
 """
 
 from __future__ import annotations
@@ -26,7 +28,9 @@ from dcpp_sumo.errors import InputError, located
 from dcpp_sumo.network.segments import SegmentMap
 
 STANDING = 0.1
-"""A dynamic obstacle slower than this [m/s] at the initial step counts as an obstacle."""
+"""A dynamic obstacle slower than this [m/s] in every state counts as an obstacle ..."""
+STILL = 0.5
+"""... when it also stays within this [m] of its initial position."""
 
 
 @dataclass(frozen=True)
@@ -76,6 +80,22 @@ def _locate(segment_map: SegmentMap, x: float, y: float, yaw: float | None, what
     return best[1], best[2]
 
 
+def parked(obstacle) -> bool:
+    """A dynamic obstacle standing from its initial state at step 0 to its last state."""
+    first = obstacle.initial_state
+    if first.time_step != 0:
+        return False
+    trajectory = getattr(obstacle.prediction, "trajectory", None)  # none: a set prediction
+    states = [first, *(trajectory.state_list if trajectory is not None else ())]
+    x0, y0 = (float(v) for v in first.position)
+    for state in states:
+        x, y = (float(v) for v in state.position)
+        speed = abs(getattr(state, "velocity", 0.0) or 0.0)
+        if speed >= STANDING or math.hypot(x - x0, y - y0) > STILL:
+            return False
+    return True
+
+
 def _goal_centre(problem, path) -> tuple[float, float]:
     for state in problem.goal.state_list:
         position = getattr(state, "position", None)
@@ -99,8 +119,7 @@ def request_of(path: Path, vehicle_length: float) -> ImportedRequest:
         for o in scenario.static_obstacles
     ]
     for o in scenario.dynamic_obstacles:
-        state = o.initial_state
-        if state.time_step == 0 and abs(getattr(state, "velocity", 0.0) or 0.0) < STANDING:
+        if parked(o):
             shape = o.occupancy_at_time(0).shape.shapely_object
             obstacles.append(Obstacle(shape, "obstacle", str(o.obstacle_id)))
     init = problem.initial_state
