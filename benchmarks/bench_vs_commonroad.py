@@ -129,7 +129,7 @@ def ours(scene_xml: Path, scenario, problem) -> dict:
         r = request_of(scene_xml, VEHICLE[0])
         found = candidates.find_path_candidates(
             r.segment_map, r.obstacles, odd.load_profile(PROFILE), r.ego, r.target,
-            vehicle=Vehicle(*VEHICLE), start_pose=r.start,
+            vehicle=Vehicle(*VEHICLE), start_pose=r.start, road_users=r.road_users,
         )  # fmt: skip
     except DcppError as exc:
         return {"ms": (time.perf_counter() - t0) * 1000, "valid": False,

@@ -153,9 +153,9 @@ def cmd_plan(args: argparse.Namespace) -> int:
     vehicle = _plan_vehicle(args)
     _check_plan_args(args)
     t0 = time.perf_counter()
-    start = None
+    start, users = None, ()
     if args.commonroad is not None:
-        segment_map, obstacles, start, ego, target = _commonroad_request(args, vehicle)
+        segment_map, obstacles, users, start, ego, target = _commonroad_request(args, vehicle)
     else:
         segment_map = load_map(args)
     profile = odd.load_profile(args.odd)
@@ -176,6 +176,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
         seed=args.seed,
         resolution=args.resolution,
         start_pose=start,
+        road_users=users,
     )
     result = candidates.with_preparation(result, load_ms, prepare_ms)
     write_json(args.out, candidates.to_json(result))
@@ -299,4 +300,4 @@ def _commonroad_request(args: argparse.Namespace, vehicle):
     from dcpp_sumo.commonroad.commands import plan_request
 
     r = plan_request(args.commonroad, vehicle.length)
-    return r.segment_map, list(r.obstacles), r.start, r.ego, r.target
+    return r.segment_map, list(r.obstacles), r.road_users, r.start, r.ego, r.target

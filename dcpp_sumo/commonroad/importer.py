@@ -5,9 +5,11 @@ types mapped to our attributes, adjacency to neighbours and opposite lanes, dash
 lane changes, areas beside their lanes), the static obstacles (and the dynamic ones standing
 over their whole trajectory) our obstacles, the planning problem's initial state the ego's
 start and the centre of its goal region the target. Traffic, every dynamic obstacle that moves
-at some time, is left out, also while it stands at the initial step (a car queued behind the
-ego): FindPathCandidates plans in a static map, as the co-simulation does at a request, whose
-obstacles are what blocks the road, not the road users its gap checks watch.
+at some time, is no obstacle, also while it stands at the initial step (a car queued behind
+the ego): FindPathCandidates plans in a static map, as the co-simulation does at a request,
+whose obstacles are what blocks the road; the road users standing (slower than
+:data:`ROAD_USER_SPEED`) at step 0 are its ``road_users`` there (paths keep clear of them, they
+block no part of a lane), the moving ones are left out.
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ from pathlib import Path
 
 from commonroad.common.file_reader import CommonRoadFileReader
 from shapely.geometry import Point
+from shapely.geometry.base import BaseGeometry
 
 from dcpp_sumo.commonroad.lanelets import to_segment_map
 from dcpp_sumo.dcpp.drivable import Obstacle
@@ -31,6 +34,9 @@ STANDING = 0.1
 """A dynamic obstacle slower than this [m/s] in every state counts as an obstacle ..."""
 STILL = 0.5
 """... when it also stays within this [m] of its initial position."""
+ROAD_USER_SPEED = 1.0
+"""[m/s] slower at step 0 (and not an obstacle): a road user the paths keep clear of (the
+co-simulation's ``cosim.perception.STANDING_SPEED``)."""
 
 
 @dataclass(frozen=True)
@@ -39,6 +45,7 @@ class ImportedRequest:
 
     segment_map: SegmentMap
     obstacles: tuple[Obstacle, ...]
+    road_users: tuple[BaseGeometry, ...]  # standing at step 0, driving on later
     start: Pose
     ego: Location  # the front bumper on the lane the start lies on
     target: Location
@@ -118,10 +125,15 @@ def request_of(path: Path, vehicle_length: float) -> ImportedRequest:
         Obstacle(o.occupancy_at_time(0).shape.shapely_object, "obstacle", str(o.obstacle_id))
         for o in scenario.static_obstacles
     ]
+    users = []
     for o in scenario.dynamic_obstacles:
+        if o.initial_state.time_step != 0:
+            continue
+        shape = o.occupancy_at_time(0).shape.shapely_object
         if parked(o):
-            shape = o.occupancy_at_time(0).shape.shapely_object
             obstacles.append(Obstacle(shape, "obstacle", str(o.obstacle_id)))
+        elif abs(getattr(o.initial_state, "velocity", 0.0) or 0.0) < ROAD_USER_SPEED:
+            users.append(shape)
     init = problem.initial_state
     x, y = (float(v) for v in init.position)
     yaw = float(init.orientation)
@@ -130,6 +142,5 @@ def request_of(path: Path, vehicle_length: float) -> ImportedRequest:
     gx, gy = _goal_centre(problem, path)
     gseg, gs = _locate(segment_map, gx, gy, None, "goal", path)
     target = Location(gseg.id, min(gs + vehicle_length / 2.0, gseg.length))
-    return ImportedRequest(
-        segment_map, tuple(obstacles), Pose(x, y, yaw), ego, target, problem.planning_problem_id
-    )
+    return ImportedRequest(segment_map, tuple(obstacles), tuple(users), Pose(x, y, yaw), ego,
+                           target, problem.planning_problem_id)  # fmt: skip
