@@ -135,3 +135,13 @@ def test_a_road_user_standing_at_the_start_but_moving_later_is_traffic_not_an_ob
     queued = road_user(2, [0.0] * 30 + [1.0] * 20)  # waits behind the ego, then drives on
     assert not importer.parked(queued)
     assert not importer.parked(road_user(3, [2.0] * 50))
+
+
+def test_a_strip_between_its_lane_and_a_lane_the_other_way_is_its_own_lanes():
+    other = lanelet(3, -4.2, -0.9, {LaneletType.URBAN})  # overlaps the strip by 0.1 m
+    back = Lanelet(other.right_vertices[::-1], other.center_vertices[::-1],
+                   other.left_vertices[::-1], 3, lanelet_type={LaneletType.URBAN})  # fmt: skip
+    m = imported(
+        lanelet(1, 0.0, 3.2, {LaneletType.URBAN}), lanelet(2, -1.0, 0.0, {LaneletType.BORDER}), back
+    )
+    assert (m["lanelet2"].kind, m["lanelet2"].host_lane) == ("off_road", "lanelet1")

@@ -11,9 +11,10 @@ own. So on import a lanelet is an area when
   own ``adjacentLeft``/``adjacentRight`` nor another lanelet's naming it);
 - it lies beside (or on) a lane: its outline grown by :data:`TOUCH` overlaps that lane by at
   least :data:`MIN_SHARED` m² (a strip shares its lane's outer bound, a bus stop lies on its
-  lane). The lane with the largest overlap is its host; an area drawn the other way is turned
-  to the host's direction (as our areas run); the host range is where the area's centre line
-  begins and ends along the host's.
+  lane). The lane with the largest overlap is its host, one heading the area's way before
+  the others (a strip between a lane and a parallel lane the other way is its own lane's); an
+  area drawn the other way than its host is turned to the host's direction (as our areas
+  run); the host range is where the area's centre line begins and ends along the host's.
 
 This needs no marker: our export writes a strip's facing bound as its lane's bound (shared
 vertices, docs/commonroad.md), and a scenario made elsewhere gets the same reading. A
@@ -100,14 +101,17 @@ def _reversed(area: Segment) -> Segment:
 
 
 def host_of(area: Segment, lanes: list[Segment], tree: shapely.STRtree) -> Segment | None:
-    """The lane ``area`` lies beside or on (largest overlap of the grown outline), or None."""
+    """The lane ``area`` lies beside or on (largest overlap of the grown outline; one heading
+    its way first: a strip between two lanes of opposite directions is its own lane's), or
+    None."""
     grown = area.polygon.buffer(TOUCH)
-    best, best_area = None, MIN_SHARED
+    best, best_key = None, (False, MIN_SHARED)
     for i in tree.query(grown, predicate="intersects").tolist():
         lane = lanes[i]
         shared = lane.polygon.intersection(grown).area
-        if shared >= best_area:
-            best, best_area = lane, shared
+        key = (_same_way(area, lane), shared)
+        if shared >= MIN_SHARED and key >= best_key:
+            best, best_key = lane, key
     return best
 
 
