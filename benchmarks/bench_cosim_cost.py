@@ -98,19 +98,23 @@ def run_line(name: str, scenario, strategy: str, folder: Path) -> dict:
     return line
 
 
+def _reference_line(name: str, command: list[str], words: str, folder: Path) -> dict:
+    """``command`` run in ``folder`` in a process of its own, timed (wall and CPU [s])."""
+    cpu, started = _cpu_children(), time.perf_counter()
+    proc = subprocess.run(command, cwd=folder, stdout=subprocess.DEVNULL,
+                          stderr=subprocess.DEVNULL, check=False)  # fmt: skip
+    wall, cpu = time.perf_counter() - started, _cpu_children() - cpu
+    return {"bench": "cosim_cost", "run": name, "command": words, "folder": folder.name,
+            "status": "ok" if proc.returncode == 0 else f"exit {proc.returncode}",
+            "wall_s": round(wall, 3), "cpu_s": round(cpu, 3)}  # fmt: skip
+
+
 def plain_line(folder: Path, name: str = "plain_sumo") -> dict:
     """SUMO's own binary on the run folder's ``sumo.sumocfg`` (its replay: the obstacles
     stand as stops for the time they stood in the run, the ego is an ordinary car); the
     replay's outputs go beside the run's (``replay-`` prefix)."""
-    cfg = folder / "sumo.sumocfg"
-    cpu, started = _cpu_children(), time.perf_counter()
-    proc = subprocess.run(["sumo", "-c", str(cfg)], cwd=folder, stdout=subprocess.DEVNULL,
-                          stderr=subprocess.DEVNULL, check=False)  # fmt: skip
-    wall, cpu = time.perf_counter() - started, _cpu_children() - cpu
-    return {"bench": "cosim_cost", "run": name, "command": "sumo -c sumo.sumocfg",
-            "folder": folder.name,
-            "status": "ok" if proc.returncode == 0 else f"exit {proc.returncode}",
-            "wall_s": round(wall, 3), "cpu_s": round(cpu, 3)}  # fmt: skip
+    command = ["sumo", "-c", str(folder / "sumo.sumocfg")]
+    return _reference_line(name, command, "sumo -c sumo.sumocfg", folder)
 
 
 BARE_LIBSUMO = """
@@ -128,15 +132,8 @@ def bare_libsumo_line(folder: Path, end: float, name: str) -> dict:
     """The run folder's ``sumo.sumocfg`` stepped through libsumo to ``end`` [s] by a bare
     loop in a process of its own (no subscription, no Python work between the steps): what
     libsumo itself costs beside SUMO's binary."""
-    cpu, started = _cpu_children(), time.perf_counter()
-    proc = subprocess.run([sys.executable, "-c", BARE_LIBSUMO, str(folder / "sumo.sumocfg"),
-                           f"{end:g}"], cwd=folder, stdout=subprocess.DEVNULL,
-                          stderr=subprocess.DEVNULL, check=False)  # fmt: skip
-    wall, cpu = time.perf_counter() - started, _cpu_children() - cpu
-    return {"bench": "cosim_cost", "run": name, "command": "libsumo loop on sumo.sumocfg",
-            "folder": folder.name,
-            "status": "ok" if proc.returncode == 0 else f"exit {proc.returncode}",
-            "wall_s": round(wall, 3), "cpu_s": round(cpu, 3)}  # fmt: skip
+    command = [sys.executable, "-c", BARE_LIBSUMO, str(folder / "sumo.sumocfg"), f"{end:g}"]
+    return _reference_line(name, command, "libsumo loop on sumo.sumocfg", folder)
 
 
 def _ratio(lines: dict, run: str, reference: str) -> float | None:
