@@ -26,7 +26,6 @@ import json
 import os
 import resource
 import shutil
-import statistics
 import subprocess
 import sys
 import tempfile
@@ -35,6 +34,9 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "benchmarks"))
+
+from bench_phase2_real import _median, _p95  # noqa: E402
 
 from tests import real_streets  # noqa: E402
 
@@ -128,16 +130,6 @@ def _outcome(row: dict):
     if row["doc"] is None:
         return ("error", row.get("error"))
     return {k: v for k, v in row["doc"].items() if k != "timing_ms"}
-
-
-def _p95(values: list[float]) -> float | None:
-    if not values:
-        return None
-    return round(sorted(values)[min(len(values) - 1, int(0.95 * len(values)))], 1)
-
-
-def _median(values: list[float]) -> float | None:
-    return round(statistics.median(values), 1) if values else None
 
 
 def _timing(row: dict, key: str) -> float | None:
