@@ -36,10 +36,11 @@ SAFETY_RADIUS = 30.0
 front bumper) enter the geometric safety check (every overlap is within it: a bus overlapping
 the ego has its front within the two lengths)."""
 WATCH_RADIUS = 60.0
-"""While the ego is assisted, SUMO collects the road users within this distance [m] of it each
-step: the safety check takes those within SAFETY_RADIUS, and the ego's own radius queries (the
-gap checks of its manoeuvre: at most 8 m + its stopping distance + 20 m, below this up to
-17 m/s; the drivers it keeps in their lanes) look only at them instead of every vehicle."""
+"""While the ego drives its manoeuvre, SUMO collects the road users within this distance [m] of
+it each step (else within SAFETY_RADIUS: a wider watch costs inside SUMO's step, measured while
+a wait ego stood): the safety check takes those within SAFETY_RADIUS, and the ego's own radius
+queries (the gap checks of its manoeuvre: at most 8 m + its stopping distance + 20 m, below
+this up to 17 m/s; the drivers it keeps in their lanes) look only at them, not every vehicle."""
 TRAJECTORY_COLUMNS = (
     "time", "x", "y", "yaw", "speed", "lane", "pos", "segment", "phase", "assisted",
     "odd_parameter",
@@ -149,7 +150,7 @@ class _Steps:
         self.label = _parameter_labels(self.segment_map, self.scenario)
         self.ego_id = self.ego.vid
         self.next_sample, self.next_beat, self.next_status = 0.0, HEARTBEAT_PERIOD, 0.0
-        self.watching = False  # the geometric safety check is on (the ego is assisted)
+        self.watching = 0.0  # [m] SUMO's watch around the assisted ego (0: the check is off)
         self.pause = _pause_at(os.environ.get(PAUSE_ENV, ""))
 
     def step(self) -> tuple[float, int]:
@@ -259,10 +260,13 @@ class _Steps:
                 check_clearance(session, now, rec, ego_id)
             phase = self.loop.step(now)
             _record_ego(session, ego_id, self.segment_map, phase, self.label, now, rec)
-            if (self.automated and phase != Phase.NOMINAL) != self.watching:
-                self.watching = _watch(session, ego_id, not self.watching, rec)
+            reach = 0.0
+            if self.automated and phase != Phase.NOMINAL:  # its manoeuvre's gap checks read it
+                reach = WATCH_RADIUS if phase == Phase.EXECUTING else SAFETY_RADIUS
+            if reach != self.watching:
+                self.watching = _watch(session, ego_id, self.watching, reach, rec)
         elif self.watching:
-            self.watching = _watch(session, ego_id, False, rec)
+            self.watching = _watch(session, ego_id, self.watching, 0.0, rec)
 
 
 def _pause_at(value: str) -> tuple[float, str] | None:
@@ -283,14 +287,17 @@ def _wait_at(path: str, now: float) -> None:
         gate.read()
 
 
-def _watch(session: SumoSession, ego_id: str, on: bool, rec: RunRecord) -> bool:
-    """Start or stop the geometric safety check (SUMO's context subscriptions around the ego)."""
-    if on:
-        session.watch_around(ego_id, WATCH_RADIUS)
-    else:
+def _watch(session: SumoSession, ego_id: str, before: float, reach: float,
+           rec: RunRecord) -> float:  # fmt: skip
+    """SUMO's context subscriptions around the ego from radius ``before`` to ``reach`` [m]
+    (0: none): the geometric safety check starts, goes on or stops; returns ``reach``."""
+    if before:
         session.unwatch_around(ego_id)
-        rec.clearance.pause()
-    return on
+        if not reach:
+            rec.clearance.pause()
+    if reach:
+        session.watch_around(ego_id, reach)
+    return reach
 
 
 def check_clearance(session: SumoSession, now: float, rec: RunRecord,
