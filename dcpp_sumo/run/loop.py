@@ -37,8 +37,8 @@ front bumper) enter the geometric safety check (every overlap is within it: a bu
 the ego has its front within the two lengths)."""
 WATCH_RADIUS = 60.0
 """While the ego drives its manoeuvre, SUMO collects the road users within this distance [m] of
-it each step (else within SAFETY_RADIUS: a wider watch costs inside SUMO's step, measured while
-a wait ego stood): the safety check takes those within SAFETY_RADIUS, and the ego's own radius
+it each step (else within SAFETY_RADIUS: no query of its reads a wider watch then, and SUMO
+collects it inside every step): the safety check takes those within SAFETY_RADIUS, and its radius
 queries (the gap checks of its manoeuvre: at most 8 m + its stopping distance + 20 m, below
 this up to 17 m/s; the drivers it keeps in their lanes) look only at them, not every vehicle."""
 TRAJECTORY_COLUMNS = (
